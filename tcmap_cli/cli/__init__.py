@@ -1,0 +1,1 @@
+"""The ``tcmap`` command line: a thin click layer over the library."""

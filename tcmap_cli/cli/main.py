@@ -1,0 +1,91 @@
+"""The ``tcmap`` command group: global options, lazy sub-commands, and error reporting.
+
+Sub-commands live one per module in this package and are imported only when invoked, so that
+``tcmap --help`` stays fast and a broken optional dependency only affects its command. Every
+:class:`~tcmap_cli.errors.TcmapError` reaches the user here, once, as one line on stderr with the
+error's exit code (2 for bad input or usage); ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+from typing import Any
+
+import click
+
+from tcmap_cli import __version__
+from tcmap_cli.errors import TcmapError
+
+__all__ = ["cli", "main"]
+
+#: command name -> (module in tcmap_cli.cli, attribute, one-line help)
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "bench": ("bench", "bench", "Benchmark the mapper stages and ZoomOut against pyFM."),
+}
+
+CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+
+
+class LazyGroup(click.Group):
+    """A click group whose commands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:  # noqa: ARG002
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:  # noqa: ARG002
+        if cmd_name not in COMMANDS:
+            return None
+        module, attr, _ = COMMANDS[cmd_name]
+        mod = importlib.import_module(f"tcmap_cli.cli.{module}")
+        return getattr(mod, attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        # List commands from the registry without importing them.
+        rows = [(name, COMMANDS[name][2]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        debug = bool(ctx.params.get("debug"))
+        try:
+            return super().invoke(ctx)
+        except TcmapError as err:
+            if debug:
+                raise
+            click.echo(f"tcmap: error: {err}", err=True)
+            ctx.exit(err.exit_code)
+        except KeyboardInterrupt:
+            if debug:
+                raise
+            click.echo("tcmap: interrupted", err=True)
+            ctx.exit(130)
+
+
+def configure_logging(verbose: int, quiet: bool) -> None:
+    """Logs go to stderr: WARNING by default, INFO with -v, DEBUG with -vv, ERROR with -q."""
+    level = logging.ERROR if quiet else max(logging.DEBUG, logging.WARNING - 10 * verbose)
+    logging.basicConfig(level=level, format="tcmap: %(levelname)s: %(message)s", stream=sys.stderr)
+    logging.getLogger("tcmap_cli").setLevel(level)
+
+
+@click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)
+@click.version_option(__version__, "-V", "--version", prog_name="tcmap")
+@click.option("-v", "--verbose", count=True, help="More log output on stderr (-vv for debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr; no progress bars.")
+@click.option("--debug", is_flag=True, help="Show tracebacks for errors.")
+@click.pass_context
+def cli(ctx: click.Context, verbose: int, quiet: bool, debug: bool) -> None:
+    """tcmap: time-consistent surface maps from RGB-D recordings, for robot shape control.
+
+    Run `tcmap COMMAND --help` for each command's options.
+    """
+    configure_logging(verbose, quiet)
+    ctx.ensure_object(dict)
+    ctx.obj.update(verbose=verbose, quiet=quiet, debug=debug)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    cli(prog_name="tcmap")

@@ -1,0 +1,1 @@
+"""Robot shape control: robot link, stub servers, Jacobian control law, closed loop."""

@@ -1,0 +1,70 @@
+"""Load and save meshes (PLY, OBJ, OFF, STL) through trimesh."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.errors import MeshError
+from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.mesh import Mesh
+
+__all__ = ["MESH_SUFFIXES", "load_mesh", "save_mesh"]
+
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl")
+
+
+def _check_suffix(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        msg = f"{path}: unsupported mesh format {suffix!r} (use one of {', '.join(MESH_SUFFIXES)})"
+        raise MeshError(msg)
+    return suffix[1:]
+
+
+def load_mesh(path: str | os.PathLike[str]) -> Mesh:
+    """Read a triangle mesh; vertices are taken as metres.
+
+    Raises
+    ------
+    MeshError
+        If the file is missing, unreadable, not a triangle mesh, or holds an invalid mesh.
+    """
+    import trimesh
+
+    path = Path(path)
+    file_type = _check_suffix(path)
+    if not path.is_file():
+        msg = f"{path}: no such file"
+        raise MeshError(msg)
+    try:
+        loaded = trimesh.load(path, file_type=file_type, process=False, force="mesh")
+    except Exception as err:
+        msg = f"{path}: cannot read {file_type.upper()} mesh: {err}"
+        raise MeshError(msg) from err
+    vertices = np.asarray(getattr(loaded, "vertices", np.empty((0, 3))))
+    faces = np.asarray(getattr(loaded, "faces", np.empty((0, 3))))
+    try:
+        return Mesh(vertices, faces)
+    except MeshError as err:
+        msg = f"{path}: {err}"
+        raise MeshError(msg) from err
+
+
+def save_mesh(
+    path: str | os.PathLike[str],
+    mesh: Mesh,
+    vertex_colors: NDArray[np.uint8] | None = None,
+) -> Path:
+    """Write ``mesh`` atomically; ``vertex_colors`` (n, 3|4) uint8 RGB(A) where the format has them."""
+    import trimesh
+
+    path = Path(path)
+    file_type = _check_suffix(path)
+    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False, vertex_colors=vertex_colors)
+    with atomic_path(path) as tmp:
+        tm.export(tmp, file_type=file_type)
+    return path

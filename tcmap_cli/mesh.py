@@ -1,0 +1,180 @@
+"""The triangle-mesh value type shared by every subsystem.
+
+A :class:`Mesh` is immutable: its arrays are validated once, copied and made read-only, so it can
+be passed between stages and cached without defensive copies. Operations return new meshes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse.csgraph import connected_components
+
+from tcmap_cli.errors import MeshError
+
+__all__ = ["Mesh"]
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle mesh.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64, metres, in the frame its producer documents (for perceived and
+        simulated meshes: the camera optical frame, x right, y down, z forward).
+    faces : (f, 3) int64, indices into ``vertices``, counter-clockwise seen from the camera.
+
+    Raises
+    ------
+    MeshError
+        On empty arrays, wrong shapes, NaN/inf vertices or out-of-range faces.
+    """
+
+    vertices: NDArray[np.float64]
+    faces: NDArray[np.int64]
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices)
+        f = np.asarray(self.faces)
+        if v.ndim != 2 or v.shape[1] != 3:
+            msg = f"vertices must have shape (n, 3), got {v.shape}"
+            raise MeshError(msg)
+        if v.shape[0] == 0:
+            msg = "mesh is empty: no vertices"
+            raise MeshError(msg)
+        if not np.issubdtype(v.dtype, np.number):
+            msg = f"vertices must be numeric, got dtype {v.dtype}"
+            raise MeshError(msg)
+        v = np.array(v, dtype=np.float64, order="C")
+        if not np.isfinite(v).all():
+            bad = int((~np.isfinite(v).all(axis=1)).sum())
+            msg = f"{bad} of {v.shape[0]} vertices are NaN or infinite"
+            raise MeshError(msg)
+        if f.size == 0:
+            msg = "mesh is empty: no faces"
+            raise MeshError(msg)
+        if f.ndim != 2 or f.shape[1] != 3:
+            msg = f"faces must have shape (f, 3), got {f.shape}"
+            raise MeshError(msg)
+        if not np.issubdtype(f.dtype, np.integer):
+            if not np.issubdtype(f.dtype, np.floating) or not np.all(f == np.round(f)):
+                msg = f"faces must be integer vertex indices, got dtype {f.dtype}"
+                raise MeshError(msg)
+        f = np.array(f, dtype=np.int64, order="C")
+        if f.min() < 0 or f.max() >= v.shape[0]:
+            msg = (
+                f"faces index vertices {int(f.min())}..{int(f.max())}, "
+                f"but there are only {v.shape[0]} vertices"
+            )
+            raise MeshError(msg)
+        v.setflags(write=False)
+        f.setflags(write=False)
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f)
+
+    @classmethod
+    def from_arrays(cls, vertices: ArrayLike, faces: ArrayLike) -> Mesh:
+        """Build a mesh from any array-likes (validated as in the constructor)."""
+        return cls(np.asarray(vertices), np.asarray(faces))
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices."""
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        """Number of faces."""
+        return int(self.faces.shape[0])
+
+    @cached_property
+    def face_normals_scaled(self) -> NDArray[np.float64]:
+        """(f, 3) float64, m²: cross product of two edges (length = twice the face area)."""
+        v = self.vertices
+        f = self.faces
+        return np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+
+    @cached_property
+    def face_areas(self) -> NDArray[np.float64]:
+        """(f,) float64, m²: area of each face."""
+        return 0.5 * np.linalg.norm(self.face_normals_scaled, axis=1)
+
+    @property
+    def area(self) -> float:
+        """Total surface area, m²."""
+        return float(self.face_areas.sum())
+
+    @cached_property
+    def vertex_areas(self) -> NDArray[np.float64]:
+        """(n,) float64, m²: lumped (barycentric) area, a third of each incident face's area."""
+        return np.bincount(
+            self.faces.ravel(), weights=np.repeat(self.face_areas / 3.0, 3), minlength=self.n_vertices
+        )
+
+    @cached_property
+    def edges(self) -> NDArray[np.int64]:
+        """(e, 2) int64: unique undirected edges, each row sorted (i < j)."""
+        f = self.faces
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e.sort(axis=1)
+        return np.unique(e, axis=0)
+
+    def adjacency(self) -> sp.csr_matrix:
+        """(n, n) sparse bool: vertex adjacency through edges."""
+        e = self.edges
+        n = self.n_vertices
+        data = np.ones(2 * len(e), dtype=bool)
+        return sp.csr_matrix(
+            (data, (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+            shape=(n, n),
+        )
+
+    def components(self) -> NDArray[np.int64]:
+        """(n,) int64: connected-component label of each vertex (isolated vertices are their own)."""
+        _, labels = connected_components(self.adjacency(), directed=False)
+        return labels.astype(np.int64)
+
+    @property
+    def n_components(self) -> int:
+        """Number of connected components among the vertices used by faces."""
+        labels = self.components()
+        return int(len(np.unique(labels[np.unique(self.faces)])))
+
+    def submesh(self, keep_faces: NDArray[np.bool_]) -> Mesh:
+        """Mesh of the selected faces, with unused vertices removed (order kept)."""
+        faces = self.faces[np.asarray(keep_faces, dtype=bool)]
+        if len(faces) == 0:
+            msg = "no faces selected"
+            raise MeshError(msg)
+        used = np.unique(faces)
+        remap = np.full(self.n_vertices, -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        return Mesh(self.vertices[used], remap[faces])
+
+    def largest_component(self) -> Mesh:
+        """The connected component with the largest area."""
+        labels = self.components()
+        face_label = labels[self.faces[:, 0]]
+        comp_area = np.bincount(face_label, weights=self.face_areas)
+        return self.submesh(face_label == int(np.argmax(comp_area)))
+
+    def without_degenerate_faces(self, rel_area: float = 1e-10) -> Mesh:
+        """Drop faces with repeated vertices or area below ``rel_area`` × mean face area."""
+        f = self.faces
+        distinct = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+        mean = float(self.face_areas[distinct].mean()) if distinct.any() else 0.0
+        keep = distinct & (self.face_areas > rel_area * mean)
+        if keep.all():
+            return self
+        return self.submesh(keep)
+
+    def transformed(self, rotation: ArrayLike, translation: ArrayLike) -> Mesh:
+        """Rigidly moved copy: ``x' = R x + t`` (R (3,3), t (3,) metres)."""
+        r = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
+        t = np.asarray(translation, dtype=np.float64).reshape(3)
+        return Mesh(self.vertices @ r.T + t, self.faces)

@@ -1,0 +1,1 @@
+"""Segmentation of the object in RGB-D frames and meshing of its visible surface."""

@@ -1,0 +1,1 @@
+"""Simulation with ground truth: ARAP deformation model, RGB-D renderer, scenarios."""

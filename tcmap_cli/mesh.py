@@ -61,10 +61,10 @@ class Mesh:
         if f.ndim != 2 or f.shape[1] != 3:
             msg = f"faces must have shape (f, 3), got {f.shape}"
             raise MeshError(msg)
-        if not np.issubdtype(f.dtype, np.integer):
-            if not np.issubdtype(f.dtype, np.floating) or not np.all(f == np.round(f)):
-                msg = f"faces must be integer vertex indices, got dtype {f.dtype}"
-                raise MeshError(msg)
+        integral = np.issubdtype(f.dtype, np.floating) and bool(np.all(f == np.round(f)))
+        if not np.issubdtype(f.dtype, np.integer) and not integral:
+            msg = f"faces must be integer vertex indices, got dtype {f.dtype}"
+            raise MeshError(msg)
         f = np.array(f, dtype=np.int64, order="C")
         if f.min() < 0 or f.max() >= v.shape[0]:
             msg = (
@@ -113,7 +113,9 @@ class Mesh:
     def vertex_areas(self) -> NDArray[np.float64]:
         """(n,) float64, m²: lumped (barycentric) area, a third of each incident face's area."""
         return np.bincount(
-            self.faces.ravel(), weights=np.repeat(self.face_areas / 3.0, 3), minlength=self.n_vertices
+            self.faces.ravel(),
+            weights=np.repeat(self.face_areas / 3.0, 3),
+            minlength=self.n_vertices,
         )
 
     @cached_property
@@ -143,7 +145,7 @@ class Mesh:
     def n_components(self) -> int:
         """Number of connected components among the vertices used by faces."""
         labels = self.components()
-        return int(len(np.unique(labels[np.unique(self.faces)])))
+        return len(np.unique(labels[np.unique(self.faces)]))
 
     def submesh(self, keep_faces: NDArray[np.bool_]) -> Mesh:
         """Mesh of the selected faces, with unused vertices removed (order kept)."""

@@ -8,9 +8,9 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from pathlib import Path  # noqa: E402
+from pathlib import Path
 
-import pytest  # noqa: E402
+import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,3 +32,24 @@ def shared_dir() -> Path:
 @pytest.fixture(scope="session")
 def realdata_dir(shared_dir: Path) -> Path:
     return shared_dir / "realdata"
+
+
+def make_grid(nx: int, ny: int, width: float = 1.0, height: float = 0.7):
+    """Regular triangulated grid on [0, width] × [0, height] at z = 0: (vertices, faces)."""
+    import numpy as np
+
+    x, y = np.meshgrid(np.linspace(0, width, nx), np.linspace(0, height, ny))
+    v = np.column_stack([x.ravel(), y.ravel(), np.zeros(nx * ny)])
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    f = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])
+    return v, f
+
+
+@pytest.fixture
+def grid_mesh():
+    from tcmap_cli.mesh import Mesh
+
+    v, f = make_grid(21, 15)
+    return Mesh(v, f)

@@ -47,6 +47,9 @@ def load_mesh(path: str | os.PathLike[str]) -> Mesh:
         raise MeshError(msg) from err
     vertices = np.asarray(getattr(loaded, "vertices", np.empty((0, 3))))
     faces = np.asarray(getattr(loaded, "faces", np.empty((0, 3))))
+    if faces.size == 0:
+        msg = f"{path}: not a triangle mesh: no faces (a point cloud or an empty file?)"
+        raise MeshError(msg)
     try:
         return Mesh(vertices, faces)
     except MeshError as err:

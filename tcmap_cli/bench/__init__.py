@@ -1,0 +1,1 @@
+"""Benchmarks and synthetic ground-truth sequences."""

@@ -1,0 +1,110 @@
+"""Options of the time-consistent mapper (defaults from the paper and ALGORITHM.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from tcmap_cli.errors import InputError
+
+__all__ = ["MapperOptions"]
+
+
+@dataclass(frozen=True)
+class MapperOptions:
+    """How frames are mapped.
+
+    Attributes
+    ----------
+    i_initial : basis size at which the first frame's map starts (paper: 4).
+    i_update : basis size at which later frames start (paper: 5).
+    i_max : final basis size (paper: 30).
+    j_max : eigenvectors computed on the target; None = 2·i_max (room for the slanted J).
+    step : increment of I per ZoomOut iteration (paper: 1).
+    slant : use the slanted J of eq. (20); False gives the classic J = I.
+    align : how the new basis is aligned to the previous one: "sign" = diagonal signs of C^M
+        (eq. 13, the paper), "procrustes" = nearest orthogonal matrix to C^M (handles order swaps
+        of near-equal eigenvalues).
+    warm : map warm start: "block" = top-left block of C(k−1) (eq. 16, the paper), "pointwise" =
+        C recomputed on the new basis from the previous point map pi(k−1).
+    tracking : "vertex" = tracked points snap to retrieved vertices (eq. 15, the paper);
+        "smooth" = they move by the spectrally matched displacement, low-pass filtered in the
+        tracked basis, and are projected onto the retrieved surface (sub-vertex).
+    smooth_modes : eigenvectors used to low-pass the displacement in "smooth" tracking.
+    extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
+        target (0 = off, the paper).
+    extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
+        the extrinsic term: "rigid" (Kabsch) or "affine" (also absorbs uniform stretch, so a
+        non-isometric target does not bias the term).
+    first_extrinsic_weight : the same for the first frame (after ICP), where the shape is
+        usually still far from the target (measured: a weight there worsens the first map).
+    track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
+    eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
+    icp_iterations : ICP iterations of the first-frame initialisation.
+    """
+
+    i_initial: int = 4
+    i_update: int = 5
+    i_max: int = 30
+    j_max: int | None = None
+    step: int = 1
+    slant: bool = True
+    align: Literal["sign", "procrustes"] = "procrustes"
+    warm: Literal["block", "pointwise"] = "pointwise"
+    tracking: Literal["vertex", "smooth"] = "smooth"
+    smooth_modes: int = 20
+    extrinsic_weight: float = 3.0
+    extrinsic_fit: Literal["rigid", "affine"] = "affine"
+    first_extrinsic_weight: float = 0.0
+    track_extrinsic_weight: float = 3.0
+    eig_warm_start: bool = True
+    icp_iterations: int = 30
+
+    def __post_init__(self) -> None:
+        if not 0 < self.i_initial <= self.i_update < self.i_max:
+            msg = (
+                "need 0 < i_initial ≤ i_update < i_max, got "
+                f"{self.i_initial}, {self.i_update}, {self.i_max}"
+            )
+            raise InputError(msg)
+        if self.j_max is not None and self.j_max < self.i_max:
+            msg = f"j_max ({self.j_max}) must be ≥ i_max ({self.i_max})"
+            raise InputError(msg)
+        if self.step < 1:
+            msg = f"step must be ≥ 1, got {self.step}"
+            raise InputError(msg)
+        if self.align not in ("sign", "procrustes"):
+            msg = f"align must be 'sign' or 'procrustes', got {self.align!r}"
+            raise InputError(msg)
+        if self.warm not in ("block", "pointwise"):
+            msg = f"warm must be 'block' or 'pointwise', got {self.warm!r}"
+            raise InputError(msg)
+        if self.extrinsic_fit not in ("rigid", "affine"):
+            msg = f"extrinsic_fit must be 'rigid' or 'affine', got {self.extrinsic_fit!r}"
+            raise InputError(msg)
+        if self.tracking not in ("vertex", "smooth"):
+            msg = f"tracking must be 'vertex' or 'smooth', got {self.tracking!r}"
+            raise InputError(msg)
+        weights = (self.extrinsic_weight, self.first_extrinsic_weight, self.track_extrinsic_weight)
+        if min(weights) < 0:
+            msg = "extrinsic weights must be ≥ 0"
+            raise InputError(msg)
+
+    @property
+    def target_k(self) -> int:
+        """Number of target eigenvectors to compute."""
+        return self.j_max if self.j_max is not None else 2 * self.i_max
+
+    @classmethod
+    def literal(cls, **changes: object) -> MapperOptions:
+        """The paper's Algorithm 1 as printed: sign alignment, block warm start, vertex tracking."""
+        base = {
+            "align": "sign",
+            "warm": "block",
+            "tracking": "vertex",
+            "extrinsic_weight": 0.0,
+            "first_extrinsic_weight": 0.0,
+            "track_extrinsic_weight": 0.0,
+        }
+        base.update(changes)
+        return cls(**base)  # type: ignore[arg-type]

@@ -1,0 +1,449 @@
+"""The time-consistent mapper (paper Algorithm 1, sections III-A to III-D, as ALGORITHM.md fixes it).
+
+State is explicit: every frame returns a frozen :class:`FrameResult` that holds what the next
+frame needs; :func:`map_first_frame` starts a sequence and :func:`map_next_frame` continues it.
+:class:`TimeConsistentMapper` only keeps the last result for callers that stream frames.
+
+Shapes: the target N has N vertices Y (N, 3); the tracked points X(k) are M points (M fixed by the
+first frame); the retrieved mesh of frame k has M_ret(k) vertices. ``pi_cur_to_tgt[m]`` is the
+target vertex matched to tracked point m; ``fmap`` C (I_max, J) carries target basis
+coefficients to current ones (``Φ^M C ≈ Π Φ^N``).
+
+References
+----------
+I. Cuiral-Zueco, G. López-Nicolás, "Time Consistent Surface Mapping for Deformable Object Shape
+Control", IEEE T-ASE, 2025, doi:10.1109/TASE.2025.3529180.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.errors import MappingError, SpectralError
+from tcmap_cli.mapping.nn import nn_3d
+from tcmap_cli.mapping.options import MapperOptions
+from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
+from tcmap_cli.mapping.surface import project_to_surface
+from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
+from tcmap_cli.mesh import Mesh
+from tcmap_cli.spectral import SpectralBasis, laplacian_basis
+
+__all__ = [
+    "FrameResult",
+    "TargetModel",
+    "TimeConsistentMapper",
+    "map_first_frame",
+    "map_next_frame",
+    "ntc_map",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class TargetModel:
+    """The target shape and its eigenbasis, computed once.
+
+    Attributes
+    ----------
+    mesh : the target mesh; ``mesh.vertices`` is Y (N, 3) float64, metres, camera optical frame.
+    basis : its eigenbasis Φ^N (N, J_max), null vector dropped.
+    """
+
+    mesh: Mesh
+    basis: SpectralBasis
+
+    @classmethod
+    def from_mesh(cls, mesh: Mesh, options: MapperOptions | None = None) -> TargetModel:
+        """Compute the target basis (``options.target_k`` eigenvectors, capped by the mesh size)."""
+        opts = options or MapperOptions()
+        k = min(opts.target_k, mesh.n_vertices - 3)
+        if k < opts.i_max:
+            msg = f"target mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max}"
+            raise MappingError(msg)
+        if mesh.n_components > 1:
+            mesh = mesh.largest_component()
+        return cls(mesh, laplacian_basis(mesh, k))
+
+    @property
+    def vertices(self) -> NDArray[np.float64]:
+        """Y (N, 3) float64, metres."""
+        return self.mesh.vertices
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """The mapper's output for one frame, and the state the next frame starts from.
+
+    Attributes
+    ----------
+    k : frame number in the mapped sequence, 1-based.
+    tracked_points : X(k) (M, 3) float64, metres, camera optical frame.
+    pi_cur_to_tgt : Π(k) (M,) int64, target vertex matched to each tracked point.
+    fmap : C(I_max, k) (I_max, J) float64.
+    j_per_i : (S,) int64, the J used after each increment of I in the map refinement.
+    error : E(k) = X(k) − Y[Π(k)] (M, 3) float64, metres (eq. 21).
+    n_retrieved : M_ret(k), vertices of the retrieved mesh.
+    timings_ms : per-stage wall time in ms ("basis", "track", "map", "total"; "icp" at k = 1).
+    basis : Φ^M(k) (M, I_max) float64, the time-consistent basis on the tracked points.
+    evals : λ^M(k) (I_max,) float64, 1/m².
+    point_areas : A^M(k) (M,) float64, m², weights of the tracked points (sum = retrieved area).
+    track_vertices : (M, 3) int64, retrieved-mesh vertices each tracked point is interpolated
+        from (Π^M(k) as a sparse matrix; in vertex tracking the three are equal).
+    track_weights : (M, 3) float64, the barycentric weights.
+    retrieved : the retrieved mesh of frame k.
+    retrieved_basis : its own eigenbasis (kept to warm-start the next solve).
+    rho : ρ(k) = sqrt(area(M(k)) / area(N)) (eq. 19).
+    """
+
+    k: int
+    tracked_points: NDArray[np.float64]
+    pi_cur_to_tgt: NDArray[np.int64]
+    fmap: NDArray[np.float64]
+    j_per_i: NDArray[np.int64]
+    error: NDArray[np.float64]
+    n_retrieved: int
+    timings_ms: dict[str, float]
+    basis: NDArray[np.float64] = field(repr=False)
+    evals: NDArray[np.float64] = field(repr=False)
+    point_areas: NDArray[np.float64] = field(repr=False)
+    track_vertices: NDArray[np.int64] = field(repr=False)
+    track_weights: NDArray[np.float64] = field(repr=False)
+    retrieved: Mesh = field(repr=False)
+    retrieved_basis: SpectralBasis = field(repr=False)
+    rho: float = 1.0
+
+    @property
+    def error_vector(self) -> NDArray[np.float64]:
+        """e(k) (3M,) float64, metres: E(k) flattened row-major (eq. 22)."""
+        return self.error.reshape(-1)
+
+    @property
+    def error_norm(self) -> float:
+        """‖e(k)‖, metres."""
+        return float(np.linalg.norm(self.error))
+
+    @property
+    def n_tracked(self) -> int:
+        """M."""
+        return int(self.tracked_points.shape[0])
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1e3
+
+
+def _check_frame(mesh: Mesh, opts: MapperOptions) -> None:
+    if mesh.n_vertices < opts.i_max + 3:
+        msg = f"frame mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max}"
+        raise MappingError(msg)
+    if mesh.n_components > 1:
+        msg = f"frame mesh has {mesh.n_components} connected components; mesh one component"
+        raise MappingError(msg)
+
+
+def _extrinsic_scale(phi: NDArray[np.float64], area: float) -> float:
+    """S = RMS norm of a spectral row / √area: puts positions on the scale of spectral rows."""
+    return float(np.sqrt(np.mean(np.einsum("ij,ij->i", phi, phi)))) / np.sqrt(area)
+
+
+def _slant(
+    opts: MapperOptions, evals_cur: NDArray, target: TargetModel, rho: float
+) -> Slant | None:
+    return Slant(evals_cur, target.basis.evals, rho) if opts.slant else None
+
+
+def _map_to_target(
+    phi: NDArray[np.float64],
+    areas: NDArray[np.float64],
+    points: NDArray[np.float64],
+    fmap0: NDArray[np.float64],
+    evals: NDArray[np.float64],
+    rho: float,
+    area: float,
+    target: TargetModel,
+    opts: MapperOptions,
+    pi_prev: NDArray[np.int64] | None,
+    weight: float,
+) -> ZoomOutResult:
+    """Refinement (17)–(18) towards the target, with the optional extrinsic term."""
+    extra_src = extra_dst = None
+    if weight > 0:
+        y = target.vertices
+        if pi_prev is not None:
+            fit = affine_fit if opts.extrinsic_fit == "affine" else kabsch
+            aligned = fit(points, y[pi_prev]).apply(points)
+        else:
+            aligned = points
+        s = weight * _extrinsic_scale(phi, area)
+        extra_src, extra_dst = s * aligned, s * y
+    return refine(
+        phi,
+        areas,
+        target.basis.evecs,
+        fmap0,
+        opts.i_max,
+        step=opts.step,
+        slant=_slant(opts, evals, target, rho),
+        extra_src=extra_src,
+        extra_dst=extra_dst,
+    )
+
+
+def _solve_basis(mesh: Mesh, k: int, warm: NDArray[np.float64] | None) -> SpectralBasis:
+    try:
+        return laplacian_basis(mesh, k, warm_start=warm)
+    except SpectralError as err:
+        msg = f"frame mesh: {err}"
+        raise MappingError(msg) from err
+
+
+def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> FrameResult:
+    """Frame k = 1 (III-A): X(1) = retrieved points, ICP + nearest neighbour, eq. (10), ZoomOut.
+
+    Raises
+    ------
+    MappingError
+        If the mesh is too small or not connected (the caller may skip the frame).
+    """
+    t_all = time.perf_counter()
+    _check_frame(mesh, opts)
+    t0 = time.perf_counter()
+    basis = _solve_basis(mesh, opts.i_max, None)
+    t_basis = _ms(t0)
+
+    t0 = time.perf_counter()
+    x = mesh.vertices
+    y = target.vertices
+    fit = icp(x, y, iterations=opts.icp_iterations)
+    x_icp = fit.apply(x)
+    pi0 = nn_3d(x_icp, y)
+    t_icp = _ms(t0)
+
+    t0 = time.perf_counter()
+    rho = float(np.sqrt(mesh.area / target.mesh.area))
+    slant = _slant(opts, basis.evals, target, rho)
+    j0 = slant_j(slant, opts.i_initial) if slant is not None else opts.i_initial
+    c0 = fmap_from_pointwise(
+        basis.evecs[:, : opts.i_initial], basis.mass, target.basis.evecs[:, :j0], pi0
+    )
+    extra_src = extra_dst = None
+    if opts.first_extrinsic_weight > 0:
+        s = opts.first_extrinsic_weight * _extrinsic_scale(basis.evecs, mesh.area)
+        extra_src, extra_dst = s * x_icp, s * y
+    res = refine(
+        basis.evecs,
+        basis.mass,
+        target.basis.evecs,
+        c0,
+        opts.i_max,
+        step=opts.step,
+        slant=slant,
+        extra_src=extra_src,
+        extra_dst=extra_dst,
+    )
+    t_map = _ms(t0)
+    ids = np.arange(mesh.n_vertices, dtype=np.int64)
+    w = np.zeros((mesh.n_vertices, 3))
+    w[:, 0] = 1.0
+    return FrameResult(
+        k=1,
+        tracked_points=x,
+        pi_cur_to_tgt=res.pi_src_to_dst,
+        fmap=res.fmap,
+        j_per_i=res.j_per_i,
+        error=x - y[res.pi_src_to_dst],
+        n_retrieved=mesh.n_vertices,
+        timings_ms={
+            "basis": t_basis,
+            "icp": t_icp,
+            "track": 0.0,
+            "map": t_map,
+            "total": _ms(t_all),
+        },
+        basis=basis.evecs,
+        evals=basis.evals,
+        point_areas=basis.mass,
+        track_vertices=np.repeat(ids[:, None], 3, axis=1),
+        track_weights=w,
+        retrieved=mesh,
+        retrieved_basis=basis,
+        rho=rho,
+    )
+
+
+def _align(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
+    """Q with Φ_ret Q ≈ Φ(k−1) on matched rows, from C^M = Φ(k−1)ᵀ A Φ_ret[Π^M] ≈ Qᵀ."""
+    if how == "sign":
+        s = np.sign(np.diag(cm))
+        s[s == 0] = 1.0
+        return np.diag(s)  # eq. (13)
+    u, _, vt = np.linalg.svd(cm)
+    return (u @ vt).T  # nearest orthogonal matrix to C^Mᵀ
+
+
+def map_next_frame(
+    prev: FrameResult, mesh: Mesh, target: TargetModel, opts: MapperOptions
+) -> FrameResult:
+    """Frame k > 1: basis tracking (III-B), warm start (III-C), refinement with slant (III-D).
+
+    ``prev`` is not modified; on an error the caller keeps ``prev`` as the state.
+
+    Raises
+    ------
+    MappingError
+        If the mesh is too small or not connected (the caller may skip the frame).
+    """
+    t_all = time.perf_counter()
+    _check_frame(mesh, opts)
+    i_max, i_up = opts.i_max, opts.i_update
+    x_ret = mesh.vertices
+
+    # --- basis of the retrieved mesh, warm-started from the previous retrieved subspace.
+    t0 = time.perf_counter()
+    warm = None
+    if opts.eig_warm_start:
+        # Transfer by barycentric interpolation on the previous surface: a smooth start, so
+        # that 2–3 shift-invert iterations converge (a nearest-vertex transfer needs 5–6).
+        on_prev = project_to_surface(prev.retrieved, x_ret)
+        warm = on_prev.interpolate(prev.retrieved_basis.subspace)
+    basis_ret = _solve_basis(mesh, i_max, warm)
+    phi_ret = basis_ret.evecs
+    t_basis = _ms(t0)
+
+    # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
+    t0 = time.perf_counter()
+    x_prev = prev.tracked_points
+    pim0 = nn_3d(x_prev, x_ret)
+    cm0 = fmap_from_pointwise(prev.basis[:, :i_up], prev.point_areas, phi_ret[:, :i_up], pim0)
+    extra_src = extra_dst = None
+    if opts.track_extrinsic_weight > 0:
+        s = opts.track_extrinsic_weight * _extrinsic_scale(prev.basis, mesh.area)
+        extra_src, extra_dst = s * x_prev, s * x_ret
+    track = refine(
+        prev.basis,
+        prev.point_areas,
+        phi_ret,
+        cm0,
+        i_max,
+        step=opts.step,
+        extra_src=extra_src,
+        extra_dst=extra_dst,
+    )
+    pim = track.pi_src_to_dst
+    q = _align(track.fmap, opts.align)
+    phi_ret_aligned = phi_ret @ q
+    if opts.tracking == "vertex":
+        x = x_ret[pim]
+        phi = phi_ret_aligned[pim]
+        areas = basis_ret.mass[pim]
+        track_ids = np.repeat(pim[:, None], 3, axis=1)
+        track_w = np.zeros((len(pim), 3))
+        track_w[:, 0] = 1.0
+    else:
+        # Sub-vertex: move by the matched displacement, low-passed in the previous tracked basis
+        # (plus the constant), then project onto the retrieved surface.
+        disp = x_ret[pim] - x_prev
+        a = prev.point_areas
+        n_s = min(opts.smooth_modes, prev.basis.shape[1])
+        phi_s = prev.basis[:, :n_s]
+        mean = (a @ disp) / a.sum()
+        disp_s = mean + phi_s @ (phi_s.T @ (a[:, None] * (disp - mean)))
+        surf = project_to_surface(mesh, x_prev + disp_s)
+        x = surf.points
+        phi = surf.interpolate(phi_ret_aligned)
+        areas = a
+        track_ids, track_w = surf.vertex_ids, surf.weights
+    areas = areas * (mesh.area / areas.sum())
+    t_track = _ms(t0)
+
+    # --- III-C warm start (16) and refinement (17)–(18) with the slanted J (19)–(20).
+    t0 = time.perf_counter()
+    rho = float(np.sqrt(mesh.area / target.mesh.area))
+    if opts.warm == "block":
+        c0 = prev.fmap[:i_up, :i_up]
+    else:
+        c0 = fmap_from_pointwise(
+            phi[:, :i_up], areas, target.basis.evecs[:, :i_up], prev.pi_cur_to_tgt
+        )
+    res = _map_to_target(
+        phi,
+        areas,
+        x,
+        c0,
+        basis_ret.evals,
+        rho,
+        mesh.area,
+        target,
+        opts,
+        prev.pi_cur_to_tgt,
+        opts.extrinsic_weight,
+    )
+    t_map = _ms(t0)
+    pi = res.pi_src_to_dst
+    return FrameResult(
+        k=prev.k + 1,
+        tracked_points=x,
+        pi_cur_to_tgt=pi,
+        fmap=res.fmap,
+        j_per_i=res.j_per_i,
+        error=x - target.vertices[pi],
+        n_retrieved=mesh.n_vertices,
+        timings_ms={"basis": t_basis, "track": t_track, "map": t_map, "total": _ms(t_all)},
+        basis=phi,
+        evals=basis_ret.evals,
+        point_areas=areas,
+        track_vertices=track_ids,
+        track_weights=track_w,
+        retrieved=mesh,
+        retrieved_basis=basis_ret,
+        rho=rho,
+    )
+
+
+def ntc_map(result: FrameResult, target: TargetModel, opts: MapperOptions) -> NDArray[np.int64]:
+    """Plain ZoomOut on the same tracked points and basis (the paper's NTC baseline).
+
+    From C = identity (I_initial × I_initial), J = I, no warm start; returns Π_NTC (M,) int64.
+    """
+    res = refine(
+        result.basis,
+        result.point_areas,
+        target.basis.evecs,
+        np.eye(opts.i_initial),
+        opts.i_max,
+        step=opts.step,
+    )
+    return res.pi_src_to_dst
+
+
+class TimeConsistentMapper:
+    """Streams frames through the mapper; its only state is the last good :class:`FrameResult`.
+
+    A frame that raises :class:`~tcmap_cli.errors.MappingError` leaves the state as it was, so
+    the caller can skip it and continue.
+    """
+
+    def __init__(self, target: TargetModel | Mesh, options: MapperOptions | None = None) -> None:
+        self.options = options or MapperOptions()
+        self.target = (
+            target
+            if isinstance(target, TargetModel)
+            else TargetModel.from_mesh(target, self.options)
+        )
+        self.last: FrameResult | None = None
+
+    def step(self, mesh: Mesh) -> FrameResult:
+        """Map one frame's retrieved mesh; returns (and keeps) its result."""
+        if self.last is None:
+            res = map_first_frame(mesh, self.target, self.options)
+        else:
+            res = map_next_frame(self.last, mesh, self.target, self.options)
+        self.last = res
+        return res
+
+    def ntc(self, result: FrameResult) -> NDArray[np.int64]:
+        """Plain-ZoomOut map of the same tracked points (see :func:`ntc_map`)."""
+        return ntc_map(result, self.target, self.options)

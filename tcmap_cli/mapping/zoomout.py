@@ -1,0 +1,176 @@
+"""ZoomOut (Melzi et al. 2019; paper eqs. 8–9, 11–12, 17–18) as one reusable refinement loop.
+
+Directions. ``src`` is the shape whose rows we map (the current shape M, or the previous frame's
+tracked points in the basis-tracking step); ``dst`` is where they land (the target N, or the
+newly retrieved points). ``pi_src_to_dst[m]`` is the ``dst`` row matched to ``src`` row m and the
+functional map ``C`` (I, J) satisfies ``Φ_src[:, :I] C ≈ Π Φ_dst[:, :J]``: it carries ``dst``
+coefficients to ``src`` coefficients (pyFM calls it ``FM_12`` with mesh 1 = dst, mesh 2 = src).
+
+* pointwise step (8): for each row of ``Φ_src[:, :I]``, the nearest row of ``Φ_dst[:, :J] Cᵀ``;
+* functional step (9): ``C = Φ_src[:, :I]ᵀ diag(A_src) Φ_dst[Π, :J]``.
+
+References
+----------
+S. Melzi, J. Ren, E. Rodolà, A. Sharma, P. Wonka, M. Ovsjanikov, "ZoomOut: Spectral Upsampling
+for Efficient Shape Correspondence", ACM TOG 38(6), 2019, doi:10.1145/3355089.3356524.
+I. Cuiral-Zueco, G. López-Nicolás, "Time Consistent Surface Mapping for Deformable Object Shape
+Control", IEEE T-ASE, 2025, doi:10.1109/TASE.2025.3529180.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.errors import MappingError
+from tcmap_cli.mapping.nn import nn_brute, nn_candidates
+from tcmap_cli.spectral import SpectralBasis
+
+__all__ = ["Slant", "ZoomOutResult", "fmap_from_pointwise", "refine", "slant_j", "zoomout"]
+
+
+@dataclass(frozen=True, eq=False)
+class ZoomOutResult:
+    """Outcome of a ZoomOut refinement.
+
+    Attributes
+    ----------
+    pi_src_to_dst : (M,) int64, index of the ``dst`` row matched to each ``src`` row.
+    fmap : (I, J) float64, the final functional map ``C`` (dst coefficients → src coefficients).
+    j_per_i : (S,) int64, the J used after each increment of I (equal to I without slant).
+    n_queries : int, number of pointwise (nearest-neighbour) steps done.
+    """
+
+    pi_src_to_dst: NDArray[np.int64]
+    fmap: NDArray[np.float64]
+    j_per_i: NDArray[np.int64]
+    n_queries: int
+
+
+@dataclass(frozen=True, eq=False)
+class Slant:
+    """Slanted-diagonal rule (paper III-D, eq. 20): J = max{r : λ_dst[r] ≤ λ_src[I] ρ}.
+
+    Attributes
+    ----------
+    evals_src : (I_max,) float64, 1/m², eigenvalues of the src basis.
+    evals_dst : (J_max,) float64, 1/m², eigenvalues of the dst basis.
+    rho : float, sqrt(area_src / area_dst) (eq. 19).
+    """
+
+    evals_src: NDArray[np.float64]
+    evals_dst: NDArray[np.float64]
+    rho: float
+
+
+def slant_j(slant: Slant, i: int) -> int:
+    """J for a basis size ``i`` (1-based count of src eigenvectors), clipped to [1, J_max]."""
+    j = int(np.searchsorted(slant.evals_dst, slant.evals_src[i - 1] * slant.rho, side="right"))
+    return max(1, min(j, len(slant.evals_dst)))
+
+
+def fmap_from_pointwise(
+    phi_src: NDArray[np.float64],
+    area_src: NDArray[np.float64],
+    phi_dst: NDArray[np.float64],
+    pi_src_to_dst: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """Eq. (9): ``C = Φ_srcᵀ diag(A_src) Φ_dst[Π]`` with the given column counts, shape (I, J)."""
+    return phi_src.T @ (area_src[:, None] * phi_dst[pi_src_to_dst])
+
+
+def _pointwise(
+    phi_src_i: NDArray[np.float64],
+    phi_dst_j: NDArray[np.float64],
+    fmap: NDArray[np.float64],
+    extra_src: NDArray[np.float64] | None,
+    extra_dst: NDArray[np.float64] | None,
+    candidates: NDArray[np.int64] | None,
+) -> NDArray[np.int64]:
+    q = phi_src_i
+    p = phi_dst_j @ fmap.T
+    if extra_src is not None and extra_dst is not None:
+        q = np.concatenate([q, extra_src], axis=1)
+        p = np.concatenate([p, extra_dst], axis=1)
+    if candidates is not None:
+        return nn_candidates(q, p, candidates)
+    return nn_brute(q, p)
+
+
+def refine(
+    phi_src: NDArray[np.float64],
+    area_src: NDArray[np.float64],
+    phi_dst: NDArray[np.float64],
+    fmap0: NDArray[np.float64],
+    i_max: int,
+    *,
+    step: int = 1,
+    slant: Slant | None = None,
+    extra_src: NDArray[np.float64] | None = None,
+    extra_dst: NDArray[np.float64] | None = None,
+    candidates: NDArray[np.int64] | None = None,
+    final_pointwise: bool = True,
+) -> ZoomOutResult:
+    """Grow and refine ``fmap0`` (I0, J0) up to I = ``i_max`` (Algorithm 1, lines 10–15).
+
+    Parameters
+    ----------
+    phi_src : (M, ≥ i_max) float64, src basis (rows = src points).
+    area_src : (M,) float64, m², lumped areas of the src points.
+    phi_dst : (N, J_max) float64, dst basis.
+    fmap0 : (I0, J0) float64, initial functional map.
+    i_max : final number of src eigenvectors.
+    step : increment of I per iteration (1 in the paper; the authors' code allows 4).
+    slant : the rule of eq. (20) for J; without it J = I (classic ZoomOut).
+    extra_src, extra_dst : (M, e), (N, e) float64, optional extrinsic features appended to both
+        sides of every pointwise step (scaled by the caller).
+    candidates : (M, c) int64, optional: restrict each src row's match to these dst rows.
+    final_pointwise : do a last pointwise step with the final C, so that the returned map is
+        the one C(I_max) induces (ZoomOut's usual output). Otherwise it is the map C was
+        computed from.
+    """
+    if phi_src.shape[1] < i_max:
+        msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
+        raise MappingError(msg)
+    if step < 1:
+        msg = f"step must be ≥ 1, got {step}"
+        raise MappingError(msg)
+    fmap = np.asarray(fmap0, dtype=np.float64)
+    i, j = fmap.shape
+    j_max = phi_dst.shape[1]
+    js: list[int] = []
+    n_q = 0
+    pi = np.zeros(phi_src.shape[0], dtype=np.int64)
+    while i < i_max:
+        pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, candidates)
+        n_q += 1
+        i = min(i + step, i_max)
+        j = slant_j(slant, i) if slant is not None else min(i, j_max)
+        js.append(j)
+        fmap = fmap_from_pointwise(phi_src[:, :i], area_src, phi_dst[:, :j], pi)
+    if final_pointwise or n_q == 0:
+        pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, candidates)
+        n_q += 1
+    return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q)
+
+
+def zoomout(
+    src: SpectralBasis,
+    dst: SpectralBasis,
+    *,
+    i_start: int = 4,
+    i_max: int = 30,
+    fmap0: NDArray[np.float64] | None = None,
+    step: int = 1,
+) -> ZoomOutResult:
+    """Plain ZoomOut between two bases, from ``fmap0`` or the identity of size ``i_start``.
+
+    J = I throughout (no slant); ``dst`` needs at least ``i_max`` eigenvectors.
+    """
+    if dst.k < i_max or src.k < i_max:
+        msg = f"both bases need ≥ {i_max} eigenvectors (src {src.k}, dst {dst.k})"
+        raise MappingError(msg)
+    c0 = np.eye(i_start) if fmap0 is None else np.asarray(fmap0, dtype=np.float64)
+    return refine(src.evecs, src.mass, dst.evecs, c0, i_max, step=step)

@@ -1,0 +1,76 @@
+"""Nearest neighbours, closest points on a surface, rigid and affine fits."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from tcmap_cli.mapping.nn import knn_3d, nn_brute, nn_candidates
+from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
+from tcmap_cli.mapping.surface import project_to_surface, vertex_faces
+from tcmap_cli.mesh import Mesh
+from tests.conftest import make_grid
+
+
+@pytest.mark.parametrize(("m", "n", "d"), [(10, 7, 3), (600, 520, 17), (300, 1000, 40)])
+def test_brute_nn_matches_kdtree(m, n, d):
+    rng = np.random.default_rng(m)
+    q, p = rng.standard_normal((m, d)), rng.standard_normal((n, d))
+    _, ref = cKDTree(p).query(q)
+    assert np.mean(nn_brute(q, p) == ref) > 0.999  # float32 distances: ties only
+
+
+def test_candidate_nn_picks_best_candidate():
+    rng = np.random.default_rng(0)
+    q, p = rng.standard_normal((50, 4)), rng.standard_normal((80, 4))
+    cand = rng.integers(0, 80, (50, 6))
+    got = nn_candidates(q, p, cand)
+    d = np.linalg.norm(p[cand] - q[:, None], axis=2)
+    np.testing.assert_array_equal(got, cand[np.arange(50), d.argmin(axis=1)])
+
+
+def test_knn_k1_shape():
+    dist, idx = knn_3d(np.zeros((2, 3)), np.eye(3), 1)
+    assert dist.shape == idx.shape == (2, 1)
+
+
+def test_projection_onto_wavy_surface():
+    v, f = make_grid(30, 20, 0.3, 0.2)
+    v[:, 2] = 0.02 * np.sin(10 * v[:, 0])
+    mesh = Mesh(v, f)
+    rng = np.random.default_rng(1)
+    # Points on the surface (random barycentric points of random faces), lifted off it.
+    fi = rng.integers(0, mesh.n_faces, 200)
+    w = rng.dirichlet([1, 1, 1], 200)
+    on = np.einsum("pk,pkd->pd", w, v[f[fi]])
+    normal = mesh.face_normals_scaled[fi]
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    sp = project_to_surface(mesh, on + 1e-4 * normal)
+    np.testing.assert_allclose(sp.points, on, atol=2e-6)
+    np.testing.assert_allclose(sp.weights.sum(axis=1), 1.0)
+    np.testing.assert_allclose(sp.interpolate(v), sp.points, atol=1e-12)
+    assert (sp.weights >= 0).all()
+
+
+def test_vertex_faces_padding():
+    mesh = Mesh(*make_grid(3, 3))
+    inc = vertex_faces(mesh)
+    for vid in range(mesh.n_vertices):
+        faces = set(inc[vid][inc[vid] >= 0])
+        assert faces == set(np.flatnonzero((mesh.faces == vid).any(axis=1)))
+
+
+def test_kabsch_icp_and_affine_recover_motion():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-0.1, 0.1, (300, 3)) * [1.0, 0.6, 0.2]
+    r = Rotation.from_rotvec([0.05, -0.1, 0.08]).as_matrix()
+    t = np.array([0.01, -0.02, 0.015])
+    moved = pts @ r.T + t
+    fit = kabsch(pts, moved)
+    np.testing.assert_allclose(fit.rotation, r, atol=1e-10)
+    np.testing.assert_allclose(fit.translation, t, atol=1e-10)
+    fit = icp(pts, moved[rng.permutation(300)], iterations=60)
+    np.testing.assert_allclose(fit.apply(pts), moved, atol=1e-6)
+    a = np.diag([1.2, 1.0, 0.9]) @ r
+    fit = affine_fit(pts, pts @ a.T + t)
+    np.testing.assert_allclose(fit.rotation, a, atol=1e-10)

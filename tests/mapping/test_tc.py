@@ -1,0 +1,159 @@
+"""The time-consistent mapper against exact ground truth on synthetic deforming sheets.
+
+Figures (run with ``-s`` to see them) are in units of √(target area).
+"""
+
+import numpy as np
+import pytest
+
+from tcmap_cli.bench.synthetic import SheetMotion, make_sequence, score_sequence
+from tcmap_cli.errors import InputError, MappingError
+from tcmap_cli.mapping import (
+    MapperOptions,
+    TargetModel,
+    TimeConsistentMapper,
+    map_first_frame,
+)
+from tcmap_cli.mesh import Mesh
+from tests.conftest import make_grid
+
+
+def run(seq, opts):
+    mapper = TimeConsistentMapper(TargetModel.from_mesh(seq.target, opts), opts)
+    results, ntc = [], []
+    for mesh in seq.frames:
+        res = mapper.step(mesh)
+        results.append(res)
+        ntc.append(mapper.ntc(res))
+    return results, ntc
+
+
+@pytest.fixture(scope="module")
+def bend_seq():
+    return make_sequence(SheetMotion(kind="bend"), n_frames=30, n_nodes=500, seed=11)
+
+
+@pytest.fixture(scope="module")
+def bend_run(bend_seq):
+    return run(bend_seq, MapperOptions())
+
+
+def test_tc_meets_accuracy_on_bending_sheet(bend_seq, bend_run):
+    results, ntc = bend_run
+    s = score_sequence(bend_seq, results)
+    s_ntc = score_sequence(bend_seq, results, ntc)
+    print(
+        f"\nTC  map error max {s['map_error'].max():.4f} mean {s['map_error'].mean():.4f}, "
+        f"drift after 30 frames {s['drift'][-1]:.4f}, worst jump fraction "
+        f"{s['jump_frac'].max():.4f}\nNTC map error mean {s_ntc['map_error'].mean():.4f}, "
+        f"worst jump fraction {s_ntc['jump_frac'].max():.4f}"
+    )
+    assert len(results) == 30
+    assert s["map_error"].max() <= 0.05  # every frame
+    assert s["drift"][-1] <= 0.05  # median drift after 30 frames
+    assert s["jump_frac"].max() <= 0.01  # no frame with > 1 % of points jumping
+    # Measured: 0.015–0.02, 0.008, 0 — well inside; NTC is computed on the same points.
+    assert np.isfinite(s_ntc["map_error"]).all()
+
+
+def test_literal_algorithm_drifts_and_smooth_tracking_does_not(bend_seq, bend_run):
+    lit, _ = run(bend_seq, MapperOptions.literal())
+    s_lit = score_sequence(bend_seq, lit)
+    s_def = score_sequence(bend_seq, bend_run[0])
+    print(
+        f"\nliteral: map error max {s_lit['map_error'].max():.4f}, drift {s_lit['drift'][-1]:.4f},"
+        f" worst jumps {s_lit['jump_frac'].max():.4f}; default drift {s_def['drift'][-1]:.4f}"
+    )
+    # Snapping tracked points to re-sampled vertices is a random walk (ALGORITHM.md):
+    assert s_lit["drift"][-1] > 2 * s_def["drift"][-1]
+    assert s_lit["map_error"].max() <= 0.05  # the literal map itself is still good here
+
+
+def test_frame_result_contract(bend_seq, bend_run):
+    results, ntc = bend_run
+    opts = MapperOptions()
+    y = bend_seq.target.vertices
+    m = results[0].n_tracked
+    assert m == bend_seq.frames[0].n_vertices
+    for k, res in enumerate(results, start=1):
+        assert res.k == k
+        assert res.tracked_points.shape == (m, 3)
+        assert res.pi_cur_to_tgt.shape == (m,)
+        assert res.pi_cur_to_tgt.dtype == np.int64
+        assert res.fmap.shape[0] == opts.i_max
+        assert 1 <= res.fmap.shape[1] <= opts.target_k
+        np.testing.assert_allclose(res.error, res.tracked_points - y[res.pi_cur_to_tgt])
+        assert res.error_vector.shape == (3 * m,)
+        assert res.error_norm == pytest.approx(np.linalg.norm(res.error_vector))
+        assert res.n_retrieved == bend_seq.frames[k - 1].n_vertices
+        assert res.point_areas.sum() == pytest.approx(bend_seq.frames[k - 1].area)
+        assert set(res.timings_ms) >= {"basis", "track", "map", "total"}
+        assert ntc[k - 1].shape == (m,)
+    # Tracked points lie on the retrieved surface (sub-vertex tracking).
+    np.testing.assert_allclose(results[-1].track_weights.sum(axis=1), 1.0)
+
+
+def test_slanted_j_helps_on_stretched_beam():
+    """Paper Fig. 6: a beam stretched 18 % — the slanted J beats J = I on the first map."""
+    motion = SheetMotion(kind="stretch", width=0.4, height=0.08, stretch=0.18)
+    err = {True: [], False: []}
+    for seed in (0, 1, 2):
+        seq = make_sequence(motion, n_frames=2, seed=seed)
+        for slant in (True, False):
+            opts = MapperOptions(slant=slant)
+            res = map_first_frame(seq.frames[0], TargetModel.from_mesh(seq.target, opts), opts)
+            err[slant].append(score_sequence(seq, [res])["map_error"][0])
+    print(f"\nfirst-frame map error, slant {np.round(err[True], 3)}, J=I {np.round(err[False], 3)}")
+    assert np.mean(err[True]) < np.mean(err[False])
+    assert all(a <= b + 0.005 for a, b in zip(err[True], err[False], strict=True))
+
+
+def test_slanted_sequence_on_stretched_beam():
+    motion = SheetMotion(kind="stretch", width=0.4, height=0.08, stretch=0.18)
+    seq = make_sequence(motion, n_frames=20, seed=1)
+    s = {sl: score_sequence(seq, run(seq, MapperOptions(slant=sl))[0]) for sl in (True, False)}
+    print(
+        f"\nTC mean map error: slant {s[True]['map_error'].mean():.4f}, J=I {s[False]['map_error'].mean():.4f}"
+    )
+    assert s[True]["map_error"].mean() < s[False]["map_error"].mean()
+    assert s[True]["map_error"].max() <= 0.05
+
+
+def test_small_or_broken_frames_raise_and_keep_state(bend_seq):
+    opts = MapperOptions()
+    mapper = TimeConsistentMapper(bend_seq.target, opts)
+    first = mapper.step(bend_seq.frames[0])
+    tiny = Mesh(*make_grid(4, 4, 0.1, 0.1))
+    with pytest.raises(MappingError, match="too few for I_max = 30"):
+        mapper.step(tiny)
+    assert mapper.last is first
+    v, f = make_grid(20, 20, 0.1, 0.1)
+    two = Mesh(np.concatenate([v, v + [1.0, 0, 0]]), np.concatenate([f, f + len(v)]))
+    with pytest.raises(MappingError, match="2 connected components"):
+        mapper.step(two)
+    assert mapper.last is first
+    assert mapper.step(bend_seq.frames[1]).k == 2
+
+
+def test_target_too_small():
+    with pytest.raises(MappingError, match="too few for I_max"):
+        TargetModel.from_mesh(Mesh(*make_grid(5, 5)), MapperOptions())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"i_initial": 6, "i_update": 5}, "i_initial ≤ i_update"),
+        ({"i_max": 5}, "i_update < i_max"),
+        ({"j_max": 10}, "j_max"),
+        ({"step": 0}, "step"),
+        ({"align": "x"}, "align"),
+        ({"warm": "x"}, "warm"),
+        ({"tracking": "x"}, "tracking"),
+        ({"extrinsic_fit": "x"}, "extrinsic_fit"),
+        ({"extrinsic_weight": -1.0}, "extrinsic weights"),
+    ],
+)
+def test_bad_options(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        MapperOptions(**kwargs)

@@ -33,7 +33,7 @@ def _accuracy(pi, gt, dst):
 
 
 def test_recovers_identity_on_isometric_copy(bent_pair):
-    src, dst, gt, b_src, b_dst = bent_pair
+    _, dst, gt, b_src, b_dst = bent_pair
     # Start from the coarse (4 × 4) functional map of the true correspondence: it fixes the
     # sign and symmetry ambiguity that no intrinsic method can, and nothing finer.
     c0 = fmap_from_pointwise(b_src.evecs[:, :4], b_src.mass, b_dst.evecs[:, :4], gt)
@@ -48,7 +48,7 @@ def test_recovers_identity_on_isometric_copy(bent_pair):
 
 def test_agrees_with_pyfm(bent_pair):
     pyfm_zoomout = pytest.importorskip("pyFM.refine.zoomout")
-    src, dst, gt, b_src, b_dst = bent_pair
+    _, dst, gt, b_src, b_dst = bent_pair
     rng = np.random.default_rng(1)
     # A noisy initial map: the true one with 20 % of the points sent to random vertices.
     pi0 = gt.copy()

@@ -41,6 +41,9 @@ class MapperOptions:
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
+    max_points : above this many rows, the intermediate ZoomOut steps work on a random subset
+        of this size (areas rescaled) and only the final pointwise step uses every point; this
+        keeps 5000-node meshes within ~10× the cost of 500-node ones. 0 = never subsample.
     """
 
     i_initial: int = 4
@@ -59,6 +62,7 @@ class MapperOptions:
     track_extrinsic_weight: float = 3.0
     eig_warm_start: bool = True
     icp_iterations: int = 30
+    max_points: int = 1000
 
     def __post_init__(self) -> None:
         if not 0 < self.i_initial <= self.i_update < self.i_max:

@@ -131,6 +131,14 @@ class FrameResult:
         return int(self.tracked_points.shape[0])
 
 
+def _sample(n: int, opts: MapperOptions, seed: int) -> NDArray[np.int64] | None:
+    """Rows for the intermediate ZoomOut steps: all (None) or a fixed-seed random subset."""
+    if opts.max_points <= 0 or n <= opts.max_points:
+        return None
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(n, opts.max_points, replace=False)).astype(np.int64)
+
+
 def _ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1e3
 
@@ -167,6 +175,7 @@ def _map_to_target(
     opts: MapperOptions,
     pi_prev: NDArray[np.int64] | None,
     weight: float,
+    seed: int,
 ) -> ZoomOutResult:
     """Refinement (17)–(18) towards the target, with the optional extrinsic term."""
     extra_src = extra_dst = None
@@ -189,6 +198,8 @@ def _map_to_target(
         slant=_slant(opts, evals, target, rho),
         extra_src=extra_src,
         extra_dst=extra_dst,
+        src_sample=_sample(len(points), opts, seed),
+        dst_sample=_sample(len(target.vertices), opts, 0),
     )
 
 
@@ -243,6 +254,8 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
         slant=slant,
         extra_src=extra_src,
         extra_dst=extra_dst,
+        src_sample=_sample(mesh.n_vertices, opts, 1),
+        dst_sample=_sample(len(y), opts, 0),
     )
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
@@ -331,6 +344,8 @@ def map_next_frame(
         step=opts.step,
         extra_src=extra_src,
         extra_dst=extra_dst,
+        src_sample=_sample(len(x_prev), opts, prev.k + 1),
+        dst_sample=_sample(len(x_ret), opts, prev.k + 1),
     )
     pim = track.pi_src_to_dst
     q = _align(track.fmap, opts.align)
@@ -380,6 +395,7 @@ def map_next_frame(
         opts,
         prev.pi_cur_to_tgt,
         opts.extrinsic_weight,
+        prev.k + 1,
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst

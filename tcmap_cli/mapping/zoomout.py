@@ -112,6 +112,8 @@ def refine(
     extra_dst: NDArray[np.float64] | None = None,
     candidates: NDArray[np.int64] | None = None,
     final_pointwise: bool = True,
+    src_sample: NDArray[np.int64] | None = None,
+    dst_sample: NDArray[np.int64] | None = None,
 ) -> ZoomOutResult:
     """Grow and refine ``fmap0`` (I0, J0) up to I = ``i_max`` (Algorithm 1, lines 10–15).
 
@@ -130,6 +132,10 @@ def refine(
     final_pointwise : do a last pointwise step with the final C, so that the returned map is
         the one C(I_max) induces (ZoomOut's usual output). Otherwise it is the map C was
         computed from.
+    src_sample, dst_sample : optional row subsets (int64 indices) used by the intermediate
+        steps on large meshes (ZoomOut's subsampling): C is estimated from the sampled src rows
+        (areas rescaled to the full area) matched among the sampled dst rows; the final
+        pointwise step is done on all rows. Not combinable with ``candidates``.
     """
     if phi_src.shape[1] < i_max:
         msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
@@ -142,15 +148,29 @@ def refine(
     j_max = phi_dst.shape[1]
     js: list[int] = []
     n_q = 0
-    pi = np.zeros(phi_src.shape[0], dtype=np.int64)
+    # Rows the intermediate steps work on (all of them unless subsampled).
+    s_rows = src_sample if src_sample is not None else slice(None)
+    d_rows = dst_sample if dst_sample is not None else None
+    ph_s = phi_src[s_rows]
+    a_s = area_src[s_rows]
+    if src_sample is not None:
+        a_s = a_s * (area_src.sum() / a_s.sum())
+    ph_d = phi_dst if d_rows is None else phi_dst[d_rows]
+    ex_s = None if extra_src is None else extra_src[s_rows]
+    ex_d = None if extra_dst is None or d_rows is None else extra_dst[d_rows]
+    if d_rows is None:
+        ex_d = extra_dst
+    pi = np.zeros(ph_s.shape[0], dtype=np.int64)
     while i < i_max:
-        pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, candidates)
+        pi = _pointwise(ph_s[:, :i], ph_d[:, :j], fmap, ex_s, ex_d, candidates)
+        if d_rows is not None:
+            pi = d_rows[pi]
         n_q += 1
         i = min(i + step, i_max)
         j = slant_j(slant, i) if slant is not None else min(i, j_max)
         js.append(j)
-        fmap = fmap_from_pointwise(phi_src[:, :i], area_src, phi_dst[:, :j], pi)
-    if final_pointwise or n_q == 0:
+        fmap = fmap_from_pointwise(ph_s[:, :i], a_s, phi_dst[:, :j], pi)
+    if final_pointwise or n_q == 0 or src_sample is not None:
         pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, candidates)
         n_q += 1
     return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q)

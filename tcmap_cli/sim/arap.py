@@ -1,0 +1,177 @@
+"""As-rigid-as-possible (ARAP) deformation of a surface held by rigid grippers.
+
+The object is a triangle mesh; each gripper holds a region of vertices (a *handle*) rigidly, and
+its 6-DoF motion is a rigid transform ``T_g`` (4, 4) applied to the handle's rest positions. The
+free vertices follow by minimising the ARAP energy (Sorkine & Alexa 2007, "As-rigid-as-possible
+surface modeling", SGP; spokes-and-rims energy), solved by libigl's local/global iterations on a
+system factorised once (``igl.arap_precomputation`` / ``igl.arap_solve``).
+
+Local/global iterations converge slowly for large out-of-plane rotations of thin shapes (a sheet
+rotated by 0.5 rad about an in-plane axis is still 2 cm off after 50 iterations started at rest).
+So each solve is *warm-started* from the previous state moved by a predictor: every vertex moves
+by the blend of the grippers' incremental transforms with biharmonic weights (computed once). A
+rigid motion shared by all grippers is then reproduced exactly, and small per-frame increments
+need only a few ARAP iterations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tcmap_cli.errors import SimulationError
+from tcmap_cli.mesh import Mesh
+
+__all__ = ["ArapModel", "rigid_transform"]
+
+
+def rigid_transform(
+    rotvec: ArrayLike = (0.0, 0.0, 0.0),
+    translation: ArrayLike = (0.0, 0.0, 0.0),
+    center: ArrayLike = (0.0, 0.0, 0.0),
+) -> NDArray[np.float64]:
+    """(4, 4) float64: rotate by ``rotvec`` (radians, axis·angle) about ``center`` then translate.
+
+    ``x' = R (x - c) + c + t`` with ``c`` and ``t`` in metres.
+    """
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.from_rotvec(np.asarray(rotvec, dtype=np.float64).reshape(3)).as_matrix()
+    c = np.asarray(center, dtype=np.float64).reshape(3)
+    t = np.asarray(translation, dtype=np.float64).reshape(3)
+    out = np.eye(4)
+    out[:3, :3] = r
+    out[:3, 3] = c + t - r @ c
+    return out
+
+
+class ArapModel:
+    """ARAP model of ``rest`` with rigid handles, pre-factorised for repeated solves.
+
+    The only state is the factorisation and the predictor weights, both fixed at construction;
+    :meth:`solve` is a function of its arguments.
+
+    Parameters
+    ----------
+    rest : Mesh
+        Rest shape (n vertices, metres, any frame: the world frame in the simulator).
+    handles : sequence of (h_g,) int arrays
+        Vertex ids held by each gripper g; disjoint, at least 3 each.
+    max_iter : int
+        Local/global iterations per solve.
+
+    Raises
+    ------
+    SimulationError
+        On overlapping or out-of-range handles, or if libigl cannot factorise the system.
+    """
+
+    def __init__(self, rest: Mesh, handles: Sequence[ArrayLike], *, max_iter: int = 10) -> None:
+        import igl
+
+        if len(handles) == 0:
+            msg = "ARAP needs at least one gripper handle"
+            raise SimulationError(msg)
+        hs = [np.asarray(h, dtype=np.int64).reshape(-1) for h in handles]
+        for g, h in enumerate(hs):
+            if len(h) < 3 or h.min() < 0 or h.max() >= rest.n_vertices:
+                msg = f"handle {g}: needs ≥ 3 vertex ids in 0..{rest.n_vertices - 1}"
+                raise SimulationError(msg)
+        b = np.concatenate(hs)
+        if len(np.unique(b)) != len(b):
+            msg = "gripper handles overlap (a vertex is held by two grippers)"
+            raise SimulationError(msg)
+        if max_iter < 1:
+            msg = f"max_iter must be ≥ 1, got {max_iter}"
+            raise SimulationError(msg)
+        self.rest = rest
+        self.handles: tuple[NDArray[np.int64], ...] = tuple(hs)
+        self.max_iter = int(max_iter)
+        self._b = b
+        v = np.ascontiguousarray(rest.vertices)
+        f = np.ascontiguousarray(rest.faces, dtype=np.int64)
+        self._data = igl.ARAPData()
+        self._data.max_iter = self.max_iter
+        self._data.energy = igl.ARAP_ENERGY_TYPE_SPOKES_AND_RIMS
+        try:
+            igl.arap_precomputation(v, f, 3, b.astype(np.int32), self._data)
+            indicator = np.zeros((len(b), len(hs)))
+            indicator[np.arange(len(b)), np.repeat(np.arange(len(hs)), [len(h) for h in hs])] = 1
+            weights = igl.harmonic(v, f, b, indicator, 2) if len(hs) > 1 else np.ones((len(v), 1))
+        except Exception as err:  # libigl raises RuntimeError/ValueError on a bad system
+            msg = f"ARAP precomputation failed: {err}"
+            raise SimulationError(msg) from err
+        if not np.isfinite(weights).all():
+            msg = "ARAP predictor weights are not finite (is every vertex connected to a handle?)"
+            raise SimulationError(msg)
+        #: (n, G) float64 biharmonic weights of the grippers, rows summing to 1.
+        self.weights = np.clip(weights, 0.0, None)
+        self.weights /= self.weights.sum(axis=1, keepdims=True)
+
+    @property
+    def n_grippers(self) -> int:
+        """Number of gripper handles G."""
+        return len(self.handles)
+
+    def handle_positions(self, transforms: ArrayLike) -> NDArray[np.float64]:
+        """(sum h_g, 3) float64 m: the held vertices under the gripper transforms (G, 4, 4)."""
+        t = self._check_transforms(transforms)
+        rest = self.rest.vertices
+        return np.concatenate(
+            [rest[h] @ t[g, :3, :3].T + t[g, :3, 3] for g, h in enumerate(self.handles)]
+        )
+
+    def solve(
+        self,
+        transforms: ArrayLike,
+        previous: ArrayLike | None = None,
+        previous_transforms: ArrayLike | None = None,
+    ) -> NDArray[np.float64]:
+        """Deformed vertices (n, 3) float64 m for gripper transforms (G, 4, 4) relative to rest.
+
+        Parameters
+        ----------
+        transforms : (G, 4, 4) rigid transforms of the grippers, relative to the rest shape.
+        previous : (n, 3) the previous solution (warm start); default the rest shape.
+        previous_transforms : (G, 4, 4) the transforms ``previous`` was solved for; default
+            identity. The predictor moves ``previous`` by their blended increments first.
+        """
+        import igl
+
+        t = self._check_transforms(transforms)
+        n = self.rest.n_vertices
+        if previous is None:
+            prev = self.rest.vertices
+            t_prev = np.broadcast_to(np.eye(4), t.shape)
+        else:
+            prev = np.asarray(previous, dtype=np.float64)
+            if prev.shape != (n, 3):
+                msg = f"previous state must have shape ({n}, 3), got {prev.shape}"
+                raise SimulationError(msg)
+            t_prev = (
+                np.broadcast_to(np.eye(4), t.shape)
+                if previous_transforms is None
+                else self._check_transforms(previous_transforms)
+            )
+        delta = t @ np.linalg.inv(t_prev)  # (G, 4, 4): increment of each gripper
+        blend = np.einsum("ig,gab->iab", self.weights, delta[:, :3, :])  # (n, 3, 4)
+        guess = np.einsum("iab,ib->ia", blend[:, :, :3], prev) + blend[:, :, 3]
+        out = igl.arap_solve(self.handle_positions(t), self._data, np.ascontiguousarray(guess))
+        if not np.isfinite(out).all():
+            msg = "ARAP solve diverged (non-finite vertices)"
+            raise SimulationError(msg)
+        return out
+
+    def _check_transforms(self, transforms: ArrayLike) -> NDArray[np.float64]:
+        t = np.asarray(transforms, dtype=np.float64)
+        if t.shape != (self.n_grippers, 4, 4):
+            msg = f"expected {self.n_grippers} gripper transforms of shape (4, 4), got {t.shape}"
+            raise SimulationError(msg)
+        r = t[:, :3, :3]
+        ortho = np.abs(r @ np.transpose(r, (0, 2, 1)) - np.eye(3)).max()
+        if not np.isfinite(t).all() or ortho > 1e-6 or np.any(np.linalg.det(r) < 0):
+            msg = "gripper transforms must be finite rigid motions (orthonormal, det +1)"
+            raise SimulationError(msg)
+        return t

@@ -1,0 +1,103 @@
+"""Pinhole camera model and placement for the simulator.
+
+The simulator's intrinsics mimic an Intel RealSense D415 colour stream (to which the depth is
+aligned). :class:`PinholeCamera` has the same attribute names as
+``tcmap_cli.io.frames.CameraIntrinsics`` (``fx, fy, cx, cy, width, height``) so that frames built
+from it can be written by :mod:`tcmap_cli.io.ros2_mcap_writer` and read back unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tcmap_cli.errors import SimulationError
+
+__all__ = ["D415_MODES", "PinholeCamera", "d415_camera", "look_at"]
+
+#: (width, height) -> focal length in pixels of a D415 colour stream in that mode (approximate,
+#: from typical factory calibrations: 69°×42° field of view for the 16:9 modes).
+D415_MODES: dict[tuple[int, int], float] = {
+    (1920, 1080): 1380.0,
+    (1280, 720): 920.0,
+    (848, 480): 615.0,
+    (640, 480): 615.0,
+    (640, 360): 460.0,
+    (424, 240): 307.0,
+    (320, 240): 307.0,
+}
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Pinhole intrinsics without distortion.
+
+    Attributes
+    ----------
+    fx, fy : float, pixels
+        Focal lengths.
+    cx, cy : float, pixels
+        Principal point (pixel centres at integer coordinates, origin top-left).
+    width, height : int, pixels
+        Image size.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        if not (self.fx > 0 and self.fy > 0):
+            msg = f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}"
+            raise SimulationError(msg)
+        if self.width < 8 or self.height < 8:
+            msg = f"image size {self.width}x{self.height} is too small (at least 8x8)"
+            raise SimulationError(msg)
+
+    @property
+    def matrix(self) -> NDArray[np.float64]:
+        """(3, 3) float64: the intrinsic matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def project(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Pixel coordinates (M, 2) float64 (u right, v down) of camera-frame points (M, 3) m."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        z = p[:, 2]
+        return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
+
+
+def d415_camera(width: int = 640, height: int = 480) -> PinholeCamera:
+    """D415-like colour intrinsics for an image size (a known mode, else scaled from 640×480)."""
+    f = D415_MODES.get((width, height), 615.0 * width / 640.0)
+    return PinholeCamera(f, f, (width - 1) / 2.0, (height - 1) / 2.0, int(width), int(height))
+
+
+def look_at(
+    eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)
+) -> NDArray[np.float64]:
+    """Camera-to-world pose (4, 4) of an optical frame at ``eye`` looking at ``target``.
+
+    The optical frame has z forward (towards ``target``), x right and y down in the image; ``up``
+    (world) points up in the image. All in metres, world frame.
+    """
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    norm = np.linalg.norm(z)
+    if norm < 1e-9:
+        msg = "camera eye and target coincide"
+        raise SimulationError(msg)
+    z /= norm
+    x = np.cross(z, np.asarray(up, dtype=np.float64))
+    if np.linalg.norm(x) < 1e-9:
+        msg = "camera looks along its up vector; choose another elevation"
+        raise SimulationError(msg)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, z, eye
+    return pose

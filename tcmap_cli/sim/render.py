@@ -1,0 +1,231 @@
+"""RGB-D rendering of the simulated object over a table with open3d's CPU ray caster.
+
+One ray per pixel through the pixel centre (integer pixel coordinates, the ROS/OpenCV
+convention: ``x = (u - cx) / fx``), cast with ``open3d.t.geometry.RaycastingScene`` (headless, no
+GPU). Ray directions have z = 1 in the camera frame, so the hit distance is the z-depth.
+
+Sensor model (scaled by ``RenderOptions.noise``; 0 gives ideal images):
+
+- depth noise: Gaussian with standard deviation ``depth_sigma_1m · z²`` (stereo depth error grows
+  with the square of the distance; a D415 has ≈ 1–2 mm at 1 m),
+- dropouts: pixels seen at grazing angles are lost (always below ``dropout_cos[0]`` of the
+  incidence cosine, with a linear ramp up to ``dropout_cos[1]``) plus random speckle dropouts,
+- colour: Lambertian shading of a uniform colour plus Gaussian pixel noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.errors import SimulationError
+from tcmap_cli.mesh import Mesh
+from tcmap_cli.sim.camera import PinholeCamera
+
+__all__ = ["RenderOptions", "Renderer", "Rendering", "vertex_normals"]
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """Appearance and sensor-noise settings.
+
+    Attributes
+    ----------
+    noise : float
+        Multiplies every noise source and the dropout rates (0 = ideal sensor).
+    depth_sigma_1m : float, metres
+        Depth noise standard deviation at 1 m (grows with z²).
+    dropout_cos : (float, float)
+        Incidence-cosine range of the grazing-angle dropout ramp.
+    speckle_dropout : float
+        Fraction of valid pixels lost at random (at noise = 1).
+    color_noise : float, 8-bit levels
+        Standard deviation of the colour noise (at noise = 1).
+    object_rgb, table_rgb, occluder_rgb, background_rgb : (3,) uint8 RGB
+        Base colours; the object's is a saturated orange, distinct in hue from the grey-blue table.
+    ambient : float
+        Ambient share of the shading, in [0, 1].
+    light_dir : (3,) float
+        Direction towards the light, world frame (normalised on use).
+    table_z : float | None, metres
+        Height of the table plane (world z); None renders no table.
+    table_half_size : float, metres
+        Half the side of the square table, centred below the world origin.
+    """
+
+    noise: float = 1.0
+    depth_sigma_1m: float = 0.0015
+    dropout_cos: tuple[float, float] = (0.10, 0.25)
+    speckle_dropout: float = 0.002
+    color_noise: float = 2.0
+    object_rgb: tuple[int, int, int] = (235, 80, 20)
+    table_rgb: tuple[int, int, int] = (125, 135, 150)
+    occluder_rgb: tuple[int, int, int] = (60, 60, 60)
+    background_rgb: tuple[int, int, int] = (20, 20, 20)
+    ambient: float = 0.35
+    light_dir: tuple[float, float, float] = (0.3, -0.5, 1.0)
+    table_z: float | None = 0.0
+    table_half_size: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.noise) and self.noise >= 0):
+            msg = f"noise must be a number ≥ 0, got {self.noise}"
+            raise SimulationError(msg)
+        lo, hi = self.dropout_cos
+        if not 0 <= lo <= hi <= 1:
+            msg = f"dropout_cos must satisfy 0 ≤ low ≤ high ≤ 1, got {self.dropout_cos}"
+            raise SimulationError(msg)
+
+
+@dataclass(frozen=True)
+class Rendering:
+    """One rendered RGB-D frame.
+
+    Attributes
+    ----------
+    color : (H, W, 3) uint8 RGB
+    depth : (H, W) float32, metres (z-depth, camera optical frame), NaN = no return
+    depth_true : (H, W) float32, metres, the noiseless depth before dropouts (NaN = no hit)
+    mask : (H, W) bool, pixels where the object is the first surface hit (before dropouts)
+    """
+
+    color: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    depth_true: NDArray[np.float32]
+    mask: NDArray[np.bool_]
+
+
+def vertex_normals(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.float64]:
+    """(n, 3) float64 unit area-weighted vertex normals."""
+    fn = np.cross(
+        vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
+    )
+    n = np.zeros_like(vertices)
+    for k in range(3):  # three scatter-adds over faces, not a loop over points
+        np.add.at(n, faces[:, k], fn)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return n / np.where(norm > 0, norm, 1.0)
+
+
+class Renderer:
+    """Renders meshes (world frame) seen by a fixed pinhole camera.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    camera_pose : (4, 4) float64, camera-to-world (optical frame: x right, y down, z forward)
+    options : RenderOptions
+    """
+
+    def __init__(
+        self,
+        camera: PinholeCamera,
+        camera_pose: NDArray[np.float64],
+        options: RenderOptions | None = None,
+    ) -> None:
+        pose = np.asarray(camera_pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            msg = f"camera_pose must be a finite (4, 4) matrix, got shape {pose.shape}"
+            raise SimulationError(msg)
+        self.camera = camera
+        self.camera_pose = pose
+        self.options = options or RenderOptions()
+        u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height), indexing="xy")
+        d_cam = np.stack(
+            [(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones(u.shape)], axis=-1
+        )
+        d_world = d_cam @ pose[:3, :3].T
+        origin = np.broadcast_to(pose[:3, 3], d_world.shape)
+        self._rays = np.ascontiguousarray(
+            np.concatenate([origin, d_world], axis=-1), dtype=np.float32
+        )
+        self._dir_unit = d_world / np.linalg.norm(d_world, axis=-1, keepdims=True)
+        light = np.asarray(self.options.light_dir, dtype=np.float64)
+        self._light = light / np.linalg.norm(light)
+        h = self.options.table_half_size
+        self._table: Mesh | None = None
+        if self.options.table_z is not None:
+            z = self.options.table_z
+            corners = np.array([[-h, -h, z], [h, -h, z], [h, h, z], [-h, h, z]])
+            self._table = Mesh(corners, np.array([[0, 1, 2], [0, 2, 3]]))
+
+    def render(
+        self,
+        obj: Mesh,
+        occluders: Sequence[Mesh] = (),
+        rng: np.random.Generator | None = None,
+    ) -> Rendering:
+        """Render ``obj`` (world frame, metres) with optional occluding meshes (world frame)."""
+        import open3d as o3d
+
+        opts = self.options
+        rng = rng if rng is not None else np.random.default_rng(0)
+        scene = o3d.t.geometry.RaycastingScene()
+
+        def add(mesh: Mesh) -> int:
+            return int(
+                scene.add_triangles(
+                    o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                    o3d.core.Tensor(mesh.faces.astype(np.uint32)),
+                )
+            )
+
+        obj_id = add(obj)
+        table_id = add(self._table) if self._table is not None else -1
+        for occ in occluders:
+            add(occ)
+        hit = scene.cast_rays(o3d.core.Tensor(self._rays))
+        t = hit["t_hit"].numpy().astype(np.float64)
+        gid = hit["geometry_ids"].numpy().astype(np.int64)
+        prim = hit["primitive_ids"].numpy().astype(np.int64)
+        uv = hit["primitive_uvs"].numpy().astype(np.float64)
+        n_geo = hit["primitive_normals"].numpy().astype(np.float64)
+        valid = np.isfinite(t)
+        mask = valid & (gid == obj_id)
+        table = valid & (gid == table_id)
+
+        # Shading normals: smooth (interpolated vertex normals) on the object, geometric elsewhere.
+        normals = n_geo.copy()
+        vn = vertex_normals(obj.vertices, obj.faces)
+        tri = obj.faces[prim[mask]]
+        w = np.stack([1.0 - uv[mask, 0] - uv[mask, 1], uv[mask, 0], uv[mask, 1]], axis=1)
+        normals[mask] = np.einsum("mk,mkd->md", w, vn[tri])
+        normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
+        # Face the camera (two-sided surfaces).
+        facing = np.sign(-(normals * self._dir_unit).sum(-1, keepdims=True))
+        normals *= np.where(facing == 0, 1.0, facing)
+        lambert = np.clip(normals @ self._light, 0.0, 1.0)
+        shade = opts.ambient + (1.0 - opts.ambient) * lambert
+
+        color = np.empty((*t.shape, 3), dtype=np.float64)
+        color[:] = opts.background_rgb
+        color[valid] = opts.occluder_rgb
+        color[table] = opts.table_rgb
+        color[mask] = opts.object_rgb
+        color[valid] *= shade[valid, None]
+        if opts.noise > 0 and opts.color_noise > 0:
+            color += rng.normal(0.0, opts.color_noise * opts.noise, color.shape)
+        color_u8 = np.clip(np.rint(color), 0, 255).astype(np.uint8)
+
+        depth_true = np.where(valid, t, np.nan)
+        depth = depth_true.copy()
+        if opts.noise > 0:
+            cos_inc = np.abs((n_geo * self._dir_unit).sum(-1))
+            lo, hi = opts.dropout_cos
+            p_drop = np.clip((hi - cos_inc) / max(hi - lo, 1e-9), 0.0, 1.0)
+            p_drop = np.clip(
+                p_drop * min(opts.noise, 1.0) + opts.speckle_dropout * opts.noise, 0, 1
+            )
+            drop = rng.random(t.shape) < p_drop
+            sigma = opts.depth_sigma_1m * opts.noise * np.square(np.nan_to_num(depth_true))
+            depth = depth_true + rng.normal(0.0, 1.0, t.shape) * sigma
+            depth[drop] = np.nan
+        return Rendering(
+            color=color_u8,
+            depth=depth.astype(np.float32),
+            depth_true=depth_true.astype(np.float32),
+            mask=mask,
+        )

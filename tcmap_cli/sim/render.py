@@ -25,7 +25,7 @@ from tcmap_cli.errors import SimulationError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.sim.camera import PinholeCamera
 
-__all__ = ["RenderOptions", "Renderer", "Rendering", "vertex_normals"]
+__all__ = ["RenderOptions", "Renderer", "Rendering", "corner_normals"]
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ class RenderOptions:
     ambient: float = 0.35
     light_dir: tuple[float, float, float] = (0.3, -0.5, 1.0)
     table_z: float | None = 0.0
-    table_half_size: float = 0.6
+    table_half_size: float = 2.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.noise) and self.noise >= 0):
@@ -98,16 +98,36 @@ class Rendering:
     mask: NDArray[np.bool_]
 
 
-def vertex_normals(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.float64]:
-    """(n, 3) float64 unit area-weighted vertex normals."""
+def corner_normals(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64], crease_deg: float = 30.0
+) -> NDArray[np.float64]:
+    """(F, 3, 3) float64 unit shading normals at each face corner, with sharp creases.
+
+    The normal at corner (f, k) averages (area-weighted) the normals of the faces around vertex
+    ``faces[f, k]`` that lie within ``crease_deg`` of face f, so smooth surfaces shade smoothly
+    while a beam's edges stay sharp.
+    """
     fn = np.cross(
         vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
     )
-    n = np.zeros_like(vertices)
-    for k in range(3):  # three scatter-adds over faces, not a loop over points
-        np.add.at(n, faces[:, k], fn)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    return n / np.where(norm > 0, norm, 1.0)
+    unit = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    n_f = len(faces)
+    corner_v = faces.ravel()  # (3F,) vertex of each corner
+    corner_f = np.repeat(np.arange(n_f), 3)
+    order = np.argsort(corner_v, kind="stable")
+    counts = np.bincount(corner_v, minlength=len(vertices))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    # Every (corner, face around the corner's vertex) pair, built without Python loops.
+    reps = counts[corner_v]
+    pair_c = np.repeat(np.arange(3 * n_f), reps)
+    offs = np.arange(len(pair_c)) - np.repeat(np.cumsum(reps) - reps, reps)
+    pair_g = corner_f[order[starts[corner_v[pair_c]] + offs]]
+    keep = (unit[pair_g] * unit[corner_f[pair_c]]).sum(axis=1) >= np.cos(np.deg2rad(crease_deg))
+    out = np.zeros((3 * n_f, 3))
+    for d in range(3):  # three bincounts (x, y, z), not a loop over points
+        out[:, d] = np.bincount(pair_c[keep], weights=fn[pair_g[keep], d], minlength=3 * n_f)
+    out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
+    return out.reshape(n_f, 3, 3)
 
 
 class Renderer:
@@ -187,12 +207,11 @@ class Renderer:
         mask = valid & (gid == obj_id)
         table = valid & (gid == table_id)
 
-        # Shading normals: smooth (interpolated vertex normals) on the object, geometric elsewhere.
+        # Shading normals: smooth with sharp creases on the object, geometric elsewhere.
         normals = n_geo.copy()
-        vn = vertex_normals(obj.vertices, obj.faces)
-        tri = obj.faces[prim[mask]]
+        cn = corner_normals(obj.vertices, obj.faces)[prim[mask]]  # (m, 3 corners, 3)
         w = np.stack([1.0 - uv[mask, 0] - uv[mask, 1], uv[mask, 0], uv[mask, 1]], axis=1)
-        normals[mask] = np.einsum("mk,mkd->md", w, vn[tri])
+        normals[mask] = np.einsum("mk,mkd->md", w, cn)
         normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
         # Face the camera (two-sided surfaces).
         facing = np.sign(-(normals * self._dir_unit).sum(-1, keepdims=True))

@@ -23,6 +23,7 @@ __all__ = ["cli", "main"]
 #: command name -> (module in tcmap_cli.cli, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "bench": ("bench", "bench", "Benchmark the mapper stages and ZoomOut against pyFM."),
+    "simulate": ("simulate", "simulate", "Simulate a deforming object: ROS 2 MCAP + ground truth."),
 }
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}

@@ -352,7 +352,7 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     # A 30 × 20 cm sheet held at the middle of its short edges, which move towards each other,
     # rise and roll upwards by 45°: the sheet arches into a bridge (~5 % edge strain at most).
     "sheet-bend": {
-        "shape": {"type": "sheet", "width": 0.30, "height": 0.20, "spacing": 0.011},
+        "shape": {"type": "sheet", "width": 0.3, "height": 0.2, "spacing": 0.011, "camber": 0.003},
         "camera": {"distance": 0.5, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
         "grippers": [
             {
@@ -360,7 +360,7 @@ SCENARIOS: dict[str, dict[str, Any]] = {
                 "point": [-0.15, 0.0, 0.0],
                 "radius": 0.035,
                 "waypoints": [
-                    {"t": 1.0, "translate": [0.045, 0.0, 0.03], "rotate_deg": [0, -45, 0]}
+                    {"t": 1.0, "translate": [0.035, 0.0, 0.025], "rotate_deg": [0, -40, 0]},
                 ],
             },
             {
@@ -368,7 +368,7 @@ SCENARIOS: dict[str, dict[str, Any]] = {
                 "point": [0.15, 0.0, 0.0],
                 "radius": 0.035,
                 "waypoints": [
-                    {"t": 1.0, "translate": [-0.045, 0.0, 0.03], "rotate_deg": [0, 45, 0]}
+                    {"t": 1.0, "translate": [-0.035, 0.0, 0.025], "rotate_deg": [0, 40, 0]},
                 ],
             },
         ],

@@ -50,8 +50,9 @@ def sheet(
     height: float = 0.20,
     resolution: tuple[int, int] | None = None,
     spacing: float = 0.011,
+    camber: float = 0.0,
 ) -> Mesh:
-    """Build a flat rectangular sheet in the plane z = 0, ``width`` along x and ``height`` along y.
+    """Build a rectangular sheet in the plane z = 0, ``width`` along x and ``height`` along y.
 
     Parameters
     ----------
@@ -59,6 +60,10 @@ def sheet(
     resolution : (nx, ny) vertex counts along x and y; default from ``spacing``.
     spacing : float, metres
         Target edge length when ``resolution`` is not given (default: 28 × 19 = 532 vertices).
+    camber : float, metres
+        Height of a slight cosine arch along x (0 = flat). A few millimetres make a compressed
+        sheet bend upwards smoothly instead of snapping out of plane (a real sheet is never
+        perfectly flat).
     """
     _check_positive(width=width, height=height, spacing=spacing)
     nx, ny = (
@@ -68,7 +73,11 @@ def sheet(
         msg = f"sheet resolution must be at least 2x2 vertices, got {nx}x{ny}"
         raise SimulationError(msg)
     uv, faces = _grid(int(nx), int(ny))
-    v = np.c_[(uv[:, 0] - 0.5) * width, (uv[:, 1] - 0.5) * height, np.zeros(len(uv))]
+    if not np.isfinite(camber) or camber < 0:
+        msg = f"camber must be a number of metres ≥ 0, got {camber}"
+        raise SimulationError(msg)
+    x = (uv[:, 0] - 0.5) * width
+    v = np.c_[x, (uv[:, 1] - 0.5) * height, camber * np.cos(np.pi * x / width)]
     return Mesh(v, faces)
 
 

@@ -1,0 +1,139 @@
+import numpy as np
+import pytest
+
+from tcmap_cli.errors import ConfigError, SimulationError
+from tcmap_cli.io import save_mesh
+from tcmap_cli.sim import SCENARIOS, load_scenario, min_jerk, parse_scenario, sheet
+
+
+def test_min_jerk_profile():
+    s = np.linspace(0, 1, 101)
+    p = min_jerk(s)
+    assert p[0] == 0 and p[-1] == 1
+    assert np.all(np.diff(p) >= 0)
+    v = np.gradient(p, s)
+    assert abs(v[0]) < 1e-3 and abs(v[-1]) < 1e-3 and v.max() == pytest.approx(1.875, abs=1e-3)
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_builtin_scenarios_start_at_rest_and_end_at_their_waypoints(name):
+    sc = load_scenario(name)
+    assert sc.name == name
+    assert len(sc.grippers) == 2
+    np.testing.assert_allclose(sc.transforms(0.0), np.stack([np.eye(4)] * 2), atol=1e-12)
+    end = sc.transforms(1.0)
+    for g, spec in enumerate(sc.grippers):
+        c = sc.rest.vertices[spec.vertex_ids].mean(axis=0)
+        # The handle centroid moves by exactly the last waypoint's translation.
+        np.testing.assert_allclose(
+            end[g, :3, :3] @ c + end[g, :3, 3] - c, spec.waypoints[-1].translation, atol=1e-12
+        )
+    assert sc.rest.vertices[:, 2].min() > 0  # above the table
+    # Camera optical axis points at the object and down at the table.
+    assert sc.camera_pose[2, 2] < -0.5
+
+
+def test_waypoints_interpolate_smoothly():
+    sc = load_scenario("hat-lift")
+    ts = np.stack([sc.transforms(s) for s in np.linspace(0, 1, 201)])
+    step = np.abs(np.diff(ts, axis=0)).max()
+    assert step < 0.01  # no jumps between waypoints
+    # At the intermediate waypoint t = 0.5 the first gripper has its first waypoint's pose.
+    g = sc.grippers[0]
+    c = sc.rest.vertices[g.vertex_ids].mean(axis=0)
+    t = sc.transforms(0.5)[0]
+    np.testing.assert_allclose(t[:3, :3] @ c + t[:3, 3] - c, g.waypoints[0].translation, atol=1e-12)
+
+
+def test_yaml_scenario_with_mesh_file_vertex_ids_and_occluder(tmp_path):
+    save_mesh(tmp_path / "obj.ply", sheet(0.2, 0.1, resolution=(11, 6)))
+    (tmp_path / "s.yaml").write_text(
+        """
+frames: 12
+fps: 15
+shape: {type: mesh, path: obj.ply}
+camera: {distance: 0.4, elevation_deg: 70}
+grippers:
+  - name: a
+    vertices: [0, 11, 22]
+    waypoints: [{t: 1.0, translate: [0.02, 0, 0.03]}]
+  - name: b
+    point: [0.1, 0, 0]
+    radius: 0.025
+    waypoints:
+      - {t: 0.5, rotate_deg: [0, 20, 0]}
+      - {t: 1.0, translate: [-0.02, 0, 0.03], rotate_deg: [0, 30, 0]}
+occluders:
+  - {center: [0.1, 0, 0.1], size: [0.02, 0.02, 0.05], attach: b}
+""",
+        encoding="utf-8",
+    )
+    sc = load_scenario(tmp_path / "s.yaml")
+    assert sc.name == "s" and sc.frames == 12 and sc.fps == 15
+    assert sc.rest.n_vertices == 66
+    np.testing.assert_array_equal(sc.grippers[0].vertex_ids, [0, 11, 22])
+    assert sc.occluders[0].attach == "b"
+    box = sc.occluders[0].mesh(sc.transforms(1.0)[1])
+    assert box.n_faces == 12
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("shape: {type: sheet}\n", "needs 'shape' and 'grippers'"),
+        ("shape: {type: cube}\ngrippers: [{point: [0,0,0]}]\n", "shape.type: expected one of"),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [0,0,0], waypoints: [{t: 1}]}]\nfoo: 1\n",
+            "unknown scenario keys: foo",
+        ),
+        (
+            "shape: {type: sheet}\ngrippers: [{waypoints: [{t: 1}]}]\n",
+            r"grippers\[0\]: give either",
+        ),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [0,0], waypoints: [{t: 1}]}]\n",
+            r"grippers\[0\].point",
+        ),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [-0.15,0,0], radius: 0.03, waypoints: [{t: 1.5}]}]\n",
+            "times t must increase",
+        ),
+        (
+            "shape: {type: sheet, size: 3}\ngrippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n",
+            "bad parameters for sheet",
+        ),
+        ("- a\n- b\n", "expected a mapping"),
+        ("shape: [\n", "cannot read scenario YAML"),
+    ],
+)
+def test_bad_yaml_scenarios_name_the_file_and_key(tmp_path, text, match):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ConfigError, match=match) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value)
+
+
+def test_unknown_scenario_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="not a built-in scenario"):
+        load_scenario("sheet-fold")
+    with pytest.raises(ConfigError, match="no such scenario file"):
+        load_scenario(tmp_path / "nope.yaml")
+
+
+def test_parse_scenario_checks_occluders_and_names():
+    base = {
+        "shape": {"type": "sheet"},
+        "grippers": [
+            {"name": "a", "point": [-0.15, 0, 0], "radius": 0.03, "waypoints": [{"t": 1}]},
+            {"name": "a", "point": [0.15, 0, 0], "radius": 0.03, "waypoints": [{"t": 1}]},
+        ],
+    }
+    with pytest.raises(SimulationError, match="names must be unique"):
+        parse_scenario(base)
+    base["grippers"][1]["name"] = "b"
+    bad = {**base, "occluders": [{"center": [0, 0, 0.1], "size": [0.1, 0.1, 0.1], "attach": "c"}]}
+    with pytest.raises(SimulationError, match="no gripper named 'c'"):
+        parse_scenario(bad)
+    with pytest.raises(SimulationError, match="frames must be"):
+        parse_scenario({**base, "frames": 1})

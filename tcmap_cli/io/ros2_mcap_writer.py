@@ -111,7 +111,9 @@ class RgbdFrameLike(Protocol):
 
 
 def _stamp(stamp: float) -> tuple[dict[str, int], int]:
-    ns = round(float(stamp) * 1e9)
+    # Split first: stamp * 1e9 would lose ~100 ns at today's epoch (2^53 ns ≈ 104 days).
+    sec = int(np.floor(stamp))
+    ns = sec * 1_000_000_000 + round((float(stamp) - sec) * 1e9)
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}, ns
 
 

@@ -95,11 +95,13 @@ occluders:
             r"grippers\[0\].point",
         ),
         (
-            "shape: {type: sheet}\ngrippers: [{point: [-0.15,0,0], radius: 0.03, waypoints: [{t: 1.5}]}]\n",
+            "shape: {type: sheet}\n"
+            "grippers: [{point: [-0.15,0,0], radius: 0.03, waypoints: [{t: 1.5}]}]\n",
             "times t must increase",
         ),
         (
-            "shape: {type: sheet, size: 3}\ngrippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n",
+            "shape: {type: sheet, size: 3}\n"
+            "grippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n",
             "bad parameters for sheet",
         ),
         ("- a\n- b\n", "expected a mapping"),

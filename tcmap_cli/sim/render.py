@@ -162,9 +162,11 @@ class Renderer:
         self._rays = np.ascontiguousarray(
             np.concatenate([origin, d_world], axis=-1), dtype=np.float32
         )
-        self._dir_unit = d_world / np.linalg.norm(d_world, axis=-1, keepdims=True)
+        self._dir_unit = (d_world / np.linalg.norm(d_world, axis=-1, keepdims=True)).astype(
+            np.float32
+        )
         light = np.asarray(self.options.light_dir, dtype=np.float64)
-        self._light = light / np.linalg.norm(light)
+        self._light = (light / np.linalg.norm(light)).astype(np.float32)
         h = self.options.table_half_size
         self._table: Mesh | None = None
         if self.options.table_z is not None:
@@ -198,53 +200,51 @@ class Renderer:
         for occ in occluders:
             add(occ)
         hit = scene.cast_rays(o3d.core.Tensor(self._rays))
-        t = hit["t_hit"].numpy().astype(np.float64)
-        gid = hit["geometry_ids"].numpy().astype(np.int64)
-        prim = hit["primitive_ids"].numpy().astype(np.int64)
-        uv = hit["primitive_uvs"].numpy().astype(np.float64)
-        n_geo = hit["primitive_normals"].numpy().astype(np.float64)
+        # float32 throughout the per-pixel work (it dominates the frame time at 640×480).
+        t = hit["t_hit"].numpy()
+        gid = hit["geometry_ids"].numpy()
         valid = np.isfinite(t)
         mask = valid & (gid == obj_id)
-        table = valid & (gid == table_id)
+        label = np.zeros(t.shape, dtype=np.intp)  # 0 background, 1 occluder, 2 table, 3 object
+        label[valid] = 1
+        label[valid & (gid == table_id)] = 2
+        label[mask] = 3
 
         # Shading normals: smooth with sharp creases on the object, geometric elsewhere.
+        n_geo = hit["primitive_normals"].numpy()
         normals = n_geo.copy()
-        cn = corner_normals(obj.vertices, obj.faces)[prim[mask]]  # (m, 3 corners, 3)
-        w = np.stack([1.0 - uv[mask, 0] - uv[mask, 1], uv[mask, 0], uv[mask, 1]], axis=1)
-        normals[mask] = np.einsum("mk,mkd->md", w, cn)
-        normals /= np.maximum(np.linalg.norm(normals, axis=-1, keepdims=True), 1e-12)
-        # Face the camera (two-sided surfaces).
-        facing = np.sign(-(normals * self._dir_unit).sum(-1, keepdims=True))
-        normals *= np.where(facing == 0, 1.0, facing)
-        lambert = np.clip(normals @ self._light, 0.0, 1.0)
-        shade = opts.ambient + (1.0 - opts.ambient) * lambert
+        prim = hit["primitive_ids"].numpy()[mask].astype(np.int64)
+        uv = hit["primitive_uvs"].numpy()[mask]
+        cn = corner_normals(obj.vertices, obj.faces)[prim]  # (m, 3 corners, 3)
+        w = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+        smooth = np.einsum("mk,mkd->md", w, cn)
+        normals[mask] = smooth / np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
+        # Two-sided Lambert: flip normals that face away from the camera.
+        view = np.einsum("hwc,hwc->hw", normals, self._dir_unit)
+        lit = np.einsum("hwc,c->hw", normals, self._light) * np.where(view > 0, -1.0, 1.0)
+        shade = opts.ambient + (1.0 - opts.ambient) * np.clip(lit, 0.0, 1.0)
+        shade[~valid] = 1.0
 
-        color = np.empty((*t.shape, 3), dtype=np.float64)
-        color[:] = opts.background_rgb
-        color[valid] = opts.occluder_rgb
-        color[table] = opts.table_rgb
-        color[mask] = opts.object_rgb
-        color[valid] *= shade[valid, None]
+        palette = np.array(
+            [opts.background_rgb, opts.occluder_rgb, opts.table_rgb, opts.object_rgb],
+            dtype=np.float32,
+        )
+        color = palette[label] * shade[..., None].astype(np.float32)
         if opts.noise > 0 and opts.color_noise > 0:
-            color += rng.normal(0.0, opts.color_noise * opts.noise, color.shape)
+            noise = rng.standard_normal(color.shape, dtype=np.float32)
+            color += np.float32(opts.color_noise * opts.noise) * noise
         color_u8 = np.clip(np.rint(color), 0, 255).astype(np.uint8)
 
-        depth_true = np.where(valid, t, np.nan)
+        depth_true = t.astype(np.float32)  # +inf where nothing was hit
+        depth_true[~valid] = np.nan
         depth = depth_true.copy()
         if opts.noise > 0:
-            cos_inc = np.abs((n_geo * self._dir_unit).sum(-1))
+            cos_inc = np.abs(np.einsum("hwc,hwc->hw", n_geo, self._dir_unit))
             lo, hi = opts.dropout_cos
             p_drop = np.clip((hi - cos_inc) / max(hi - lo, 1e-9), 0.0, 1.0)
-            p_drop = np.clip(
-                p_drop * min(opts.noise, 1.0) + opts.speckle_dropout * opts.noise, 0, 1
-            )
-            drop = rng.random(t.shape) < p_drop
-            sigma = opts.depth_sigma_1m * opts.noise * np.square(np.nan_to_num(depth_true))
-            depth = depth_true + rng.normal(0.0, 1.0, t.shape) * sigma
+            p_drop = p_drop * min(opts.noise, 1.0) + opts.speckle_dropout * opts.noise
+            drop = rng.random(t.shape, dtype=np.float32) < p_drop
+            sigma = np.float32(opts.depth_sigma_1m * opts.noise) * np.square(depth_true)
+            depth += rng.standard_normal(t.shape, dtype=np.float32) * sigma
             depth[drop] = np.nan
-        return Rendering(
-            color=color_u8,
-            depth=depth.astype(np.float32),
-            depth_true=depth_true.astype(np.float32),
-            mask=mask,
-        )
+        return Rendering(color=color_u8, depth=depth, depth_true=depth_true, mask=mask)

@@ -349,8 +349,9 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
 
 #: Built-in scenarios (same schema as the YAML files).
 SCENARIOS: dict[str, dict[str, Any]] = {
-    # A 30 × 20 cm sheet held at the middle of its short edges, which move towards each other,
-    # rise and roll upwards by 45°: the sheet arches into a bridge (~5 % edge strain at most).
+    # A 30 × 20 cm sheet (3 mm camber) held at the middle of its short edges, which move 3.5 cm
+    # towards each other, rise 2.5 cm and roll upwards by 40°: the sheet arches into an 11 cm
+    # bridge. Edge strain: mean 0.3 %, max 1.5 % at the end (≤ 4 % while it buckles).
     "sheet-bend": {
         "shape": {"type": "sheet", "width": 0.3, "height": 0.2, "spacing": 0.011, "camber": 0.003},
         "camera": {"distance": 0.5, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
@@ -399,9 +400,10 @@ SCENARIOS: dict[str, dict[str, Any]] = {
             },
         ],
     },
-    # A 36 × 6 × 5 cm foam beam held at both ends, which move apart by 3.15 cm each (17.5 %
-    # longer overall) while rising 2 cm and twisting 20° in opposite senses. ARAP resists the
-    # stretch, so the strain concentrates between the grippers (see the README for the figure).
+    # A 36 × 6 × 5 cm foam beam held at both ends (3 cm of each end), which move apart by
+    # 3.15 cm each (17.5 % longer overall) while rising 2 cm and twisting 10° in opposite senses.
+    # The handles are rigid, so the 30 cm between them takes all the stretch: its axial edges end
+    # 17–21 % longer (mean 20.8 %), with an unchanged cross-section (ARAP has no Poisson effect).
     "beam-stretch": {
         "shape": {"type": "beam", "length": 0.36, "width": 0.06, "height": 0.05, "spacing": 0.015},
         "camera": {"distance": 0.45, "elevation_deg": 50.0, "target": [0.0, 0.0, 0.04]},

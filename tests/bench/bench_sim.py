@@ -82,15 +82,13 @@ def main() -> None:
             f, ms = bench_render(w, h)
             print(f"render {w}x{h} ({f} object triangles, scene rebuilt, noise): {ms:.1f} ms")
         for w, h in ((640, 480), (424, 240)):
-            print(
-                f"MCAP write {w}x{h} zstd, per frame (rgb8 + 16UC1 + info): {bench_write(w, h):.1f} ms"
-            )
+            ms = bench_write(w, h)
+            print(f"MCAP write {w}x{h} zstd, per frame (rgb8 + 16UC1 + info): {ms:.1f} ms")
         sc = load_scenario("sheet-bend")
         t0 = time.perf_counter()
         n = sum(1 for _ in simulate(sc, d415_camera(640, 480)))
-        print(
-            f"simulate sheet-bend 640x480, {n} frames end to end: {1e3 * (time.perf_counter() - t0) / n:.1f} ms/frame"
-        )
+        ms = 1e3 * (time.perf_counter() - t0) / n
+        print(f"simulate sheet-bend 640x480, {n} frames end to end: {ms:.1f} ms/frame")
 
 
 if __name__ == "__main__":

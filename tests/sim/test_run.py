@@ -1,16 +1,9 @@
 import numpy as np
 import open3d as o3d
 import pytest
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
 from tcmap_cli.errors import SimulationError
 from tcmap_cli.io import load_mesh
-from tcmap_cli.io.ros2_mcap_writer import (
-    DEFAULT_COLOR_TOPIC,
-    DEFAULT_DEPTH_TOPIC,
-    DEFAULT_INFO_TOPIC,
-)
 from tcmap_cli.sim import (
     GROUNDTRUTH_ARRAYS,
     RenderOptions,
@@ -32,25 +25,6 @@ BRIEF_ARRAYS = {
     "camera_pose",
     "handles",
 }
-
-
-def read_recording(path):
-    """Frames as (stamp, color, depth metres NaN invalid, K) decoded with mcap + mcap_ros2 only."""
-    out = {}
-    with path.open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, ch, _, msg in reader.iter_decoded_messages():
-            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            entry = out.setdefault(round(stamp * 1e6), {"stamp": stamp})
-            if ch.topic == DEFAULT_COLOR_TOPIC:
-                entry["color"] = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, 3)
-            elif ch.topic == DEFAULT_DEPTH_TOPIC:
-                assert msg.encoding == "16UC1"
-                mm = np.frombuffer(msg.data, "<u2").reshape(msg.height, msg.width)
-                entry["depth"] = np.where(mm > 0, mm / 1000.0, np.nan)
-            elif ch.topic == DEFAULT_INFO_TOPIC:
-                entry["K"] = np.reshape(msg.k, (3, 3))
-    return [out[k] for k in sorted(out)]
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +69,7 @@ def test_outputs_hold_the_documented_ground_truth(sim_dir):
     assert gt["max_edge_strain"].max() < 0.06
 
 
-def test_recording_matches_ground_truth_and_depth_lies_on_the_surface(sim_dir):
+def test_recording_matches_ground_truth_and_depth_lies_on_the_surface(sim_dir, read_recording):
     out, _ = sim_dir
     gt = np.load(out / "groundtruth.npz")
     frames = read_recording(out / "recording.mcap")

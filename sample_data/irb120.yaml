@@ -1,0 +1,58 @@
+# irb120.yaml for the sample: two ABB IRB120 robots (open_abb RAPID server) closing the loop on
+# the simulated sheet-bend object (`camera: sim`), towards sheet-bend/target.ply.
+# Schema: tcmap_cli/control/config.py (`tcmap control --print-example-config` prints the
+# documented example). Units: mm, degrees, seconds; quaternions [w, x, y, z].
+# For the stub robots both controllers run on this machine (127.0.0.1, ports 5000/5001).
+
+safety:
+  min_tool_distance_mm: 60       # closest the two tool points may come
+  max_tcp_speed_mm_s: 100        # cap for every robot's speed.tcp_mm_s
+  max_ori_speed_deg_s: 45
+  pose_tolerance_mm: 0.5
+  pose_tolerance_deg: 0.5
+
+robots:
+  - name: left                   # holds the sheet's left edge (gripper "left" of sheet-bend)
+    host: 127.0.0.1
+    port: 5000
+    robot_type: "120"
+    tool: {position_mm: [0, 0, 120], quaternion_wxyz: [1, 0, 0, 0]}
+    work_object: {position_mm: [0, 400, 0], quaternion_wxyz: [1, 0, 0, 0]}
+    home: {position_mm: [0, -150, 100], quaternion_wxyz: [0, 1, 0, 0]}
+    speed: {tcp_mm_s: 50, ori_deg_s: 20}
+    zone: fine
+    workspace_mm: {min: [-150, -250, 60], max: [150, -40, 300]}
+    step_limits: {translation_mm: 5, rotation_deg: 2, on_exceed: clamp,
+                  hard_translation_mm: 15, hard_rotation_deg: 6}
+    timeouts_s: {connect: 3, reply: 2, motion: 30, settle: 0.1}
+
+  - name: right                  # holds the right edge
+    host: 127.0.0.1
+    port: 5001
+    robot_type: "120"
+    tool: {position_mm: [0, 0, 120], quaternion_wxyz: [1, 0, 0, 0]}
+    work_object: {position_mm: [0, 400, 0], quaternion_wxyz: [0, 0, 0, 1]}
+    home: {position_mm: [0, 150, 100], quaternion_wxyz: [0, 1, 0, 0]}
+    speed: {tcp_mm_s: 50, ori_deg_s: 20}
+    zone: fine
+    workspace_mm: {min: [-150, 40, 60], max: [150, 250, 300]}
+    step_limits: {translation_mm: 5, rotation_deg: 2, on_exceed: clamp,
+                  hard_translation_mm: 15, hard_rotation_deg: 6}
+    timeouts_s: {connect: 3, reply: 2, motion: 30, settle: 0.1}
+
+control:                         # paper section IV-A
+  alpha: 0.3
+  gamma: 1.0e-9
+  buffer_size: 6
+  explore_translation_mm: 2.0
+  explore_rotation_deg: 0.5
+  max_iterations: 60
+  stop_error_m: 0.0
+  stop_ratio: 0.05
+  divergence_iterations: 5
+  increment_frame: wobj
+  seed: 0
+
+camera: sim                      # the ARAP simulator stands in for the RealSense
+scenario: sheet-bend             # built-in simulation scenario (tcmap simulate sheet-bend)
+target: sheet-bend/target.ply    # target shape, relative to this file

@@ -10,8 +10,7 @@ Subpackages, data flowing one way:
 """
 
 from tcmap_cli.errors import TcmapError
-from tcmap_cli.mesh import Mesh
 
 __version__ = "0.1.0"
 
-__all__ = ["Mesh", "TcmapError", "__version__"]
+__all__ = ["TcmapError", "__version__"]

@@ -138,10 +138,14 @@ class Mesh:
 
     def components(self) -> NDArray[np.int64]:
         """(n,) int64: connected-component label of each vertex (isolated vertices are their own)."""
+        return self._labels.copy()
+
+    @cached_property
+    def _labels(self) -> NDArray[np.int64]:
         _, labels = connected_components(self.adjacency(), directed=False)
         return labels.astype(np.int64)
 
-    @property
+    @cached_property
     def n_components(self) -> int:
         """Number of connected components among the vertices used by faces."""
         labels = self.components()
@@ -160,8 +164,7 @@ class Mesh:
 
     def largest_component(self) -> Mesh:
         """The connected component with the largest area."""
-        labels = self.components()
-        face_label = labels[self.faces[:, 0]]
+        face_label = self._labels[self.faces[:, 0]]
         comp_area = np.bincount(face_label, weights=self.face_areas)
         return self.submesh(face_label == int(np.argmax(comp_area)))
 

@@ -8,15 +8,22 @@ error's exit code (2 for bad input or usage); ``--debug`` shows the traceback in
 
 from __future__ import annotations
 
-import importlib
-import logging
-import sys
-from typing import Any
+import os
 
-import click
+# The per-frame linear algebra is small: two BLAS/OpenMP threads make it 17–100× slower on this
+# kind of machine (MEASURED.md). Set before numpy is first imported; an explicit value wins.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from tcmap_cli import __version__
-from tcmap_cli.errors import TcmapError
+import importlib  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
+from typing import Any  # noqa: E402
+
+import click  # noqa: E402
+
+from tcmap_cli import __version__  # noqa: E402
+from tcmap_cli.errors import TcmapError  # noqa: E402
 
 __all__ = ["cli", "main"]
 

@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 
 __all__ = ["knn_3d", "nn_3d", "nn_brute", "nn_candidates"]
 
-CHUNK = 256
+CHUNK = 512
 
 
 def nn_brute(queries: NDArray[np.floating], points: NDArray[np.floating]) -> NDArray[np.int64]:

@@ -7,7 +7,10 @@ from typing import Literal
 
 from tcmap_cli.errors import InputError
 
-__all__ = ["MapperOptions"]
+__all__ = ["PRESETS", "MapperOptions"]
+
+#: Named option sets (``--preset``): the default, the paper as printed, and a faster variant.
+PRESETS = ("default", "paper", "fast")
 
 
 @dataclass(frozen=True)
@@ -112,3 +115,20 @@ class MapperOptions:
         }
         base.update(changes)
         return cls(**base)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_preset(cls, name: str, **changes: object) -> MapperOptions:
+        """Options of a named preset, with ``changes`` on top.
+
+        ``default``: the measured-best variant (sub-vertex tracking, Procrustes alignment,
+        pointwise warm start, affine extrinsic term). ``paper``: :meth:`literal`. ``fast``: the
+        default with a ZoomOut step of 4 (the authors' code's value) in every refinement.
+        """
+        if name == "default":
+            return cls(**changes)  # type: ignore[arg-type]
+        if name == "paper":
+            return cls.literal(**changes)
+        if name == "fast":
+            return cls(**{"step": 4, **changes})  # type: ignore[arg-type]
+        msg = f"unknown preset {name!r} (choose from {', '.join(PRESETS)})"
+        raise InputError(msg)

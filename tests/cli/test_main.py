@@ -1,0 +1,63 @@
+"""The command group: help, version, and how errors reach the user."""
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from tcmap_cli import __version__
+from tcmap_cli.cli import main as main_mod
+from tcmap_cli.errors import MeshError
+
+
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+def test_help_lists_every_command(runner):
+    res = runner.invoke(main_mod.cli, ["--help"])
+    assert res.exit_code == 0
+    for name in main_mod.COMMANDS:
+        assert name in res.output
+
+
+def test_every_command_has_help(runner):
+    for name in main_mod.COMMANDS:
+        res = runner.invoke(main_mod.cli, [name, "--help"])
+        assert res.exit_code == 0, (name, res.output)
+        assert "Usage:" in res.output
+
+
+def test_version(runner):
+    res = runner.invoke(main_mod.cli, ["--version"])
+    assert res.exit_code == 0
+    assert __version__ in res.output
+
+
+def test_unknown_command_is_usage_error(runner):
+    res = runner.invoke(main_mod.cli, ["frobnicate"])
+    assert res.exit_code == 2
+    assert "No such command" in res.output
+
+
+@pytest.fixture
+def failing_command(monkeypatch):
+    @click.command()
+    def boom() -> None:
+        raise MeshError("target.ply: 3 of 10 vertices are NaN or infinite")
+
+    monkeypatch.setitem(main_mod.COMMANDS, "boom", ("main", "_boom", "fails"))
+    monkeypatch.setattr(main_mod, "_boom", boom, raising=False)
+    return boom
+
+
+def test_library_error_is_one_line_exit_2(runner, failing_command):
+    res = runner.invoke(main_mod.cli, ["boom"])
+    assert res.exit_code == 2
+    assert res.output.strip() == "tcmap: error: target.ply: 3 of 10 vertices are NaN or infinite"
+    assert "Traceback" not in res.output
+
+
+def test_debug_shows_the_exception(runner, failing_command):
+    res = runner.invoke(main_mod.cli, ["--debug", "boom"])
+    assert isinstance(res.exception, MeshError)

@@ -1,6 +1,20 @@
 """Recordings in, results out."""
 
 from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.io.mesh_io import MESH_SUFFIXES, load_mesh, save_mesh
+from tcmap_cli.io.pairing import PairingStats
+from tcmap_cli.io.recording import Recording, open_recording, parse_intrinsics
 
-__all__ = ["MESH_SUFFIXES", "atomic_path", "load_mesh", "save_mesh"]
+__all__ = [
+    "MESH_SUFFIXES",
+    "CameraIntrinsics",
+    "PairingStats",
+    "Recording",
+    "RgbdFrame",
+    "atomic_path",
+    "load_mesh",
+    "open_recording",
+    "parse_intrinsics",
+    "save_mesh",
+]

@@ -23,8 +23,8 @@ from tcmap_cli.io.frames import CameraIntrinsics
 
 __all__ = [
     "COLOR_ENCODINGS",
-    "DEPTH_ENCODINGS",
     "DEFAULT_DEPTH_SCALE",
+    "DEPTH_ENCODINGS",
     "decode_color",
     "decode_depth",
     "frame_id_of",
@@ -59,8 +59,11 @@ def _get(msg: Any, *names: str, default: Any = None) -> Any:
 
 
 def stamp_ns(msg: Any) -> int:
-    """Header stamp of a message in integer nanoseconds (ROS 1/2 ``header.stamp`` or Foxglove
-    ``timestamp``); raises RecordingError when the message has neither."""
+    """Return the header stamp of a message in integer nanoseconds.
+
+    Reads ROS 1/2 ``header.stamp`` or Foxglove ``timestamp``; raises RecordingError when the
+    message has neither.
+    """
     stamp = _get(msg, "header")
     stamp = _get(stamp, "stamp") if stamp is not None else _get(msg, "timestamp")
     if stamp is None:
@@ -78,12 +81,12 @@ def frame_id_of(msg: Any) -> str:
 
 
 def is_compressed(msg: Any) -> bool:
-    """True for CompressedImage-like messages (a ``format`` field, no ``encoding``)."""
+    """Tell CompressedImage-like messages (a ``format`` field, no ``encoding``)."""
     return hasattr(msg, "format") and not hasattr(msg, "encoding")
 
 
 def image_encoding(msg: Any) -> str:
-    """The encoding a user would recognise: ``encoding`` of raw images, ``format`` otherwise."""
+    """Return the encoding a user would recognise: ``encoding`` of raw images, ``format`` otherwise."""
     return str(_get(msg, "encoding", "format", default=""))
 
 
@@ -177,16 +180,16 @@ def _compressed_depth(msg: Any, where: str, depth_scale: float) -> NDArray[np.fl
             if "rvl" in fmt.lower():
                 msg_ = f"{where}: compressedDepth RVL is not supported (format {fmt!r})"
                 raise RecordingError(msg_)
-            msg_ = f"{where}: compressedDepth data of {len(buf)} bytes holds no PNG (format {fmt!r})"
+            msg_ = f"{where}: compressedDepth data of {len(buf)} bytes has no PNG (format {fmt!r})"
             raise RecordingError(msg_)
         header, buf = buf[:12], buf[12:]
     img = _imdecode(buf, cv2.IMREAD_UNCHANGED, where, fmt)
     if img.ndim != 2 or img.dtype != np.uint16:
-        msg_ = f"{where}: compressedDepth PNG is {img.dtype} with shape {img.shape}, not 16-bit mono"
+        msg_ = f"{where}: compressedDepth PNG is {img.dtype} {img.shape}, not 16-bit mono"
         raise RecordingError(msg_)
     src = fmt.split(";")[0].strip().lower()
     if src == "32fc1":
-        # Quantised inverse depth: depth = a / (v - b), v = 0 invalid (compressed_depth_image_transport).
+        # Quantised inverse depth (compressed_depth_image_transport): depth = a / (v - b), 0 invalid.
         if len(header) != 12:
             msg_ = f"{where}: 32FC1 compressedDepth without its 12-byte quantisation header"
             raise RecordingError(msg_)

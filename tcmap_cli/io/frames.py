@@ -48,7 +48,7 @@ class CameraIntrinsics:
         )
 
     def with_size(self, width: int, height: int) -> CameraIntrinsics:
-        """The same intrinsics declared for another image size (no rescaling)."""
+        """Return the same intrinsics declared for another image size (no rescaling)."""
         return CameraIntrinsics(self.fx, self.fy, self.cx, self.cy, int(width), int(height))
 
 

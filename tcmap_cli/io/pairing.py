@@ -56,7 +56,7 @@ class StampPairer:
         self._depth: deque[tuple[int, Any]] = deque()
 
     def add_color(self, stamp: int, msg: Any) -> Iterator[tuple[int, Any, int, Any]]:
-        """Add a colour message; yield the pairs ``(c_stamp, c_msg, d_stamp, d_msg)`` now decided."""
+        """Add a colour message; yield the pairs ``(c_stamp, c_msg, d_stamp, d_msg)`` decided."""
         self.stats.color += 1
         self._color.append((stamp, msg))
         if len(self._color) > self.max_pending:

@@ -50,7 +50,7 @@ def parse_intrinsics(text: str | Sequence[float]) -> tuple[float, float, float, 
 
 
 def _first_messages(source: McapSource | RosbagsSource, topics: list[TopicInfo]) -> dict[str, Any]:
-    """The first message of each topic, in one pass that stops when all are seen."""
+    """Return the first message of each topic, in one pass that stops when all are seen."""
     wanted = {t.topic for t in topics if t.count}
     first: dict[str, Any] = {}
     if not wanted:
@@ -120,7 +120,7 @@ class Recording:
                 "topic": t.topic,
                 "type": t.msgtype,
                 "count": t.count,
-                "rate_hz": round((t.count - 1) / duration, 3) if duration > 0 and t.count > 1 else None,
+                "rate_hz": round((t.count - 1) / duration, 3) if duration and t.count > 1 else None,
                 "encoding": enc.get(t.topic),
                 "serialization": t.encoding,
             }

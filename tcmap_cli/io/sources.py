@@ -207,7 +207,7 @@ class McapSource:
         ]
 
     def messages(self, topics: Collection[str]) -> Iterator[tuple[str, Any]]:
-        """Yield ``(topic, decoded message)``; on a truncated file, stop at the cut with a warning."""
+        """Yield ``(topic, decoded message)``; a truncated file stops at the cut with a warning."""
         from mcap.exceptions import DecoderNotFoundError, EndOfFile
 
         wanted = set(topics)

@@ -155,7 +155,7 @@ def choose_streams(
         depth = _pick(path, "depth", [t for t in images if t.role == "depth" and t.count],
                       _depth_score, "--depth-topic", all_images)  # fmt: skip
     if color == depth:
-        msg = f"{path}: colour and depth would both be {color!r}; choose with --color-topic/--depth-topic"
+        msg = f"{path}: colour and depth would both be {color!r}; choose with --depth-topic"
         raise RecordingError(msg)
     info_names = [t.topic for t in infos if t.count]
     if info_topic is not None:
@@ -167,15 +167,19 @@ def choose_streams(
         msg = f"{path}: no camera info topic; give the intrinsics with --intrinsics fx,fy,cx,cy"
         raise RecordingError(msg)
     else:
+
         def score(t: str) -> int:
             ns = t.rsplit("/", 1)[0]
-            return 4 * int(bool(ns) and color.startswith(ns + "/")) + 2 * int("color" in t) - int(
-                "depth" in t
+            return (
+                4 * int(bool(ns) and color.startswith(ns + "/"))
+                + 2 * int("color" in t)
+                - int("depth" in t)
             )
 
         ranked = sorted(info_names, key=score, reverse=True)
         if len(ranked) > 1 and score(ranked[0]) == score(ranked[1]):
-            msg = f"{path}: several camera info topics: {', '.join(ranked)}; choose with --info-topic"
+            names = ", ".join(ranked)
+            msg = f"{path}: several camera info topics: {names}; choose with --info-topic"
             raise RecordingError(msg)
         info = ranked[0]
     return Streams(color, depth, info)

@@ -86,7 +86,7 @@ def is_compressed(msg: Any) -> bool:
 
 
 def image_encoding(msg: Any) -> str:
-    """Return the encoding a user would recognise: ``encoding`` of raw images, ``format`` otherwise."""
+    """Return the user-facing encoding: ``encoding`` of raw images, ``format`` otherwise."""
     return str(_get(msg, "encoding", "format", default=""))
 
 
@@ -189,7 +189,7 @@ def _compressed_depth(msg: Any, where: str, depth_scale: float) -> NDArray[np.fl
         raise RecordingError(msg_)
     src = fmt.split(";")[0].strip().lower()
     if src == "32fc1":
-        # Quantised inverse depth (compressed_depth_image_transport): depth = a / (v - b), 0 invalid.
+        # Quantised inverse depth (compressed_depth_image_transport): z = a / (v - b), 0 invalid.
         if len(header) != 12:
             msg_ = f"{where}: 32FC1 compressedDepth without its 12-byte quantisation header"
             raise RecordingError(msg_)

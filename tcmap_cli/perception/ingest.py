@@ -1,0 +1,225 @@
+"""``tcmap ingest``: a recording in, one mesh per frame out.
+
+Output folder layout::
+
+    DIR/frame_000000.ply   mesh of frame k (metres, camera optical frame), for frames that meshed
+    DIR/mask_000000.png    with save_masks: the segmentation mask (255 = object)
+    DIR/frames.csv         k, stamp, n_vertices, n_faces, mask_pixels, status, reason
+    DIR/ingest.json        the recording description, options, object colour and pairing counts
+
+The folder is written as a temporary sibling and renamed into place at the end, so an
+interrupted or failed run never leaves a half-written result, and an existing folder is
+replaced only with ``overwrite`` and only after the new one is complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+
+from tcmap_cli.errors import FrameSkipped, InputError, PerceptionError, RecordingError
+from tcmap_cli.io.mesh_io import save_mesh
+from tcmap_cli.io.pairing import PairingStats
+from tcmap_cli.io.recording import Recording
+from tcmap_cli.perception.meshing import MeshOptions
+from tcmap_cli.perception.pipeline import perceive
+from tcmap_cli.perception.segment import SegmentOptions, lab_to_hex, resolve_color
+
+__all__ = [
+    "FrameRecord",
+    "IngestSummary",
+    "check_output_dir",
+    "describe_recording",
+    "ingest_recording",
+]
+
+CSV_FIELDS = ("k", "stamp", "n_vertices", "n_faces", "mask_pixels", "status", "reason")
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One row of ``frames.csv``: frame index, stamp (s), mesh size, mask pixels, ok/skipped."""
+
+    k: int
+    stamp: float
+    n_vertices: int
+    n_faces: int
+    mask_pixels: int
+    status: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class IngestSummary:
+    """Result of :func:`ingest_recording`.
+
+    Attributes
+    ----------
+    out_dir : Path. n_frames, n_meshed, n_skipped : int.
+    color_lab : (L*, a*, b*) object colour used. pairing : PairingStats.
+    median_ms : float, milliseconds, median segment + mesh time per frame.
+    """
+
+    out_dir: Path
+    n_frames: int
+    n_meshed: int
+    n_skipped: int
+    color_lab: tuple[float, float, float]
+    pairing: PairingStats
+    median_ms: float
+
+
+def check_output_dir(out_dir: Path, overwrite: bool) -> None:
+    """Refuse an existing non-empty output (without ``overwrite``) or a file in its place."""
+    if out_dir.exists() and not out_dir.is_dir():
+        msg = f"{out_dir}: exists and is not a directory"
+        raise InputError(msg)
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not overwrite:
+        msg = f"{out_dir}: output directory exists and is not empty (use --overwrite)"
+        raise InputError(msg)
+
+
+def _swap_into_place(tmp: Path, out_dir: Path) -> None:
+    old = None
+    if out_dir.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
+        out_dir.replace(old / out_dir.name)
+    tmp.replace(out_dir)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def ingest_recording(
+    recording: Recording,
+    out_dir: str | os.PathLike[str],
+    seg_opts: SegmentOptions,
+    mesh_opts: MeshOptions,
+    *,
+    save_masks: bool = False,
+    overwrite: bool = False,
+    on_frame: Callable[[FrameRecord], None] | None = None,
+) -> IngestSummary:
+    """Segment and mesh every frame of a recording and write the results (layout above).
+
+    The object colour, when not given, is chosen on the first frame and kept for all frames.
+
+    Parameters
+    ----------
+    recording : Recording from :func:`~tcmap_cli.io.open_recording`.
+    out_dir : the output folder.
+    seg_opts, mesh_opts : perception settings.
+    save_masks : bool, also write each mask as a PNG.
+    overwrite : bool, replace an existing non-empty ``out_dir``.
+    on_frame : called after each frame (progress reporting).
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` exists without ``overwrite``.
+    RecordingError
+        Unreadable messages, or no colour/depth pair in the recording.
+    PerceptionError
+        No frame gave a mesh, or no object colour can be chosen.
+    """
+    out_dir = Path(out_dir)
+    check_output_dir(out_dir, overwrite)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    stats = PairingStats()
+    n_ok = 0
+    times: list[float] = []
+    first_reason = ""
+    records = 0
+    try:
+        with (tmp / "frames.csv").open("w", newline="") as fcsv:
+            writer = csv.writer(fcsv)
+            writer.writerow(CSV_FIELDS)
+            for frame in recording.frames(stats):
+                if seg_opts.color_lab is None:
+                    seg_opts = resolve_color(frame, seg_opts)
+                try:
+                    p = perceive(frame, seg_opts, mesh_opts)
+                except FrameSkipped as skip:
+                    rec = FrameRecord(frame.index, frame.stamp, 0, 0, -1, "skipped", skip.reason)
+                    first_reason = first_reason or f"frame {frame.index}: {skip.reason}"
+                else:
+                    save_mesh(tmp / f"frame_{frame.index:06d}.ply", p.mesh)
+                    if save_masks:
+                        mask_png = tmp / f"mask_{frame.index:06d}.png"
+                        cv2.imwrite(str(mask_png), p.mask.view("u1") * 255)
+                    times.append(p.timings_ms["total"])
+                    n_ok += 1
+                    rec = FrameRecord(frame.index, frame.stamp, p.mesh.n_vertices, p.mesh.n_faces,
+                                      int(p.mask.sum()), "ok", "")  # fmt: skip
+                writer.writerow([rec.k, f"{rec.stamp:.9f}", rec.n_vertices, rec.n_faces,
+                                 rec.mask_pixels, rec.status, rec.reason])  # fmt: skip
+                records += 1
+                if on_frame is not None:
+                    on_frame(rec)
+        if records == 0:
+            msg = (
+                f"{recording.path}: no colour/depth pair within {recording.pair_tolerance} s "
+                f"({stats.color} colour, {stats.depth} depth messages)"
+            )
+            raise RecordingError(msg)
+        if n_ok == 0:
+            msg = f"{recording.path}: none of the {records} frames gave a mesh ({first_reason})"
+            raise PerceptionError(msg)
+        assert seg_opts.color_lab is not None
+        meta: dict[str, Any] = {
+            "recording": recording.describe(),
+            "segmentation": {**asdict(seg_opts), "color_hex": lab_to_hex(seg_opts.color_lab)},
+            "meshing": asdict(mesh_opts),
+            "pairing": asdict(stats),
+            "frames": records,
+            "meshed": n_ok,
+        }
+        (tmp / "ingest.json").write_text(json.dumps(meta, indent=2) + "\n")
+        _swap_into_place(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    times.sort()
+    median = times[len(times) // 2] if times else 0.0
+    return IngestSummary(out_dir, records, n_ok, records - n_ok, seg_opts.color_lab, stats, median)
+
+
+def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[str, Any]:
+    """``Recording.describe()`` plus the object colour that ingest would use (``segmentation``).
+
+    The colour and the first frame's mask size come from the first frame; when the recording has
+    no frame or no saturated colour, ``segmentation.error`` says why instead.
+    """
+    from tcmap_cli.perception.segment import segment
+
+    desc = recording.describe()
+    seg: dict[str, Any] = {"source": "--color" if seg_opts.color_lab else "auto (first frame)"}
+    stats = PairingStats()
+    try:
+        frame = next(iter(recording.frames(stats)), None)
+        if frame is None:
+            seg["error"] = "no colour/depth pair"
+        else:
+            opts = resolve_color(frame, seg_opts)
+            assert opts.color_lab is not None
+            seg.update(
+                color_lab=[round(x, 2) for x in opts.color_lab],
+                color_hex=lab_to_hex(opts.color_lab),
+                tolerance=opts.tolerance,
+                first_frame_mask_pixels=int(segment(frame, opts).sum()),
+                first_frame_stamp=frame.stamp,
+                intrinsics=asdict(frame.intrinsics),
+            )
+    except PerceptionError as err:
+        seg["error"] = str(err)
+    desc["segmentation"] = seg
+    return desc

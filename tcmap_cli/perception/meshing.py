@@ -1,0 +1,298 @@
+"""Mesh the visible surface of the segmented object from the depth image.
+
+The masked depth is sampled on a regular pixel grid (stride ``s``), each sample's depth is the
+median of the valid masked depth in a small window around it (robust to sensor noise and to the
+mixed pixels on the silhouette), the samples are back-projected with the pinhole intrinsics, and
+every grid cell becomes two triangles (the shorter 3D diagonal) or one (three valid corners).
+A regular grid gives the homogeneously sampled, well-shaped triangles that the cotangent
+Laplacian needs (MEASURED.md: best triangles, 0.4 ms; decimating a full-resolution mesh takes
+300–700 ms). Triangles spanning a depth discontinuity — steeper than ``max_slope_deg`` with
+respect to the image plane — are dropped, then vertices where two fans touch at a single point
+(bow-ties) and their faces, then everything but the largest connected component and degenerate
+faces.
+
+The stride is chosen so that the final vertex count lands within ``node_tolerance`` of
+``nodes``: start from ``sqrt(valid pixels / nodes)`` and correct it by ``sqrt(n / nodes)``
+a few times (fractional strides are allowed; grid lines are rounded to pixels).
+
+Output: :class:`~tcmap_cli.mesh.Mesh` in the camera optical frame, metres (x right, y down,
+z forward), faces counter-clockwise seen from the camera.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.csgraph import connected_components
+
+from tcmap_cli.errors import FrameSkipped, InputError, MeshError
+from tcmap_cli.io.frames import RgbdFrame
+from tcmap_cli.mesh import Mesh
+
+__all__ = ["MeshOptions", "grid_mesh", "mesh_from_depth"]
+
+
+@dataclass(frozen=True)
+class MeshOptions:
+    """Meshing settings.
+
+    Attributes
+    ----------
+    nodes : int, target number of vertices.
+    node_tolerance : float, accepted relative deviation from ``nodes`` (0.15 = ±15 %).
+    stride : float, pixels, optional; a fixed grid stride instead of the automatic one.
+    depth_window : int, pixels; the side of the window whose median depth a sample takes
+        (capped at the stride; 1 = the sample pixel only).
+    max_slope_deg : float, degrees; triangles whose depth rises faster than this against the
+        image plane are treated as spanning a depth discontinuity and dropped.
+    min_vertices : int; a frame with fewer vertices after cleaning is skipped.
+    max_iterations : int; stride corrections tried to reach ``nodes``.
+    """
+
+    nodes: int = 500
+    node_tolerance: float = 0.15
+    stride: float | None = None
+    depth_window: int = 5
+    max_slope_deg: float = 80.0
+    min_vertices: int = 30
+    max_iterations: int = 6
+
+    def __post_init__(self) -> None:
+        if self.nodes < 10:
+            msg = f"--nodes {self.nodes}: need at least 10"
+            raise InputError(msg)
+        if self.stride is not None and not self.stride >= 1:
+            msg = f"stride {self.stride}: must be >= 1 pixel"
+            raise InputError(msg)
+        if not 0 < self.max_slope_deg < 90:
+            msg = f"max slope {self.max_slope_deg}: must be in (0, 90) degrees"
+            raise InputError(msg)
+
+
+def _axis(lo: int, hi: int, s: float) -> NDArray[np.int64]:
+    """Grid lines from lo to hi (inclusive) with stride s, centred in the span."""
+    span = hi - lo
+    n = math.floor(span / s) + 1
+    start = lo + (span - (n - 1) * s) / 2.0
+    return np.unique(np.round(start + s * np.arange(n)).astype(np.int64))
+
+
+def _sample_depth(
+    depth: NDArray[np.float32], valid: NDArray[np.bool_], rr: NDArray[np.int64],
+    cc: NDArray[np.int64], window: int,
+) -> NDArray[np.float64]:  # fmt: skip
+    """Median of the valid depth in a window around each sample (vectorised gather)."""
+    if window <= 1:
+        return depth[rr, cc].astype(np.float64)
+    h = window // 2
+    off = np.arange(-h, h + 1)
+    r = np.clip(rr[:, None, None] + off[None, :, None], 0, depth.shape[0] - 1)
+    c = np.clip(cc[:, None, None] + off[None, None, :], 0, depth.shape[1] - 1)
+    r = np.broadcast_to(r, (len(rr), len(off), len(off))).reshape(len(rr), -1)
+    c = np.broadcast_to(c, (len(rr), len(off), len(off))).reshape(len(rr), -1)
+    vals = np.where(valid[r, c], depth[r, c], np.inf)
+    vals.sort(axis=1)
+    k = valid[r, c].sum(axis=1)  # >= 1: the centre pixel is valid
+    lo = vals[np.arange(len(rr)), (k - 1) // 2]
+    hi = vals[np.arange(len(rr)), k // 2]
+    return 0.5 * (lo.astype(np.float64) + hi.astype(np.float64))
+
+
+def _drop_bowties(faces: NDArray[np.int64], n: int) -> NDArray[np.int64]:
+    """Remove the faces around vertices with more than two boundary edges (non-manifold)."""
+    for _ in range(3):
+        e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        key = e[:, 0] * n + e[:, 1]
+        uniq, counts = np.unique(key, return_counts=True)
+        b = uniq[counts == 1]
+        nb = np.bincount(np.concatenate([b // n, b % n]), minlength=n)
+        bad = nb > 2
+        if not bad.any():
+            break
+        faces = faces[~bad[faces].any(axis=1)]
+        if len(faces) == 0:
+            break
+    return faces
+
+
+def grid_mesh(
+    frame: RgbdFrame, valid: NDArray[np.bool_], stride: float, opts: MeshOptions
+) -> Mesh | None:
+    """Mesh the valid pixels of a frame on a grid of the given stride (see module docstring).
+
+    Parameters
+    ----------
+    frame : RgbdFrame (depth and intrinsics are used).
+    valid : (H, W) bool, the mask restricted to pixels with finite depth.
+    stride : float, pixels.
+    opts : MeshOptions.
+
+    Returns
+    -------
+    Mesh, or None if no triangle survives.
+    """
+    rows_any = np.flatnonzero(valid.any(axis=1))
+    cols_any = np.flatnonzero(valid.any(axis=0))
+    rows = _axis(int(rows_any[0]), int(rows_any[-1]), stride)
+    cols = _axis(int(cols_any[0]), int(cols_any[-1]), stride)
+    sub = valid[np.ix_(rows, cols)]
+    ids = np.full(sub.shape, -1, dtype=np.int64)
+    ri, ci = np.nonzero(sub)
+    if len(ri) < 3:
+        return None
+    ids[ri, ci] = np.arange(len(ri))
+    rr, cc = rows[ri], cols[ci]
+    k = frame.intrinsics
+    z = _sample_depth(frame.depth, valid, rr, cc, min(opts.depth_window, max(1, int(stride)) | 1))
+    verts = np.column_stack([(cc - k.cx) * z / k.fx, (rr - k.cy) * z / k.fy, z])
+
+    # cell corners: a top-left, b top-right, c bottom-left, d bottom-right
+    a, b = ids[:-1, :-1].ravel(), ids[:-1, 1:].ravel()
+    c, d = ids[1:, :-1].ravel(), ids[1:, 1:].ravel()
+    va, vb, vc, vd = a >= 0, b >= 0, c >= 0, d >= 0
+    full = va & vb & vc & vd
+    ad_short = np.zeros_like(full)
+    if full.any():
+        ia, ib, ic, idd = a[full], b[full], c[full], d[full]
+        l_ad = np.sum((verts[ia] - verts[idd]) ** 2, axis=1)
+        l_bc = np.sum((verts[ib] - verts[ic]) ** 2, axis=1)
+        ad_short[full] = l_ad < l_bc
+    use_bc = full & ~ad_short
+    use_ad = full & ad_short
+    tris = [
+        np.column_stack([a, c, b])[use_bc | (va & vb & vc & ~vd)],
+        np.column_stack([b, c, d])[use_bc | (vb & vc & vd & ~va)],
+        np.column_stack([a, c, d])[use_ad | (va & vc & vd & ~vb)],
+        np.column_stack([a, d, b])[use_ad | (va & vd & vb & ~vc)],
+    ]
+    faces = np.concatenate(tris)
+    if len(faces) == 0:
+        return None
+    # Depth discontinuities: |dz| over the in-plane spacing (≈ s·z/f per grid step) too steep.
+    fz = z[faces]
+    zmean = fz.mean(axis=1)
+    spacing = math.sqrt(2.0) * stride * zmean / min(k.fx, k.fy)
+    steep = (fz.max(axis=1) - fz.min(axis=1)) > math.tan(math.radians(opts.max_slope_deg)) * spacing
+    faces = faces[~steep]
+    if len(faces) == 0:
+        return None
+    faces = _drop_bowties(faces, len(verts))
+    if len(faces) == 0:
+        return None
+    faces = _largest_component(verts, faces)
+    used = np.unique(faces)
+    remap = np.full(len(verts), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    try:
+        return Mesh(verts[used], remap[faces]).without_degenerate_faces()
+    except MeshError:
+        return None
+
+
+def _largest_component(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Faces of the connected component with the largest area.
+
+    Same result as ``Mesh.largest_component`` but ≈ 20× faster: the face graph goes straight
+    into a sparse matrix, without building the unique edge list first.
+    """
+    n = len(verts)
+    rows = faces[:, [0, 1, 2]].ravel()
+    cols = faces[:, [1, 2, 0]].ravel()
+    graph = sp.csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
+    n_comp, labels = connected_components(graph, directed=False)
+    if n_comp == 1:
+        return faces
+    v = verts
+    area = np.linalg.norm(
+        np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]]), axis=1
+    )
+    face_label = labels[faces[:, 0]]
+    best = int(np.argmax(np.bincount(face_label, weights=area, minlength=n_comp)))
+    return faces[face_label == best]
+
+
+def _n_samples(valid: NDArray[np.bool_], rows_any: NDArray[np.intp], cols_any: NDArray[np.intp],
+               stride: float) -> int:  # fmt: skip
+    rows = _axis(int(rows_any[0]), int(rows_any[-1]), stride)
+    cols = _axis(int(cols_any[0]), int(cols_any[-1]), stride)
+    return int(valid[np.ix_(rows, cols)].sum())
+
+
+def _stride_for(valid: NDArray[np.bool_], target: int, iterations: int) -> float:
+    """Stride whose grid has about ``target`` valid samples (cheap: counts, no meshing)."""
+    rows_any = np.flatnonzero(valid.any(axis=1))
+    cols_any = np.flatnonzero(valid.any(axis=0))
+    stride = max(1.0, math.sqrt(int(valid.sum()) / target))
+    best, best_err = stride, math.inf
+    for _ in range(iterations):
+        n = _n_samples(valid, rows_any, cols_any, stride)
+        err = abs(n - target) / target
+        if err < best_err:
+            best, best_err = stride, err
+        if err <= 0.03 or n == 0:
+            break
+        new = max(1.0, stride * math.sqrt(n / target))
+        if new == stride:
+            break
+        stride = new
+    return best
+
+
+def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions) -> Mesh:
+    """Mesh of the object's visible surface, with about ``opts.nodes`` vertices.
+
+    Parameters
+    ----------
+    frame : RgbdFrame.
+    mask : (H, W) bool, the object's pixels (from :func:`~tcmap_cli.perception.segment`).
+    opts : MeshOptions.
+
+    Returns
+    -------
+    Mesh, metres, camera optical frame; one connected component, no degenerate faces, vertex
+    count within ``node_tolerance`` of ``nodes`` unless the object has too few pixels.
+
+    Raises
+    ------
+    FrameSkipped
+        Empty mask, no valid depth inside it, or fewer than ``min_vertices`` after cleaning.
+    """
+    if mask.shape != frame.depth.shape:
+        msg = f"mask shape {mask.shape} differs from the frame's {frame.depth.shape}"
+        raise InputError(msg)
+    n_mask = int(mask.sum())
+    if n_mask == 0:
+        msg = "empty mask: no pixel matched the object colour"
+        raise FrameSkipped(msg)
+    valid = mask & np.isfinite(frame.depth)
+    n_valid = int(valid.sum())
+    if n_valid < 3:
+        msg = f"no valid depth inside the mask ({n_mask} mask pixels, {n_valid} with depth)"
+        raise FrameSkipped(msg)
+    target = opts.nodes
+    stride = opts.stride or _stride_for(valid, target, opts.max_iterations)
+    best: Mesh | None = None
+    for _ in range(1 if opts.stride else opts.max_iterations):
+        mesh = grid_mesh(frame, valid, stride, opts)
+        if mesh is None:
+            break
+        if best is None or abs(mesh.n_vertices - target) < abs(best.n_vertices - target):
+            best = mesh
+        if abs(mesh.n_vertices - target) <= opts.node_tolerance * target:
+            break
+        new = max(1.0, stride * math.sqrt(mesh.n_vertices / target))
+        if new == stride:  # at stride 1: the object has fewer pixels than nodes
+            break
+        stride = new
+    if best is None or best.n_vertices < opts.min_vertices:
+        got = 0 if best is None else best.n_vertices
+        msg = (
+            f"no usable mesh: {got} vertices after dropping depth discontinuities "
+            f"(need {opts.min_vertices}; {n_valid} masked pixels with depth)"
+        )
+        raise FrameSkipped(msg)
+    return best

@@ -1,0 +1,217 @@
+"""Colour segmentation of the object in CIELAB (paper section IV-C).
+
+A pixel belongs to the object when its CIELAB colour is within ``tolerance`` (ΔE*76, with the
+lightness difference weighted by ``lightness_weight`` so shading on a bending object matters
+less than hue) of the object colour. The raw mask is opened and closed with elliptic kernels
+(removing speckle and filling pin-holes) and reduced to its largest 8-connected component.
+OpenCV's uint8 Lab conversion is used for speed (≈ 10× faster than scikit-image); it stores
+L·255/100, a+128, b+128, which :func:`lab_distance2` undoes through look-up tables.
+
+Automatic colour (no ``--color``): the dominant saturated colour of a frame, i.e. among pixels
+with valid depth and chroma ≥ ``min_chroma``, the peak of the 10°-hue histogram; the colour is the
+median L, a, b of the pixels in that peak (±10°). It is chosen on the first frame and then kept
+for the whole recording, so the object's identity cannot jump between frames.
+
+References
+----------
+Cuiral-Zueco & López-Nicolás, "Time-consistent surface mapping for deformable object shape
+control", IEEE T-ASE 2025, doi:10.1109/TASE.2025.3529180.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.errors import InputError, PerceptionError
+from tcmap_cli.io.frames import RgbdFrame
+
+__all__ = [
+    "SegmentOptions",
+    "auto_color",
+    "lab_to_hex",
+    "parse_color",
+    "resolve_color",
+    "rgb_to_lab",
+    "segment",
+]
+
+
+@dataclass(frozen=True)
+class SegmentOptions:
+    """Segmentation settings.
+
+    Attributes
+    ----------
+    color_lab : (L*, a*, b*) floats (L* 0..100) of the object, or None for the automatic choice.
+    tolerance : float, ΔE units; the largest colour distance accepted.
+    lightness_weight : float, weight of the L* difference in the distance (1 = plain ΔE*76).
+    depth_range : (near, far) metres, optional; pixels outside (or without depth) are dropped.
+    open_px, close_px : int, pixels; diameters of the opening and closing kernels (0 = none).
+    min_chroma : float, ΔE units; saturation a pixel needs to count for the automatic colour.
+    """
+
+    color_lab: tuple[float, float, float] | None = None
+    tolerance: float = 25.0
+    lightness_weight: float = 0.5
+    depth_range: tuple[float, float] | None = None
+    open_px: int = 5
+    close_px: int = 5
+    min_chroma: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not self.tolerance > 0:
+            msg = f"--tolerance {self.tolerance}: must be > 0 (ΔE units)"
+            raise InputError(msg)
+        if self.depth_range is not None:
+            near, far = self.depth_range
+            if not 0 <= near < far:
+                msg = f"--depth-range {near},{far}: need 0 <= near < far (metres)"
+                raise InputError(msg)
+        if self.open_px < 0 or self.close_px < 0 or self.lightness_weight < 0:
+            msg = "kernel sizes and lightness weight must be >= 0"
+            raise InputError(msg)
+
+
+def rgb_to_lab(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
+    """CIELAB (D65, L* 0..100) of one sRGB colour given as 0..255 integers."""
+    px = np.asarray(rgb, dtype=np.float32).reshape(1, 1, 3) / 255.0
+    lab = cv2.cvtColor(px, cv2.COLOR_RGB2Lab)[0, 0]
+    return float(lab[0]), float(lab[1]), float(lab[2])
+
+
+def lab_to_hex(lab: tuple[float, float, float]) -> str:
+    """Return the ``#RRGGBB`` of a CIELAB colour (clipped to sRGB)."""
+    px = np.asarray(lab, dtype=np.float32).reshape(1, 1, 3)
+    rgb = np.clip(cv2.cvtColor(px, cv2.COLOR_Lab2RGB)[0, 0] * 255.0 + 0.5, 0, 255).astype(int)
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
+def parse_color(text: str) -> tuple[float, float, float]:
+    """Parse ``'#RRGGBB'`` (sRGB) or ``'L,a,b'`` (CIELAB) into CIELAB floats; raises InputError."""
+    t = text.strip()
+    if re.fullmatch(r"#?[0-9a-fA-F]{6}", t):
+        h = t.lstrip("#")
+        return rgb_to_lab((int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)))
+    parts = t.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not 0 <= vals[0] <= 100:
+        msg = f"--color {text!r}: expected '#RRGGBB' or 'L,a,b' with 0 <= L <= 100"
+        raise InputError(msg)
+    return vals[0], vals[1], vals[2]
+
+
+def _lab8(color: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    return cv2.cvtColor(color, cv2.COLOR_RGB2Lab)
+
+
+@lru_cache(maxsize=16)
+def _distance_lut(lab: tuple[float, float, float], lightness_weight: float) -> NDArray[np.uint16]:
+    """(256, 1, 3) uint16: per-channel squared ΔE contribution of each uint8 Lab value."""
+    v = np.arange(256, dtype=np.float64)
+    d_l = lightness_weight * (v * 100.0 / 255.0 - lab[0])
+    d_a = v - 128.0 - lab[1]
+    d_b = v - 128.0 - lab[2]
+    lut = np.stack([d_l**2, d_a**2, d_b**2], axis=1).reshape(256, 1, 3)
+    return np.minimum(np.round(lut), 65535).astype(np.uint16)
+
+
+def lab_distance2(
+    lab8: NDArray[np.uint8], lab: tuple[float, float, float], lightness_weight: float
+) -> NDArray[np.uint16]:
+    """(H, W) uint16, ΔE² rounded and saturated at 65535: weighted squared CIELAB distance.
+
+    ``lab8`` is OpenCV's uint8 Lab image; the distance is separable per channel, so three table
+    look-ups and two saturating adds replace the float arithmetic (≈ 4× faster).
+    """
+    lut = _distance_lut(tuple(float(x) for x in lab), float(lightness_weight))
+    c0, c1, c2 = cv2.split(cv2.LUT(lab8, lut))
+    return cv2.add(cv2.add(c0, c1), c2)
+
+
+def auto_color(frame: RgbdFrame, opts: SegmentOptions | None = None) -> tuple[float, float, float]:
+    """Return the dominant saturated colour of a frame (see the module docstring), CIELAB floats.
+
+    Raises
+    ------
+    PerceptionError
+        If fewer than 0.2 % of the pixels with depth are saturated (no coloured object).
+    """
+    opts = opts or SegmentOptions()
+    lab8 = _lab8(frame.color)
+    a = lab8[..., 1].astype(np.float32) - 128.0
+    b = lab8[..., 2].astype(np.float32) - 128.0
+    valid = np.isfinite(frame.depth)
+    if opts.depth_range is not None:
+        near, far = opts.depth_range
+        with np.errstate(invalid="ignore"):
+            valid &= (frame.depth >= near) & (frame.depth <= far)
+    sat = valid & (np.hypot(a, b) >= opts.min_chroma)
+    n_sat = int(sat.sum())
+    if n_sat < max(20, 0.002 * max(1, int(valid.sum()))):
+        msg = (
+            f"frame {frame.index}: no saturated colour to segment ({n_sat} pixels with chroma >= "
+            f"{opts.min_chroma}); give the object colour with --color"
+        )
+        raise PerceptionError(msg)
+    hue = (np.degrees(np.arctan2(b[sat], a[sat])) + 360.0) % 360.0
+    bins = (hue // 10).astype(np.int64) % 36
+    hist = np.bincount(bins, minlength=36).astype(np.float64)
+    smooth = hist + np.roll(hist, 1) + np.roll(hist, -1)
+    peak = int(np.argmax(smooth))
+    near_peak = np.isin(bins, [(peak - 1) % 36, peak, (peak + 1) % 36])
+    sel = lab8[sat][near_peak].astype(np.float64)
+    med = np.median(sel, axis=0)
+    return float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)
+
+
+def resolve_color(frame: RgbdFrame, opts: SegmentOptions) -> SegmentOptions:
+    """Return ``opts`` with ``color_lab`` fixed: unchanged if set, else :func:`auto_color`."""
+    if opts.color_lab is not None:
+        return opts
+    return replace(opts, color_lab=auto_color(frame, opts))
+
+
+def _kernel(d: int) -> NDArray[np.uint8]:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
+
+
+def segment(frame: RgbdFrame, opts: SegmentOptions) -> NDArray[np.bool_]:
+    """Mask of the object in a frame.
+
+    Parameters
+    ----------
+    frame : RgbdFrame.
+    opts : SegmentOptions; ``color_lab`` None means the automatic colour of this frame.
+
+    Returns
+    -------
+    mask : (H, W) bool, True on the largest connected region of object-coloured pixels (all
+        False when nothing matches).
+    """
+    opts = resolve_color(frame, opts)
+    assert opts.color_lab is not None
+    d2 = lab_distance2(_lab8(frame.color), opts.color_lab, opts.lightness_weight)
+    raw = d2 <= min(65534, round(opts.tolerance**2))
+    if opts.depth_range is not None:
+        near, far = opts.depth_range
+        with np.errstate(invalid="ignore"):
+            raw &= (frame.depth >= near) & (frame.depth <= far)
+    m = raw.view(np.uint8)
+    if opts.open_px > 1:
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _kernel(opts.open_px))
+    if opts.close_px > 1:
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, _kernel(opts.close_px))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 1:
+        return np.zeros(m.shape, dtype=bool)
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == best

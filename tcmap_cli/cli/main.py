@@ -23,6 +23,8 @@ __all__ = ["cli", "main"]
 #: command name -> (module in tcmap_cli.cli, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "bench": ("bench", "bench", "Benchmark the mapper stages and ZoomOut against pyFM."),
+    "info": ("info", "info", "Describe a recording: topics, streams and object colour used."),
+    "ingest": ("ingest", "ingest", "Segment and mesh every frame of a recording."),
 }
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}

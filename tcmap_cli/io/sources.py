@@ -185,9 +185,9 @@ class McapSource:
         chans: dict[int, Any] = {}
         schemas: dict[int, str] = {}
         start, end = None, None
-        reader = self._sequential()
         try:
-            self.profile = reader.get_header().profile
+            self.profile = self._sequential().get_header().profile
+            reader = self._sequential()  # a non-seeking reader answers one query only
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 counts[channel.id] = counts.get(channel.id, 0) + 1
                 chans[channel.id] = channel

@@ -294,7 +294,10 @@ def write_mcap_json(path: Path, frames: Iterable[RgbdFrame]) -> Path:
             info = camera_info(fr)
             msgs = {"info": {"timestamp": ts, "frame_id": fr.frame_id, "width": info["width"],
                              "height": info["height"], "K": info["k"]}}  # fmt: skip
-            for role, fields in (("color", raw_color(fr, "rgb8")), ("depth", raw_depth(fr, "16UC1"))):
+            for role, fields in (
+                ("color", raw_color(fr, "rgb8")),
+                ("depth", raw_depth(fr, "16UC1")),
+            ):
                 m = {k: v for k, v in fields.items() if k != "is_bigendian"}
                 m["data"] = base64.b64encode(fields["data"]).decode()
                 msgs[role] = {"timestamp": ts, "frame_id": fr.frame_id, **m}

@@ -29,7 +29,7 @@ def make_frame(k: int, width: int = 160, height: int = 120, stamp0: float = 100.
     inside = (x / 0.6) ** 2 + (y / 0.7) ** 2 <= 1.0
     depth = np.full((height, width), WALL_DEPTH_M)
     bend = 0.05 + 0.02 * k
-    depth[inside] = (0.8 - bend * (1 - x[inside] ** 2) + 0.03 * y[inside])
+    depth[inside] = 0.8 - bend * (1 - x[inside] ** 2) + 0.03 * y[inside]
     depth = np.round(depth * 1000) / 1000
     shade = 0.8 + 0.2 * (1 - x**2)
     color = np.empty((height, width, 3), dtype=np.uint8)

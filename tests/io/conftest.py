@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.io import recwriters as W
+from tests.io import recwriters as rw
 from tests.io.scene import make_frame
 
 N_FRAMES = 3
@@ -19,21 +19,22 @@ def scene_frames():
 
 def _build(root: Path, frames) -> dict[str, Path]:
     out: dict[str, Path] = {}
-    for v in W.VARIANTS:
-        out[f"mcap-ros2-{v}"] = W.write_mcap_ros(root / f"ros2_{v}.mcap", frames, v)
-        out[f"bag-{v}"] = W.write_bag(root / f"{v}.bag", frames, v)
-    out["mcap-ros1-raw"] = W.write_mcap_ros(root / "ros1.mcap", frames, "raw", ros1=True)
-    out["mcap-ros1-jpeg"] = W.write_mcap_ros(root / "ros1_j.mcap", frames, "jpeg", ros1=True)
-    out["mcap-ros2-lz4"] = W.write_mcap_ros(root / "lz4.mcap", frames, "raw", compression="lz4")
-    out["mcap-ros2-nochunkcomp"] = W.write_mcap_ros(root / "nc.mcap", frames, "raw",
-                                                    compression="none")  # fmt: skip
-    out["mcap-ros2-native"] = W.write_mcap_ros2_native(root / "native.mcap", frames)
-    out["mcap-protobuf-raw"] = W.write_mcap_protobuf(root / "pb.mcap", frames)
-    out["mcap-protobuf-jpeg"] = W.write_mcap_protobuf(root / "pb_j.mcap", frames, "jpeg")
-    out["mcap-json-raw"] = W.write_mcap_json(root / "js.mcap", frames)
-    out["rosbag2-sqlite3-raw"] = W.write_rosbag2(root / "r2_sqlite", frames)
-    out["rosbag2-mcap-raw"] = W.write_rosbag2(root / "r2_mcap", frames, storage="mcap")
-    out["rosbag2-sqlite3-jpeg"] = W.write_rosbag2(root / "r2_sqlite_j", frames, "jpeg")
+    for v in rw.VARIANTS:
+        out[f"mcap-ros2-{v}"] = rw.write_mcap_ros(root / f"ros2_{v}.mcap", frames, v)
+        out[f"bag-{v}"] = rw.write_bag(root / f"{v}.bag", frames, v)
+    out["mcap-ros1-raw"] = rw.write_mcap_ros(root / "ros1.mcap", frames, "raw", ros1=True)
+    out["mcap-ros1-jpeg"] = rw.write_mcap_ros(root / "ros1_j.mcap", frames, "jpeg", ros1=True)
+    out["mcap-ros2-lz4"] = rw.write_mcap_ros(root / "lz4.mcap", frames, "raw", compression="lz4")
+    out["mcap-ros2-nochunkcomp"] = rw.write_mcap_ros(
+        root / "nc.mcap", frames, "raw", compression="none"
+    )
+    out["mcap-ros2-native"] = rw.write_mcap_ros2_native(root / "native.mcap", frames)
+    out["mcap-protobuf-raw"] = rw.write_mcap_protobuf(root / "pb.mcap", frames)
+    out["mcap-protobuf-jpeg"] = rw.write_mcap_protobuf(root / "pb_j.mcap", frames, "jpeg")
+    out["mcap-json-raw"] = rw.write_mcap_json(root / "js.mcap", frames)
+    out["rosbag2-sqlite3-raw"] = rw.write_rosbag2(root / "r2_sqlite", frames)
+    out["rosbag2-mcap-raw"] = rw.write_rosbag2(root / "r2_mcap", frames, storage="mcap")
+    out["rosbag2-sqlite3-jpeg"] = rw.write_rosbag2(root / "r2_sqlite_j", frames, "jpeg")
     out["db3-raw"] = next((root / "r2_sqlite").glob("*.db3"))
     return out
 

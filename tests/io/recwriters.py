@@ -48,13 +48,24 @@ def _pad(rows: np.ndarray, pad: int) -> tuple[bytes, int]:
 
 def raw_color(frame: RgbdFrame, encoding: str, pad: int = 0) -> dict[str, Any]:
     c = frame.color
-    conv = {"rgb8": None, "bgr8": cv2.COLOR_RGB2BGR, "rgba8": cv2.COLOR_RGB2RGBA,
-            "bgra8": cv2.COLOR_RGB2BGRA, "mono8": cv2.COLOR_RGB2GRAY}[encoding]  # fmt: skip
+    conv = {
+        "rgb8": None,
+        "bgr8": cv2.COLOR_RGB2BGR,
+        "rgba8": cv2.COLOR_RGB2RGBA,
+        "bgra8": cv2.COLOR_RGB2BGRA,
+        "mono8": cv2.COLOR_RGB2GRAY,
+    }[encoding]
     img = c if conv is None else cv2.cvtColor(c, conv)
     rows = np.ascontiguousarray(img).reshape(frame.height, -1)
     data, step = _pad(rows, pad)
-    return {"height": frame.height, "width": frame.width, "encoding": encoding,
-            "is_bigendian": 0, "step": step, "data": data}  # fmt: skip
+    return {
+        "height": frame.height,
+        "width": frame.width,
+        "encoding": encoding,
+        "is_bigendian": 0,
+        "step": step,
+        "data": data,
+    }
 
 
 def raw_depth(frame: RgbdFrame, encoding: str, pad: int = 0, big: bool = False) -> dict[str, Any]:
@@ -64,8 +75,14 @@ def raw_depth(frame: RgbdFrame, encoding: str, pad: int = 0, big: bool = False) 
         arr = _depth_u16(frame).astype(">u2" if big else "<u2")
     rows = np.ascontiguousarray(arr).view(np.uint8).reshape(frame.height, -1)
     data, step = _pad(rows, pad)
-    return {"height": frame.height, "width": frame.width, "encoding": encoding,
-            "is_bigendian": int(big), "step": step, "data": data}  # fmt: skip
+    return {
+        "height": frame.height,
+        "width": frame.width,
+        "encoding": encoding,
+        "is_bigendian": int(big),
+        "step": step,
+        "data": data,
+    }
 
 
 def compressed_color(frame: RgbdFrame, fmt: str) -> dict[str, Any]:
@@ -118,11 +135,16 @@ def frame_payloads(frame: RgbdFrame, variant: str) -> tuple[dict[str, Any], dict
 
 def topics_for(ns: str, variant: str) -> dict[str, str]:
     if variant in COMPRESSED:
-        return {"color": f"{ns}/color/image_raw/compressed",
-                "depth": f"{ns}/aligned_depth_to_color/image_raw/compressedDepth",
-                "info": f"{ns}/color/camera_info"}  # fmt: skip
-    return {"color": f"{ns}/color/image_raw", "depth": f"{ns}/aligned_depth_to_color/image_raw",
-            "info": f"{ns}/color/camera_info"}  # fmt: skip
+        return {
+            "color": f"{ns}/color/image_raw/compressed",
+            "depth": f"{ns}/aligned_depth_to_color/image_raw/compressedDepth",
+            "info": f"{ns}/color/camera_info",
+        }
+    return {
+        "color": f"{ns}/color/image_raw",
+        "depth": f"{ns}/aligned_depth_to_color/image_raw",
+        "info": f"{ns}/color/camera_info",
+    }
 
 
 # --- rosbags messages ---------------------------------------------------------------------------
@@ -140,8 +162,9 @@ def _header(store: Any, stamp_ns: int, frame_id: str, ros1: bool) -> Any:
     return h(seq=0, stamp=t, frame_id=frame_id) if ros1 else h(stamp=t, frame_id=frame_id)
 
 
-def ros_message(store: Any, kind: str, fields: dict[str, Any], stamp_ns: int, frame_id: str,
-                ros1: bool) -> tuple[str, Any]:  # fmt: skip
+def ros_message(
+    store: Any, kind: str, fields: dict[str, Any], stamp_ns: int, frame_id: str, ros1: bool
+) -> tuple[str, Any]:
     """(msgtype, rosbags message) for kind 'image', 'compressed' or 'info'."""
     hdr = _header(store, stamp_ns, frame_id, ros1)
     if kind == "image":
@@ -163,13 +186,22 @@ def ros_message(store: Any, kind: str, fields: dict[str, Any], stamp_ns: int, fr
     if ros1:
         arrays = {key.upper(): v for key, v in arrays.items()}
     cls = store.types["sensor_msgs/msg/CameraInfo"]
-    msg = cls(header=hdr, height=fields["height"], width=fields["width"],
-              distortion_model="plumb_bob", binning_x=0, binning_y=0, roi=roi, **arrays)  # fmt: skip
+    msg = cls(
+        header=hdr,
+        height=fields["height"],
+        width=fields["width"],
+        distortion_model="plumb_bob",
+        binning_x=0,
+        binning_y=0,
+        roi=roi,
+        **arrays,
+    )
     return "sensor_msgs/msg/CameraInfo", msg
 
 
-def ros_stream(frames: Iterable[RgbdFrame], variant: str, ns: str, ros1: bool,
-               skip: Sequence[str] = ()) -> Iterable[tuple[str, int, str, Any]]:  # fmt: skip
+def ros_stream(
+    frames: Iterable[RgbdFrame], variant: str, ns: str, ros1: bool, skip: Sequence[str] = ()
+) -> Iterable[tuple[str, int, str, Any]]:
     """(topic, log time ns, msgtype, message) for every frame: info, colour, depth."""
     store = _store(ros1)
     topics = topics_for(ns, variant)
@@ -177,8 +209,11 @@ def ros_stream(frames: Iterable[RgbdFrame], variant: str, ns: str, ros1: bool,
     for fr in frames:
         t = round(fr.stamp * 1e9)
         col, dep = frame_payloads(fr, variant)
-        for role, k, fields in (("info", "info", camera_info(fr)), ("color", kind, col),
-                                ("depth", kind, dep)):  # fmt: skip
+        for role, k, fields in (
+            ("info", "info", camera_info(fr)),
+            ("color", kind, col),
+            ("depth", kind, dep),
+        ):
             if role in skip:
                 continue
             msgtype, msg = ros_message(store, k, fields, t, fr.frame_id, ros1)
@@ -188,21 +223,30 @@ def ros_stream(frames: Iterable[RgbdFrame], variant: str, ns: str, ros1: bool,
 # --- containers ---------------------------------------------------------------------------------
 
 
-def write_mcap_ros(path: Path, frames: Iterable[RgbdFrame], variant: str = "raw", *,
-                   ros1: bool = False, compression: str = "zstd", skip: Sequence[str] = (),
-                   chunk_size: int = 1024 * 1024) -> Path:  # fmt: skip
+def write_mcap_ros(
+    path: Path,
+    frames: Iterable[RgbdFrame],
+    variant: str = "raw",
+    *,
+    ros1: bool = False,
+    compression: str = "zstd",
+    skip: Sequence[str] = (),
+    chunk_size: int = 1024 * 1024,
+) -> Path:
     """MCAP with profile ros2 (ros2msg/cdr) or ros1 (ros1msg/ros1), serialised by rosbags."""
     from mcap.writer import CompressionType, Writer
 
     store = _store(ros1)
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-            "none": CompressionType.NONE}[compression]  # fmt: skip
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
+        compression
+    ]
     with path.open("wb") as f:
         w = Writer(f, compression=comp, chunk_size=chunk_size)
         w.start(profile="ros1" if ros1 else "ros2", library="tcmap-tests")
         channels: dict[str, int] = {}
-        for topic, t, msgtype, msg in ros_stream(frames, variant, ROS1_NS if ros1 else ROS2_NS,
-                                                 ros1, skip):  # fmt: skip
+        for topic, t, msgtype, msg in ros_stream(
+            frames, variant, ROS1_NS if ros1 else ROS2_NS, ros1, skip
+        ):
             if topic not in channels:
                 text, _ = store.generate_msgdef(msgtype, ros_version=1 if ros1 else 2)
                 name = msgtype.replace("/msg/", "/") if ros1 else msgtype
@@ -222,20 +266,30 @@ def write_mcap_ros2_native(path: Path, frames: Iterable[RgbdFrame]) -> Path:
     topics = topics_for(ROS2_NS, "raw")
     with path.open("wb") as f:
         w = Writer(f)
-        schemas = {m: w.register_msgdef(m, store.generate_msgdef(m, ros_version=2)[0])
-                   for m in ("sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo")}  # fmt: skip
+        schemas = {
+            m: w.register_msgdef(m, store.generate_msgdef(m, ros_version=2)[0])
+            for m in ("sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo")
+        }
         for fr in frames:
             t = round(fr.stamp * 1e9)
             hdr = {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": fr.frame_id}
             col, dep = frame_payloads(fr, "raw")
             info = camera_info(fr)
-            info_msg = {"header": hdr, "height": info["height"], "width": info["width"],
-                        "distortion_model": "plumb_bob", "d": [0.0] * 5, "k": info["k"],
-                        "r": np.eye(3).ravel().tolist(), "p": [0.0] * 12}  # fmt: skip
+            info_msg = {
+                "header": hdr,
+                "height": info["height"],
+                "width": info["width"],
+                "distortion_model": "plumb_bob",
+                "d": [0.0] * 5,
+                "k": info["k"],
+                "r": np.eye(3).ravel().tolist(),
+                "p": [0.0] * 12,
+            }
             w.write_message(topics["info"], schemas["sensor_msgs/msg/CameraInfo"], info_msg, t, t)
             for role, fields in (("color", col), ("depth", dep)):
-                w.write_message(topics[role], schemas["sensor_msgs/msg/Image"],
-                                {"header": hdr, **fields}, t, t)  # fmt: skip
+                w.write_message(
+                    topics[role], schemas["sensor_msgs/msg/Image"], {"header": hdr, **fields}, t, t
+                )
         w.finish()
     return path
 
@@ -254,23 +308,59 @@ def write_mcap_protobuf(path: Path, frames: Iterable[RgbdFrame], variant: str = 
             t = round(fr.stamp * 1e9)
             ts = Timestamp(seconds=t // 10**9, nanos=t % 10**9)
             info = camera_info(fr)
-            w.write_message("/camera/color/calibration", CameraCalibration(
-                timestamp=ts, frame_id=fr.frame_id, width=info["width"], height=info["height"],
-                K=info["k"]), log_time=t, publish_time=t)  # fmt: skip
+            w.write_message(
+                "/camera/color/calibration",
+                CameraCalibration(
+                    timestamp=ts,
+                    frame_id=fr.frame_id,
+                    width=info["width"],
+                    height=info["height"],
+                    K=info["k"],
+                ),
+                log_time=t,
+                publish_time=t,
+            )
             if variant == "jpeg":
                 c = compressed_color(fr, "jpeg")
-                w.write_message("/camera/color/image", CompressedImage(
-                    timestamp=ts, frame_id=fr.frame_id, format="jpeg", data=c["data"]),
-                    log_time=t, publish_time=t)  # fmt: skip
+                w.write_message(
+                    "/camera/color/image",
+                    CompressedImage(
+                        timestamp=ts, frame_id=fr.frame_id, format="jpeg", data=c["data"]
+                    ),
+                    log_time=t,
+                    publish_time=t,
+                )
             else:
                 c = raw_color(fr, "rgb8")
-                w.write_message("/camera/color/image", RawImage(
-                    timestamp=ts, frame_id=fr.frame_id, width=c["width"], height=c["height"],
-                    encoding="rgb8", step=c["step"], data=c["data"]), log_time=t, publish_time=t)  # fmt: skip
+                w.write_message(
+                    "/camera/color/image",
+                    RawImage(
+                        timestamp=ts,
+                        frame_id=fr.frame_id,
+                        width=c["width"],
+                        height=c["height"],
+                        encoding="rgb8",
+                        step=c["step"],
+                        data=c["data"],
+                    ),
+                    log_time=t,
+                    publish_time=t,
+                )
             d = raw_depth(fr, "16UC1")
-            w.write_message("/camera/depth/image", RawImage(
-                timestamp=ts, frame_id=fr.frame_id, width=d["width"], height=d["height"],
-                encoding="16UC1", step=d["step"], data=d["data"]), log_time=t, publish_time=t)  # fmt: skip
+            w.write_message(
+                "/camera/depth/image",
+                RawImage(
+                    timestamp=ts,
+                    frame_id=fr.frame_id,
+                    width=d["width"],
+                    height=d["height"],
+                    encoding="16UC1",
+                    step=d["step"],
+                    data=d["data"],
+                ),
+                log_time=t,
+                publish_time=t,
+            )
         w.finish()
     return path
 
@@ -285,15 +375,24 @@ def write_mcap_json(path: Path, frames: Iterable[RgbdFrame]) -> Path:
         schema = json.dumps({"type": "object"}).encode()
         s_img = w.register_schema("foxglove.RawImage", "jsonschema", schema)
         s_cal = w.register_schema("foxglove.CameraCalibration", "jsonschema", schema)
-        ch = {"color": w.register_channel("/cam/color", "json", s_img),
-              "depth": w.register_channel("/cam/depth", "json", s_img),
-              "info": w.register_channel("/cam/calibration", "json", s_cal)}  # fmt: skip
+        ch = {
+            "color": w.register_channel("/cam/color", "json", s_img),
+            "depth": w.register_channel("/cam/depth", "json", s_img),
+            "info": w.register_channel("/cam/calibration", "json", s_cal),
+        }
         for fr in frames:
             t = round(fr.stamp * 1e9)
             ts = {"sec": t // 10**9, "nsec": t % 10**9}
             info = camera_info(fr)
-            msgs = {"info": {"timestamp": ts, "frame_id": fr.frame_id, "width": info["width"],
-                             "height": info["height"], "K": info["k"]}}  # fmt: skip
+            msgs = {
+                "info": {
+                    "timestamp": ts,
+                    "frame_id": fr.frame_id,
+                    "width": info["width"],
+                    "height": info["height"],
+                    "K": info["k"],
+                }
+            }
             for role, fields in (
                 ("color", raw_color(fr, "rgb8")),
                 ("depth", raw_depth(fr, "16UC1")),
@@ -307,8 +406,9 @@ def write_mcap_json(path: Path, frames: Iterable[RgbdFrame]) -> Path:
     return path
 
 
-def write_bag(path: Path, frames: Iterable[RgbdFrame], variant: str = "raw",
-              skip: Sequence[str] = ()) -> Path:  # fmt: skip
+def write_bag(
+    path: Path, frames: Iterable[RgbdFrame], variant: str = "raw", skip: Sequence[str] = ()
+) -> Path:
     """ROS 1 bag v2.0 through rosbags' writer, RealSense ROS 1 names."""
     from rosbags.rosbag1 import Writer
 
@@ -322,8 +422,9 @@ def write_bag(path: Path, frames: Iterable[RgbdFrame], variant: str = "raw",
     return path
 
 
-def write_rosbag2(path: Path, frames: Iterable[RgbdFrame], variant: str = "raw",
-                  storage: str = "sqlite3") -> Path:  # fmt: skip
+def write_rosbag2(
+    path: Path, frames: Iterable[RgbdFrame], variant: str = "raw", storage: str = "sqlite3"
+) -> Path:
     """rosbag2 directory (sqlite3 or mcap storage) through rosbags' writer."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 

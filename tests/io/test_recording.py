@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 from tcmap_cli.errors import InputError, RecordingError
 from tcmap_cli.io import PairingStats, open_recording
 from tcmap_cli.perception import MeshOptions, SegmentOptions, parse_color, perceive
-from tests.io import recwriters as W
+from tests.io import recwriters as rw
 from tests.io.conftest import N_FRAMES
 from tests.io.scene import OBJECT_RGB, make_frame
 
@@ -20,12 +20,21 @@ SEG = SegmentOptions(color_lab=parse_color("#{:02x}{:02x}{:02x}".format(*OBJECT_
 MESH = MeshOptions(nodes=300)
 
 ALL_KEYS = [
-    *(f"mcap-ros2-{v}" for v in W.VARIANTS),
-    *(f"bag-{v}" for v in W.VARIANTS),
-    "mcap-ros1-raw", "mcap-ros1-jpeg", "mcap-ros2-lz4", "mcap-ros2-nochunkcomp",
-    "mcap-ros2-native", "mcap-protobuf-raw", "mcap-protobuf-jpeg", "mcap-json-raw",
-    "rosbag2-sqlite3-raw", "rosbag2-mcap-raw", "rosbag2-sqlite3-jpeg", "db3-raw",
-]  # fmt: skip
+    *(f"mcap-ros2-{v}" for v in rw.VARIANTS),
+    *(f"bag-{v}" for v in rw.VARIANTS),
+    "mcap-ros1-raw",
+    "mcap-ros1-jpeg",
+    "mcap-ros2-lz4",
+    "mcap-ros2-nochunkcomp",
+    "mcap-ros2-native",
+    "mcap-protobuf-raw",
+    "mcap-protobuf-jpeg",
+    "mcap-json-raw",
+    "rosbag2-sqlite3-raw",
+    "rosbag2-mcap-raw",
+    "rosbag2-sqlite3-jpeg",
+    "db3-raw",
+]
 
 
 def _read(path, **kw):
@@ -95,7 +104,7 @@ def test_depth_scale_and_intrinsics_overrides(recordings, scene_frames):
 
 def test_truncated_mcap_yields_the_frames_before_the_cut(tmp_path, caplog):
     frames = [make_frame(k) for k in range(6)]
-    path = W.write_mcap_ros(tmp_path / "full.mcap", frames, compression="none", chunk_size=4096)
+    path = rw.write_mcap_ros(tmp_path / "full.mcap", frames, compression="none", chunk_size=4096)
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.6)])
@@ -113,11 +122,11 @@ def test_pairing_nearest_stamp_counts_drops(tmp_path):
     from rosbags.rosbag1 import Writer
 
     frames = [make_frame(k, 32, 24) for k in range(6)]
-    store = W._store(True)
+    store = rw._store(True)
     path = tmp_path / "jitter.bag"
     with Writer(path) as w:
         conns = {}
-        for topic, t, msgtype, msg in W.ros_stream(frames, "raw", W.ROS1_NS, True):
+        for topic, t, msgtype, msg in rw.ros_stream(frames, "raw", rw.ROS1_NS, True):
             k = round((t / 1e9 - 100.0) / 0.1)
             if "depth" in topic:
                 if k == 2:
@@ -142,15 +151,18 @@ def test_pairing_nearest_stamp_counts_drops(tmp_path):
 
 def test_overrides_choose_other_streams_and_bad_override_lists_candidates(tmp_path):
     frames = [make_frame(k, 32, 24) for k in range(2)]
-    path = W.write_bag(tmp_path / "r.bag", frames)
+    path = rw.write_bag(tmp_path / "r.bag", frames)
     with open_recording(path, color_topic="/camera/color/image_raw") as rec:
         assert rec.streams.color == "/camera/color/image_raw"
-    with pytest.raises(RecordingError, match=r"--depth-topic '/nope' is not a image topic.*"
-                       r"candidates: /camera/color/image_raw"):  # fmt: skip
+    with pytest.raises(
+        RecordingError,
+        match=r"--depth-topic '/nope' is not a image topic.*"
+        r"candidates: /camera/color/image_raw",
+    ):
         open_recording(path, depth_topic="/nope")
     with pytest.raises(InputError, match="--intrinsics 'a,b': expected four numbers"):
         open_recording(path, intrinsics="a,b")
-    with pytest.raises(InputError, match="--depth-scale -1.0: must be > 0"):
+    with pytest.raises(InputError, match=r"--depth-scale -1\.0: must be > 0"):
         open_recording(path, depth_scale=-1.0)
 
 
@@ -176,7 +188,7 @@ def test_real_tum_mcap_and_bag_agree_with_right_units_and_intrinsics(realdata_di
     assert 0.5 < valid.mean() < 0.8  # Kinect v1 holes
     # TUM fr1 desk: metres, not mm (1000x) nor TUM's 1/5000 (0.2x)
     assert 1.2 < float(np.median(f.depth[valid])) < 1.8
-    assert 0.4 < float(f.depth[valid].min()) and float(f.depth[valid].max()) < 10.0  # Kinect v1
+    assert float(f.depth[valid].min()) > 0.4 and float(f.depth[valid].max()) < 10.0  # Kinect v1
 
 
 def test_real_compressed_and_foxglove_frames(realdata_dir):

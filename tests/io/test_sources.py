@@ -10,7 +10,7 @@ import pytest
 from tcmap_cli.errors import RecordingError
 from tcmap_cli.io import open_recording
 from tcmap_cli.io.sources import detect_container
-from tests.io import recwriters as W
+from tests.io import recwriters as rw
 from tests.io.scene import make_frame
 
 
@@ -50,7 +50,7 @@ def test_text_file_named_bag(tmp_path):
 
 
 def test_bag_content_under_another_name(tmp_path):
-    p = W.write_bag(tmp_path / "r.bag", _frames())
+    p = rw.write_bag(tmp_path / "r.bag", _frames())
     q = tmp_path / "r.dat"
     q.write_bytes(p.read_bytes())
     with pytest.raises(RecordingError, match=r"r\.dat: is a ROS 1 bag; rename it to end in \.bag"):
@@ -83,12 +83,12 @@ def test_finished_mcap_without_messages(tmp_path):
 
 
 def test_directory_without_metadata(tmp_path):
-    with pytest.raises(RecordingError, match="is not a rosbag2 recording \\(no metadata.yaml\\)"):
+    with pytest.raises(RecordingError, match=r"is not a rosbag2 recording \(no metadata\.yaml\)"):
         open_recording(tmp_path)
 
 
 def test_corrupt_bag_body(tmp_path):
-    p = W.write_bag(tmp_path / "r.bag", _frames())
+    p = rw.write_bag(tmp_path / "r.bag", _frames())
     data = bytearray(p.read_bytes())
     q = tmp_path / "broken.bag"
     q.write_bytes(bytes(data[:200]))
@@ -98,17 +98,22 @@ def test_corrupt_bag_body(tmp_path):
 
 @pytest.mark.parametrize("missing", ["depth", "color"])
 def test_missing_stream(tmp_path, missing):
-    p = W.write_mcap_ros(tmp_path / "m.mcap", _frames(), skip=[missing])
+    p = rw.write_mcap_ros(tmp_path / "m.mcap", _frames(), skip=[missing])
     role = {"depth": "depth", "color": "colour"}[missing]
-    with pytest.raises(RecordingError, match=rf"m\.mcap: no {role} stream found \(image topics: "
-                       rf"/camera/camera/.*choose one with --{missing}-topic"):  # fmt: skip
+    with pytest.raises(
+        RecordingError,
+        match=rf"m\.mcap: no {role} stream found \(image topics: "
+        rf"/camera/camera/.*choose one with --{missing}-topic",
+    ):
         open_recording(p)
 
 
 def test_missing_camera_info_needs_intrinsics(tmp_path):
-    p = W.write_bag(tmp_path / "noinfo.bag", _frames(), skip=["info"])
-    with pytest.raises(RecordingError, match="no camera info topic; give the intrinsics with "
-                       "--intrinsics fx,fy,cx,cy"):  # fmt: skip
+    p = rw.write_bag(tmp_path / "noinfo.bag", _frames(), skip=["info"])
+    with pytest.raises(
+        RecordingError,
+        match="no camera info topic; give the intrinsics with --intrinsics fx,fy,cx,cy",
+    ):
         open_recording(p)
     with open_recording(p, intrinsics="30,30,16,12") as rec:
         assert rec.streams.info is None
@@ -116,7 +121,7 @@ def test_missing_camera_info_needs_intrinsics(tmp_path):
 
 
 def test_no_image_topics(tmp_path):
-    p = W.write_bag(tmp_path / "info_only.bag", _frames(), skip=["color", "depth"])
+    p = rw.write_bag(tmp_path / "info_only.bag", _frames(), skip=["color", "depth"])
     with pytest.raises(
         RecordingError, match=r"no image topics \(topics: /camera/color/camera_info"
     ):
@@ -127,11 +132,11 @@ def _bag_with(tmp_path, name, mutate):
     """A bag whose colour messages are changed by ``mutate(msg)``."""
     from rosbags.rosbag1 import Writer
 
-    store = W._store(True)
+    store = rw._store(True)
     path = tmp_path / name
     with Writer(path) as w:
         conns = {}
-        for topic, t, msgtype, msg in W.ros_stream(_frames(), "raw", W.ROS1_NS, True):
+        for topic, t, msgtype, msg in rw.ros_stream(_frames(), "raw", rw.ROS1_NS, True):
             if topic == "/camera/color/image_raw":
                 mutate(msg)
             if topic not in conns:
@@ -145,9 +150,13 @@ def test_unknown_encoding(tmp_path):
         msg.encoding = "yuv422"
 
     p = _bag_with(tmp_path, "yuv.bag", mutate)
-    with open_recording(p) as rec, pytest.raises(
-        RecordingError, match=r"yuv\.bag: /camera/color/image_raw: unknown colour encoding 'yuv422'"
-    ):  # fmt: skip
+    with (
+        open_recording(p) as rec,
+        pytest.raises(
+            RecordingError,
+            match=r"yuv\.bag: /camera/color/image_raw: unknown colour encoding 'yuv422'",
+        ),
+    ):
         list(rec.frames())
 
 
@@ -156,10 +165,14 @@ def test_short_buffer(tmp_path):
         msg.data = msg.data[:-100]
 
     p = _bag_with(tmp_path, "short.bag", mutate)
-    with open_recording(p) as rec, pytest.raises(
-        RecordingError, match=r"short\.bag: /camera/color/image_raw: short buffer: 2204 bytes for "
-        r"a 32x24 'rgb8' image with step 96 \(needs 2304\)"
-    ):  # fmt: skip
+    with (
+        open_recording(p) as rec,
+        pytest.raises(
+            RecordingError,
+            match=r"short\.bag: /camera/color/image_raw: short buffer: 2204 bytes for "
+            r"a 32x24 'rgb8' image with step 96 \(needs 2304\)",
+        ),
+    ):
         list(rec.frames())
 
 

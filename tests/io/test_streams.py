@@ -28,12 +28,18 @@ REALSENSE_ROS2 = [
     img("/camera/camera/color/image_raw/compressed", "rgb8; jpeg compressed bgr8", CMP),
     img("/camera/camera/depth/image_rect_raw", "16UC1"),
     img("/camera/camera/aligned_depth_to_color/image_raw", "16UC1"),
-    img("/camera/camera/aligned_depth_to_color/image_raw/compressedDepth",
-        "16UC1; compressedDepth png", CMP),
+    img(
+        "/camera/camera/aligned_depth_to_color/image_raw/compressedDepth",
+        "16UC1; compressedDepth png",
+        CMP,
+    ),
     img("/camera/camera/infra1/image_rect_raw", "mono8"),
-]  # fmt: skip
-INFOS = [info("/camera/camera/color/camera_info"), info("/camera/camera/depth/camera_info"),
-         info("/camera/camera/aligned_depth_to_color/camera_info")]  # fmt: skip
+]
+INFOS = [
+    info("/camera/camera/color/camera_info"),
+    info("/camera/camera/depth/camera_info"),
+    info("/camera/camera/aligned_depth_to_color/camera_info"),
+]
 
 
 def test_realsense_ros2_prefers_aligned_raw_depth_and_colour_info():
@@ -57,17 +63,24 @@ def test_roles_from_encodings_when_names_say_nothing():
 
 
 def test_ties_list_the_candidates():
-    images = [img("/cam1/color/image_raw", "rgb8"), img("/cam2/color/image_raw", "rgb8"),
-              img("/cam1/aligned_depth_to_color/image_raw", "16UC1")]  # fmt: skip
-    with pytest.raises(RecordingError, match=r"r\.bag: several colour streams: "
-                       r"/cam1/color/image_raw, /cam2/color/image_raw; choose one with "
-                       r"--color-topic"):  # fmt: skip
+    images = [
+        img("/cam1/color/image_raw", "rgb8"),
+        img("/cam2/color/image_raw", "rgb8"),
+        img("/cam1/aligned_depth_to_color/image_raw", "16UC1"),
+    ]
+    with pytest.raises(
+        RecordingError,
+        match=r"r\.bag: several colour streams: "
+        r"/cam1/color/image_raw, /cam2/color/image_raw; choose one with "
+        r"--color-topic",
+    ):
         choose_streams("r.bag", images, [info("/cam1/color/camera_info")])
-    s = choose_streams("r.bag", images, [info("/cam1/color/camera_info")],
-                       color_topic="/cam2/color/image_raw")  # fmt: skip
+    s = choose_streams(
+        "r.bag", images, [info("/cam1/color/camera_info")], color_topic="/cam2/color/image_raw"
+    )
     assert s.color == "/cam2/color/image_raw"
     infos = [info("/x/camera_info"), info("/y/camera_info")]
-    with pytest.raises(RecordingError, match="several camera info topics: .*--info-topic"):
+    with pytest.raises(RecordingError, match=r"several camera info topics: .*--info-topic"):
         choose_streams("r.bag", images[:1] + images[2:], infos)
 
 

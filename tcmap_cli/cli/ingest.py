@@ -47,8 +47,15 @@ def ingest(
     seg = segment_options_from(kw)
     quiet = bool((ctx.obj or {}).get("quiet"))
     with open_from_options(rec, kw) as recording:
-        bar = tqdm(total=recording.n_color, unit="frame", file=sys.stderr, disable=quiet,
-                   desc="ingest", leave=False)  # fmt: skip
+        # disable=None: a bar on terminals only, not in logs or pipes
+        bar = tqdm(
+            total=recording.n_color,
+            unit="frame",
+            file=sys.stderr,
+            disable=True if quiet else None,
+            desc="ingest",
+            leave=False,
+        )
         with bar:
             summary = ingest_recording(
                 recording, out, seg, MeshOptions(nodes=nodes), save_masks=save_masks,

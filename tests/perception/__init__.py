@@ -1,0 +1,1 @@
+"""Test package (packages let test modules share basenames across folders)."""

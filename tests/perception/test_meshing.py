@@ -1,0 +1,109 @@
+"""Grid meshing: size, geometry against the analytic surface, mesh quality, skips."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from tcmap_cli.errors import FrameSkipped, InputError
+from tcmap_cli.perception import MeshOptions, mesh_from_depth
+from tests.io.scene import WALL_DEPTH_M, make_frame
+
+
+def _truth_mask(frame):
+    return np.any(frame.color != 128, axis=2)
+
+
+def _surface_depth(frame, u, v):
+    """Analytic depth of the scene's sheet at pixel (u, v) (tests/io/scene.py)."""
+    w, h = frame.width, frame.height
+    x = (u - w / 2) / (w / 2)
+    y = (v - h / 2) / (h / 2)
+    bend = 0.05 + 0.02 * frame.index
+    return 0.8 - bend * (1 - x**2) + 0.03 * y
+
+
+def _quality(mesh):
+    f = mesh.faces
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    v = mesh.vertices[f]
+    lengths = np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)
+    # radius ratio style quality: 4√3·area / Σ l²  (1 for equilateral)
+    q = 4 * np.sqrt(3) * mesh.face_areas / (lengths**2).sum(axis=1)
+    return counts, q
+
+
+@pytest.mark.parametrize("nodes", [150, 500, 1500])
+def test_vertex_count_within_15_percent_and_geometry(nodes):
+    frame = make_frame(2, 320, 240)
+    mesh = mesh_from_depth(frame, _truth_mask(frame), MeshOptions(nodes=nodes))
+    assert abs(mesh.n_vertices - nodes) <= 0.15 * nodes
+    k = frame.intrinsics
+    x, y, z = mesh.vertices.T
+    u = k.fx * x / z + k.cx
+    v = k.fy * y / z + k.cy
+    assert np.allclose(u, np.round(u), atol=1e-6) and np.allclose(v, np.round(v), atol=1e-6)
+    # median-of-window depth on a smooth sheet: within a few mm of the analytic surface
+    err = np.abs(z - _surface_depth(frame, u, v))
+    assert np.max(err) < 2e-3 and np.median(err) < 5e-4  # depth is quantised to 1 mm
+
+
+def test_mesh_quality_single_component_oriented_towards_camera():
+    frame = make_frame(1, 640, 480)
+    mesh = mesh_from_depth(frame, _truth_mask(frame), MeshOptions())
+    assert mesh.n_components == 1
+    counts, q = _quality(mesh)
+    assert counts.max() <= 2  # every edge borders at most two faces
+    assert np.median(q) > 0.85 and q.min() > 0.75  # right-isoceles grid triangles: 0.866
+    assert (mesh.face_areas > 0).all()
+    normals = mesh.face_normals_scaled
+    assert (normals[:, 2] < 0).all()  # counter-clockwise seen from the camera
+    # the sheet's area: within 10 % of the mask's back-projected area (boundary shrinks ≤ 1 stride)
+    k = frame.intrinsics
+    z = frame.depth[_truth_mask(frame)]
+    pixel_area = (z / k.fx) * (z / k.fy)
+    assert 0.92 < mesh.area / pixel_area.sum() < 1.0
+
+
+def test_depth_discontinuity_is_cut_and_largest_part_kept():
+    frame = make_frame(0, 320, 240)
+    depth = frame.depth.copy()
+    depth[:, :110] = WALL_DEPTH_M  # the left part of the sheet jumps back to the wall
+    jumped = replace(frame, depth=depth)
+    mask = _truth_mask(frame)
+    mesh = mesh_from_depth(jumped, mask, MeshOptions(nodes=400))
+    z = mesh.vertices[:, 2]
+    assert z.max() < 1.0  # only the near part survives, no triangle bridges the jump
+    assert mesh.n_components == 1
+
+
+def test_small_object_gives_what_it_has():
+    frame = make_frame(0, 32, 24)
+    mesh = mesh_from_depth(frame, _truth_mask(frame), MeshOptions(nodes=2000))
+    assert 30 <= mesh.n_vertices < 2000
+
+
+def test_skips_with_reasons():
+    frame = make_frame(0)
+    mask = _truth_mask(frame)
+    with pytest.raises(FrameSkipped, match="empty mask: no pixel matched the object colour"):
+        mesh_from_depth(frame, np.zeros_like(mask), MeshOptions())
+    zero = replace(frame, depth=np.full_like(frame.depth, np.nan))
+    with pytest.raises(FrameSkipped, match=r"no valid depth inside the mask \(\d+ mask pixels, 0"):
+        mesh_from_depth(zero, mask, MeshOptions())
+    tiny = np.zeros_like(mask)
+    tiny[60:63, 80:83] = True
+    with pytest.raises(FrameSkipped, match=r"no usable mesh: \d+ vertices .*need 30"):
+        mesh_from_depth(frame, tiny, MeshOptions())
+    with pytest.raises(InputError, match="mask shape"):
+        mesh_from_depth(frame, mask[:10], MeshOptions())
+
+
+def test_bad_options():
+    with pytest.raises(InputError, match="--nodes 3: need at least 10"):
+        MeshOptions(nodes=3)
+    with pytest.raises(InputError, match=r"stride 0\.5: must be >= 1 pixel"):
+        MeshOptions(stride=0.5)

@@ -1,0 +1,97 @@
+"""CIELAB segmentation: accuracy against the synthetic ground truth, automatic colour, options."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from tcmap_cli.errors import InputError, PerceptionError
+from tcmap_cli.io.frames import RgbdFrame
+from tcmap_cli.perception import SegmentOptions, auto_color, lab_to_hex, parse_color, segment
+from tcmap_cli.perception.segment import lab_distance2, rgb_to_lab
+from tests.io.scene import OBJECT_RGB, make_frame
+
+
+def _truth(frame: RgbdFrame) -> np.ndarray:
+    return np.any(frame.color != 128, axis=2)
+
+
+def _iou(a, b):
+    return (a & b).sum() / (a | b).sum()
+
+
+def test_parse_color_hex_and_lab():
+    lab = parse_color("#ff0000")
+    assert lab == pytest.approx((53.24, 80.09, 67.20), abs=0.05)  # CIELAB of sRGB red (D65)
+    assert parse_color("50,10,-20") == (50.0, 10.0, -20.0)
+    assert lab_to_hex(lab) == "#ff0000"
+    with pytest.raises(InputError, match=r"--color 'red': expected '#RRGGBB' or 'L,a,b'"):
+        parse_color("red")
+    with pytest.raises(InputError, match=r"--color '150,0,0'"):
+        parse_color("150,0,0")
+
+
+def test_lut_distance_matches_float_delta_e():
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, size=(20, 30, 3), dtype=np.uint8)
+    import cv2
+
+    lab8 = cv2.cvtColor(img, cv2.COLOR_RGB2Lab)
+    lab = (40.0, 30.0, -10.0)
+    d = lab8.astype(np.float64) - [lab[0] * 255 / 100, lab[1] + 128, lab[2] + 128]
+    d[..., 0] *= 0.5 * 100 / 255
+    want = (d**2).sum(axis=2)
+    got = lab_distance2(lab8, lab, 0.5).astype(np.float64)
+    np.testing.assert_allclose(got, np.minimum(want, 65535), atol=1.6)
+
+
+def test_segment_matches_ground_truth_at_full_resolution():
+    frame = make_frame(1, 640, 480)
+    mask = segment(frame, SegmentOptions(color_lab=rgb_to_lab(OBJECT_RGB)))
+    assert mask.dtype == bool and mask.shape == (480, 640)
+    assert _iou(mask, _truth(frame)) > 0.995
+
+
+def test_auto_color_finds_the_object_and_segment_uses_it():
+    frame = make_frame(0)
+    lab = auto_color(frame)
+    # shading 0.8..1.0 of the base colour: the median is close to it
+    assert np.linalg.norm(np.subtract(lab, rgb_to_lab(OBJECT_RGB))) < 8
+    assert _iou(segment(frame, SegmentOptions()), _truth(frame)) > 0.99
+
+
+def test_largest_component_and_speckle_removal():
+    frame = make_frame(0)
+    color = frame.color.copy()
+    color[5:9, 5:9] = OBJECT_RGB  # a small blob far from the object: a second component
+    color[60, 150] = OBJECT_RGB  # a single-pixel speckle
+    noisy = replace(frame, color=color)
+    mask = segment(noisy, SegmentOptions(color_lab=rgb_to_lab(OBJECT_RGB)))
+    assert not mask[5:9, 5:9].any() and not mask[60, 150]
+    assert _iou(mask, _truth(frame)) > 0.99
+
+
+def test_depth_range_cuts_the_mask():
+    frame = make_frame(0)
+    opts = SegmentOptions(color_lab=rgb_to_lab(OBJECT_RGB), depth_range=(0.0, 0.76))
+    mask = segment(frame, opts)
+    assert mask.any()
+    assert np.nanmax(frame.depth[mask]) <= 0.76
+    assert mask.sum() < _truth(frame).sum()
+
+
+def test_no_object_colour():
+    frame = make_frame(0)
+    grey = replace(frame, color=np.full_like(frame.color, 128))
+    with pytest.raises(PerceptionError, match=r"no saturated colour to segment .*--color"):
+        auto_color(grey)
+    assert not segment(grey, SegmentOptions(color_lab=rgb_to_lab(OBJECT_RGB))).any()
+
+
+def test_bad_options():
+    with pytest.raises(InputError, match="--tolerance 0: must be > 0"):
+        SegmentOptions(tolerance=0)
+    with pytest.raises(InputError, match=r"--depth-range 2,1: need 0 <= near < far"):
+        SegmentOptions(depth_range=(2, 1))

@@ -5,7 +5,7 @@ lightness difference weighted by ``lightness_weight`` so shading on a bending ob
 less than hue) of the object colour. The raw mask is opened and closed with elliptic kernels
 (removing speckle and filling pin-holes) and reduced to its largest 8-connected component.
 OpenCV's uint8 Lab conversion is used for speed (≈ 10× faster than scikit-image); it stores
-L·255/100, a+128, b+128, which :func:`lab_distance2` undoes through look-up tables.
+L·255/100, a+128, b+128, which :func:`color_match` undoes in its look-up tables.
 
 Automatic colour (no ``--color``): the dominant saturated colour of a frame, i.e. among pixels
 with valid depth and chroma ≥ ``min_chroma``, the peak of the 10°-hue histogram; the colour is the
@@ -34,6 +34,7 @@ from tcmap_cli.io.frames import RgbdFrame
 __all__ = [
     "SegmentOptions",
     "auto_color",
+    "color_match",
     "lab_to_hex",
     "parse_color",
     "resolve_color",
@@ -113,28 +114,38 @@ def _lab8(color: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return cv2.cvtColor(color, cv2.COLOR_RGB2Lab)
 
 
+#: the ΔE² tolerance is mapped to this many units of an 8-bit table (see ``_within_lut``)
+_UNITS = 250
+
+
 @lru_cache(maxsize=16)
-def _distance_lut(lab: tuple[float, float, float], lightness_weight: float) -> NDArray[np.uint16]:
-    """(256, 1, 3) uint16: per-channel squared ΔE contribution of each uint8 Lab value."""
+def _within_lut(
+    lab: tuple[float, float, float], lightness_weight: float, tolerance: float
+) -> NDArray[np.uint8]:
+    """(256, 1, 3) uint8: per-channel squared ΔE contribution, in units of tolerance² / 250."""
     v = np.arange(256, dtype=np.float64)
     d_l = lightness_weight * (v * 100.0 / 255.0 - lab[0])
     d_a = v - 128.0 - lab[1]
     d_b = v - 128.0 - lab[2]
-    lut = np.stack([d_l**2, d_a**2, d_b**2], axis=1).reshape(256, 1, 3)
-    return np.minimum(np.round(lut), 65535).astype(np.uint16)
+    unit = tolerance**2 / _UNITS
+    lut = np.stack([d_l**2, d_a**2, d_b**2], axis=1).reshape(256, 1, 3) / unit
+    return np.minimum(np.round(lut), 255).astype(np.uint8)
 
 
-def lab_distance2(
-    lab8: NDArray[np.uint8], lab: tuple[float, float, float], lightness_weight: float
-) -> NDArray[np.uint16]:
-    """(H, W) uint16, ΔE² rounded and saturated at 65535: weighted squared CIELAB distance.
+def color_match(
+    lab8: NDArray[np.uint8], lab: tuple[float, float, float], lightness_weight: float,
+    tolerance: float,
+) -> NDArray[np.bool_]:  # fmt: skip
+    """(H, W) bool: pixels whose weighted CIELAB distance to ``lab`` is at most ``tolerance``.
 
-    ``lab8`` is OpenCV's uint8 Lab image; the distance is separable per channel, so three table
-    look-ups and two saturating adds replace the float arithmetic (≈ 4× faster).
+    ``lab8`` is OpenCV's uint8 Lab image. The squared distance is separable per channel, so an
+    8-bit look-up table per channel (in units of tolerance²/250, i.e. ±0.2 % of tolerance²
+    rounding) and two saturating adds replace the float arithmetic: ≈ 0.8 ms instead of ≈ 6 ms
+    at 640×480 on one core. Sums saturate at 255 > 250, so saturation never accepts a pixel.
     """
-    lut = _distance_lut(tuple(float(x) for x in lab), float(lightness_weight))
+    lut = _within_lut(tuple(float(x) for x in lab), float(lightness_weight), float(tolerance))
     c0, c1, c2 = cv2.split(cv2.LUT(lab8, lut))
-    return cv2.add(cv2.add(c0, c1), c2)
+    return cv2.add(cv2.add(c0, c1), c2) <= _UNITS
 
 
 def auto_color(frame: RgbdFrame, opts: SegmentOptions | None = None) -> tuple[float, float, float]:
@@ -199,8 +210,7 @@ def segment(frame: RgbdFrame, opts: SegmentOptions) -> NDArray[np.bool_]:
     """
     opts = resolve_color(frame, opts)
     assert opts.color_lab is not None
-    d2 = lab_distance2(_lab8(frame.color), opts.color_lab, opts.lightness_weight)
-    raw = d2 <= min(65534, round(opts.tolerance**2))
+    raw = color_match(_lab8(frame.color), opts.color_lab, opts.lightness_weight, opts.tolerance)
     if opts.depth_range is not None:
         near, far = opts.depth_range
         with np.errstate(invalid="ignore"):
@@ -210,7 +220,17 @@ def segment(frame: RgbdFrame, opts: SegmentOptions) -> NDArray[np.bool_]:
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _kernel(opts.open_px))
     if opts.close_px > 1:
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, _kernel(opts.close_px))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    return _largest_component(m)
+
+
+def _largest_component(m: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Return the largest 8-connected component of a 0/1 mask.
+
+    Grana's block-based labelling is ≈ 30 % faster than OpenCV's default on these masks.
+    """
+    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        m, 8, cv2.CV_32S, cv2.CCL_GRANA
+    )
     if n <= 1:
         return np.zeros(m.shape, dtype=bool)
     best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))

@@ -10,7 +10,7 @@ import pytest
 from tcmap_cli.errors import InputError, PerceptionError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.perception import SegmentOptions, auto_color, lab_to_hex, parse_color, segment
-from tcmap_cli.perception.segment import lab_distance2, rgb_to_lab
+from tcmap_cli.perception.segment import color_match, rgb_to_lab
 from tests.io.scene import OBJECT_RGB, make_frame
 
 
@@ -33,18 +33,21 @@ def test_parse_color_hex_and_lab():
         parse_color("150,0,0")
 
 
-def test_lut_distance_matches_float_delta_e():
-    rng = np.random.default_rng(0)
-    img = rng.integers(0, 256, size=(20, 30, 3), dtype=np.uint8)
+@pytest.mark.parametrize("tolerance", [5.0, 25.0, 60.0])
+def test_lut_colour_match_equals_float_delta_e_up_to_rounding(tolerance):
     import cv2
 
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, size=(200, 300, 3), dtype=np.uint8)
     lab8 = cv2.cvtColor(img, cv2.COLOR_RGB2Lab)
     lab = (40.0, 30.0, -10.0)
     d = lab8.astype(np.float64) - [lab[0] * 255 / 100, lab[1] + 128, lab[2] + 128]
     d[..., 0] *= 0.5 * 100 / 255
-    want = (d**2).sum(axis=2)
-    got = lab_distance2(lab8, lab, 0.5).astype(np.float64)
-    np.testing.assert_allclose(got, np.minimum(want, 65535), atol=1.6)
+    de = np.sqrt((d**2).sum(axis=2))
+    got = color_match(lab8, lab, 0.5, tolerance)
+    sure_in, sure_out = de < 0.99 * tolerance, de > 1.01 * tolerance
+    assert got[sure_in].all() and not got[sure_out].any()
+    assert sure_in.sum() > 10
 
 
 def test_segment_matches_ground_truth_at_full_resolution():

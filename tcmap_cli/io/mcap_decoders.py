@@ -60,10 +60,13 @@ class Ros2IdlDecoderFactory(DecoderFactory):
 
             store = get_typestore(Stores.EMPTY)
             text = schema.data.decode()
-            # An IDL schema may hold several definitions separated by '=' lines (MCAP spec).
+            # MCAP ros2idl: definitions separated by a line of 80 '=' and an "IDL: pkg/msg/T"
+            # line; rosbags' parser takes neither those nor '#include' lines (all types are here).
             for part in text.split("=" * 80):
-                if part.strip():
-                    store.register(get_types_from_idl(part))
+                lines = [ln for ln in part.splitlines()
+                         if not ln.startswith(("IDL:", "#include"))]  # fmt: skip
+                if any(ln.strip() for ln in lines):
+                    store.register(get_types_from_idl("\n".join(lines)))
             name = schema.name
 
             def decode(data: bytes, _store: Any = store, _name: str = name) -> Any:

@@ -42,7 +42,6 @@ COLOR_ENCODINGS: dict[str, tuple[int, int | None]] = {
     "bgra8": (4, cv2.COLOR_BGRA2RGB),
     "mono8": (1, cv2.COLOR_GRAY2RGB),
     "8uc1": (1, cv2.COLOR_GRAY2RGB),
-    "8uc3": (3, None),
 }
 #: raw depth encodings -> numpy dtype (little-endian)
 DEPTH_ENCODINGS: dict[str, str] = {"16uc1": "<u2", "mono16": "<u2", "32fc1": "<f4"}

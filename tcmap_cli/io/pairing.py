@@ -87,11 +87,13 @@ class StampPairer:
             while self._depth and self._depth[0][0] < c_stamp - self.tol:
                 self._depth.popleft()
                 self.stats.dropped_depth += 1
-            if not self._depth or (self._depth[-1][0] < c_stamp and not final):
-                if final or (self._depth and self._depth[-1][0] > c_stamp + self.tol):
-                    self._color.popleft()
-                    self.stats.dropped_color += 1
-                    continue
+            if not self._depth:
+                if not final:
+                    return  # its depth may still come
+                self._color.popleft()
+                self.stats.dropped_color += 1
+                continue
+            if self._depth[-1][0] < c_stamp and not final:
                 return  # a nearer depth message may still come
             best = min(range(len(self._depth)), key=lambda i: abs(self._depth[i][0] - c_stamp))
             d_stamp, d_msg = self._depth[best]

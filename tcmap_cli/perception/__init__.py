@@ -8,7 +8,7 @@ from tcmap_cli.perception.ingest import (
 )
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
 from tcmap_cli.perception.pipeline import Perceived, perceive
-from tcmap_cli.perception.segment import (
+from tcmap_cli.perception.segmentation import (
     SegmentOptions,
     auto_color,
     lab_to_hex,

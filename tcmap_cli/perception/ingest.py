@@ -32,7 +32,7 @@ from tcmap_cli.io.pairing import PairingStats
 from tcmap_cli.io.recording import Recording
 from tcmap_cli.perception.meshing import MeshOptions
 from tcmap_cli.perception.pipeline import perceive
-from tcmap_cli.perception.segment import SegmentOptions, lab_to_hex, resolve_color
+from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, resolve_color
 
 __all__ = [
     "FrameRecord",
@@ -199,7 +199,7 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
     The colour and the first frame's mask size come from the first frame; when the recording has
     no frame or no saturated colour, ``segmentation.error`` says why instead.
     """
-    from tcmap_cli.perception.segment import segment
+    from tcmap_cli.perception.segmentation import segment
 
     desc = recording.describe()
     seg: dict[str, Any] = {"source": "--color" if seg_opts.color_lab else "auto (first frame)"}

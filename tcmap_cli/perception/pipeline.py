@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
-from tcmap_cli.perception.segment import SegmentOptions, resolve_color, segment
+from tcmap_cli.perception.segmentation import SegmentOptions, resolve_color, segment
 
 __all__ = ["Perceived", "perceive"]
 

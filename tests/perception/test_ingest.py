@@ -11,7 +11,7 @@ import pytest
 from tcmap_cli.errors import InputError, PerceptionError
 from tcmap_cli.io import load_mesh, open_recording
 from tcmap_cli.perception import MeshOptions, SegmentOptions, ingest_recording, perceive
-from tcmap_cli.perception.segment import resolve_color
+from tcmap_cli.perception.segmentation import resolve_color
 from tests.io import recwriters as rw
 from tests.io.scene import make_frame
 

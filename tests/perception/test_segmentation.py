@@ -10,7 +10,7 @@ import pytest
 from tcmap_cli.errors import InputError, PerceptionError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.perception import SegmentOptions, auto_color, lab_to_hex, parse_color, segment
-from tcmap_cli.perception.segment import color_match, rgb_to_lab
+from tcmap_cli.perception.segmentation import color_match, rgb_to_lab
 from tests.io.scene import OBJECT_RGB, make_frame
 
 

@@ -113,9 +113,14 @@ def main() -> None:
         bench_frame(short, args.repeat, "synthetic ROS 2 MCAP rgb8+16UC1")
         real = ROOT.parent / "shared" / "realdata" / "derived"
         if (real / "tum_fr1_slambook2_ch7.mcap").is_file():
-            bench_frame(real / "tum_fr1_slambook2_ch7.mcap", args.repeat, "real TUM MCAP rgb8+16UC1")
-            bench_frame(real / "slambook2_ch5_compressed.mcap", max(20, args.repeat // 4),
-                        "real JPEG + compressedDepth PNG")  # fmt: skip
+            bench_frame(
+                real / "tum_fr1_slambook2_ch7.mcap", args.repeat, "real TUM MCAP rgb8+16UC1"
+            )
+            bench_frame(
+                real / "slambook2_ch5_compressed.mcap",
+                max(20, args.repeat // 4),
+                "real JPEG + compressedDepth PNG",
+            )
         bench_read(short, "synthetic MCAP (zstd chunks)")
         long = rw.write_mcap_ros(
             Path(tmp) / "long.mcap", (make_frame(k % 5, 640, 480) for k in range(10 * args.frames))
@@ -123,11 +128,15 @@ def main() -> None:
         for label, p in (("short", short), ("10x longer", long)):
             out = subprocess.run(
                 [sys.executable, __file__, "--rss-child", str(p)],
-                capture_output=True, text=True, check=True,
-            ).stdout.split()  # fmt: skip
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout.split()
             size = p.stat().st_size / 2**20
-            print(f"peak RSS, {label:<10} recording: {out[0]:>4} frames "
-                  f"({size:6.1f} MiB file) -> {out[1]} MiB")  # fmt: skip
+            print(
+                f"peak RSS, {label:<10} recording: {out[0]:>4} frames "
+                f"({size:6.1f} MiB file) -> {out[1]} MiB"
+            )
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 Output folder layout::
 
-    DIR/frame_000000.ply   mesh of frame k (metres, camera optical frame), for frames that meshed
+    DIR/frame_000000.ply   mesh of frame k (metres, camera optical frame; vertex colours from the
+                           image), for frames that meshed
     DIR/mask_000000.png    with save_masks: the segmentation mask (255 = object)
     DIR/frames.csv         k, stamp, n_vertices, n_faces, mask_pixels, status, reason
     DIR/ingest.json        the recording description, options, object colour and pairing counts
@@ -25,11 +26,15 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
+from numpy.typing import NDArray
 
 from tcmap_cli.errors import FrameSkipped, InputError, PerceptionError, RecordingError
+from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.pairing import PairingStats
 from tcmap_cli.io.recording import Recording
+from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.meshing import MeshOptions
 from tcmap_cli.perception.pipeline import perceive
 from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, resolve_color
@@ -98,6 +103,15 @@ def _swap_into_place(tmp: Path, out_dir: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _vertex_colors(frame: RgbdFrame, mesh: Mesh) -> NDArray[np.uint8]:
+    """(n, 3) uint8 RGB of the pixel each vertex was back-projected from."""
+    k = frame.intrinsics
+    x, y, z = mesh.vertices.T
+    u = np.clip(np.rint(k.fx * x / z + k.cx).astype(np.int64), 0, frame.width - 1)
+    v = np.clip(np.rint(k.fy * y / z + k.cy).astype(np.int64), 0, frame.height - 1)
+    return frame.color[v, u]
+
+
 def ingest_recording(
     recording: Recording,
     out_dir: str | os.PathLike[str],
@@ -152,7 +166,8 @@ def ingest_recording(
                     rec = FrameRecord(frame.index, frame.stamp, 0, 0, -1, "skipped", skip.reason)
                     first_reason = first_reason or f"frame {frame.index}: {skip.reason}"
                 else:
-                    save_mesh(tmp / f"frame_{frame.index:06d}.ply", p.mesh)
+                    save_mesh(tmp / f"frame_{frame.index:06d}.ply", p.mesh,
+                              vertex_colors=_vertex_colors(frame, p.mesh))  # fmt: skip
                     if save_masks:
                         mask_png = tmp / f"mask_{frame.index:06d}.png"
                         cv2.imwrite(str(mask_png), p.mask.view("u1") * 255)

@@ -116,3 +116,29 @@ def test_ingest_real_compressed(realdata_dir, tmp_path):
     rows = list(csv.DictReader((tmp_path / "out" / "frames.csv").open()))
     assert len(rows) == 5
     assert all(425 <= int(row["n_vertices"]) <= 575 for row in rows if row["status"] == "ok")
+
+
+def test_ingest_missing_colour_and_short_buffer_exit_2(tmp_path):
+    p = rw.write_mcap_ros(tmp_path / "nocolour.mcap", [make_frame(0)], skip=["color"])
+    r = run("ingest", p, "-o", tmp_path / "out")
+    assert r.exit_code == 2 and "nocolour.mcap: no colour stream found" in r.stderr
+
+    from rosbags.rosbag1 import Writer
+
+    store = rw._store(True)
+    q = tmp_path / "short.bag"
+    with Writer(q) as w:
+        conns = {}
+        for topic, t, msgtype, msg in rw.ros_stream([make_frame(0)], "raw", rw.ROS1_NS, True):
+            if topic.endswith("aligned_depth_to_color/image_raw"):
+                msg.data = msg.data[:1000]
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=store)
+            w.write(conns[topic], t, store.serialize_ros1(msg, msgtype))
+    r = run("ingest", q, "-o", tmp_path / "out")
+    assert r.exit_code == 2
+    assert r.stderr.strip() == (
+        f"tcmap: error: {q}: /camera/aligned_depth_to_color/image_raw: short buffer: 1000 bytes "
+        "for a 160x120 '16UC1' image with step 320 (needs 38400)"
+    )
+    assert not (tmp_path / "out").exists()

@@ -185,3 +185,28 @@ def test_detect_container_names(tmp_path, recordings):
     q.write_bytes(recordings["db3-raw"].read_bytes())
     with pytest.raises(RecordingError, match="is an SQLite file; rosbag2 storage files must end"):
         detect_container(q)
+
+
+def test_depth_not_aligned_to_colour(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    store = rw._store(True)
+    path = tmp_path / "unaligned.bag"
+    with Writer(path) as w:
+        conns = {}
+        for topic, t, msgtype, msg in rw.ros_stream(_frames(), "raw", rw.ROS1_NS, True):
+            if topic.endswith("aligned_depth_to_color/image_raw"):
+                msg.width, msg.height, msg.step = 16, 12, 32
+                msg.data = msg.data[: 32 * 12]
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=store)
+            w.write(conns[topic], t, store.serialize_ros1(msg, msgtype))
+    with (
+        open_recording(path) as rec,
+        pytest.raises(
+            RecordingError,
+            match=r"unaligned\.bag: depth /camera/aligned_depth_to_color/image_raw is 16x12 but "
+            r"colour /camera/color/image_raw is 32x24; use a depth stream aligned to colour",
+        ),
+    ):
+        list(rec.frames())

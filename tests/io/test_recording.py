@@ -224,3 +224,18 @@ def test_real_frames_mesh_to_the_requested_size(realdata_dir):
         assert mesh.n_components == 1
         z = mesh.vertices[:, 2]
         assert z.min() > 0.3 and z.max() < 6.0
+
+
+def test_rosbag2_without_message_definitions_uses_default_typestore(tmp_path):
+    """Older rosbag2 recorders stored no definitions: the default ROS 2 typestore decodes them."""
+    import sqlite3
+
+    path = rw.write_rosbag2(tmp_path / "nodefs", [make_frame(k, 32, 24) for k in range(2)])
+    db = next(path.glob("*.db3"))
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT count(*) FROM message_definitions").fetchone()[0] > 0
+    con.execute("DELETE FROM message_definitions")
+    con.commit()
+    con.close()
+    _, frames = _read(path)
+    assert len(frames) == 2 and frames[0].intrinsics.width == 32

@@ -101,6 +101,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=20, help="frames of the short recording")
     ap.add_argument("--repeat", type=int, default=200)
+    ap.add_argument(
+        "--compression",
+        default="none",
+        choices=["none", "zstd", "lz4"],
+        help="MCAP chunk compression of the RSS recordings (none: file ∝ frames)",
+    )
     ap.add_argument("--rss-child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.rss_child:
@@ -122,10 +128,17 @@ def main() -> None:
                 "real JPEG + compressedDepth PNG",
             )
         bench_read(short, "synthetic MCAP (zstd chunks)")
-        long = rw.write_mcap_ros(
-            Path(tmp) / "long.mcap", (make_frame(k % 5, 640, 480) for k in range(10 * args.frames))
+        rss_short = rw.write_mcap_ros(
+            Path(tmp) / "rss_short.mcap",
+            (make_frame(k % 5, 640, 480) for k in range(args.frames)),
+            compression=args.compression,
         )
-        for label, p in (("short", short), ("10x longer", long)):
+        long = rw.write_mcap_ros(
+            Path(tmp) / "long.mcap",
+            (make_frame(k % 5, 640, 480) for k in range(10 * args.frames)),
+            compression=args.compression,
+        )
+        for label, p in (("short", rss_short), ("10x longer", long)):
             out = subprocess.run(
                 [sys.executable, __file__, "--rss-child", str(p)],
                 capture_output=True,

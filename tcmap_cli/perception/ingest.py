@@ -4,7 +4,7 @@ Output folder layout::
 
     DIR/frame_000000.ply   mesh of frame k (metres, camera optical frame; vertex colours from the
                            image), for frames that meshed
-    DIR/mask_000000.png    with save_masks: the segmentation mask (255 = object)
+    DIR/mask_000000.png    with save_masks: the segmentation mask (255 = object), every frame
     DIR/frames.csv         k, stamp, n_vertices, n_faces, mask_pixels, status, reason
     DIR/ingest.json        the recording description, options, object colour and pairing counts
 
@@ -20,6 +20,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,9 +36,8 @@ from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.pairing import PairingStats
 from tcmap_cli.io.recording import Recording
 from tcmap_cli.mesh import Mesh
-from tcmap_cli.perception.meshing import MeshOptions
-from tcmap_cli.perception.pipeline import perceive
-from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, resolve_color
+from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
+from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, resolve_color, segment
 
 __all__ = [
     "FrameRecord",
@@ -160,21 +160,25 @@ def ingest_recording(
             for frame in recording.frames(stats):
                 if seg_opts.color_lab is None:
                     seg_opts = resolve_color(frame, seg_opts)
+                t0 = time.perf_counter()
+                mask = segment(frame, seg_opts)
+                n_mask = int(mask.sum())
+                if save_masks:
+                    cv2.imwrite(str(tmp / f"mask_{frame.index:06d}.png"), mask.view("u1") * 255)
                 try:
-                    p = perceive(frame, seg_opts, mesh_opts)
+                    mesh = mesh_from_depth(frame, mask, mesh_opts)
                 except FrameSkipped as skip:
-                    rec = FrameRecord(frame.index, frame.stamp, 0, 0, -1, "skipped", skip.reason)
+                    rec = FrameRecord(
+                        frame.index, frame.stamp, 0, 0, n_mask, "skipped", skip.reason
+                    )
                     first_reason = first_reason or f"frame {frame.index}: {skip.reason}"
                 else:
-                    save_mesh(tmp / f"frame_{frame.index:06d}.ply", p.mesh,
-                              vertex_colors=_vertex_colors(frame, p.mesh))  # fmt: skip
-                    if save_masks:
-                        mask_png = tmp / f"mask_{frame.index:06d}.png"
-                        cv2.imwrite(str(mask_png), p.mask.view("u1") * 255)
-                    times.append(p.timings_ms["total"])
+                    times.append(1e3 * (time.perf_counter() - t0))
+                    save_mesh(tmp / f"frame_{frame.index:06d}.ply", mesh,
+                              vertex_colors=_vertex_colors(frame, mesh))  # fmt: skip
                     n_ok += 1
-                    rec = FrameRecord(frame.index, frame.stamp, p.mesh.n_vertices, p.mesh.n_faces,
-                                      int(p.mask.sum()), "ok", "")  # fmt: skip
+                    rec = FrameRecord(frame.index, frame.stamp, mesh.n_vertices, mesh.n_faces,
+                                      n_mask, "ok", "")  # fmt: skip
                 writer.writerow([rec.k, f"{rec.stamp:.9f}", rec.n_vertices, rec.n_faces,
                                  rec.mask_pixels, rec.status, rec.reason])  # fmt: skip
                 records += 1
@@ -214,8 +218,6 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
     The colour and the first frame's mask size come from the first frame; when the recording has
     no frame or no saturated colour, ``segmentation.error`` says why instead.
     """
-    from tcmap_cli.perception.segmentation import segment
-
     desc = recording.describe()
     seg: dict[str, Any] = {"source": "--color" if seg_opts.color_lab else "auto (first frame)"}
     stats = PairingStats()

@@ -85,3 +85,21 @@ def test_all_zero_depth_fails_and_writes_nothing(tmp_path):
         ingest_recording(rec, out, SegmentOptions(color_lab=(42.7, 63.0, 40.0)), MeshOptions())
     assert not out.exists()
     assert not list(tmp_path.glob(".out.*"))
+
+
+def test_a_frame_without_depth_is_skipped_with_its_reason(tmp_path):
+    frames = [make_frame(k) for k in range(3)]
+    f1 = frames[1]
+    frames[1] = type(f1)(
+        1, f1.stamp, f1.color, np.full_like(f1.depth, np.nan), f1.intrinsics, f1.frame_id
+    )
+    path = rw.write_mcap_ros(tmp_path / "hole.mcap", frames)
+    out = tmp_path / "out"
+    with open_recording(path) as rec:
+        summary = ingest_recording(rec, out, SegmentOptions(), MeshOptions(nodes=200))
+    assert (summary.n_meshed, summary.n_skipped) == (2, 1)
+    rows = list(csv.DictReader((out / "frames.csv").open()))
+    assert [r["status"] for r in rows] == ["ok", "skipped", "ok"]
+    assert rows[1]["reason"].startswith("no valid depth inside the mask")
+    assert int(rows[1]["mask_pixels"]) > 5000 and rows[1]["n_vertices"] == "0"
+    assert sorted(p.name for p in out.glob("*.ply")) == ["frame_000000.ply", "frame_000002.ply"]

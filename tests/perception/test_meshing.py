@@ -107,3 +107,26 @@ def test_bad_options():
         MeshOptions(nodes=3)
     with pytest.raises(InputError, match=r"stride 0\.5: must be >= 1 pixel"):
         MeshOptions(stride=0.5)
+
+
+def test_cotangent_spectrum_matches_a_fine_mesh():
+    """The ≈500-vertex mesh feeds a cotangent-Laplacian eigensolver: its area-normalised
+    eigenvalues match those of an 8000-vertex mesh of the same surface (the coarse boundary
+    shrinks by up to a stride, hence the area normalisation)."""
+    import igl
+    import scipy.sparse.linalg as sla
+
+    frame = make_frame(2, 640, 480)
+    mask = _truth_mask(frame)
+
+    def spectrum(nodes):
+        m = mesh_from_depth(frame, mask, MeshOptions(nodes=nodes))
+        lap = -igl.cotmatrix(m.vertices, m.faces)
+        mass = igl.massmatrix(m.vertices, m.faces, igl.MASSMATRIX_TYPE_VORONOI)
+        w = np.sort(sla.eigsh(lap, 10, M=mass, sigma=-1e-2, which="LM")[0])
+        return w * m.area
+
+    coarse, fine = spectrum(500), spectrum(8000)
+    assert abs(coarse[0]) < 1e-6 and (coarse[1:] > 0).all()
+    np.testing.assert_allclose(coarse[1:6], fine[1:6], rtol=0.02)
+    np.testing.assert_allclose(coarse[1:], fine[1:], rtol=0.06)

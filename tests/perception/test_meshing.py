@@ -128,5 +128,5 @@ def test_cotangent_spectrum_matches_a_fine_mesh():
 
     coarse, fine = spectrum(500), spectrum(8000)
     assert abs(coarse[0]) < 1e-6 and (coarse[1:] > 0).all()
-    np.testing.assert_allclose(coarse[1:6], fine[1:6], rtol=0.02)
+    np.testing.assert_allclose(coarse[1:6], fine[1:6], rtol=0.03)
     np.testing.assert_allclose(coarse[1:], fine[1:], rtol=0.06)

@@ -222,6 +222,14 @@ def test_real_frames_mesh_to_the_requested_size(realdata_dir):
         mesh = perceive(f, opts, MeshOptions()).mesh
         assert 425 <= mesh.n_vertices <= 575
         assert mesh.n_components == 1
+        # manifold: every edge in at most two faces, no vertex where two fans touch (bow-tie)
+        f = mesh.faces
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        edges, counts = np.unique(e, axis=0, return_counts=True)
+        assert counts.max() <= 2
+        boundary = edges[counts == 1]
+        assert np.bincount(boundary.ravel(), minlength=mesh.n_vertices).max() <= 2
+        assert mesh.face_areas.min() > 1e-3 * np.median(mesh.face_areas)
         z = mesh.vertices[:, 2]
         assert z.min() > 0.3 and z.max() < 6.0
 

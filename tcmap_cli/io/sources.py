@@ -149,10 +149,10 @@ class McapSource:
             summary = reader.get_summary()
         except _mcap_errors() as err:
             log.warning(
-                "%s: MCAP has no readable summary (%s); reading it sequentially, "
-                "truncated files yield the messages before the cut",
-                path, err or type(err).__name__,
+                "%s: no MCAP summary at the end (truncated or unfinished recording); reading it "
+                "sequentially, up to the cut", path,
             )  # fmt: skip
+            log.debug("%s: summary error: %r", path, err)
             self.truncated = True
         if summary is not None and summary.statistics is not None:
             self._indexed = True
@@ -226,7 +226,7 @@ class McapSource:
                 n += 1
                 yield channel.topic, decoded
         except EndOfFile:
-            log.warning("%s: file is truncated; read %d messages before the cut", self.path, n)
+            log.warning("%s: truncated: read %d messages before the cut", self.path, n)
         except DecoderNotFoundError as err:
             msg = f"{self.path}: cannot decode messages: {err}"
             raise RecordingError(msg) from err

@@ -37,6 +37,17 @@ class Perceived:
 def perceive(frame: RgbdFrame, seg_opts: SegmentOptions, mesh_opts: MeshOptions) -> Perceived:
     """Segment the object and mesh its visible surface.
 
+    Parameters
+    ----------
+    frame : RgbdFrame.
+    seg_opts : SegmentOptions; ``color_lab`` None picks the automatic colour of *this* frame
+        (``ingest_recording`` fixes it on the first frame instead, for consistency over time).
+    mesh_opts : MeshOptions.
+
+    Returns
+    -------
+    Perceived, the mesh in metres in the camera optical frame.
+
     Raises
     ------
     FrameSkipped

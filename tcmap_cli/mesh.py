@@ -124,11 +124,14 @@ class Mesh:
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        return np.unique(e, axis=0)
+        # Unique on a 1-D key is ~10× faster than np.unique(axis=0).
+        key = np.unique(e[:, 0] * np.int64(self.n_vertices) + e[:, 1])
+        return np.column_stack([key // self.n_vertices, key % self.n_vertices])
 
     def adjacency(self) -> sp.csr_matrix:
         """(n, n) sparse bool: vertex adjacency through edges."""
-        e = self.edges
+        f = self.faces
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])  # duplicates are harmless
         n = self.n_vertices
         data = np.ones(2 * len(e), dtype=bool)
         return sp.csr_matrix(

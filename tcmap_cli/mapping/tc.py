@@ -320,7 +320,7 @@ def map_next_frame(
     if opts.eig_warm_start:
         # Transfer by barycentric interpolation on the previous surface: a smooth start, so
         # that 2–3 shift-invert iterations converge (a nearest-vertex transfer needs 5–6).
-        on_prev = project_to_surface(prev.retrieved, x_ret)
+        on_prev = project_to_surface(prev.retrieved, x_ret, n_vertices=1)
         warm = on_prev.interpolate(prev.retrieved_basis.subspace)
     basis_ret = _solve_basis(mesh, i_max, warm)
     phi_ret = basis_ret.evecs
@@ -431,6 +431,8 @@ def ntc_map(result: FrameResult, target: TargetModel, opts: MapperOptions) -> ND
         np.eye(opts.i_initial),
         opts.i_max,
         step=opts.step,
+        src_sample=_sample(result.n_tracked, opts, result.k),
+        dst_sample=_sample(len(target.vertices), opts, 0),
     )
     return res.pi_src_to_dst
 

@@ -112,9 +112,14 @@ def _warm(
     x = start
     for it in range(1, max_iter + 1):
         x = lu.solve(m[:, None] * x)
-        # A-orthonormalise (QR of A^½ X), then Rayleigh–Ritz on the small projected problem.
-        q, _ = la.qr(sqrt_m[:, None] * x, mode="economic", check_finite=False)
-        x = q / sqrt_m[:, None]
+        # A-orthonormalise (Cholesky-QR: X R⁻¹ with RᵀR = XᵀAX; QR as the fallback when the
+        # block is too ill-conditioned), then Rayleigh–Ritz on the small projected problem.
+        try:
+            r = la.cholesky(x.T @ (m[:, None] * x), lower=False, check_finite=False)
+            x = la.solve_triangular(r, x.T, trans="T", lower=False, check_finite=False).T
+        except la.LinAlgError:
+            q, _ = la.qr(sqrt_m[:, None] * x, mode="economic", check_finite=False)
+            x = q / sqrt_m[:, None]
         theta, y = la.eigh(x.T @ (w @ x), check_finite=False)
         x = x @ y
         # Residual of each wanted pair in the A⁻¹-norm, relative to the largest wanted λ (the

@@ -34,7 +34,9 @@ VARIANTS = {
 
 
 def main() -> None:
-    print(f"{'scenario':22s} {'variant':20s} {'err mean':>8} {'err max':>8} {'drift':>6} {'jumps':>6}")
+    print(
+        f"{'scenario':22s} {'variant':20s} {'err mean':>8} {'err max':>8} {'drift':>6} {'jumps':>6}"
+    )
     for sname, motion in SCENARIOS.items():
         for seed in (0, 1):
             seq = make_sequence(motion, n_frames=30, n_nodes=500, seed=seed)

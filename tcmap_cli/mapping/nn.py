@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["knn_3d", "nn_3d", "nn_brute", "nn_candidates"]
+__all__ = ["knn_3d", "nn_3d", "nn_brute"]
 
 CHUNK = 512
 
@@ -33,15 +33,6 @@ def nn_brute(queries: NDArray[np.floating], points: NDArray[np.floating]) -> NDA
         np.subtract(half_p2, block, out=block)
         out[start : start + CHUNK] = np.argmin(block, axis=1)
     return out
-
-
-def nn_candidates(
-    queries: NDArray[np.floating], points: NDArray[np.floating], candidates: NDArray[np.int64]
-) -> NDArray[np.int64]:
-    """Nearest row of ``points`` (n, d) for each query (m, d) among its ``candidates`` (m, c)."""
-    diff = points[candidates] - queries[:, None, :]
-    d2 = np.einsum("mcd,mcd->mc", diff, diff)
-    return candidates[np.arange(len(candidates)), np.argmin(d2, axis=1)]
 
 
 def nn_3d(queries: NDArray[np.float64], points: NDArray[np.float64]) -> NDArray[np.int64]:

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError
-from tcmap_cli.mapping.nn import nn_brute, nn_candidates
+from tcmap_cli.mapping.nn import nn_brute
 from tcmap_cli.spectral import SpectralBasis
 
 __all__ = ["Slant", "ZoomOutResult", "fmap_from_pointwise", "refine", "slant_j", "zoomout"]
@@ -87,16 +87,49 @@ def _pointwise(
     fmap: NDArray[np.float64],
     extra_src: NDArray[np.float64] | None,
     extra_dst: NDArray[np.float64] | None,
-    candidates: NDArray[np.int64] | None,
 ) -> NDArray[np.int64]:
     q = phi_src_i
     p = phi_dst_j @ fmap.T
     if extra_src is not None and extra_dst is not None:
         q = np.concatenate([q, extra_src], axis=1)
         p = np.concatenate([p, extra_dst], axis=1)
-    if candidates is not None:
-        return nn_candidates(q, p, candidates)
     return nn_brute(q, p)
+
+
+#: Largest src × dst block (entries) for which the intermediate steps keep a dense score matrix.
+DENSE_BLOCK = 1_500_000
+
+
+class _DenseSteps:
+    """Intermediate pointwise steps with the constant parts of the score precomputed.
+
+    argmin_p ‖q − p‖² = argmax_p (q·p − ½‖p‖²); the extrinsic columns contribute the same
+    ``q_e·p_e − ½‖p_e‖²`` at every level, so it is computed once (float32) and each level costs
+    one (M × I)(I × N) product, an add and an argmax.
+    """
+
+    def __init__(
+        self,
+        phi_src: NDArray[np.float64],
+        extra_src: NDArray[np.float64] | None,
+        extra_dst: NDArray[np.float64] | None,
+    ) -> None:
+        self.q = np.ascontiguousarray(phi_src, dtype=np.float32)
+        self.const: NDArray[np.float32] | None = None
+        if extra_src is not None and extra_dst is not None:
+            es = extra_src.astype(np.float32)
+            ed = extra_dst.astype(np.float32)
+            self.const = es @ ed.T - 0.5 * np.einsum("ij,ij->i", ed, ed)[None, :]
+
+    def __call__(
+        self, i: int, phi_dst_j: NDArray[np.float64], fmap: NDArray[np.float64]
+    ) -> NDArray[np.int64]:
+        p = (phi_dst_j @ fmap.T).astype(np.float32)  # (N, i)
+        score = self.q[:, :i] @ p.T
+        score -= 0.5 * np.einsum("ij,ij->i", p, p)[None, :]
+        if self.const is not None:
+            score += self.const
+        return np.argmax(score, axis=1)
 
 
 def refine(
@@ -110,7 +143,6 @@ def refine(
     slant: Slant | None = None,
     extra_src: NDArray[np.float64] | None = None,
     extra_dst: NDArray[np.float64] | None = None,
-    candidates: NDArray[np.int64] | None = None,
     final_pointwise: bool = True,
     src_sample: NDArray[np.int64] | None = None,
     dst_sample: NDArray[np.int64] | None = None,
@@ -128,14 +160,13 @@ def refine(
     slant : the rule of eq. (20) for J; without it J = I (classic ZoomOut).
     extra_src, extra_dst : (M, e), (N, e) float64, optional extrinsic features appended to both
         sides of every pointwise step (scaled by the caller).
-    candidates : (M, c) int64, optional: restrict each src row's match to these dst rows.
     final_pointwise : do a last pointwise step with the final C, so that the returned map is
         the one C(I_max) induces (ZoomOut's usual output). Otherwise it is the map C was
         computed from.
     src_sample, dst_sample : optional row subsets (int64 indices) used by the intermediate
         steps on large meshes (ZoomOut's subsampling): C is estimated from the sampled src rows
         (areas rescaled to the full area) matched among the sampled dst rows; the final
-        pointwise step is done on all rows. Not combinable with ``candidates``.
+        pointwise step is done on all rows.
     """
     if phi_src.shape[1] < i_max:
         msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
@@ -160,9 +191,13 @@ def refine(
     ex_d = None if extra_dst is None or d_rows is None else extra_dst[d_rows]
     if d_rows is None:
         ex_d = extra_dst
+    dense = _DenseSteps(ph_s, ex_s, ex_d) if ph_s.shape[0] * ph_d.shape[0] <= DENSE_BLOCK else None
     pi = np.zeros(ph_s.shape[0], dtype=np.int64)
     while i < i_max:
-        pi = _pointwise(ph_s[:, :i], ph_d[:, :j], fmap, ex_s, ex_d, candidates)
+        if dense is not None:
+            pi = dense(i, ph_d[:, :j], fmap)
+        else:
+            pi = _pointwise(ph_s[:, :i], ph_d[:, :j], fmap, ex_s, ex_d)
         if d_rows is not None:
             pi = d_rows[pi]
         n_q += 1
@@ -171,7 +206,10 @@ def refine(
         js.append(j)
         fmap = fmap_from_pointwise(ph_s[:, :i], a_s, phi_dst[:, :j], pi)
     if final_pointwise or n_q == 0 or src_sample is not None:
-        pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, candidates)
+        if dense is not None and src_sample is None and dst_sample is None:
+            pi = dense(i, phi_dst[:, :j], fmap)
+        else:
+            pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst)
         n_q += 1
     return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q)
 

@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from tcmap_cli.mapping.nn import knn_3d, nn_brute, nn_candidates
+from tcmap_cli.mapping.nn import knn_3d, nn_brute
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
 from tcmap_cli.mapping.surface import project_to_surface, vertex_faces
 from tcmap_cli.mesh import Mesh
@@ -18,15 +18,6 @@ def test_brute_nn_matches_kdtree(m, n, d):
     q, p = rng.standard_normal((m, d)), rng.standard_normal((n, d))
     _, ref = cKDTree(p).query(q)
     assert np.mean(nn_brute(q, p) == ref) > 0.999  # float32 distances: ties only
-
-
-def test_candidate_nn_picks_best_candidate():
-    rng = np.random.default_rng(0)
-    q, p = rng.standard_normal((50, 4)), rng.standard_normal((80, 4))
-    cand = rng.integers(0, 80, (50, 6))
-    got = nn_candidates(q, p, cand)
-    d = np.linalg.norm(p[cand] - q[:, None], axis=2)
-    np.testing.assert_array_equal(got, cand[np.arange(50), d.argmin(axis=1)])
 
 
 def test_knn_k1_shape():

@@ -39,11 +39,14 @@ class MapperOptions:
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
         the extrinsic term: "rigid" (Kabsch) or "affine" (also absorbs uniform stretch, so a
         non-isometric target does not bias the term).
-    first_extrinsic_weight : the same for the first frame (after ICP), where the shape is
-        usually still far from the target (measured: a weight there worsens the first map).
+    first_extrinsic_weight : the same for the first frame (on the ICP-aligned points), where
+        the shape is usually still far from the target: measured, 3 worsens the first map of a
+        bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
+        flipping end to end (0.23 → 0.03 √area).
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
+
     max_points : above this many rows, the intermediate ZoomOut steps work on a random subset
         of this size (areas rescaled) and only the final pointwise step uses every point; this
         keeps 5000-node meshes within ~10× the cost of 500-node ones. 0 = never subsample.
@@ -61,7 +64,7 @@ class MapperOptions:
     smooth_modes: int = 20
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
-    first_extrinsic_weight: float = 0.0
+    first_extrinsic_weight: float = 1.0
     track_extrinsic_weight: float = 3.0
     eig_warm_start: bool = True
     icp_iterations: int = 30

@@ -26,7 +26,10 @@ VARIANTS = {
     "sign alignment": MapperOptions(align="sign"),
     "block warm start": MapperOptions(warm="block"),
     "vertex tracking": MapperOptions(tracking="vertex"),
-    "no extrinsic": MapperOptions(extrinsic_weight=0.0, track_extrinsic_weight=0.0),
+    "no extrinsic": MapperOptions(
+        extrinsic_weight=0.0, first_extrinsic_weight=0.0, track_extrinsic_weight=0.0
+    ),
+    "no 1st-frame extr.": MapperOptions(first_extrinsic_weight=0.0),
     "rigid extrinsic fit": MapperOptions(extrinsic_fit="rigid"),
     "J = I (no slant)": MapperOptions(slant=False),
     "step 4 (fast)": MapperOptions(step=4),

@@ -44,6 +44,9 @@ class MapperOptions:
         bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
         flipping end to end (0.23 → 0.03 √area).
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
+    track_start : basis size at which the tracking refinement (11)–(12) starts; None =
+        i_update (the paper). Consecutive frames differ little, so starting higher (up to
+        i_max: a single pointwise step) trades little accuracy for speed.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
 
@@ -66,6 +69,7 @@ class MapperOptions:
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0
     track_extrinsic_weight: float = 3.0
+    track_start: int | None = None
     eig_warm_start: bool = True
     icp_iterations: int = 30
     max_points: int = 1000
@@ -79,6 +83,9 @@ class MapperOptions:
             raise InputError(msg)
         if self.j_max is not None and self.j_max < self.i_max:
             msg = f"j_max ({self.j_max}) must be ≥ i_max ({self.i_max})"
+            raise InputError(msg)
+        if self.track_start is not None and not self.i_update <= self.track_start <= self.i_max:
+            msg = f"track_start must be in [i_update, i_max], got {self.track_start}"
             raise InputError(msg)
         if self.step < 1:
             msg = f"step must be ≥ 1, got {self.step}"

@@ -330,7 +330,8 @@ def map_next_frame(
     t0 = time.perf_counter()
     x_prev = prev.tracked_points
     pim0 = nn_3d(x_prev, x_ret)
-    cm0 = fmap_from_pointwise(prev.basis[:, :i_up], prev.point_areas, phi_ret[:, :i_up], pim0)
+    i_tr = opts.track_start or i_up
+    cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
     if opts.track_extrinsic_weight > 0:
         s = opts.track_extrinsic_weight * _extrinsic_scale(prev.basis, mesh.area)

@@ -165,6 +165,7 @@ def test_target_too_small():
         ({"tracking": "x"}, "tracking"),
         ({"extrinsic_fit": "x"}, "extrinsic_fit"),
         ({"extrinsic_weight": -1.0}, "extrinsic weights"),
+        ({"track_start": 40}, "track_start"),
     ],
 )
 def test_bad_options(kwargs, match):

@@ -1,0 +1,69 @@
+# irb120.yaml: two ABB IRB120 robots running open_abb's RAPID server (RAPID/SERVER.mod),
+# for `tcmap control --robots irb120.yaml` and `tcmap stub robots --robots irb120.yaml`.
+#
+# Units: millimetres, degrees, seconds; quaternions in ABB order [w, x, y, z].
+# Poses are TCP poses in the robot's work-object frame. Both robots here use the SAME physical
+# work object (the table, calibrated on each controller), so their tool points are directly
+# comparable; if they are not, give each robot's wobj_in_world.
+#
+# Every target outside workspace_mm, any step over the hard limit, a speed over the cap, or tool
+# points closer than safety.min_tool_distance_mm is refused before anything is sent.
+
+safety:
+  min_tool_distance_mm: 60       # closest the two tool points may come (checked along each MoveL)
+  max_tcp_speed_mm_s: 100        # cap for every robot's speed.tcp_mm_s (tcmap ceiling: 250)
+  max_ori_speed_deg_s: 45        # cap for speed.ori_deg_s (tcmap ceiling: 90)
+  pose_tolerance_mm: 0.5         # a pose read back after a move must agree within these
+  pose_tolerance_deg: 0.5
+
+robots:
+  - name: left
+    host: 127.0.0.1              # the controller's address (192.168.125.1 on a real IRB120)
+    port: 5000                   # SERVER.mod's serverPort; 0 = any free port (stubs only)
+    robot_type: "120"            # must appear in the type the controller reports (code 98)
+    tool: {position_mm: [0, 0, 120], quaternion_wxyz: [1, 0, 0, 0]}        # TCP on the flange
+    work_object: {position_mm: [0, 400, 0], quaternion_wxyz: [1, 0, 0, 0]} # table in the base
+    # wobj_in_world: {position_mm: [0, 0, 0], quaternion_wxyz: [1, 0, 0, 0]}  # default identity
+    home: {position_mm: [0, -120, 150], quaternion_wxyz: [0, 1, 0, 0]}     # start (stubs)
+    speed: {tcp_mm_s: 50, ori_deg_s: 20}
+    zone: fine                   # or {pzone_tcp_mm: 1, pzone_ori_mm: 1, zone_ori_deg: 0.1}
+    workspace_mm: {min: [-150, -250, 60], max: [150, -40, 300]}            # work-object frame
+    step_limits:
+      translation_mm: 5          # soft limit per action ...
+      rotation_deg: 2
+      on_exceed: clamp           # ... clamp (scale the action down) or reject (stop)
+      hard_translation_mm: 15    # never exceeded, whatever on_exceed says
+      hard_rotation_deg: 6
+    timeouts_s: {connect: 3, reply: 2, motion: 30, settle: 0.1}
+
+  - name: right
+    host: 127.0.0.1
+    port: 5001
+    robot_type: "120"
+    tool: {position_mm: [0, 0, 120], quaternion_wxyz: [1, 0, 0, 0]}
+    work_object: {position_mm: [0, 400, 0], quaternion_wxyz: [0, 0, 0, 1]} # base turned 180°
+    home: {position_mm: [0, 120, 150], quaternion_wxyz: [0, 1, 0, 0]}
+    speed: {tcp_mm_s: 50, ori_deg_s: 20}
+    zone: fine
+    workspace_mm: {min: [-150, 40, 60], max: [150, 250, 300]}
+    step_limits: {translation_mm: 5, rotation_deg: 2, on_exceed: clamp,
+                  hard_translation_mm: 15, hard_rotation_deg: 6}
+    timeouts_s: {connect: 3, reply: 2, motion: 30}
+
+control:                         # paper section IV-A
+  alpha: 0.3                     # gain of u = -alpha L^+ e
+  gamma: 1.0e-9                  # Tikhonov term of L = dX U^T (U U^T + gamma I)^-1 (+gamma)
+  buffer_size: 6                 # B >= 6 past actions per gripper
+  explore_translation_mm: 2.0    # size of the B exploratory actions per gripper
+  explore_rotation_deg: 0.5
+  max_iterations: 60             # control iterations after the exploration
+  stop_error_m: 0.0              # stop when ||e|| (m) falls below this ...
+  stop_ratio: 0.05               # ... or below this fraction of the first ||e||
+  divergence_iterations: 5       # stop when ||e|| grows this many iterations in a row
+  increment_frame: wobj          # actions in work-object axes (wobj) or tool axes (tool)
+  seed: 0                        # exploratory actions
+
+# Optional: what `tcmap control --robots irb120.yaml` runs without further options.
+camera: sim                      # sim | realsense | {replay: recording.mcap}
+scenario: linear                 # simulation scenario (`linear`: built-in synthetic object)
+# target: target.ply             # target shape (mesh); relative to this file

@@ -1,0 +1,120 @@
+import copy
+
+import numpy as np
+import pytest
+import yaml
+
+from tcmap_cli.control.config import (
+    OnExceed,
+    example_config_text,
+    load_config,
+    parse_config,
+)
+from tcmap_cli.control.pose import IncrementFrame
+from tcmap_cli.errors import ConfigError
+
+
+@pytest.fixture
+def example():
+    return yaml.safe_load(example_config_text())
+
+
+def test_example_is_valid(example, tmp_path):
+    path = tmp_path / "irb120.yaml"
+    path.write_text(example_config_text())
+    cfg = load_config(path)
+    assert [r.name for r in cfg.robots] == ["left", "right"]
+    left = cfg.robot("left")
+    assert left.port == 5000 and left.robot_type == "120"
+    assert left.step_limits.on_exceed is OnExceed.CLAMP
+    np.testing.assert_allclose(left.home.position_mm, [0, -120, 150])
+    assert left.zone.fine and left.timeouts.motion_s == 30
+    assert cfg.control.increment_frame is IncrementFrame.WOBJ and cfg.control.buffer_size == 6
+    assert cfg.camera.kind == "sim" and cfg.scenario == "linear" and cfg.target is None
+    assert cfg.safety.min_tool_distance_mm == 60
+
+
+def mutate(example, keys, value):
+    data = copy.deepcopy(example)
+    node = data
+    for k in keys[:-1]:
+        node = node[k]
+    if value is KeyError:
+        del node[keys[-1]]
+    else:
+        node[keys[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    ("keys", "value", "match"),
+    [
+        (["robots", 0, "port"], "x", r"robots\[0\]\.port: must be an integer"),
+        (
+            ["robots", 0, "speed", "tcp_mm_s"],
+            150,
+            r"robots\[0\]\.speed\.tcp_mm_s: 150 mm/s is over the cap",
+        ),
+        (
+            ["robots", 1, "speed", "ori_deg_s"],
+            50,
+            r"robots\[1\]\.speed\.ori_deg_s: 50 deg/s is over",
+        ),
+        (["safety", "max_tcp_speed_mm_s"], 1000, r"safety\.max_tcp_speed_mm_s: must be <= 250"),
+        (
+            ["robots", 0, "step_limits", "translation_mm"],
+            -1,
+            r"translation_mm: must be > 0, got -1",
+        ),
+        (["robots", 0, "step_limits", "hard_translation_mm"], 1, "must be >= translation_mm"),
+        (["robots", 0, "step_limits", "on_exceed"], "ignore", "must be one of clamp, reject"),
+        (["robots", 0, "workspace_mm", "min"], [0, 0, 400], "must be below max"),
+        (["robots", 0, "workspace_mm", "max"], [1, 2], "list of 3 finite numbers"),
+        (["robots", 0, "home", "position_mm"], [0, -120, 5], r"robots\[0\]\.home: .* outside"),
+        (["robots", 0, "tool", "quaternion_wxyz"], [2, 0, 0, 0], "not a unit quaternion"),
+        (["robots", 0, "speed", "tcp_mm_s"], float("nan"), "finite number"),
+        (["robots", 0, "hots"], "1.2.3.4", r"robots\[0\]: unknown key\(s\) hots"),
+        (["robots", 1, "name"], "left", "robot names must be unique"),
+        (["robots", 0, "robot_type"], KeyError, r"robots\[0\]\.robot_type: is required"),
+        (["control", "buffer_size"], 5, r"control\.buffer_size: must be >= 6"),
+        (["control", "alpha"], 2.0, r"control\.alpha: must be in \(0, 1\]"),
+        (["control", "increment_frame"], "base", "must be one of wobj, tool"),
+        (["camera"], "webcam", "must be sim, realsense or"),
+        (["robots", 0, "host"], "192.168.125.1", "camera: sim drives stub robots"),
+        (["robots"], [], "must be a non-empty list"),
+        (["safety"], KeyError, "safety: is required"),
+    ],
+)
+def test_config_errors_name_file_and_key(example, keys, value, match):
+    with pytest.raises(ConfigError, match=r"cell/irb120\.yaml: .*" + match):
+        parse_config(mutate(example, keys, value), "cell/irb120.yaml")
+
+
+def test_homes_too_close_refused(example):
+    data = mutate(example, ["robots", 1, "home", "position_mm"], [0, 40, 150])
+    data["robots"][1]["workspace_mm"]["min"] = [-150, -250, 60]
+    data["robots"][0]["workspace_mm"]["max"] = [150, 250, 300]
+    data["robots"][0]["home"]["position_mm"] = [0, 0, 150]
+    with pytest.raises(ConfigError, match=r"homes of left and right are 40\.0 mm apart"):
+        parse_config(data, "irb120.yaml")
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match=r"missing.yaml: cannot read robots config"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robots: [\n")
+    with pytest.raises(ConfigError, match=r"bad.yaml: not valid yaml"):
+        load_config(bad)
+    top = tmp_path / "list.yaml"
+    top.write_text("- 1\n")
+    with pytest.raises(ConfigError, match=r"list.yaml: top level: must be a mapping"):
+        load_config(top)
+
+
+def test_relative_paths_resolve_beside_the_yaml(example, tmp_path):
+    data = mutate(example, ["camera"], {"replay": "rec.mcap"})
+    data["target"] = "target.ply"
+    cfg = parse_config(data, tmp_path / "irb120.yaml")
+    assert cfg.camera.kind == "replay" and cfg.camera.path == tmp_path / "rec.mcap"
+    assert cfg.target == tmp_path / "target.ply"

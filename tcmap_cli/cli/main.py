@@ -23,6 +23,8 @@ __all__ = ["cli", "main"]
 #: command name -> (module in tcmap_cli.cli, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "bench": ("bench", "bench", "Benchmark the mapper stages and ZoomOut against pyFM."),
+    "control": ("control", "control", "Drive robots to deform the object into the target shape."),
+    "stub": ("stub", "stub", "Fake open_abb robot servers on localhost (stub robots)."),
 }
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}

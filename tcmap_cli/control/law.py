@@ -1,0 +1,243 @@
+"""The shape-control law of the paper's section IV-A, as pure functions on frozen buffers.
+
+Each gripper g keeps the last B actions ``U_g`` (6, B) and the changes they caused ``ΔX_g``
+(3M, B), newest first (column 0). The interaction matrix is estimated by eq. (24) and the action
+by eq. (25)::
+
+    L̂_g = ΔX_g U_gᵀ (U_g U_gᵀ + γ I₆)⁻¹          (3M, 6)
+    u_g = −α L̂_g⁺ e                              (6,)
+
+The paper prints "− γ I₆" in (24); a Tikhonov term is "+ γ" (with − γ a near-singular U Uᵀ gets
+worse), so tcmap uses + γ (``../shared/ALGORITHM.md``). For a good estimate L̂ = L the error obeys
+Δe = −α e (eq. 26): it decays geometrically by (1 − α) per iteration.
+
+References
+----------
+I. Cuiral-Zueco and G. López-Nicolás, "Time-consistent surface mapping for deformable object
+shape control", IEEE T-ASE, 2025. doi:10.1109/TASE.2025.3529180
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tcmap_cli.errors import ControlError
+
+__all__ = [
+    "GripperBuffer",
+    "StopReason",
+    "control_action",
+    "estimate_interaction",
+    "excited_directions",
+    "exploratory_actions",
+    "stop_reason",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class GripperBuffer:
+    """The data buffers of one gripper.
+
+    Attributes
+    ----------
+    actions : (6, B) float64, ``U_g``: columns ``(Δt m, Δr rad)``, newest first.
+    deltas : (3M, B) float64, metres, ``ΔX_g``: the change of the tracked points ``x`` (flattened
+        row-major (M, 3), camera frame) each action caused, newest first.
+    filled : how many columns hold data (the rest are zero until the exploration is done).
+    """
+
+    actions: NDArray[np.float64]
+    deltas: NDArray[np.float64]
+    filled: int = 0
+
+    def __post_init__(self) -> None:
+        u = np.array(self.actions, dtype=np.float64)
+        dx = np.array(self.deltas, dtype=np.float64)
+        if u.ndim != 2 or u.shape[0] != 6 or u.shape[1] < 6:
+            msg = f"U must have shape (6, B) with B >= 6, got {u.shape}"
+            raise ControlError(msg)
+        if dx.ndim != 2 or dx.shape[1] != u.shape[1] or dx.shape[0] % 3:
+            msg = f"ΔX must have shape (3M, {u.shape[1]}), got {dx.shape}"
+            raise ControlError(msg)
+        u.setflags(write=False)
+        dx.setflags(write=False)
+        object.__setattr__(self, "actions", u)
+        object.__setattr__(self, "deltas", dx)
+
+    @classmethod
+    def empty(cls, size: int, n_points: int) -> GripperBuffer:
+        """Zero buffers for ``size`` (B ≥ 6) actions and ``n_points`` (M) tracked points."""
+        return cls(np.zeros((6, size)), np.zeros((3 * n_points, size)), 0)
+
+    @property
+    def size(self) -> int:
+        """B."""
+        return int(self.actions.shape[1])
+
+    @property
+    def full(self) -> bool:
+        """Whether B actions have been recorded."""
+        return self.filled >= self.size
+
+    def push(self, u: ArrayLike, dx: ArrayLike) -> GripperBuffer:
+        """Return new buffers with ``(u, Δx)`` as the newest column and the oldest dropped.
+
+        Parameters
+        ----------
+        u : (6,) the action applied (after clamping), m and rad.
+        dx : (3M,) the change of the tracked points it caused, m.
+        """
+        u = np.asarray(u, dtype=np.float64).reshape(-1)
+        dx = np.asarray(dx, dtype=np.float64).reshape(-1)
+        if u.shape != (6,) or dx.shape != (self.deltas.shape[0],):
+            msg = f"push needs u (6,) and Δx ({self.deltas.shape[0]},), got {u.shape} {dx.shape}"
+            raise ControlError(msg)
+        if not (np.isfinite(u).all() and np.isfinite(dx).all()):
+            msg = "push got NaN or infinite values"
+            raise ControlError(msg)
+        actions = np.column_stack([u, self.actions[:, :-1]])
+        deltas = np.column_stack([dx, self.deltas[:, :-1]])
+        return GripperBuffer(actions, deltas, min(self.filled + 1, self.size))
+
+
+def estimate_interaction(buffer: GripperBuffer, gamma: float) -> NDArray[np.float64]:
+    """Eq. (24) with + γ: ``L̂ = ΔX Uᵀ (U Uᵀ + γ I₆)⁻¹``.
+
+    Returns
+    -------
+    (3M, 6) float64: metres of tracked-point motion per metre / radian of action.
+    """
+    if gamma <= 0:
+        msg = f"γ must be > 0, got {gamma}"
+        raise ControlError(msg)
+    u, dx = buffer.actions, buffer.deltas
+    gram = u @ u.T + gamma * np.eye(6)  # (6, 6), symmetric positive definite
+    # L̂ᵀ = gram⁻¹ U ΔXᵀ (gram is symmetric): one 6×6 solve, no explicit inverse.
+    return np.linalg.solve(gram, u @ dx.T).T
+
+
+def excited_directions(
+    buffer: GripperBuffer, gamma: float, rel: float = 1e-6, kappa: float = 10.0
+) -> NDArray[np.float64]:
+    """Orthonormal basis of the action directions the buffer has excited.
+
+    Eigenvectors of ``U Uᵀ`` whose eigenvalue λ is ≥ ``rel``·λ_max and ≥ ``kappa``·γ. In the
+    other directions eq. (24) only returns the Tikhonov-shrunk ``L·λ/(λ+γ)``; inverting that
+    in eq. (25) inflates the action by ``(λ+γ)/λ`` (measured on a linear system: single actions
+    30–900× too large once the buffer holds near-collinear actions, which it does as the error
+    converges). Restricting ``L̂⁺`` to these directions removes the inflation and keeps eq. (26)
+    exact on the excited subspace (``tests/control/test_law.py``).
+
+    Returns
+    -------
+    (6, r) float64, r ≤ 6 orthonormal columns (r = 0 when nothing is excited yet).
+    """
+    lam, vec = np.linalg.eigh(buffer.actions @ buffer.actions.T)
+    if lam[-1] <= 0:
+        return np.zeros((6, 0))
+    keep = lam >= max(rel * lam[-1], kappa * gamma)
+    return vec[:, keep]
+
+
+def control_action(
+    interaction: NDArray[np.float64],
+    error: ArrayLike,
+    alpha: float,
+    directions: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Eq. (25): ``u = −α L̂⁺ e`` (left pseudo-inverse by least squares).
+
+    Parameters
+    ----------
+    interaction : (3M, 6) L̂.
+    error : (3M,) e = x − Π y, metres.
+    alpha : gain in (0, 1].
+    directions : (6, r) orthonormal action directions to act in (see
+        :func:`excited_directions`); None for the plain pseudo-inverse of the paper.
+
+    Returns
+    -------
+    (6,) float64, ``(Δt m, Δr rad)``, before the per-step limits.
+    """
+    e = np.asarray(error, dtype=np.float64).reshape(-1)
+    if e.shape != (interaction.shape[0],):
+        msg = f"error has {e.size} values, the interaction matrix {interaction.shape[0]} rows"
+        raise ControlError(msg)
+    if not np.isfinite(e).all():
+        msg = "the shape error has NaN or infinite values"
+        raise ControlError(msg)
+    if directions is None:
+        sol, *_ = np.linalg.lstsq(interaction, e, rcond=None)
+        return -alpha * sol
+    if directions.shape[1] == 0:
+        return np.zeros(6)
+    sol, *_ = np.linalg.lstsq(interaction @ directions, e, rcond=None)
+    return -alpha * (directions @ sol)
+
+
+def exploratory_actions(
+    count: int, translation_m: float, rotation_rad: float, seed: int = 0
+) -> NDArray[np.float64]:
+    """``count`` (≥ 6) small actions whose matrix has full rank (when both sizes are > 0).
+
+    The rows of the (6, count) matrix are orthogonal (a random orthonormal frame), scaled so
+    that each action moves about ``translation_m`` and turns about ``rotation_rad``.
+
+    Returns
+    -------
+    (count, 6) float64, one action ``(Δt m, Δr rad)`` per row.
+    """
+    if count < 6:
+        msg = f"need at least 6 exploratory actions, got {count}"
+        raise ControlError(msg)
+    rng = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(rng.standard_normal((count, 6)))  # (count, 6) orthonormal columns
+    u = q.T.copy()  # (6, count), orthonormal rows
+    scale = np.sqrt(count / 3.0)  # mean squared column norm of a 3-row block is 3 / count
+    u[:3] *= translation_m * scale
+    u[3:] *= rotation_rad * scale
+    return u.T
+
+
+class StopReason(enum.Enum):
+    """Why the loop stopped."""
+
+    CONVERGED = "converged"
+    MAX_ITERATIONS = "max_iterations"
+    DIVERGED = "diverged"
+    FAULT = "fault"
+    REFUSED = "refused"
+    INTERRUPTED = "interrupted"
+    SOURCE_ENDED = "source_ended"
+
+
+def stop_reason(
+    norms: Sequence[float],
+    *,
+    max_iterations: int,
+    stop_error: float = 0.0,
+    stop_ratio: float = 0.0,
+    divergence_iterations: int = 5,
+) -> StopReason | None:
+    """Whether to stop after the control iterations whose ‖e‖ are ``norms``.
+
+    ``norms[0]`` is ‖e‖ before the first control action, ``norms[k]`` after action k. Stops on
+    ‖e‖ < ``stop_error`` or < ``stop_ratio`` · norms[0], on ``max_iterations`` actions, or when
+    ‖e‖ grew in each of the last ``divergence_iterations`` actions.
+    """
+    if not norms:
+        return None
+    last = norms[-1]
+    if last < stop_error or (stop_ratio > 0 and last < stop_ratio * norms[0]):
+        return StopReason.CONVERGED
+    n = divergence_iterations
+    if len(norms) > n and all(norms[-i] > norms[-i - 1] for i in range(1, n + 1)):
+        return StopReason.DIVERGED
+    if len(norms) - 1 >= max_iterations:
+        return StopReason.MAX_ITERATIONS
+    return None

@@ -1,0 +1,154 @@
+import numpy as np
+import pytest
+
+from tcmap_cli.control.law import (
+    GripperBuffer,
+    StopReason,
+    control_action,
+    estimate_interaction,
+    excited_directions,
+    exploratory_actions,
+    stop_reason,
+)
+from tcmap_cli.errors import ControlError
+
+M = 40
+
+
+def linear_system(seed=0, m=M):
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((3 * m, 6)) * np.array([1.0, 1.0, 1.0, 0.05, 0.05, 0.05])
+
+
+def test_exploration_is_full_rank_and_small():
+    u = exploratory_actions(8, 0.002, np.radians(0.5), seed=3)
+    assert u.shape == (8, 6)
+    assert np.linalg.matrix_rank(u.T) == 6
+    t = np.linalg.norm(u[:, :3], axis=1)
+    assert np.sqrt(np.mean(t**2)) == pytest.approx(0.002)
+    assert np.sqrt(np.mean(np.linalg.norm(u[:, 3:], axis=1) ** 2)) == pytest.approx(np.radians(0.5))
+    with pytest.raises(ControlError, match="at least 6"):
+        exploratory_actions(5, 0.002, 0.01)
+
+
+def test_buffer_is_newest_first_and_bounded():
+    buf = GripperBuffer.empty(6, 2)
+    for i in range(8):
+        buf = buf.push(np.full(6, i), np.full(6, 10 + i))
+    assert buf.full and buf.filled == 6
+    assert buf.actions[0].tolist() == [7, 6, 5, 4, 3, 2]
+    assert buf.deltas[0, 0] == 17
+    with pytest.raises(ControlError, match="push needs"):
+        buf.push(np.zeros(5), np.zeros(6))
+    with pytest.raises(ControlError, match=r"B >= 6"):
+        GripperBuffer(np.zeros((6, 5)), np.zeros((6, 5)))
+
+
+def test_interaction_estimate_is_exact_on_a_linear_system():
+    L = linear_system()
+    u = exploratory_actions(6, 0.002, 0.01, seed=1)
+    buf = GripperBuffer.empty(6, M)
+    for a in u:
+        buf = buf.push(a, L @ a)
+    L_hat = estimate_interaction(buf, gamma=1e-12)
+    np.testing.assert_allclose(L_hat, L, rtol=1e-5, atol=1e-8)
+    # rank-deficient exploration (no rotation): +γ keeps it finite, no rotation commanded
+    u2 = exploratory_actions(6, 0.002, 0.0, seed=1)
+    buf2 = GripperBuffer.empty(6, M)
+    for a in u2:
+        buf2 = buf2.push(a, L @ a)
+    L2 = estimate_interaction(buf2, gamma=1e-9)
+    assert np.isfinite(L2).all()
+    a = control_action(L2, L @ np.array([0.001, 0, 0, 0, 0, 0]), alpha=0.5)
+    np.testing.assert_allclose(a[3:], 0.0, atol=1e-12)
+    with pytest.raises(ControlError, match="must be > 0"):
+        estimate_interaction(buf, gamma=0.0)
+    with pytest.raises(ControlError, match="error has 3 values"):
+        control_action(L_hat, np.zeros(3), 0.3)
+
+
+@pytest.mark.parametrize("alpha", [0.2, 0.5])
+def test_error_decays_geometrically_as_eq26(alpha):
+    """x_{k+1} = x_k + L u_k with u_k = −α L̂⁺ e_k: ‖e_{k+1}‖ = (1 − α) ‖e_k‖ (eq. 26)."""
+    L = linear_system(seed=2)
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal(3 * M) * 0.01
+    y = x + L @ np.array([0.02, -0.01, 0.015, 0.1, -0.05, 0.08])  # reachable target
+    buf = GripperBuffer.empty(6, M)
+    for a in exploratory_actions(6, 0.002, 0.01, seed=0):
+        dx = L @ a
+        x = x + dx
+        buf = buf.push(a, dx)
+    norms = [np.linalg.norm(x - y)]
+    for _ in range(20):
+        gamma = 1e-12
+        dirs = excited_directions(buf, gamma)
+        u = control_action(estimate_interaction(buf, gamma), x - y, alpha, dirs)
+        dx = L @ u
+        x = x + dx
+        buf = buf.push(u, dx)
+        norms.append(np.linalg.norm(x - y))
+    ratios = np.array(norms[1:]) / np.array(norms[:-1])
+    # exact while the actions are large against γ; once |u|² approaches γ the Tikhonov
+    # shrinkage of L̂ makes each step up to (1 + 1/kappa) = 1.1× larger
+    np.testing.assert_allclose(ratios[:10], 1 - alpha, rtol=1e-6)
+    np.testing.assert_allclose(ratios, 1 - alpha, rtol=0.02)
+    assert norms[-1] / norms[0] < (1 - alpha) ** 20 * 1.05
+
+
+def test_two_grippers_in_turn_converge_on_reachable_target():
+    L = [linear_system(seed=s, m=30) for s in (7, 8)]
+    x = np.zeros(90)
+    y = L[0] @ np.array([0.01, 0, 0, 0, 0.02, 0]) + L[1] @ np.array([0, 0.01, 0.005, 0, 0, 0.03])
+    bufs = [GripperBuffer.empty(6, 30), GripperBuffer.empty(6, 30)]
+    for g in (0, 1):
+        for a in exploratory_actions(6, 0.002, 0.01, seed=g):
+            dx = L[g] @ a
+            x += dx
+            bufs[g] = bufs[g].push(a, dx)
+    e0 = np.linalg.norm(x - y)
+    for k in range(60):
+        g = k % 2
+        dirs = excited_directions(bufs[g], 1e-12)
+        u = control_action(estimate_interaction(bufs[g], 1e-12), x - y, 0.5, dirs)
+        dx = L[g] @ u
+        x += dx
+        bufs[g] = bufs[g].push(u, dx)
+    assert np.linalg.norm(x - y) < 0.05 * e0
+
+
+def test_stop_reasons():
+    kw = {"max_iterations": 10, "divergence_iterations": 3}
+    assert stop_reason([1.0, 0.9], **kw) is None
+    assert stop_reason([1.0, 0.01], stop_error=0.05, **kw) is StopReason.CONVERGED
+    assert stop_reason([1.0, 0.04], stop_ratio=0.05, **kw) is StopReason.CONVERGED
+    assert stop_reason([1.0, 0.5, 0.6, 0.7, 0.8], **kw) is StopReason.DIVERGED
+    assert stop_reason([1.0, 0.5, 0.6, 0.7, 0.65], **kw) is None
+    assert stop_reason([1.0] + [0.9] * 10, **kw) is StopReason.MAX_ITERATIONS
+
+
+def test_plain_pseudo_inverse_inflates_actions_on_a_collinear_buffer():
+    """Why excited_directions exists: the paper's plain L̂⁺ spikes, the restricted one does not."""
+    L = linear_system(seed=2)
+    x0 = np.random.default_rng(5).standard_normal(3 * M) * 0.01
+    y = x0 + L @ np.array([0.02, -0.01, 0.015, 0.1, -0.05, 0.08])
+
+    def worst_ratio(restricted):
+        x = x0.copy()
+        buf = GripperBuffer.empty(6, M)
+        for a in exploratory_actions(6, 0.002, 0.01, seed=0):
+            x = x + L @ a
+            buf = buf.push(a, L @ a)
+        worst = 0.0
+        for _ in range(30):
+            L_hat = estimate_interaction(buf, 1e-9)
+            dirs = excited_directions(buf, 1e-9) if restricted else None
+            u = control_action(L_hat, x - y, 0.3, dirs)
+            before = np.linalg.norm(x - y)
+            x = x + L @ u
+            buf = buf.push(u, L @ u)
+            worst = max(worst, np.linalg.norm(x - y) / before)
+        return worst
+
+    assert worst_ratio(restricted=False) > 5.0  # ‖e‖ jumps several-fold at some iteration
+    assert worst_ratio(restricted=True) <= 1.0 + 1e-9

@@ -338,6 +338,11 @@ class RobotLink:
                 ms=1000 * (time.monotonic() - t0), chunks=chunks, error=str(err),
             )  # fmt: skip
             raise self._fault(err, req) from err
+        except BaseException:  # Ctrl-C while waiting: the robot may still be moving
+            self._state = LinkState.UNKNOWN
+            self._drop_socket()
+            self._emit("fault", error=f"interrupted while waiting for {req.decode()!r}")
+            raise
         self._emit(
             "exchange", request=req.decode(), reply=reply.raw.decode("ascii"),
             ms=1000 * (time.monotonic() - t0), chunks=chunks,

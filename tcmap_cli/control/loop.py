@@ -1,0 +1,402 @@
+"""The closed loop: observe the shape, act with one gripper, observe again (paper section IV).
+
+The loop only knows a :class:`ShapeSource` (anything that returns the tracked points and the
+shape error after each command) and a :class:`~tcmap_cli.control.cell.RobotCell`. That decouples
+it from the camera, the mapper and the simulator.
+
+Order of a run: one observation; B exploratory actions per gripper (gripper after gripper), each
+followed by an observation that fills the gripper's buffers; then control iterations, grippers
+in turn (k mod G), until ‖e‖ is small enough, the iteration budget is spent, ‖e‖ diverges, or a
+fault / refusal / Ctrl-C stops it. After a fault nothing more is sent to any robot.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.control.cell import RobotCell
+from tcmap_cli.control.config import ControlOptions
+from tcmap_cli.control.law import (
+    GripperBuffer,
+    StopReason,
+    control_action,
+    estimate_interaction,
+    excited_directions,
+    exploratory_actions,
+    stop_reason,
+)
+from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
+from tcmap_cli.io.atomic import atomic_path
+
+__all__ = [
+    "IterationRecord",
+    "Observation",
+    "RunLog",
+    "RunResult",
+    "ShapeSource",
+    "run_control",
+]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """The shape after a command.
+
+    Attributes
+    ----------
+    points : (M, 3) float64, metres, camera optical frame: the tracked points X(k) (same M and
+        order at every call; row m is the same material point).
+    error : (3M,) float64, metres: e(k) = vec(X(k) − Π(k) Y), row-major (eq. 21–22).
+    stamp : float, seconds (the frame's time stamp).
+    timings_ms : per-stage durations of producing this observation (e.g. render, perceive, map).
+    """
+
+    points: NDArray[np.float64]
+    error: NDArray[np.float64]
+    stamp: float = 0.0
+    timings_ms: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.points, dtype=np.float64)
+        e = np.asarray(self.error, dtype=np.float64).reshape(-1)
+        if p.ndim != 2 or p.shape[1] != 3 or e.shape != (3 * p.shape[0],):
+            msg = f"observation needs points (M, 3) and error (3M,), got {p.shape} {e.shape}"
+            raise ControlError(msg)
+        if not (np.isfinite(p).all() and np.isfinite(e).all()):
+            msg = "observation has NaN or infinite values"
+            raise ControlError(msg)
+        object.__setattr__(self, "points", p)
+        object.__setattr__(self, "error", e)
+
+
+@runtime_checkable
+class ShapeSource(Protocol):
+    """Where the shape comes from (simulator, camera + mapper, replay)."""
+
+    def observe(self) -> Observation:
+        """Return the shape now (called once before the run and once after every move).
+
+        Raises a :class:`~tcmap_cli.errors.TcmapError` subclass when no shape can be produced
+        (the loop then stops, reason ``fault``, without further motion), or ``StopIteration``
+        when the source has ended, e.g. a replayed recording (reason ``source_ended``).
+        """
+        ...
+
+    def close(self) -> None:
+        """Release the camera / simulator."""
+        ...
+
+
+@dataclass(frozen=True, eq=False)
+class IterationRecord:
+    """One move and the observation after it.
+
+    Attributes
+    ----------
+    k : iteration index (0-based; exploration and control counted together).
+    phase : ``explore`` or ``control``.
+    gripper : robot name.
+    u : (6,) float64, the action applied (Δt m, Δr rad), after the per-step limit.
+    clamped : whether u was scaled down.
+    target : (7,) float64, the pose sent: x y z mm, q1..q4.
+    error_norm : ‖e‖ after the move, metres.
+    timings_ms : ``law``, ``move`` (MoveL + pose read back), ``observe``, ``total``.
+    """
+
+    k: int
+    phase: str
+    gripper: str
+    u: NDArray[np.float64]
+    clamped: bool
+    target: NDArray[np.float64]
+    error_norm: float
+    timings_ms: Mapping[str, float]
+
+    def as_json(self) -> dict[str, Any]:
+        """Return a JSON-ready dict."""
+        return {
+            "k": self.k, "phase": self.phase, "gripper": self.gripper,
+            "u": [round(float(v), 9) for v in self.u], "clamped": self.clamped,
+            "pose_sent": [round(float(v), 6) for v in self.target],
+            "error_norm": self.error_norm,
+            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
+        }  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """Outcome of a run.
+
+    Attributes
+    ----------
+    reason : why it stopped.
+    message : details (the fault or refusal message, if any).
+    initial_norm : ‖e‖ before any motion, metres.
+    control_norms : (K + 1,) float64: ‖e‖ before the first control action and after each.
+    iterations : every move, exploration included.
+    n_moves_sent : MoveL requests sent (all robots).
+    duration_s : wall time of the whole run.
+    control_rate_hz : control iterations per second (control phase only).
+    """
+
+    reason: StopReason
+    message: str
+    initial_norm: float
+    control_norms: NDArray[np.float64]
+    iterations: tuple[IterationRecord, ...]
+    n_moves_sent: int
+    duration_s: float
+    control_rate_hz: float
+
+    @property
+    def final_norm(self) -> float:
+        """‖e‖ after the last move."""
+        return float(self.iterations[-1].error_norm) if self.iterations else self.initial_norm
+
+    @property
+    def reduction(self) -> float:
+        """1 − final ‖e‖ / initial ‖e‖ (before exploration)."""
+        return 1.0 - self.final_norm / self.initial_norm if self.initial_norm > 0 else 0.0
+
+    def summary(self) -> dict[str, Any]:
+        """Return a JSON-ready summary."""
+        return {
+            "reason": self.reason.value, "message": self.message,
+            "initial_error_norm": self.initial_norm, "final_error_norm": self.final_norm,
+            "reduction": self.reduction,
+            "n_iterations": len(self.iterations),
+            "n_control_iterations": max(len(self.control_norms) - 1, 0),
+            "n_moves_sent": self.n_moves_sent, "duration_s": self.duration_s,
+            "control_rate_hz": self.control_rate_hz,
+        }  # fmt: skip
+
+
+class RunLog:
+    """The files of a run in ``out_dir``.
+
+    ``trace.jsonl`` (every request/reply and link event) and ``iterations.jsonl`` (one line per
+    move) are appended and flushed line by line while the loop runs, so a crash or Ctrl-C keeps
+    them; ``summary.json``, ``error.png`` and ``actions.png`` are written atomically at the end.
+    """
+
+    def __init__(self, out_dir: str | Path) -> None:
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self._trace = (self.out_dir / "trace.jsonl").open("w", encoding="utf-8")
+        self._iters = (self.out_dir / "iterations.jsonl").open("w", encoding="utf-8")
+
+    def trace(self, event: Mapping[str, Any]) -> None:
+        """Sink for :class:`~tcmap_cli.control.link.RobotLink` events (thread-safe)."""
+        with self._lock:
+            if not self._trace.closed:
+                self._trace.write(json.dumps(event) + "\n")
+                self._trace.flush()
+
+    def iteration(self, rec: IterationRecord) -> None:
+        """Append one iteration."""
+        with self._lock:
+            self._iters.write(json.dumps(rec.as_json()) + "\n")
+            self._iters.flush()
+
+    def finish(self, result: RunResult) -> None:
+        """Write the summary and the plots; close the streams."""
+        with atomic_path(self.out_dir / "summary.json") as tmp:
+            tmp.write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
+        if result.iterations:
+            write_plots(result, self.out_dir)
+        self.close()
+
+    def close(self) -> None:
+        """Close the streams (idempotent)."""
+        with self._lock:
+            self._trace.close()
+            self._iters.close()
+
+
+def write_plots(result: RunResult, out_dir: Path) -> None:
+    """``error.png`` (‖e‖ per iteration) and ``actions.png`` (u per iteration), as the paper's."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    its = result.iterations
+    k = np.array([r.k + 1 for r in its])
+    norms = np.array([r.error_norm for r in its])
+    explore = np.array([r.phase == "explore" for r in its])
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(np.r_[0, k], np.r_[result.initial_norm, norms], color="tab:red", lw=1.5)
+    if explore.any():
+        ax.axvspan(0, k[explore].max(), color="0.9", label="exploration")
+        ax.legend(loc="upper right")
+    ax.set_xlabel("iteration k")
+    ax.set_ylabel("‖e‖ [m]")
+    ax.set_title(f"shape error ({result.reason.value})")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(out_dir / "error.png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+    grippers = list(dict.fromkeys(r.gripper for r in its))
+    fig, axes = plt.subplots(2, len(grippers), figsize=(5 * len(grippers), 5), squeeze=False)
+    labels = ["x", "y", "z"]
+    for j, g in enumerate(grippers):
+        rows = [r for r in its if r.gripper == g]
+        kk = np.array([r.k + 1 for r in rows])
+        u = np.array([r.u for r in rows])
+        for i in range(3):
+            axes[0, j].plot(kk, 1000 * u[:, i], ".-", label=f"Δt{labels[i]}")
+            axes[1, j].plot(kk, np.degrees(u[:, 3 + i]), ".-", label=f"Δr{labels[i]}")
+        axes[0, j].set_title(f"gripper {g}")
+        axes[0, j].set_ylabel("translation [mm]")
+        axes[1, j].set_ylabel("rotation [deg]")
+        axes[1, j].set_xlabel("iteration k")
+        for a in axes[:, j]:
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    with atomic_path(out_dir / "actions.png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def _observe(source: ShapeSource, m: int | None) -> Observation:
+    obs = source.observe()
+    if m is not None and obs.points.shape[0] != m:
+        msg = f"the shape source changed the number of tracked points: {m} → {obs.points.shape[0]}"
+        raise ControlError(msg)
+    return obs
+
+
+def run_control(
+    source: ShapeSource,
+    cell: RobotCell,
+    opts: ControlOptions,
+    log_: RunLog | None = None,
+    stop: threading.Event | None = None,
+) -> RunResult:
+    """Run the closed loop until a stop criterion, a fault, a refusal or Ctrl-C.
+
+    Parameters
+    ----------
+    source : gives the tracked points and the error after each command.
+    cell : connected robots (:meth:`RobotCell.connect` done); grippers = its robots, in order.
+    opts : control options (α, γ, B, exploration sizes, stop criteria).
+    log_ : where to log iterations (the cell's links should trace into ``log_.trace``).
+    stop : set from another thread to stop after the current iteration.
+
+    Returns
+    -------
+    RunResult
+        Never raises for faults, refusals or Ctrl-C: they end the run with that reason, and the
+        cell is halted (no more motion).
+    """
+    t_start = time.monotonic()
+    grippers = [r.name for r in cell.config.robots]
+    records: list[IterationRecord] = []
+    norms: list[float] = []
+    reason: StopReason | None = None
+    message = ""
+    t_control: float | None = None
+    initial = float("nan")
+    try:
+        obs = _observe(source, None)
+        initial = float(np.linalg.norm(obs.error))
+        m = obs.points.shape[0]
+        buffers = {g: GripperBuffer.empty(opts.buffer_size, m) for g in grippers}
+        x = obs.points.reshape(-1)
+        e = obs.error
+        k = 0
+
+        def step(g: str, u: NDArray[np.float64], phase: str, t_law: float) -> None:
+            nonlocal x, e, k
+            t0 = time.perf_counter()
+            plan = cell.plan(g, u)
+            cell.execute(plan)
+            t1 = time.perf_counter()
+            new = _observe(source, m)
+            t2 = time.perf_counter()
+            x_new = new.points.reshape(-1)
+            buffers[g] = buffers[g].push(plan.u, x_new - x)
+            x, e = x_new, new.error
+            rec = IterationRecord(
+                k=k, phase=phase, gripper=g, u=plan.u, clamped=plan.clamped,
+                target=plan.target.values, error_norm=float(np.linalg.norm(e)),
+                timings_ms={
+                    "law": t_law, "move": 1000 * (t1 - t0), "observe": 1000 * (t2 - t1),
+                    "total": t_law + 1000 * (t2 - t0), **dict(new.timings_ms),
+                },
+            )  # fmt: skip
+            records.append(rec)
+            if log_ is not None:
+                log_.iteration(rec)
+            k += 1
+
+        for gi, g in enumerate(grippers):
+            explore = exploratory_actions(
+                opts.buffer_size, opts.explore_translation_mm / 1000.0,
+                np.radians(opts.explore_rotation_deg), seed=opts.seed + gi,
+            )  # fmt: skip
+            for a in explore:
+                if stop is not None and stop.is_set():
+                    raise KeyboardInterrupt
+                step(g, a, "explore", 0.0)
+        norms.append(float(np.linalg.norm(e)))
+        t_control = time.monotonic()
+        j = 0
+        while reason is None:
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
+            g = grippers[j % len(grippers)]
+            t0 = time.perf_counter()
+            buf = buffers[g]
+            interaction = estimate_interaction(buf, opts.gamma)
+            u = control_action(interaction, e, opts.alpha, excited_directions(buf, opts.gamma))
+            t_law = 1000 * (time.perf_counter() - t0)
+            step(g, u, "control", t_law)
+            norms.append(records[-1].error_norm)
+            j += 1
+            reason = stop_reason(
+                norms, max_iterations=opts.max_iterations, stop_error=opts.stop_error_m,
+                stop_ratio=opts.stop_ratio, divergence_iterations=opts.divergence_iterations,
+            )  # fmt: skip
+    except RobotLinkError as err:
+        reason, message = StopReason.FAULT, str(err)
+    except ControlError as err:
+        reason, message = (StopReason.FAULT if cell.halted else StopReason.REFUSED), str(err)
+    except TcmapError as err:  # the shape source failed
+        reason, message = StopReason.FAULT, f"shape source: {err}"
+    except StopIteration:
+        reason, message = StopReason.SOURCE_ENDED, "the shape source ended"
+    except KeyboardInterrupt:
+        reason, message = StopReason.INTERRUPTED, "interrupted"
+    cell.halt(f"run ended ({(reason or StopReason.FAULT).value}) {message}".strip())
+    if reason is not None and message:
+        log.warning("control stopped (%s): %s", reason.value, message)
+    n_ctrl = max(len(norms) - 1, 0)
+    t_end = time.monotonic()
+    rate = n_ctrl / (t_end - t_control) if t_control is not None and n_ctrl else 0.0
+    result = RunResult(
+        reason=reason or StopReason.FAULT, message=message, initial_norm=initial,
+        control_norms=np.asarray(norms, dtype=np.float64), iterations=tuple(records),
+        n_moves_sent=cell.n_moves_sent, duration_s=t_end - t_start, control_rate_hz=rate,
+    )  # fmt: skip
+    if log_ is not None:
+        with contextlib.suppress(KeyboardInterrupt):
+            log_.finish(result)
+    return result

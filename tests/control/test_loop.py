@@ -1,0 +1,186 @@
+"""Closed loop through real loopback sockets against the stub robots."""
+
+import dataclasses
+import json
+import math
+import threading
+
+import numpy as np
+import pytest
+import yaml
+
+from tcmap_cli.control.cell import RobotCell
+from tcmap_cli.control.config import OnExceed, example_config_text, parse_config
+from tcmap_cli.control.law import StopReason
+from tcmap_cli.control.loop import Observation, RunLog, run_control
+from tcmap_cli.control.pose import pose_difference
+from tcmap_cli.control.sources import LinearSheetSource
+from tcmap_cli.control.stub import Fault, run_stubs
+from tcmap_cli.errors import ControlError, MappingError
+
+
+@pytest.fixture
+def config():
+    cfg = parse_config(yaml.safe_load(example_config_text()), "irb120.yaml")
+    return dataclasses.replace(
+        cfg, control=dataclasses.replace(cfg.control, max_iterations=30, stop_ratio=0.0)
+    )
+
+
+def run(config, tmp_path, faults=None, stop=None, source_factory=None):
+    with run_stubs(config, ephemeral=True, faults=faults) as (bound, stubs):
+
+        def poses():
+            return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
+
+        source = (source_factory or LinearSheetSource)(bound.robots, poses)
+        log = RunLog(tmp_path / "run")
+        with RobotCell(bound, log.trace) as cell:
+            cell.connect()
+            result = run_control(source, cell, bound.control, log, stop)
+        return result, bound, stubs
+
+
+def moves_of(stub):
+    return [r for r in stub.requests if r.startswith("01 ")]
+
+
+def check_motion_stayed_safe(bound, stubs):
+    for r in bound.robots:
+        prev = r.home
+        for target in stubs[r.name].moves:
+            assert r.workspace.contains(target.position_mm)
+            dt, dr = pose_difference(prev, target)
+            assert dt <= r.step_limits.translation_mm + 1e-6
+            assert math.degrees(dr) <= r.step_limits.rotation_deg + 1e-6
+            prev = target
+
+
+def test_closed_loop_over_loopback_reduces_error(config, tmp_path):
+    result, bound, stubs = run(config, tmp_path)
+    assert result.reason is StopReason.MAX_ITERATIONS
+    assert result.reduction >= 0.6, result.summary()
+    n_explore = 2 * config.control.buffer_size
+    assert len(result.iterations) == n_explore + 30
+    assert result.n_moves_sent == len(result.iterations)
+    assert sum(len(moves_of(s)) for s in stubs.values()) == result.n_moves_sent
+    # grippers in turn during control
+    ctrl = [r.gripper for r in result.iterations if r.phase == "control"]
+    assert ctrl[:4] == ["left", "right", "left", "right"]
+    check_motion_stayed_safe(bound, stubs)
+    # logs: reopen them
+    out = tmp_path / "run"
+    lines = (out / "iterations.jsonl").read_text().splitlines()
+    assert len(lines) == len(result.iterations)
+    first = json.loads(lines[n_explore])
+    assert first["phase"] == "control" and len(first["u"]) == 6 and len(first["pose_sent"]) == 7
+    trace = [json.loads(t) for t in (out / "trace.jsonl").read_text().splitlines()]
+    sent = [t for t in trace if t["kind"] == "exchange" and t["request"].startswith("01 ")]
+    assert len(sent) == result.n_moves_sent and all(t["reply"] == "1 1 " for t in sent)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "max_iterations" and summary["reduction"] >= 0.6
+    for png in ("error.png", "actions.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_link_failure_mid_run_stops_all_motion(config, tmp_path):
+    # right robot's 10th MoveL: executed, then the connection drops before the reply
+    faults = {"right": [Fault("drop", code=1, after=9)]}
+    result, _bound, stubs = run(config, tmp_path, faults=faults)
+    assert result.reason is StopReason.FAULT
+    assert "robot right" in result.message and "connection closed" in result.message
+    # nothing after the failed move: every 01 seen by a stub is a recorded iteration or the
+    # failed one, and the failed one was the last request the right stub got
+    n_ok = len(result.iterations)
+    assert sum(len(moves_of(s)) for s in stubs.values()) == n_ok + 1 == result.n_moves_sent
+    assert stubs["right"].requests[-1].startswith("01 ")
+    assert stubs["left"].requests[-1].startswith(("03 ", "99 "))
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["reason"] == "fault"
+    trace = (tmp_path / "run" / "trace.jsonl").read_text()
+    assert '"kind": "fault"' in trace
+
+
+def test_reject_mode_refuses_large_action_before_sending(config, tmp_path):
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            step_limits=dataclasses.replace(
+                r.step_limits, on_exceed=OnExceed.REJECT, translation_mm=1.0
+            ),
+        )
+        for r in config.robots
+    )
+    cfg = dataclasses.replace(config, robots=robots)
+    result, bound, stubs = run(cfg, tmp_path)
+    assert result.reason is StopReason.REFUSED
+    assert "exceeds the step limit" in result.message and "on_exceed: reject" in result.message
+    assert sum(len(moves_of(s)) for s in stubs.values()) == len(result.iterations)
+    check_motion_stayed_safe(bound, stubs)
+
+
+def test_workspace_box_refuses_target(config, tmp_path):
+    left = config.robot("left")
+    ws = dataclasses.replace(
+        left.workspace,
+        min_mm=left.home.position_mm - 1.5,
+        max_mm=left.home.position_mm + 1.5,
+    )
+    robots = (dataclasses.replace(left, workspace=ws), config.robot("right"))
+    result, _bound, stubs = run(dataclasses.replace(config, robots=robots), tmp_path)
+    assert result.reason is StopReason.REFUSED
+    assert "robot left: target" in result.message and "outside the workspace box" in result.message
+    for target in stubs["left"].moves:
+        assert ws.contains(target.position_mm)
+
+
+def test_stop_event_interrupts_and_keeps_logs(config, tmp_path):
+    stop = threading.Event()
+    stop.set()
+    result, _bound, _stubs = run(config, tmp_path, stop=stop)
+    assert result.reason is StopReason.INTERRUPTED and result.n_moves_sent == 0
+    assert (tmp_path / "run" / "summary.json").exists()
+
+
+def test_source_failure_stops_without_motion(config, tmp_path):
+    class Failing(LinearSheetSource):
+        def observe(self):
+            if self.n_observations >= 3:
+                raise MappingError("frame 3: too few retrieved points")
+            return super().observe()
+
+    result, _bound, _stubs = run(config, tmp_path, source_factory=Failing)
+    assert result.reason is StopReason.FAULT and "too few retrieved points" in result.message
+    assert result.n_moves_sent == 3 and len(result.iterations) == 2
+
+
+def test_observation_validation():
+    with pytest.raises(ControlError, match="points \\(M, 3\\) and error \\(3M,\\)"):
+        Observation(np.zeros((4, 3)), np.zeros(11))
+    with pytest.raises(ControlError, match="NaN"):
+        Observation(np.full((1, 3), np.nan), np.zeros(3))
+
+
+def test_cell_refuses_wrong_robot_type(config):
+    robots = (
+        dataclasses.replace(config.robot("left"), robot_type="IRB 6700"),
+        config.robot("right"),
+    )
+    cfg = dataclasses.replace(config, robots=robots)
+    with run_stubs(cfg, ephemeral=True) as (bound, stubs):
+        stubs["left"].robot_type = "IRB 120-3/0.6"
+        with RobotCell(bound) as cell, pytest.raises(ControlError, match="expected 'IRB 6700'"):
+            cell.connect()
+        assert not stubs["left"].moves
+
+
+def test_cell_refuses_to_plan_when_halted(config):
+    with run_stubs(config, ephemeral=True) as (bound, stubs), RobotCell(bound) as cell:
+        cell.connect()
+        plan = cell.plan("left", [0.001, 0, 0, 0, 0, 0])
+        cell.halt("test")
+        with pytest.raises(ControlError, match=r"halted \(test\)"):
+            cell.execute(plan)
+        with pytest.raises(ControlError, match="halted"):
+            cell.plan("left", np.zeros(6))
+        assert not stubs["left"].moves

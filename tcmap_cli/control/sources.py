@@ -194,6 +194,10 @@ def realsense_frames(width: int = 640, height: int = 480, fps: int = 30) -> Iter
     except ImportError as err:
         msg = "camera: realsense needs pyrealsense2: pip install 'tcmap[realsense]'"
         raise ConfigError(msg) from err
+    return _realsense_stream(rs, width, height, fps)
+
+
+def _realsense_stream(rs: Any, width: int, height: int, fps: int) -> Iterator[Any]:
     from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame  # ingest's value types
 
     pipe = rs.pipeline()

@@ -1,0 +1,84 @@
+"""``tcmap control``: closed-loop shape control with ABB IRB120 robots (open_abb server)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+__all__ = ["control"]
+
+
+@click.command("control")
+@click.option(
+    "--robots", "robots_yaml", type=click.Path(dir_okay=False, path_type=Path),
+    help="The irb120.yaml (robots, limits, control options; see --print-example-config).",
+)  # fmt: skip
+@click.option(
+    "--target", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Target shape mesh (default: target: in the yaml).",
+)  # fmt: skip
+@click.option("--sim", metavar="SCENARIO", help="Simulate object and robots (stubs started here).")
+@click.option("--camera", type=click.Choice(["realsense"]), help="Live camera.")
+@click.option(
+    "--replay", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Replay a recording as the camera.",
+)  # fmt: skip
+@click.option(
+    "-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+    default=Path("control_run"), show_default=True,
+    help="Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png.",
+)  # fmt: skip
+@click.option("--overwrite", is_flag=True, help="Replace the files of an earlier run in --out.")
+@click.option(
+    "--max-iterations", type=click.IntRange(min=1), help="Override control.max_iterations."
+)
+@click.option(
+    "--motion-time-scale", type=click.FloatRange(min=0), default=0.0, show_default=True,
+    help="Simulation only: 0 = stub moves are instant, 1 = real-speed moves.",
+)  # fmt: skip
+@click.option(
+    "--print-example-config", is_flag=True,
+    help="Print a documented example irb120.yaml and exit.",
+)  # fmt: skip
+def control(
+    robots_yaml: Path | None, target: Path | None, sim: str | None, camera: str | None,
+    replay: Path | None, out_dir: Path, overwrite: bool, max_iterations: int | None,
+    motion_time_scale: float, print_example_config: bool,
+) -> None:  # fmt: skip
+    """Deform the object into the target shape with the robots, closed loop.
+
+    Each iteration one gripper moves by u = −α L̂⁺ e (paper eq. 25), grippers in turn, after B
+    exploratory moves per gripper. Every target is checked (workspace box, step limits, tool
+    distance) before it is sent. Prints a JSON summary on stdout; exits 1 if a fault, a
+    refusal or divergence stopped the run (the robots get no further motion), 130 on Ctrl-C.
+
+    `tcmap control --robots irb120.yaml` alone runs what the yaml names (camera:, scenario:).
+    """
+    from tcmap_cli.control.config import example_config_text, load_config
+    from tcmap_cli.control.law import StopReason
+    from tcmap_cli.control.session import resolve_source, run_session, with_max_iterations
+    from tcmap_cli.errors import ControlError, InputError
+
+    if print_example_config:
+        click.echo(example_config_text(), nl=False)
+        return
+    if robots_yaml is None:
+        msg = "--robots irb120.yaml is required (see --print-example-config)"
+        raise InputError(msg)
+    config = with_max_iterations(load_config(robots_yaml), max_iterations)
+    source = resolve_source(config, sim=sim, camera=camera, replay=replay)
+    if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
+        msg = f"{out_dir}: output folder is not empty (use --overwrite)"
+        raise InputError(msg)
+    result = run_session(
+        config, source, out_dir, target=target, motion_time_scale=motion_time_scale
+    )
+    click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
+    if result.reason is StopReason.INTERRUPTED:
+        click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)
+        raise SystemExit(130)
+    if result.reason in (StopReason.FAULT, StopReason.REFUSED, StopReason.DIVERGED):
+        msg = f"control stopped ({result.reason.value}): {result.message or 'see ' + str(out_dir)}"
+        raise ControlError(msg)

@@ -1,0 +1,141 @@
+import json
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from tcmap_cli.cli.main import cli
+from tcmap_cli.control.config import example_config_text, load_config
+
+
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+@pytest.fixture
+def robots_yaml(tmp_path):
+    data = yaml.safe_load(example_config_text())
+    data["control"]["max_iterations"] = 20
+    path = tmp_path / "irb120.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_print_example_config_round_trips(runner, tmp_path):
+    res = runner.invoke(cli, ["control", "--print-example-config"])
+    assert res.exit_code == 0
+    path = tmp_path / "ex.yaml"
+    path.write_text(res.output)
+    assert [r.name for r in load_config(path).robots] == ["left", "right"]
+
+
+def test_yaml_alone_runs_the_simulated_closed_loop(runner, robots_yaml, tmp_path):
+    out = tmp_path / "run"
+    res = runner.invoke(cli, ["control", "--robots", str(robots_yaml), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["reason"] == "max_iterations" and summary["reduction"] >= 0.6
+    assert summary["n_moves_sent"] == 12 + 20
+    lines = (out / "iterations.jsonl").read_text().splitlines()
+    assert len(lines) == summary["n_iterations"] == 32
+    assert json.loads((out / "summary.json").read_text())["reduction"] == summary["reduction"]
+    assert (out / "error.png").stat().st_size > 0 and (out / "actions.png").stat().st_size > 0
+    # the output folder is not overwritten by accident
+    again = runner.invoke(cli, ["control", "--robots", str(robots_yaml), "-o", str(out)])
+    assert again.exit_code == 2 and "not empty (use --overwrite)" in again.output
+    ok = runner.invoke(
+        cli, ["control", "--robots", str(robots_yaml), "-o", str(out), "--overwrite",
+              "--sim", "linear", "--max-iterations", "2"]
+    )  # fmt: skip
+    assert ok.exit_code == 0 and json.loads(ok.stdout)["n_control_iterations"] == 2
+
+
+def test_refusal_exits_1_without_traceback(runner, robots_yaml, tmp_path):
+    data = yaml.safe_load(robots_yaml.read_text())
+    for r in data["robots"]:
+        r["step_limits"]["on_exceed"] = "reject"
+        r["step_limits"]["translation_mm"] = 0.5
+    robots_yaml.write_text(yaml.safe_dump(data))
+    res = runner.invoke(cli, ["control", "--robots", str(robots_yaml), "-o", str(tmp_path / "o")])
+    assert res.exit_code == 1
+    assert "tcmap: error: control stopped (refused): robot left: action of" in res.output
+    assert "Traceback" not in res.output
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["reason"] == "refused"
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ([], "--robots irb120.yaml is required"),
+        (["--sim", "linear", "--camera", "realsense"], "give only one of --sim, --camera"),
+        (["--sim", "duck"], "scenario 'duck' needs the simulator integration"),
+    ],
+)
+def test_usage_errors_exit_2(runner, robots_yaml, tmp_path, args, match):
+    base = [] if not args else ["--robots", str(robots_yaml)]
+    res = runner.invoke(cli, ["control", *base, *args, "-o", str(tmp_path / "o")])
+    assert res.exit_code == 2, res.output
+    assert match in res.output and "Traceback" not in res.output
+
+
+def test_bad_yaml_exit_2_names_file_and_key(runner, robots_yaml, tmp_path):
+    data = yaml.safe_load(robots_yaml.read_text())
+    data["robots"][1]["speed"]["tcp_mm_s"] = 500
+    robots_yaml.write_text(yaml.safe_dump(data))
+    res = runner.invoke(cli, ["control", "--robots", str(robots_yaml)])
+    assert res.exit_code == 2
+    line = res.output.strip()
+    assert line.startswith("tcmap: error: ") and "irb120.yaml: robots[1].speed.tcp_mm_s" in line
+    assert "\n" not in line
+
+
+def test_realsense_without_pyrealsense2(runner, robots_yaml, tmp_path):
+    try:
+        import pyrealsense2  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("pyrealsense2 is installed")
+    res = runner.invoke(
+        cli, ["control", "--robots", str(robots_yaml), "--camera", "realsense",
+              "-o", str(tmp_path / "o")]
+    )  # fmt: skip
+    assert res.exit_code == 2
+    assert "needs pyrealsense2: pip install 'tcmap[realsense]'" in res.output
+
+
+def test_ctrl_c_stops_and_keeps_logs(robots_yaml, tmp_path, repo_root):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": str(repo_root)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tcmap_cli", "control", "--robots", str(robots_yaml),
+         "-o", str(out), "--motion-time-scale", "1.0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:  # wait until some moves are logged
+            p = out / "iterations.jsonl"
+            if p.exists() and len(p.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _stdout, stderr = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr.decode()
+    assert b"interrupted" in stderr and b"Traceback" not in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "interrupted"
+    n_logged = len((out / "iterations.jsonl").read_text().splitlines())
+    assert 2 <= n_logged < 32
+    moves = [json.loads(t) for t in (out / "trace.jsonl").read_text().splitlines() if '"01 ' in t]
+    assert len(moves) <= n_logged + 1  # at most the interrupted move on top of the logged ones

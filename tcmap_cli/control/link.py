@@ -130,7 +130,7 @@ class RobotLink:
         if request is not None:
             msg += f" (request {request.decode('ascii', 'replace')!r}); robot state unknown"
         self._emit("fault", error=msg)
-        log.warning("%s", msg)
+        log.info("%s", msg)
         return RobotLinkError(msg)
 
     def _drop_socket(self) -> None:

@@ -8,7 +8,7 @@ from tcmap_cli.control.link import LinkState, LinkTimeouts, RobotLink
 from tcmap_cli.control.pose import Pose
 from tcmap_cli.errors import RobotLinkError
 
-FAST = LinkTimeouts(connect_s=1.0, reply_s=0.3, motion_s=0.5, settle_s=0.03)
+FAST = LinkTimeouts(connect_s=1.0, reply_s=0.5, motion_s=0.5, settle_s=0.03)
 POSE = b"3 1 302.00 -0.50 558.00 0.707 0.000 0.707 0.000"
 
 
@@ -128,3 +128,21 @@ def test_connect_refused_and_timeouts(scripted):
     link2 = RobotLink("r2", "127.0.0.1", silent.port, FAST)
     with pytest.raises(RobotLinkError, match="no answer to the connection ping"):
         link2.connect()
+
+
+def test_one_request_in_flight(scripted):
+    import threading
+
+    srv = scripted(answer({"03": [(POSE, 0.3)]}))
+    link = make_link(srv)
+    errors = []
+    t = threading.Thread(target=link.read_pose)
+    t.start()
+    time.sleep(0.05)
+    try:
+        link.ping()
+    except RobotLinkError as err:
+        errors.append(str(err))
+    t.join(timeout=2)
+    assert errors and "a request is already in flight; refusing b'00 #'" in errors[0]
+    assert link.state is LinkState.READY

@@ -12,7 +12,7 @@ import contextlib
 import dataclasses
 import logging
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,23 +80,37 @@ def resolve_source(
     return SourceChoice(cam.kind)
 
 
-def _pipeline_source(frames: Iterator[object], target: Path | None, what: str) -> ShapeSource:
-    """Perception + time-consistent mapper over frames (interfaces of the project brief)."""
+def _pipeline_source(
+    frames: Callable[[], Iterator[object]], target: Path | None, what: str
+) -> ShapeSource:
+    """Perception + time-consistent mapper over frames (interfaces of the project brief).
+
+    ``frames`` is only called once the target and the subsystems are known to be there.
+    """
     if target is None:
         msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
         raise ConfigError(msg)
     try:
+        from tcmap_cli.io import load_mesh
         from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
         from tcmap_cli.perception import MeshOptions, SegmentOptions, perceive
     except ImportError as err:
         msg = f"{what} needs the perception and mapping subsystems, missing in this build ({err})"
         raise ConfigError(msg) from err
-    from tcmap_cli.io import load_mesh
 
     opts = MapperOptions()
     mapper = TimeConsistentMapper(TargetModel.from_mesh(load_mesh(target), opts), opts)
     seg, mesh_opts = SegmentOptions(), MeshOptions()
-    return PipelineShapeSource(frames, lambda f: perceive(f, seg, mesh_opts).mesh, mapper)
+    return PipelineShapeSource(frames(), lambda f: perceive(f, seg, mesh_opts).mesh, mapper)
+
+
+def _recording_frames(path: Path) -> Iterator[object]:
+    try:
+        from tcmap_cli.io import open_recording
+    except ImportError as err:
+        msg = f"{path}: --replay needs the recording reader, missing in this build ({err})"
+        raise ConfigError(msg) from err
+    return iter(open_recording(path).frames())
 
 
 def run_session(
@@ -131,13 +145,12 @@ def run_session(
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)
             config = bound
         elif source.kind == "realsense":
-            shape = _pipeline_source(realsense_frames(), target, "--camera realsense")
+            frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
+            shape = _pipeline_source(lambda: frames, target, "--camera realsense")
         elif source.kind == "replay":
-            assert source.recording is not None
-            from tcmap_cli.io import open_recording
-
-            rec = open_recording(source.recording)
-            shape = _pipeline_source(iter(rec.frames()), target, "--replay")
+            recording = source.recording
+            assert recording is not None
+            shape = _pipeline_source(lambda: _recording_frames(recording), target, "--replay")
         else:
             msg = f"unknown shape source {source.kind!r}"
             raise ConfigError(msg)

@@ -139,3 +139,13 @@ def test_ctrl_c_stops_and_keeps_logs(robots_yaml, tmp_path, repo_root):
     assert 2 <= n_logged < 32
     moves = [json.loads(t) for t in (out / "trace.jsonl").read_text().splitlines() if '"01 ' in t]
     assert len(moves) <= n_logged + 1  # at most the interrupted move on top of the logged ones
+
+
+def test_replay_needs_a_target(runner, robots_yaml, tmp_path):
+    rec = tmp_path / "rec.mcap"
+    rec.write_bytes(b"")
+    res = runner.invoke(
+        cli,
+        ["control", "--robots", str(robots_yaml), "--replay", str(rec), "-o", str(tmp_path / "o")],
+    )
+    assert res.exit_code == 2 and "--replay needs a target shape: give --target" in res.output

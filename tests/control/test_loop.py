@@ -184,3 +184,16 @@ def test_cell_refuses_to_plan_when_halted(config):
         with pytest.raises(ControlError, match="halted"):
             cell.plan("left", np.zeros(6))
         assert not stubs["left"].moves
+
+
+def test_cell_refuses_speed_over_cap_before_sending(config):
+    left = config.robot("left")
+    fast = dataclasses.replace(left, speed=dataclasses.replace(left.speed, tcp_mm_s=180.0))
+    cfg = dataclasses.replace(config, robots=(fast, config.robot("right")))
+    with run_stubs(cfg, ephemeral=True) as (bound, stubs):
+        with (
+            RobotCell(bound) as cell,
+            pytest.raises(ControlError, match=r"180 mm/s .* over the cap 100"),
+        ):
+            cell.connect()
+        assert not stubs["left"].requests

@@ -287,9 +287,9 @@ class RobotLink:
         chunks = 0
         try:
             sock.settimeout(timeout_s)
-            sock.sendall(req)
             if code == Code.MOVE_L:
-                self.n_moves_sent += 1
+                self.n_moves_sent += 1  # counted before sending: a partial send may still move
+            sock.sendall(req)
             deadline = t0 + timeout_s
             settle_until: float | None = None
             while True:

@@ -27,7 +27,7 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -58,9 +58,9 @@ log = logging.getLogger(__name__)
 FAULT_KINDS = ("split", "merge", "delay", "drop", "bad", "silent")
 
 
-@dataclass
+@dataclass(frozen=True)
 class Fault:
-    """One injected fault.
+    """One injected fault (the stub counts how often it has fired).
 
     Attributes
     ----------
@@ -68,7 +68,7 @@ class Fault:
         the same segment, before this one), ``delay`` (reply after ``delay_s``), ``drop``
         (request executed, connection closed without reply; the reply goes stale), ``bad``
         (not executed, ok = 0), ``silent`` (executed, no reply, connection kept).
-    code : only requests with this code (None: any request).
+    code : only requests with this code (None: any request, pings included).
     after : let this many matching requests pass first.
     times : how often it fires (0: every matching request from then on).
     delay_s : for ``delay`` (and the pauses of ``split``: delay_s / len(reply)).
@@ -79,23 +79,30 @@ class Fault:
     after: int = 0
     times: int = 1
     delay_s: float = 0.05
-    _seen: int = field(default=0, repr=False)
-    _fired: int = field(default=0, repr=False)
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             msg = f"unknown fault kind {self.kind!r}; choose from {', '.join(FAULT_KINDS)}"
             raise ConfigError(msg)
 
-    def fires(self, code: int | None) -> bool:
-        """Count a request and tell whether this fault applies to it."""
-        if self.code is not None and code != self.code:
-            return False
-        self._seen += 1
-        if self._seen <= self.after or (self.times and self._fired >= self.times):
-            return False
-        self._fired += 1
-        return True
+
+class _FaultPlan:
+    """Faults with their counters (seen, fired), checked in order."""
+
+    def __init__(self, faults: Sequence[Fault]) -> None:
+        self.faults = list(faults)
+        self.counts = [[0, 0] for _ in self.faults]
+
+    def pick(self, code: int | None) -> Fault | None:
+        for f, c in zip(self.faults, self.counts, strict=True):
+            if f.code is not None and code != f.code:
+                continue
+            c[0] += 1
+            if c[0] <= f.after or (f.times and c[1] >= f.times):
+                continue
+            c[1] += 1
+            return f
+        return None
 
 
 def load_replay(path: str | Path, robot: str) -> list[tuple[str, str | None]]:
@@ -156,7 +163,7 @@ class StubRobot:
         self.name = name
         self.robot_type = robot_type
         self.motion_time_scale = float(motion_time_scale)
-        self.faults = list(faults)
+        self._plan = _FaultPlan(faults)
         self._replay = collections.deque(replay) if replay is not None else None
         self._lock = threading.Lock()
         self._flange = flange or Pose([374.0, 0.0, 630.0], [0.0, 0.0, 1.0, 0.0])
@@ -207,6 +214,15 @@ class StubRobot:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    @property
+    def faults(self) -> list[Fault]:
+        """The injected faults (assign a new list to re-arm)."""
+        return self._plan.faults
+
+    @faults.setter
+    def faults(self, faults: Sequence[Fault]) -> None:
+        self._plan = _FaultPlan(faults)
 
     # -- state ---------------------------------------------------------------------------------
 
@@ -275,7 +291,7 @@ class StubRobot:
         if code is not None:
             self._code = code
         code_i = int(self._code) if float(self._code).is_integer() else None
-        fault = next((f for f in self.faults if f.fires(code_i)), None)
+        fault = self._plan.pick(code_i)
         if fault is not None and fault.kind == "bad":
             self._send(conn, format_reply(self._code, False), None)
             return True

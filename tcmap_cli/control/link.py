@@ -391,8 +391,10 @@ class RobotLink:
         zone_ori_deg: float = 0.0,
     ) -> None:  # fmt: skip
         """Code 09: ``1 0 0 0`` for a fine point, else ``0 pzone_tcp pzone_ori zone_ori``."""
-        vals = [1.0, 0.0, 0.0, 0.0] if fine else [0.0, pzone_tcp_mm, pzone_ori_mm, zone_ori_deg]
-        self.request(Code.SET_ZONE, vals, [0, 3, 3, 3])
+        if fine:
+            self.request(Code.SET_ZONE, [1, 0, 0, 0], [0, 0, 0, 0])  # "09 1 0 0 0 #"
+        else:
+            self.request(Code.SET_ZONE, [0, pzone_tcp_mm, pzone_ori_mm, zone_ori_deg], [0, 3, 3, 3])
 
     def robot_info(self) -> RobotInfo:
         """Code 98: serial number, RobotWare version, robot type."""

@@ -71,6 +71,12 @@ def test_tool_and_work_object_frames(stub):
     dt, dr = pose_difference(back, target)
     assert dt < 0.01 and dr < 2e-3
     np.testing.assert_allclose(stub.flange_pose().position_mm, [310, 5, 490], atol=1e-9)
+    link.set_zone(True)
+    assert stub.requests[-1] == "09 1 0 0 0 #" and stub.zone == (True, 0.0, 0.0, 0.0)
+    link.set_zone(False, 1.0, 1.5, 0.1)
+    assert stub.requests[-1] == "09 0 1.000 1.500 0.100 #" and stub.zone == (False, 1.0, 1.5, 0.1)
+    link.set_speed(50, 20)
+    assert stub.requests[-1] == "08 50.00 20.00 50.00 20.00 #" and stub.speed[:2] == (50, 20)
     link.close()
 
 

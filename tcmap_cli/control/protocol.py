@@ -92,7 +92,9 @@ def _fmt(value: float, decimals: int) -> str:
         msg = f"cannot send a non-finite value ({value})"
         raise ControlError(msg)
     s = f"{value:.{decimals}f}"
-    return "0." + "0" * decimals if float(s) == 0.0 else s  # never "-0.000"
+    if float(s) == 0.0:  # never "-0.000"
+        return "0." + "0" * decimals if decimals else "0"
+    return s
 
 
 def format_request(code: int, params: Sequence[float] = (), decimals: Sequence[int] = ()) -> bytes:

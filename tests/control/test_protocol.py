@@ -33,6 +33,7 @@ def test_request_formatting_exact():
     )
     # never a negative zero
     assert format_request(Code.SET_TOOL, [-0.0001], [3]) == b"06 0.000 #"
+    assert format_request(Code.SET_ZONE, [1, 0, -0.0, 0], [0, 0, 0, 0]) == b"09 1 0 0 0 #"
 
 
 def test_request_refusals():

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from tcmap_cli.control.config import ControlConfig, RobotConfig
 from tcmap_cli.control.link import LinkState, RobotLink, TraceSink
 from tcmap_cli.control.pose import Pose, compose_increment, pose_difference
+from tcmap_cli.control.protocol import format_pose_params
 from tcmap_cli.control.safety import check_separation, check_speed, check_target, limit_action
 from tcmap_cli.errors import ControlError, RobotLinkError
 
@@ -135,6 +136,9 @@ class RobotCell:
         u_lim, clamped = limit_action(u, cfg.step_limits, robot)
         current = self.nominal[robot]
         target = compose_increment(current, u_lim, self.config.control.increment_frame)
+        # check exactly what goes on the wire: the request's 3 / 6 decimals
+        params, decimals = format_pose_params(target)
+        target = Pose.from_values([round(v, d) for v, d in zip(params, decimals, strict=True)])
         check_target(cfg, current, target)
         others = [(self.config.robot(n), p) for n, p in self.nominal.items() if n != robot]
         check_separation(cfg, current, target, others, self.config.safety.min_tool_distance_mm)

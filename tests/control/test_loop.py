@@ -51,8 +51,9 @@ def check_motion_stayed_safe(bound, stubs):
         for target in stubs[r.name].moves:
             assert r.workspace.contains(target.position_mm)
             dt, dr = pose_difference(prev, target)
-            assert dt <= r.step_limits.translation_mm + 1e-6
-            assert math.degrees(dr) <= r.step_limits.rotation_deg + 1e-6
+            # the soft limit, up to the request's rounding (3 decimals mm, 6 for quaternions)
+            assert dt <= r.step_limits.translation_mm + 2e-3
+            assert math.degrees(dr) <= r.step_limits.rotation_deg + 1e-3
             prev = target
 
 
@@ -197,3 +198,26 @@ def test_cell_refuses_speed_over_cap_before_sending(config):
         ):
             cell.connect()
         assert not stubs["left"].requests
+
+
+def test_noisy_tracking_still_converges(config, tmp_path):
+    def noisy(robots, poses):
+        return LinearSheetSource(robots, poses, noise_m=2e-4, seed=1)
+
+    result, bound, stubs = run(config, tmp_path, source_factory=noisy)
+    assert result.reduction >= 0.6, result.summary()
+    check_motion_stayed_safe(bound, stubs)
+
+
+def test_divergence_stops_the_run(config, tmp_path):
+    class WrongSign(LinearSheetSource):
+        def observe(self):
+            obs = super().observe()
+            return Observation(obs.points, -obs.error)  # the loop pushes the wrong way
+
+    result, bound, stubs = run(config, tmp_path, source_factory=WrongSign)
+    assert result.reason is StopReason.DIVERGED
+    norms = result.control_norms
+    n = config.control.divergence_iterations
+    assert np.all(np.diff(norms[-n - 1 :]) > 0) and len(norms) - 1 < 30
+    check_motion_stayed_safe(bound, stubs)

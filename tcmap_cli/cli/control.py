@@ -78,7 +78,7 @@ def control(
     click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
     if result.reason is StopReason.INTERRUPTED:
         click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)
-        raise SystemExit(130)
+        click.get_current_context().exit(130)
     if result.reason in (StopReason.FAULT, StopReason.REFUSED, StopReason.DIVERGED):
         msg = f"control stopped ({result.reason.value}): {result.message or 'see ' + str(out_dir)}"
         raise ControlError(msg)

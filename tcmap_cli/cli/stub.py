@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
+
+if TYPE_CHECKING:
+    from tcmap_cli.control.config import ControlConfig
 
 __all__ = ["stub"]
 
@@ -44,8 +48,8 @@ def robots(
 
     config = load_config(robots_yaml)
 
-    def ready(bound: object) -> None:
-        for r in bound.robots:  # type: ignore[attr-defined]
+    def ready(bound: ControlConfig) -> None:
+        for r in bound.robots:
             click.echo(f"{r.name} {r.host}:{r.port}")
 
     try:

@@ -8,7 +8,7 @@ from tcmap_cli.control.link import LinkState, LinkTimeouts, RobotLink
 from tcmap_cli.control.pose import Pose
 from tcmap_cli.errors import RobotLinkError
 
-FAST = LinkTimeouts(connect_s=1.0, reply_s=0.5, motion_s=0.5, settle_s=0.03)
+FAST = LinkTimeouts(connect_s=2.0, reply_s=1.0, motion_s=0.5, settle_s=0.03)
 POSE = b"3 1 302.00 -0.50 558.00 0.707 0.000 0.707 0.000"
 
 

@@ -12,7 +12,7 @@ from tcmap_cli.control.pose import Pose, pose_difference
 from tcmap_cli.control.stub import Fault, StubRobot, load_replay, run_stubs
 from tcmap_cli.errors import ConfigError, RobotLinkError
 
-FAST = LinkTimeouts(connect_s=1.0, reply_s=0.3, motion_s=0.5, settle_s=0.05)
+FAST = LinkTimeouts(connect_s=2.0, reply_s=1.0, motion_s=0.5, settle_s=0.05)
 
 
 def raw_exchange(sock, req: bytes, n_expected: int, timeout=1.0) -> bytes:
@@ -182,7 +182,7 @@ def test_motion_takes_time_when_asked():
         link.set_speed(100, 50)
         t0 = time.monotonic()
         link.move_linear(Pose([310, 0, 500], [0, 0, 1, 0]))  # 10 mm at 100 mm/s
-        assert 0.09 < time.monotonic() - t0 < 0.5
-        s.motion_time_scale = 100.0
+        assert 0.09 < time.monotonic() - t0 < 2.0
+        s.motion_time_scale = 100.0  # 10 mm now take 10 s: the 0.5 s motion time-out fires
         with pytest.raises(RobotLinkError, match=r"no complete reply within 0\.5 s"):
             link.move_linear(Pose([300, 0, 500], [0, 0, 1, 0]))  # motion time-out

@@ -233,7 +233,9 @@ def open_sim_source(
 ) -> ShapeSource:
     """Open the shape source of a simulation scenario, driven by the robots' true poses.
 
-    ``linear`` is built in (:class:`LinearSheetSource`). Any other scenario goes to
+    ``linear`` is built in (:class:`LinearSheetSource`); ``oracle:NAME`` runs the simulator's
+    scenario NAME with ground-truth correspondences (:mod:`.oracle_source`, no camera or
+    mapper). Any other scenario goes to
     ``tcmap_cli.control.sim_source.SimShapeSource.from_scenario(scenario, robots=robots,
     poses=poses, seed=seed, target=target)`` (``target`` only when given), which must:
 
@@ -252,6 +254,12 @@ def open_sim_source(
     """
     if scenario == "linear":
         return LinearSheetSource(robots, poses, seed=int(kwargs.get("seed", 0)))
+    if scenario.startswith("oracle:"):
+        from tcmap_cli.control.oracle_source import ArapOracleSource
+
+        return ArapOracleSource.from_scenario(
+            scenario[len("oracle:") :], robots=robots, poses=poses
+        )
     try:
         mod = importlib.import_module("tcmap_cli.control.sim_source")
     except ImportError as err:

@@ -1,0 +1,123 @@
+"""``--sim oracle:SCENARIO``: the ARAP simulator driven by the robots, with ground-truth maps.
+
+No camera, perception or mapper: the tracked points are the simulated mesh's vertices and the
+target points the same vertices in the scenario's target configuration, so Π is the identity.
+This isolates the control loop on a nonlinear (ARAP) object; the full ``--sim SCENARIO``
+(render → perceive → time-consistent map) is ``tcmap_cli.control.sim_source``.
+
+Frames: the robots' world frame (``wobj_in_world``, mm) is taken to be the simulator's world
+frame (table z = 0, metres). Gripper g (yaml order, or matched by name when the scenario's
+gripper names are the robots' names) holds handle g at its rest centroid: the handle moves
+rigidly by the TCP's motion since home, ``x' = ΔR (x − c_g) + c_g + Δp``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.control.config import RobotConfig
+from tcmap_cli.control.loop import Observation
+from tcmap_cli.control.sources import PoseProvider
+from tcmap_cli.errors import ConfigError
+
+__all__ = ["ArapOracleSource"]
+
+
+class ArapOracleSource:
+    """A scenario's ARAP object moved by the robots' true poses; error against its target.
+
+    Parameters
+    ----------
+    scenario : the simulator's ``Scenario`` (``tcmap_cli.sim.scenario``).
+    robots : the robots; as many as the scenario has grippers.
+    poses : the robots' true TCP poses now (mm, work-object frames), e.g. from the stubs.
+    target_steps : ARAP steps along the scenario's motion to reach its target configuration.
+    """
+
+    def __init__(
+        self,
+        scenario: Any,
+        robots: Sequence[RobotConfig],
+        poses: PoseProvider,
+        *,
+        target_steps: int = 20,
+    ) -> None:
+        from tcmap_cli.sim.arap import ArapModel, rigid_transform
+
+        self._rigid = rigid_transform
+        self.robots = list(robots)
+        grippers = list(scenario.grippers)
+        if len(grippers) != len(self.robots):
+            msg = (
+                f"scenario {scenario.name!r} has {len(grippers)} grippers, "
+                f"the robots yaml {len(self.robots)} robots"
+            )
+            raise ConfigError(msg)
+        names = [g.name for g in grippers]
+        if sorted(names) == sorted(r.name for r in self.robots):
+            grippers = [grippers[names.index(r.name)] for r in self.robots]
+        self._poses = poses
+        self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
+        rest = scenario.rest.vertices
+        self.centres = np.array([rest[g.vertex_ids].mean(axis=0) for g in grippers])  # (G, 3) m
+        self.model = ArapModel(scenario.rest, [g.vertex_ids for g in grippers])
+        # target: follow the scenario's own motion to s = 1 (warm-started ARAP steps)
+        order = [list(scenario.grippers).index(g) for g in grippers]
+        cur, prev = None, None
+        for s in np.linspace(0.0, 1.0, target_steps + 1)[1:]:
+            t = scenario.transforms(float(s))[order]
+            cur = self.model.solve(t, cur, prev)
+            prev = t
+        assert cur is not None
+        self.target_world = cur  # (n, 3) m, world
+        self._current: NDArray[np.float64] | None = None
+        self._prev_t: NDArray[np.float64] | None = None
+        self._home_world = [
+            (r.wobj_in_world * r.home) for r in self.robots
+        ]  # TCP at home, world (mm)
+
+    def _transforms(self) -> NDArray[np.float64]:
+        poses = self._poses()
+        out = []
+        for g, r in enumerate(self.robots):
+            now = r.wobj_in_world * poses[r.name]
+            home = self._home_world[g]
+            d_rot = now.rotation * home.rotation.inv()
+            d_p = (now.position_mm - home.position_mm) / 1000.0
+            out.append(self._rigid(d_rot.as_rotvec(), d_p, self.centres[g]))
+        return np.stack(out)
+
+    def _to_camera(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
+        r, t = self.camera_pose[:3, :3], self.camera_pose[:3, 3]
+        return (pts - t) @ r
+
+    def observe(self) -> Observation:
+        """Solve ARAP for the robots' poses now; points and error in the camera frame."""
+        t0 = time.perf_counter()
+        t = self._transforms()
+        self._current = self.model.solve(t, self._current, self._prev_t)
+        self._prev_t = t
+        x = self._to_camera(self._current)
+        y = self._to_camera(self.target_world)
+        ms = 1000 * (time.perf_counter() - t0)
+        return Observation(x, (x - y).reshape(-1), time.time(), {"arap": ms})
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    @classmethod
+    def from_scenario(
+        cls, scenario: str, *, robots: Sequence[RobotConfig], poses: PoseProvider, **_: Any
+    ) -> ArapOracleSource:
+        """Load a simulator scenario by name or YAML path."""
+        try:
+            from tcmap_cli.sim.scenario import load_scenario
+        except ImportError as err:
+            msg = f"--sim oracle:{scenario} needs the simulator (tcmap_cli.sim), missing ({err})"
+            raise ConfigError(msg) from err
+        return cls(load_scenario(scenario), robots, poses)

@@ -1,0 +1,45 @@
+"""--sim oracle:sheet-bend: the ARAP simulator moved by the stub robots (needs tcmap_cli.sim)."""
+
+import json
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+pytest.importorskip("tcmap_cli.sim.arap", reason="the simulator subsystem is not merged")
+pytest.importorskip("tcmap_cli.sim.scenario", reason="the simulator subsystem is not merged")
+
+from tcmap_cli.cli.main import cli
+
+
+def robot(name, x, box_x):
+    return {
+        "name": name, "host": "127.0.0.1", "port": 0, "robot_type": "120",
+        "tool": {"position_mm": [0, 0, 120], "quaternion_wxyz": [1, 0, 0, 0]},
+        "work_object": {"position_mm": [450, 0, 0],
+                        "quaternion_wxyz": [1, 0, 0, 0] if x < 0 else [0, 0, 0, 1]},
+        "home": {"position_mm": [x, 0, 3], "quaternion_wxyz": [0, 1, 0, 0]},
+        "speed": {"tcp_mm_s": 50, "ori_deg_s": 20},
+        "workspace_mm": {"min": [box_x[0], -80, -10], "max": [box_x[1], 80, 120]},
+        "step_limits": {"translation_mm": 5, "rotation_deg": 3, "hard_translation_mm": 15,
+                        "hard_rotation_deg": 8},
+    }  # fmt: skip
+
+
+def test_oracle_sheet_bend_closed_loop(tmp_path):
+    # robot world = simulator world (table z = 0); sheet-bend holds the sheet at x = ±0.15 m
+    cfg = {
+        "safety": {"min_tool_distance_mm": 60, "max_tcp_speed_mm_s": 100,
+                   "max_ori_speed_deg_s": 45},
+        "robots": [robot("left", -150, (-230, -60)), robot("right", 150, (60, 230))],
+        "control": {"alpha": 0.3, "max_iterations": 40},
+        "camera": "sim", "scenario": "oracle:sheet-bend",
+    }  # fmt: skip
+    path = tmp_path / "sheet.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "run"
+    res = CliRunner().invoke(cli, ["control", "--robots", str(path), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["reduction"] >= 0.6, summary
+    assert summary["n_moves_sent"] == 12 + 40

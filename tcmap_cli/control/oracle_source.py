@@ -5,10 +5,10 @@ target points the same vertices in the scenario's target configuration, so Π is
 This isolates the control loop on a nonlinear (ARAP) object; the full ``--sim SCENARIO``
 (render → perceive → time-consistent map) is ``tcmap_cli.control.sim_source``.
 
-Frames: the robots' world frame (``wobj_in_world``, mm) is taken to be the simulator's world
-frame (table z = 0, metres). Gripper g (yaml order, or matched by name when the scenario's
-gripper names are the robots' names) holds handle g at its rest centroid: the handle moves
-rigidly by the TCP's motion since home, ``x' = ΔR (x − c_g) + c_g + Δp``.
+Frames: the robots' world axes (``wobj_in_world``) are taken to be the simulator's world axes
+(table z = 0); positions need not coincide. Gripper g (yaml order, or matched by name when the
+scenario's gripper names are the robots' names) holds handle g at its rest centroid: the handle
+moves rigidly by the TCP's motion since home, ``x' = ΔR (x − c_g) + c_g + Δp`` (Δp in metres).
 """
 
 from __future__ import annotations

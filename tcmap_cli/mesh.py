@@ -128,6 +128,20 @@ class Mesh:
         key = np.unique(e[:, 0] * np.int64(self.n_vertices) + e[:, 1])
         return np.column_stack([key // self.n_vertices, key % self.n_vertices])
 
+    @cached_property
+    def boundary_vertices(self) -> NDArray[np.bool_]:
+        """(n,) bool: vertices on a boundary edge (an edge with one incident face)."""
+        f = self.faces
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e.sort(axis=1)
+        key = e[:, 0] * np.int64(self.n_vertices) + e[:, 1]
+        uniq, counts = np.unique(key, return_counts=True)
+        once = uniq[counts == 1]
+        out = np.zeros(self.n_vertices, dtype=bool)
+        out[once // self.n_vertices] = True
+        out[once % self.n_vertices] = True
+        return out
+
     def adjacency(self) -> sp.csr_matrix:
         """(n, n) sparse bool: vertex adjacency through edges."""
         f = self.faces

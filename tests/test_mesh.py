@@ -66,3 +66,11 @@ def test_transformed_is_rigid(grid_mesh):
     moved = grid_mesh.transformed(r, [1, 2, 3])
     assert moved.area == pytest.approx(grid_mesh.area)
     np.testing.assert_allclose(moved.vertices[0], [1, 2, 3])
+
+
+def test_boundary_vertices(grid_mesh):
+    b = grid_mesh.boundary_vertices
+    v = grid_mesh.vertices
+    on_edge = np.isclose(v[:, 0], 0) | np.isclose(v[:, 0], 1) | np.isclose(v[:, 1], 0)
+    on_edge |= np.isclose(v[:, 1], 0.7)
+    np.testing.assert_array_equal(b, on_edge)

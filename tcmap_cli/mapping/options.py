@@ -34,6 +34,9 @@ class MapperOptions:
         "smooth" = they move by the spectrally matched displacement, low-pass filtered in the
         tracked basis, and are projected onto the retrieved surface (sub-vertex).
     smooth_modes : eigenvectors used to low-pass the displacement in "smooth" tracking.
+    boundary_weight : weight, in that low-pass fit, of tracked points matched to a boundary
+        vertex of the retrieved mesh (1 = like the others; measured on the rendered sample,
+        where the sheet's ends leave the view, 0 lowers the drift from 0.066 to 0.060 √area).
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
@@ -65,6 +68,7 @@ class MapperOptions:
     warm: Literal["block", "pointwise"] = "pointwise"
     tracking: Literal["vertex", "smooth"] = "smooth"
     smooth_modes: int = 20
+    boundary_weight: float = 0.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0

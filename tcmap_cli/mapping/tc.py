@@ -287,6 +287,17 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
     )
 
 
+def _low_pass(
+    phi: NDArray[np.float64], weights: NDArray[np.float64], values: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Weighted least-squares fit of ``values`` (M, d) in span{1, phi} (M, S), evaluated."""
+    basis = np.concatenate([np.ones((len(phi), 1)), phi], axis=1)
+    gram = basis.T @ (weights[:, None] * basis)
+    rhs = basis.T @ (weights[:, None] * values)
+    coef = np.linalg.solve(gram + 1e-12 * np.trace(gram) * np.eye(len(gram)), rhs)
+    return basis @ coef
+
+
 def _align(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
     """Q with Φ_ret Q ≈ Φ(k−1) on matched rows, from C^M = Φ(k−1)ᵀ A Φ_ret[Π^M] ≈ Qᵀ."""
     if how == "sign":
@@ -363,14 +374,16 @@ def map_next_frame(
         # (plus the constant), then project onto the retrieved surface.
         disp = x_ret[pim] - x_prev
         a = prev.point_areas
-        n_s = min(opts.smooth_modes, prev.basis.shape[1])
-        phi_s = prev.basis[:, :n_s]
-        mean = (a @ disp) / a.sum()
-        disp_s = mean + phi_s @ (phi_s.T @ (a[:, None] * (disp - mean)))
+        if opts.boundary_weight < 1.0:
+            # Points matched to the retrieved boundary are unreliable where part of the surface
+            # has just gone out of view (they pile up on the new edge): down-weight them so
+            # they follow the interior's smooth displacement instead of dragging it.
+            a = a * np.where(mesh.boundary_vertices[pim], opts.boundary_weight, 1.0)
+        disp_s = _low_pass(prev.basis[:, : opts.smooth_modes], a, disp)
         surf = project_to_surface(mesh, x_prev + disp_s)
         x = surf.points
         phi = surf.interpolate(phi_ret_aligned)
-        areas = a
+        areas = prev.point_areas
         track_ids, track_w = surf.vertex_ids, surf.weights
     areas = areas * (mesh.area / areas.sum())
     t_track = _ms(t0)

@@ -64,7 +64,7 @@ def seg_options(fn: F) -> F:
         click.option(
             "--tolerance",
             type=float,
-            default=25.0,
+            default=30.0,
             show_default=True,
             metavar="DE",
             help="Largest CIELAB distance ΔE from the object colour.",

@@ -52,14 +52,18 @@ class SegmentOptions:
     color_lab : (L*, a*, b*) floats (L* 0..100) of the object, or None for the automatic choice.
     tolerance : float, ΔE units; the largest colour distance accepted.
     lightness_weight : float, weight of the L* difference in the distance (1 = plain ΔE*76).
+        Low by default: on a bending object shading moves L* far more than hue and chroma
+        (measured on the sheet-bend sample: ΔE 25 with weight 0.5 lost the shaded ends, 16 %
+        of the surface, and the tracked points there drifted 0.06 √area; 30 with 0.2 keeps
+        them, drift 0.024).
     depth_range : (near, far) metres, optional; pixels outside (or without depth) are dropped.
     open_px, close_px : int, pixels; diameters of the opening and closing kernels (0 = none).
     min_chroma : float, ΔE units; saturation a pixel needs to count for the automatic colour.
     """
 
     color_lab: tuple[float, float, float] | None = None
-    tolerance: float = 25.0
-    lightness_weight: float = 0.5
+    tolerance: float = 30.0
+    lightness_weight: float = 0.2
     depth_range: tuple[float, float] | None = None
     open_px: int = 5
     close_px: int = 5

@@ -231,7 +231,7 @@ def test_real_frames_mesh_to_the_requested_size(realdata_dir):
         assert np.bincount(boundary.ravel(), minlength=mesh.n_vertices).max() <= 2
         assert mesh.face_areas.min() > 1e-3 * np.median(mesh.face_areas)
         z = mesh.vertices[:, 2]
-        assert z.min() > 0.3 and z.max() < 6.0
+        assert z.min() > 0.3 and z.max() < 10.0  # metres, not millimetres (Kinect range)
 
 
 def test_rosbag2_without_message_definitions_uses_default_typestore(tmp_path):

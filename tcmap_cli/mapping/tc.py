@@ -240,22 +240,20 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
     c0 = fmap_from_pointwise(
         basis.evecs[:, : opts.i_initial], basis.mass, target.basis.evecs[:, :j0], pi0
     )
-    extra_src = extra_dst = None
-    if opts.first_extrinsic_weight > 0:
-        s = opts.first_extrinsic_weight * _extrinsic_scale(basis.evecs, mesh.area)
-        extra_src, extra_dst = s * x_icp, s * y
-    res = refine(
+    # The extrinsic term uses the ICP-aligned points as they are (no previous map to fit).
+    res = _map_to_target(
         basis.evecs,
         basis.mass,
-        target.basis.evecs,
+        x_icp,
         c0,
-        opts.i_max,
-        step=opts.step,
-        slant=slant,
-        extra_src=extra_src,
-        extra_dst=extra_dst,
-        src_sample=_sample(mesh.n_vertices, opts, 1),
-        dst_sample=_sample(len(y), opts, 0),
+        basis.evals,
+        rho,
+        mesh.area,
+        target,
+        opts,
+        None,
+        opts.first_extrinsic_weight,
+        1,
     )
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)

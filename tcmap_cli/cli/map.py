@@ -1,0 +1,221 @@
+"""``tcmap map [RECORDING]``: time-consistent maps of every frame, in files other tools read.
+
+Also home of the input and mapping options shared with ``tcmap compare``.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
+
+__all__ = ["TqdmProgress", "inputs_from", "map_cmd", "mapping_options"]
+
+F = Callable[..., Any]
+
+
+def mapping_options(fn: F) -> F:
+    """Target, ground truth, meshing and mapper options (shared by map and compare)."""
+    opts = [
+        click.argument("recording", required=False, type=click.Path(path_type=Path)),
+        click.option(
+            "-t",
+            "--target",
+            type=click.Path(path_type=Path),
+            help="Target: a mesh (PLY/OBJ/OFF/STL) or a recording. Default: target.ply (or "
+            "<stem>.target.ply) beside RECORDING, else RECORDING's last frame.",
+        ),
+        click.option(
+            "--target-frame",
+            type=click.IntRange(min=0),
+            help="Frame of a recording target (default: its last meshed frame).",
+        ),
+        click.option(
+            "--groundtruth",
+            type=click.Path(path_type=Path),
+            help="groundtruth.npz from `tcmap simulate`: adds map error, drift and jumps "
+            "(in √area of the target) to the summary.",
+        ),
+        click.option(
+            "--overwrite", is_flag=True, help="Replace an existing non-empty output folder."
+        ),
+        click.option(
+            "--nodes",
+            type=click.IntRange(min=10),
+            default=500,
+            show_default=True,
+            help="Target vertices per frame mesh.",
+        ),
+        click.option(
+            "--i-initial",
+            type=click.IntRange(min=1),
+            default=4,
+            show_default=True,
+            help="Basis size the first frame's map starts at.",
+        ),
+        click.option(
+            "--i-update",
+            type=click.IntRange(min=1),
+            default=5,
+            show_default=True,
+            help="Basis size later frames start at.",
+        ),
+        click.option(
+            "--i-max",
+            type=click.IntRange(min=2),
+            default=30,
+            show_default=True,
+            help="Final basis size I_max.",
+        ),
+        click.option("--no-slant", is_flag=True, help="Classic J = I instead of the slanted J."),
+        click.option(
+            "--literal",
+            is_flag=True,
+            help="The paper's Algorithm 1 as printed (sign alignment, block warm start, vertex "
+            "tracking, no extrinsic term) instead of the measured defaults.",
+        ),
+    ]
+    for opt in reversed(opts):
+        fn = opt(fn)
+    return recording_options(seg_options(fn))
+
+
+def inputs_from(kw: dict[str, Any]) -> Any:
+    """Build :class:`~tcmap_cli.pipeline.commands.Inputs` from the options (pops them)."""
+    from tcmap_cli.mapping import MapperOptions
+    from tcmap_cli.perception import MeshOptions
+    from tcmap_cli.pipeline.commands import Inputs
+    from tcmap_cli.pipeline.source import RecordingOptions
+
+    mapper_kw = {
+        "i_initial": kw.pop("i_initial"),
+        "i_update": kw.pop("i_update"),
+        "i_max": kw.pop("i_max"),
+        "slant": not kw.pop("no_slant"),
+    }
+    mapper = MapperOptions.literal(**mapper_kw) if kw.pop("literal") else MapperOptions(**mapper_kw)
+    rec_opts = RecordingOptions(
+        color_topic=kw.pop("color_topic"),
+        depth_topic=kw.pop("depth_topic"),
+        info_topic=kw.pop("info_topic"),
+        intrinsics=kw.pop("intrinsics"),
+        depth_scale=kw.pop("depth_scale"),
+        pair_tolerance=kw.pop("pair_tolerance"),
+    )
+    return Inputs(
+        recording=kw.pop("recording"),
+        target=kw.pop("target"),
+        target_frame=kw.pop("target_frame"),
+        groundtruth=kw.pop("groundtruth"),
+        rec_opts=rec_opts,
+        seg_opts=segment_options_from(kw),
+        mesh_opts=MeshOptions(nodes=kw.pop("nodes")),
+        mapper=mapper,
+    )
+
+
+class TqdmProgress:
+    """A tqdm bar on stderr (frames/s), only on terminals; silenced by ``-q``."""
+
+    def __init__(self, desc: str, quiet: bool) -> None:
+        self.desc = desc
+        self.quiet = quiet
+        self.bar: Any = None
+        self.skipped = 0
+
+    def start(self, total: int | None) -> None:
+        """Open the bar."""
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=total,
+            unit="frame",
+            file=sys.stderr,
+            disable=True if self.quiet else None,  # None: on terminals only
+            desc=self.desc,
+            leave=False,
+            dynamic_ncols=True,
+        )
+
+    def update(self, row: Any) -> None:
+        """Advance by one recording frame."""
+        self.skipped += row.status == "skipped"
+        if self.bar is not None:
+            if self.skipped:
+                self.bar.set_postfix(skipped=self.skipped, refresh=False)
+            self.bar.update(1)
+
+    def close(self) -> None:
+        """Close the bar."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+def command_line() -> str:
+    """The command line as typed (for the summary)."""
+    return shlex.join(["tcmap", *sys.argv[1:]])
+
+
+def format_scores(gt: dict[str, Any] | None) -> str:
+    """One line of ground-truth figures (units of √area), or ''."""
+    if not gt or not gt.get("frames"):
+        return ""
+    return (
+        f"ground truth (×√area): map error mean {gt['map_error_mean']:.4f} "
+        f"(max {gt['map_error_max']:.4f}), drift median {gt['drift_median_max']:.4f}, "
+        f"jumps {100 * gt['jump_fraction']:.2f} % of point-frames"
+    )
+
+
+@click.command("map")
+@mapping_options
+@click.option("-o", "--output", "out", type=click.Path(path_type=Path),
+              help="Output folder (default: a new folder named after RECORDING).")  # fmt: skip
+@click.option("--method", type=click.Choice(["tc", "ntc"]), default="tc", show_default=True,
+              help="tc = time-consistent mapper; ntc = plain ZoomOut per frame (same points).")  # fmt: skip
+@click.option(
+    "--ply", is_flag=True, help="Also write each frame's mesh coloured by the map (OUT/ply/)."
+)
+@click.option("--mcap-out", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also write the results as a Foxglove MCAP (point clouds X(k), Y[π], error).")  # fmt: skip
+@click.pass_context
+def map_cmd(ctx: click.Context, out: Path | None, method: str, ply: bool, mcap_out: Path | None,
+            **kw: Any) -> None:  # fmt: skip
+    """Map every frame of RECORDING to the target and write maps.npz, frames.csv, summary.json.
+
+    RECORDING is any recording `tcmap ingest` reads (.mcap, .bag, rosbag2 folder, .db3) or an
+    `ingest` output folder; without it, the bundled sample. Per mapped frame: the tracked
+    points X(k) (camera optical frame, m), the matched target vertex of each, the shape error
+    E(k) = X(k) − Y[π] and the functional map. Frames without a usable mesh are listed as
+    skipped in frames.csv. Ctrl-C keeps the frames done (exit 130).
+    """
+    from tcmap_cli.pipeline.commands import map_recording
+
+    overwrite = kw.pop("overwrite")
+    inputs = inputs_from(kw)
+    quiet = bool((ctx.obj or {}).get("quiet"))
+    progress = TqdmProgress(f"map ({method})", quiet)
+    try:
+        out_dir, res = map_recording(inputs, out, method=method, ply=ply, mcap_out=mcap_out,
+                                     overwrite=overwrite, progress=progress,
+                                     command=command_line())  # fmt: skip
+    finally:
+        progress.close()
+    s = res.summaries[method]
+    fr, tm = s["frames"], s["timing"]
+    e2e = tm["end_to_end"]["hz_median"]
+    mapping = tm["mapping"]["hz_median"]
+    click.echo(
+        f"{out_dir}: {fr['mapped']} of {fr['total']} frames mapped ({fr['skipped']} skipped), "
+        f"{fr['tracked_points']} tracked points; median "
+        + (f"{e2e:.1f} Hz end-to-end, {mapping:.1f} Hz mapping" if e2e else "- Hz")
+    )
+    line = format_scores(s.get("groundtruth"))
+    if line:
+        click.echo(line)

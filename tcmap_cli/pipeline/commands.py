@@ -1,0 +1,211 @@
+"""One call per CLI command: ``map_recording`` (``tcmap map``) and ``compare_recording``.
+
+They resolve the defaults the card promises (the bundled sample without a recording, a
+``target.ply`` beside the recording, a new output folder named after the recording), open the
+frames, run, and return the summaries.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from tcmap_cli.errors import InputError
+from tcmap_cli.io.export import FrameRow
+from tcmap_cli.mapping import MapperOptions
+from tcmap_cli.pipeline.compare import run_compare
+from tcmap_cli.pipeline.groundtruth import GroundTruth
+from tcmap_cli.pipeline.run import MethodOutput, RunOptions, RunResult, run_map
+from tcmap_cli.pipeline.source import FrameSource, RecordingOptions, open_frame_source
+from tcmap_cli.pipeline.target import TargetChoice, resolve_target
+
+__all__ = [
+    "SAMPLE_RECORDING",
+    "Inputs",
+    "Progress",
+    "bundled_sample",
+    "check_output_dir",
+    "compare_recording",
+    "default_output_dir",
+    "map_recording",
+]
+
+log = logging.getLogger(__name__)
+
+#: The sample shipped in the repository, relative to its root.
+SAMPLE_RECORDING = Path("sample_data") / "sheet-bend" / "recording.mcap"
+
+
+class Progress(Protocol):
+    """Progress reporting: ``start(total)`` once, then ``update(row)`` per recording frame."""
+
+    def start(self, total: int | None) -> None:
+        """Begin; ``total`` is an upper bound on the frames (None = unknown)."""
+
+    def update(self, row: FrameRow) -> None:
+        """One recording frame done (mapped or skipped)."""
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What to read and how (the options shared by ``map`` and ``compare``).
+
+    Attributes
+    ----------
+    recording : a recording (any container ingest reads) or an ingest folder; None = the sample.
+    target : a mesh file or a recording; None = ``target.ply`` beside, else the last frame.
+    target_frame : frame of a recording target (default: its last meshed frame).
+    groundtruth : ``groundtruth.npz`` of ``tcmap simulate``, to score the maps.
+    rec_opts : stream choice. seg_opts, mesh_opts : perception (None = defaults).
+    mapper : mapper options.
+    """
+
+    recording: Path | None = None
+    target: Path | None = None
+    target_frame: int | None = None
+    groundtruth: Path | None = None
+    rec_opts: RecordingOptions = field(default_factory=RecordingOptions)
+    seg_opts: Any = None
+    mesh_opts: Any = None
+    mapper: MapperOptions = field(default_factory=MapperOptions)
+
+
+def bundled_sample() -> Path:
+    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap`` of the repo).
+
+    Raises
+    ------
+    InputError
+        When the package is installed without the repository (no sample beside it).
+    """
+    import tcmap_cli
+
+    root = Path(tcmap_cli.__file__).resolve().parents[1]
+    path = root / SAMPLE_RECORDING
+    if not path.is_file():
+        msg = f"{path}: bundled sample not found (installed without the repository?); give a RECORDING"
+        raise InputError(msg)
+    return path
+
+
+def default_output_dir(recording: Path, suffix: str, base: Path | None = None) -> Path:
+    """A new folder in ``base`` (default: the current one) named after the recording.
+
+    ``<stem>-<suffix>``; a generic stem (``recording``) takes its folder's name instead
+    (``sample_data/sheet-bend/recording.mcap`` → ``sheet-bend-map``); ``-2``, ``-3``, … when taken.
+    """
+    recording = Path(recording)
+    stem = recording.stem if recording.is_file() else recording.name
+    if stem in ("recording", "") and recording.parent.name:
+        stem = recording.resolve().parent.name
+    base = Path.cwd() if base is None else base
+    cand = base / f"{stem}-{suffix}"
+    n = 2
+    while cand.exists():
+        cand = base / f"{stem}-{suffix}-{n}"
+        n += 1
+    return cand
+
+
+def check_output_dir(out: Path, overwrite: bool) -> None:
+    """Refuse a file in the way, or an existing non-empty folder without ``overwrite``."""
+    if out.exists() and not out.is_dir():
+        msg = f"{out}: exists and is not a folder"
+        raise InputError(msg)
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        msg = f"{out}: output folder exists and is not empty (use --overwrite)"
+        raise InputError(msg)
+
+
+def _prepare(
+    inputs: Inputs, out: Path | None, overwrite: bool, suffix: str
+) -> tuple[Path, Path, GroundTruth | None]:
+    rec = inputs.recording
+    if rec is None:
+        rec = bundled_sample()
+        log.warning("no RECORDING given: mapping the bundled sample %s", rec)
+    if not Path(rec).exists():
+        msg = f"{rec}: no such recording"
+        raise InputError(msg)
+    gt = GroundTruth.load(inputs.groundtruth) if inputs.groundtruth is not None else None
+    if out is None:
+        out = default_output_dir(Path(rec), suffix)
+        log.warning("output: %s", out)
+    check_output_dir(out, overwrite)
+    return Path(rec), out, gt
+
+
+def _open(inputs: Inputs, rec: Path) -> FrameSource:
+    return open_frame_source(rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts)
+
+
+def _target(inputs: Inputs, rec: Path) -> TargetChoice:
+    return resolve_target(rec, inputs.target, inputs.target_frame, lambda p: _open(inputs, p))
+
+
+def map_recording(
+    inputs: Inputs,
+    out: str | os.PathLike[str] | None = None,
+    *,
+    method: str = "tc",
+    ply: bool = False,
+    mcap_out: str | os.PathLike[str] | None = None,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+    command: str = "",
+) -> tuple[Path, RunResult]:
+    """``tcmap map``: map a recording, write the export contract into ``out``.
+
+    Returns
+    -------
+    (the output folder, the run result with the summary).
+    """
+    if method not in ("tc", "ntc"):
+        msg = f"--method {method!r}: expected tc or ntc"
+        raise InputError(msg)
+    rec, out_dir, gt = _prepare(inputs, Path(out) if out is not None else None, overwrite, "map")
+    target = _target(inputs, rec)
+    with _open(inputs, rec) as src:
+        if progress is not None:
+            progress.start(src.n_frames)
+        res = run_map(
+            src,
+            target,
+            {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
+            inputs.mapper,
+            run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
+            groundtruth=gt,
+            on_frame=progress.update if progress is not None else None,
+        )
+    return out_dir, res
+
+
+def compare_recording(
+    inputs: Inputs,
+    out: str | os.PathLike[str] | None = None,
+    *,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+    command: str = "",
+) -> tuple[Path, dict[str, Any]]:
+    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
+    rec, out_dir, gt = _prepare(
+        inputs, Path(out) if out is not None else None, overwrite, "compare"
+    )
+    target = _target(inputs, rec)
+    with _open(inputs, rec) as src:
+        if progress is not None:
+            progress.start(src.n_frames)
+        comparison = run_compare(
+            src,
+            target,
+            out_dir,
+            inputs.mapper,
+            run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
+            groundtruth=gt,
+            on_frame=progress.update if progress is not None else None,
+        )
+    return out_dir, comparison

@@ -1,0 +1,90 @@
+"""Comparison metrics of mapped sequences (no ground truth needed): jumps, variation, rates."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["JUMP_THRESHOLD", "jump_mask", "method_metrics", "rate_stats", "total_variation"]
+
+#: A matched target point moving more than this many √(target area) between frames is a jump.
+JUMP_THRESHOLD = 0.1
+
+
+def jump_mask(
+    target_vertices: NDArray[np.float64],
+    target_index: NDArray[np.int64],
+    scale: float,
+    threshold: float = JUMP_THRESHOLD,
+) -> NDArray[np.bool_]:
+    """(K−1, M) bool: Y[Π(k)[m]] moved more than ``threshold · scale`` since frame k−1.
+
+    Parameters
+    ----------
+    target_vertices : Y (N, 3) float64, m.
+    target_index : Π (K, M) int64.
+    scale : m, usually √(target area).
+    """
+    y = np.asarray(target_vertices)
+    pi = np.asarray(target_index)
+    if len(pi) < 2:
+        return np.zeros((0, pi.shape[1] if pi.ndim == 2 else 0), dtype=bool)
+    step = np.linalg.norm(y[pi[1:]] - y[pi[:-1]], axis=2)
+    return step > threshold * scale
+
+
+def total_variation(values: NDArray[np.float64]) -> float:
+    """Σ_k |v(k) − v(k−1)| (e.g. of ‖e(k)‖, m)."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(np.abs(np.diff(v)).sum()) if len(v) > 1 else 0.0
+
+
+def rate_stats(ms: NDArray[np.float64]) -> dict[str, float | None]:
+    """Per-frame processing rates from per-frame times (ms): Hz median, p5, p95; ms median, p95."""
+    t = np.asarray(ms, dtype=np.float64)
+    t = t[np.isfinite(t) & (t > 0)]
+    if len(t) == 0:
+        return {"hz_median": None, "hz_p5": None, "hz_p95": None, "ms_median": None, "ms_p95": None}
+    hz = 1e3 / t
+    return {
+        "hz_median": float(np.median(hz)),
+        "hz_p5": float(np.percentile(hz, 5)),
+        "hz_p95": float(np.percentile(hz, 95)),
+        "ms_median": float(np.median(t)),
+        "ms_p95": float(np.percentile(t, 95)),
+    }
+
+
+def method_metrics(
+    target_vertices: NDArray[np.float64],
+    target_index: NDArray[np.int64],
+    error_norm: NDArray[np.float64],
+    mapping_ms: NDArray[np.float64],
+    scale: float,
+) -> dict[str, Any]:
+    """The per-method block of ``comparison.json``.
+
+    Parameters
+    ----------
+    target_vertices : Y (N, 3). target_index : Π (K, M). error_norm : ‖e(k)‖ (K,) m.
+    mapping_ms : (K,) ms per frame of the method's mapping (basis + map).
+    scale : √(target area), m.
+    """
+    jumps = jump_mask(target_vertices, target_index, scale)
+    e = np.asarray(error_norm, dtype=np.float64)
+    rates = rate_stats(mapping_ms)
+    return {
+        "frames": len(e),
+        "map_jumps": int(jumps.sum()),
+        "map_jump_fraction": float(jumps.mean()) if jumps.size else 0.0,
+        "frames_with_jumps": int(jumps.any(axis=1).sum()) if jumps.size else 0,
+        "error_norm_total_variation_m": total_variation(e),
+        "error_norm_mean_m": float(e.mean()) if len(e) else None,
+        "error_norm_last_m": float(e[-1]) if len(e) else None,
+        "hz_median": rates["hz_median"],
+        "hz_p5": rates["hz_p5"],
+        "ms_median": rates["ms_median"],
+        "ms_p95": rates["ms_p95"],
+    }

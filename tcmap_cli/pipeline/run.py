@@ -1,0 +1,379 @@
+"""The offline run loop: frames → perception → time-consistent mapper → export.
+
+One pass over the recording feeds every requested method: ``tc`` (the time-consistent mapper)
+and ``ntc`` (plain ZoomOut on the same tracked points and basis, as the paper's NTC baseline,
+ALGORITHM.md), each into its own output folder with the same export contract
+(:mod:`tcmap_cli.io.export`), so the two are comparable point by point.
+
+A frame without a mesh, or one the mapper cannot map, is recorded as skipped with the reason,
+and the mapper continues from its last good state. On Ctrl-C or an error the outputs are
+flushed for the frames done, ``summary.json`` records the status, and the exception propagates.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import platform
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli import __version__
+from tcmap_cli.errors import MappingError, SpectralError
+from tcmap_cli.io.export import TIMING_STAGES, FrameRow, MapExport, MappedFrame, write_json
+from tcmap_cli.io.mesh_io import save_mesh
+from tcmap_cli.io.results_mcap import ResultsMcap
+from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper, refine
+from tcmap_cli.mesh import Mesh
+from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
+from tcmap_cli.pipeline.metrics import rate_stats
+from tcmap_cli.pipeline.source import FrameSource, SourceFrame
+from tcmap_cli.pipeline.target import TargetChoice
+
+__all__ = ["METHODS", "MethodOutput", "RunOptions", "RunResult", "ntc_result", "run_map"]
+
+log = logging.getLogger(__name__)
+
+METHODS = ("tc", "ntc")
+_MAPPING_STAGES = ("basis", "icp", "track", "map")
+
+
+@dataclass(frozen=True)
+class MethodOutput:
+    """Where one method's results go.
+
+    Attributes
+    ----------
+    out_dir : folder for maps.npz, frames.csv, summary.json (and ply/ with ``ply``).
+    ply : also write each frame's retrieved mesh coloured by the map (``ply/frame_NNNNNN.ply``)
+        and the target with the same colours (``ply/target.ply``).
+    mcap : results MCAP path (Foxglove schemas), or None.
+    """
+
+    out_dir: Path
+    ply: bool = False
+    mcap: Path | None = None
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Options of :func:`run_map` besides the mapper's.
+
+    Attributes
+    ----------
+    flush_every_s : rewrite maps.npz/frames.csv at least this often (s) while running.
+    inputs : extra JSON-able facts for summary.json's ``inputs`` (command line, paths).
+    """
+
+    flush_every_s: float = 2.0
+    inputs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What :func:`run_map` did: per method, the summary written to ``summary.json``."""
+
+    summaries: dict[str, dict[str, Any]]
+    status: str
+
+
+def ntc_result(
+    result: FrameResult, mapper: TimeConsistentMapper
+) -> tuple[NDArray[np.int64], NDArray[np.float64], float]:
+    """Plain ZoomOut (NTC) of a TC frame: Π_NTC (M,), C_NTC (I_max, I_max), and its ms.
+
+    The same computation as :func:`tcmap_cli.mapping.ntc_map` (C = identity at I_initial,
+    J = I, no warm start, on the frame's tracked points and basis), keeping the map C too.
+    """
+    opts = mapper.options
+    t0 = time.perf_counter()
+    res = refine(
+        result.basis,
+        result.point_areas,
+        mapper.target.basis.evecs,
+        np.eye(opts.i_initial),
+        opts.i_max,
+        step=opts.step,
+    )
+    return res.pi_src_to_dst, res.fmap, 1e3 * (time.perf_counter() - t0)
+
+
+def _palette(y: NDArray[np.float64]) -> NDArray[np.uint8]:
+    """(N, 3) uint8: a smooth colour per target vertex (its position in the bounding box)."""
+    lo, hi = y.min(axis=0), y.max(axis=0)
+    rgb = (y - lo) / np.where(hi - lo > 0, hi - lo, 1.0)
+    return (40 + 215 * rgb).astype(np.uint8)
+
+
+class _MethodSink:
+    """One method's writers: export, optional PLYs and results MCAP."""
+
+    def __init__(self, name: str, out: MethodOutput, target: Mesh, flush_every_s: float) -> None:
+        self.name = name
+        self.out = out
+        self.export = MapExport(out.out_dir, target, flush_every_s=flush_every_s)
+        self.target = target
+        self.colors = _palette(target.vertices)
+        self.mcap: ResultsMcap | None = None
+        if out.ply:
+            save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
+
+    def mapped(
+        self,
+        src: SourceFrame,
+        res: FrameResult,
+        pi: NDArray[np.int64],
+        fmap: NDArray,
+        times: dict[str, float],
+    ) -> FrameRow:
+        t0 = time.perf_counter()
+        y = self.target.vertices
+        x = res.tracked_points
+        frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap)
+        if self.out.ply:
+            from scipy.spatial import cKDTree
+
+            near = cKDTree(x).query(res.retrieved.vertices)[1]
+            save_mesh(
+                self.out.out_dir / "ply" / f"frame_{src.k:06d}.ply",
+                res.retrieved,
+                vertex_colors=self.colors[pi[near]],
+            )
+        if self.out.mcap is not None:
+            if self.mcap is None:
+                self.mcap = ResultsMcap(self.out.mcap, src.frame_id)
+            self.mcap.write_frame(src.k, src.stamp, x, y[pi], y, res.n_retrieved)
+        times = dict(times)
+        times["export"] = 1e3 * (time.perf_counter() - t0)
+        times["total"] = sum(times.get(s, 0.0) for s in TIMING_STAGES if s != "total")
+        pe = frame.point_error
+        row = FrameRow(src.k, src.stamp, "mapped", "", res.n_retrieved, frame.error_norm,
+                       float(pe.mean()), times)  # fmt: skip
+        self.export.add(row, frame)
+        return row
+
+    def skipped(self, src: SourceFrame, reason: str, times: dict[str, float], n: int) -> FrameRow:
+        row = FrameRow(src.k, src.stamp, "skipped", reason, n, timings_ms=dict(times))
+        self.export.add(row)
+        return row
+
+    def close(self) -> None:
+        self.export.close()
+        if self.mcap is not None:
+            self.mcap.close()
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Ignore Ctrl-C while the final files are written (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _versions() -> dict[str, str]:
+    out = {"tcmap": __version__, "python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "open3d", "trimesh", "mcap"):
+        with contextlib.suppress(metadata.PackageNotFoundError):
+            out[pkg] = metadata.version(pkg)
+    return out
+
+
+def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
+    mapped = [r for r in rows if r.status == "mapped"]
+    stages: dict[str, Any] = {}
+    for s in TIMING_STAGES:
+        v = np.array([r.timings_ms.get(s, math.nan) for r in mapped], dtype=np.float64)
+        v = v[np.isfinite(v)]
+        if len(v):
+            stages[s] = {"median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95))}
+    mapping = np.array([sum(r.timings_ms.get(s, 0.0) for s in _MAPPING_STAGES) for r in mapped])
+    total = np.array([r.timings_ms.get("total", math.nan) for r in mapped])
+    # The first mapped frame (ICP + full ZoomOut) is an outlier; rates exclude it.
+    return {
+        "stages": stages,
+        "mapping": rate_stats(mapping[1:] if len(mapping) > 1 else mapping),
+        "end_to_end": rate_stats(total[1:] if len(total) > 1 else total),
+    }
+
+
+def _summary(
+    name: str,
+    sink: _MethodSink,
+    source: FrameSource,
+    target: TargetChoice,
+    opts: MapperOptions,
+    run_opts: RunOptions,
+    gt: GroundTruth | None,
+    status: str,
+    wall_s: float,
+) -> dict[str, Any]:
+    rows = sink.export.rows
+    reasons: dict[str, int] = {}
+    for r in rows:
+        if r.status == "skipped":
+            key = r.reason.split(":")[0] if r.reason.startswith("mapping") else r.reason
+            reasons[key] = reasons.get(key, 0) + 1
+    n_mapped = len(sink.export.frames)
+    summary: dict[str, Any] = {
+        "method": name,
+        "status": status,
+        "inputs": {
+            **run_opts.inputs,
+            "source": source.describe(),
+            "target": target.describe(),
+            "groundtruth": str(gt.path) if gt is not None else None,
+        },
+        "options": {"mapper": asdict(opts)},
+        "versions": _versions(),
+        "streams": source.describe().get("streams"),
+        "frames": {
+            "total": len(rows),
+            "mapped": n_mapped,
+            "skipped": len(rows) - n_mapped,
+            "skipped_reasons": reasons,
+            "tracked_points": int(sink.export.frames[0].tracked_points.shape[0]) if n_mapped else 0,
+        },
+        "timing": {
+            **_timing_summary(rows),
+            "wall_s": wall_s,
+            "frames_per_s": len(rows) / wall_s if wall_s > 0 else None,
+        },
+        "outputs": {
+            "maps": str(sink.export.maps_path),
+            "frames": str(sink.export.csv_path),
+            "ply": str(sink.out.out_dir / "ply") if sink.out.ply else None,
+            "mcap": str(sink.out.mcap) if sink.out.mcap is not None else None,
+        },
+    }
+    if gt is not None and n_mapped:
+        a = sink.export.arrays()
+        scores = score_maps(gt, a["stamp"], a["tracked_points"], a["target_index"],
+                            a["target_vertices"])  # fmt: skip
+        summary["groundtruth"] = {
+            **scores.summary(),
+            "per_frame": {
+                "map_error": scores.map_error.tolist(),
+                "drift": scores.drift.tolist(),
+                "jump_fraction": scores.jump_frac.tolist(),
+            },
+        }
+    return summary
+
+
+def run_map(
+    source: FrameSource,
+    target: TargetChoice,
+    outputs: dict[str, MethodOutput],
+    options: MapperOptions | None = None,
+    *,
+    run_options: RunOptions | None = None,
+    groundtruth: GroundTruth | None = None,
+    on_frame: Callable[[FrameRow], None] | None = None,
+) -> RunResult:
+    """Map every frame of ``source`` to ``target``, for each method in ``outputs``.
+
+    Parameters
+    ----------
+    source : the frames (:func:`~tcmap_cli.pipeline.source.open_frame_source`).
+    target : the target (:func:`~tcmap_cli.pipeline.target.resolve_target`).
+    outputs : method ("tc" or "ntc") → where its results go.
+    options : mapper options (default: :class:`~tcmap_cli.mapping.MapperOptions`).
+    run_options : flush period, extra summary inputs.
+    groundtruth : if given, scores are added to each summary.json.
+    on_frame : called after each recording frame with the first method's row (progress).
+
+    Returns
+    -------
+    RunResult with each method's summary (also written to ``<out_dir>/summary.json``).
+
+    Raises
+    ------
+    MappingError
+        The target cannot be used (too few vertices for I_max).
+    KeyboardInterrupt
+        Propagated after the outputs of the frames done are written.
+    """
+    opts = options or MapperOptions()
+    run_opts = run_options or RunOptions()
+    bad = sorted(set(outputs) - set(METHODS))
+    if bad or not outputs:
+        msg = f"methods must be among {METHODS}, got {sorted(outputs)}"
+        raise ValueError(msg)
+    mapper = TimeConsistentMapper(target.mesh, opts)
+    tmesh = mapper.target.mesh  # the largest component, if the target had several
+    sinks = {
+        m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s)
+        for m in METHODS
+        if m in outputs
+    }
+    status = "failed"
+    t_start = time.perf_counter()
+    try:
+        for src in source.frames():
+            times = dict(src.timings_ms)
+            row = None
+            if src.mesh is None:
+                for sink in sinks.values():
+                    row = sink.skipped(src, src.reason, times, 0)
+            else:
+                try:
+                    res = mapper.step(src.mesh)
+                except (MappingError, SpectralError) as err:
+                    log.info("frame %d skipped: %s", src.k, err)
+                    for sink in sinks.values():
+                        row = sink.skipped(src, f"mapping: {err}", times, src.mesh.n_vertices)
+                else:
+                    for name, sink in sinks.items():
+                        t = dict(times)
+                        if name == "tc":
+                            t.update({s: res.timings_ms[s] for s in _MAPPING_STAGES
+                                      if s in res.timings_ms})  # fmt: skip
+                            pi, fmap = res.pi_cur_to_tgt, res.fmap
+                        else:
+                            pi, fmap, ms = ntc_result(res, mapper)
+                            t.update(basis=res.timings_ms.get("basis", 0.0), map=ms)
+                        r = sink.mapped(src, res, pi, fmap, t)
+                        row = row or r
+                    log.debug("frame %d mapped", src.k)
+            if on_frame is not None and row is not None:
+                on_frame(row)
+        status = "complete"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    except BaseException as err:
+        status = f"failed: {err}"
+        raise
+    finally:
+        wall = time.perf_counter() - t_start
+        summaries: dict[str, dict[str, Any]] = {}
+        with _sigint_deferred():
+            for name, sink in sinks.items():
+                sink.close()
+                try:
+                    summaries[name] = _summary(name, sink, source, target, opts, run_opts,
+                                               groundtruth, status, wall)  # fmt: skip
+                except Exception as err:  # never lose the outputs for a scoring failure
+                    if status != "complete":
+                        log.warning("summary of %s: %s", name, err)
+                        summaries[name] = {"method": name, "status": status, "error": str(err)}
+                    else:
+                        raise
+                write_json(sink.out.out_dir / "summary.json", summaries[name])
+    return RunResult(summaries, status)

@@ -26,16 +26,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "simulate": ("simulate", "simulate", "Simulate a deforming object: ROS 2 MCAP + ground truth."),
     "info": ("info", "info", "Describe a recording: topics, streams and object colour used."),
     "ingest": ("ingest", "ingest", "Segment and mesh every frame of a recording."),
-    "map": (
-        "map",
-        "map_cmd",
-        "Time-consistent maps of every frame to a target: maps.npz, CSV, JSON.",
-    ),
-    "compare": (
-        "compare",
-        "compare",
-        "Compare time-consistent maps with plain ZoomOut (NTC), plots.",
-    ),
+    "map": ("map", "map_cmd", "Time-consistent maps of a recording to a target, exported."),
+    "compare": ("compare", "compare", "Time-consistent maps against plain ZoomOut, with plots."),
 }
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}

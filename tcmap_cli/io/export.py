@@ -261,7 +261,7 @@ class MapExport:
                 len(fr), m
             ),
             "error": err,
-            "error_norm": np.linalg.norm(err.reshape(len(fr), -1), axis=1),
+            "error_norm": np.sqrt(np.einsum("kmd,kmd->k", err, err)),
             "point_error": np.linalg.norm(err, axis=2),
             "n_retrieved": np.array([f.n_retrieved for f in fr], dtype=np.int64),
             "target_vertices": np.asarray(self.target.vertices, dtype=np.float64),

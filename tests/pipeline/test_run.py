@@ -1,0 +1,156 @@
+"""The run loop on synthetic meshes: skipped frames, both methods, interrupts, PLYs."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+from tcmap_cli.bench.synthetic import make_sequence
+from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper
+from tcmap_cli.mesh import Mesh
+from tcmap_cli.pipeline.run import MethodOutput, ntc_result, run_map
+from tcmap_cli.pipeline.source import FrameSource, SourceFrame
+from tcmap_cli.pipeline.target import TargetChoice
+
+N_FRAMES = 8
+
+
+class ListSource(FrameSource):
+    def __init__(self, frames):
+        self.path = "synthetic"
+        self._frames = frames
+
+    def frames(self):
+        yield from self._frames
+
+    def describe(self):
+        return {"kind": "synthetic", "streams": None}
+
+
+@pytest.fixture(scope="module")
+def seq():
+    return make_sequence(n_frames=N_FRAMES, n_nodes=300, seed=4)
+
+
+def _frames(seq):
+    tiny = Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]), np.array([[0, 1, 2]]))
+    out = []
+    for k, mesh in enumerate(seq.frames):
+        out.append(SourceFrame(k, 10 + k / 30, mesh, "", {"read": 0.1}))
+    out.insert(2, SourceFrame(100, 10.05, None, "empty mask: no pixel matched"))
+    out.insert(4, SourceFrame(101, 10.09, tiny))  # too small for I_max: mapping skip
+    return out
+
+
+@pytest.fixture(scope="module")
+def both(seq, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    res = run_map(
+        ListSource(_frames(seq)),
+        TargetChoice(seq.target, out / "t.ply", "file"),
+        {"tc": MethodOutput(out / "tc", ply=True), "ntc": MethodOutput(out / "ntc")},
+    )
+    return out, res
+
+
+def test_both_methods_same_points(both):
+    out, res = both
+    assert res.status == "complete"
+    with np.load(out / "tc" / "maps.npz") as tc, np.load(out / "ntc" / "maps.npz") as ntc:
+        assert tc["tracked_points"].shape[0] == N_FRAMES
+        np.testing.assert_array_equal(tc["tracked_points"], ntc["tracked_points"])
+        assert (tc["target_index"] != ntc["target_index"]).any()
+        assert ntc["fmap_cols"].tolist() == [30] * N_FRAMES  # J = I for plain ZoomOut
+        assert tc["fmap"].shape[1] == 30
+    for m in ("tc", "ntc"):
+        df = pd.read_csv(out / m / "frames.csv")
+        assert len(df) == N_FRAMES + 2
+        sk = df[df.status == "skipped"]
+        assert sk["k"].tolist() == [100, 101]
+        assert sk["reason"].iloc[0].startswith("empty mask")
+        assert sk["reason"].iloc[1].startswith("mapping: frame mesh has 3 vertices")
+        s = json.loads((out / m / "summary.json").read_text())
+        assert s["status"] == "complete"
+        assert s["frames"] == {
+            "total": N_FRAMES + 2, "mapped": N_FRAMES, "skipped": 2,
+            "skipped_reasons": {"empty mask: no pixel matched": 1, "mapping": 1},
+            "tracked_points": s["frames"]["tracked_points"],
+        }  # fmt: skip
+        assert s["timing"]["mapping"]["hz_median"] > 0
+        assert set(s["versions"]) >= {"tcmap", "numpy", "python"}
+    df = pd.read_csv(out / "ntc" / "frames.csv")
+    assert df.loc[df.status == "mapped", "track_ms"].isna().all()
+
+
+def test_ntc_result_is_plain_zoomout(seq):
+    mapper = TimeConsistentMapper(seq.target, MapperOptions())
+    res = mapper.step(seq.frames[0])
+    res = mapper.step(seq.frames[1])
+    pi, fmap, ms = ntc_result(res, mapper)
+    np.testing.assert_array_equal(pi, mapper.ntc(res))
+    assert fmap.shape == (30, 30) and ms > 0
+
+
+def test_ply_coloured_by_map(both):
+    out, _ = both
+    ply = sorted((out / "tc" / "ply").glob("frame_*.ply"))
+    assert len(ply) == N_FRAMES
+    tm = trimesh.load(ply[-1], process=False)
+    tgt = trimesh.load(out / "tc" / "ply" / "target.ply", process=False)
+    assert tm.visual.vertex_colors.shape[0] == len(tm.vertices)
+    assert len(np.unique(tm.visual.vertex_colors[:, :3], axis=0)) > 20
+    # every frame colour is one of the target's colours (colour = matched target vertex)
+    tcols = {tuple(c) for c in tgt.visual.vertex_colors[:, :3]}
+    assert {tuple(c) for c in tm.visual.vertex_colors[:, :3]} <= tcols
+
+
+def test_interrupt_leaves_loadable_outputs(seq, tmp_path):
+    seen = []
+
+    def on_frame(row):
+        seen.append(row)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_map(
+            ListSource([SourceFrame(k, float(k), m) for k, m in enumerate(seq.frames)]),
+            TargetChoice(seq.target, tmp_path / "t.ply", "file"),
+            {"tc": MethodOutput(tmp_path / "o", mcap=tmp_path / "o" / "r.mcap")},
+            on_frame=on_frame,
+        )
+    with np.load(tmp_path / "o" / "maps.npz") as z:
+        assert z["tracked_points"].shape[0] == 3
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["frames"]["mapped"] == 3
+    from mcap.reader import make_reader
+
+    with (tmp_path / "o" / "r.mcap").open("rb") as fh:
+        assert make_reader(fh).get_summary().statistics.message_count == 1 + 3 * 3
+    assert not [p for p in (tmp_path / "o").iterdir() if p.name.startswith(".")]
+
+
+def test_failure_is_recorded_and_propagates(seq, tmp_path):
+    def broken():
+        yield SourceFrame(0, 0.0, seq.frames[0])
+        raise RuntimeError("disk on fire")
+
+    class Broken(ListSource):
+        def frames(self):
+            return broken()
+
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        run_map(Broken([]), TargetChoice(seq.target, tmp_path / "t", "file"),
+                {"tc": MethodOutput(tmp_path / "o")})  # fmt: skip
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["status"] == "failed: disk on fire"
+    with np.load(tmp_path / "o" / "maps.npz") as z:
+        assert len(z["stamp"]) == 1
+
+
+def test_unknown_method(seq, tmp_path):
+    with pytest.raises(ValueError, match="methods must be among"):
+        run_map(ListSource([]), TargetChoice(seq.target, tmp_path, "file"),
+                {"zoomin": MethodOutput(tmp_path)})  # fmt: skip

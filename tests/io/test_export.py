@@ -9,7 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tcmap_cli.io.export import CSV_FIELDS, MAPS_ARRAYS, FrameRow, MapExport, MappedFrame, write_json
+from tcmap_cli.io.export import (
+    CSV_FIELDS,
+    MAPS_ARRAYS,
+    FrameRow,
+    MapExport,
+    MappedFrame,
+    write_json,
+)
 from tcmap_cli.io.results_mcap import (
     ERROR_TOPIC,
     MATCHED_TOPIC,

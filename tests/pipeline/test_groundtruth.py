@@ -20,7 +20,7 @@ def gt_file(tmp_path):
 
 
 def test_perfect_map_scores_zero(gt_file):
-    _, frames, y = gt_file
+    path, frames, y = gt_file
     gt = GroundTruth.load(path)
     # Tracked points fixed to material vertices, the map is the identity.
     ids = np.array([12, 30, 47, 60])
@@ -34,7 +34,7 @@ def test_perfect_map_scores_zero(gt_file):
 
 
 def test_sliding_points_drift_and_bad_map_error(gt_file):
-    _, frames, y = gt_file
+    path, frames, y = gt_file
     gt = GroundTruth.load(path)
     # The tracked points stay put in space while the sheet slides: they drift 1 cm per frame
     # over the material; a map to the neighbouring vertex (0.1 m away) is 0.1 m wrong.

@@ -79,7 +79,10 @@ def plot_rates(
     plt = _pyplot()
     fig, (ax, axh) = plt.subplots(2, 1, figsize=(7, 5.5), layout="constrained")
     data = [1e3 / np.asarray(v)[np.asarray(v) > 0] for v in (tc_ms, ntc_ms)]
-    bp = ax.boxplot(data, vert=False, widths=0.6, patch_artist=True)
+    try:
+        bp = ax.boxplot(data, orientation="horizontal", widths=0.6, patch_artist=True)
+    except TypeError:  # matplotlib < 3.10
+        bp = ax.boxplot(data, vert=False, widths=0.6, patch_artist=True)
     ax.set_yticks([1, 2], ["TC (ours)", "NTC (ZoomOut)"])
     for box, color, ls in zip(bp["boxes"], (TC_COLOR, NTC_COLOR), ("-", "--"), strict=True):
         box.set(facecolor="white", edgecolor=color, linestyle=ls, linewidth=1.5)

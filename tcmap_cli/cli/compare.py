@@ -12,6 +12,7 @@ from tcmap_cli.cli.map import (
     command_line,
     format_scores,
     inputs_from,
+    is_quiet,
     mapping_options,
 )
 
@@ -37,8 +38,8 @@ def compare(ctx: click.Context, ntc: bool, out: Path | None, **kw: Any) -> None:
     from tcmap_cli.pipeline.commands import compare_recording
 
     overwrite = kw.pop("overwrite")
+    quiet = is_quiet(ctx, kw)
     inputs = inputs_from(kw)
-    quiet = bool((ctx.obj or {}).get("quiet"))
     progress = TqdmProgress("compare", quiet)
     try:
         out_dir, comp = compare_recording(inputs, out, overwrite=overwrite, progress=progress,

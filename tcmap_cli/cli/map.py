@@ -15,7 +15,7 @@ import click
 
 from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
 
-__all__ = ["TqdmProgress", "inputs_from", "map_cmd", "mapping_options"]
+__all__ = ["TqdmProgress", "inputs_from", "is_quiet", "map_cmd", "mapping_options"]
 
 F = Callable[..., Any]
 
@@ -44,6 +44,9 @@ def mapping_options(fn: F) -> F:
         ),
         click.option(
             "--overwrite", is_flag=True, help="Replace an existing non-empty output folder."
+        ),
+        click.option(
+            "-q", "--quiet", is_flag=True, help="No progress bar or notes (as `tcmap -q`)."
         ),
         click.option(
             "--nodes",
@@ -157,6 +160,16 @@ class TqdmProgress:
             self.bar.close()
 
 
+def is_quiet(ctx: click.Context, kw: dict[str, Any]) -> bool:
+    """``-q`` given to the command or to the group; the command's also silences the notes."""
+    import logging
+
+    if kw.pop("quiet"):
+        logging.getLogger("tcmap_cli").setLevel(logging.ERROR)
+        return True
+    return bool((ctx.obj or {}).get("quiet"))
+
+
 def command_line() -> str:
     """The command line as typed (for the summary)."""
     return shlex.join(["tcmap", *sys.argv[1:]])
@@ -198,8 +211,8 @@ def map_cmd(ctx: click.Context, out: Path | None, method: str, ply: bool, mcap_o
     from tcmap_cli.pipeline.commands import map_recording
 
     overwrite = kw.pop("overwrite")
+    quiet = is_quiet(ctx, kw)
     inputs = inputs_from(kw)
-    quiet = bool((ctx.obj or {}).get("quiet"))
     progress = TqdmProgress(f"map ({method})", quiet)
     try:
         out_dir, res = map_recording(inputs, out, method=method, ply=ply, mcap_out=mcap_out,

@@ -39,7 +39,9 @@ def target():
 def _frame(rng, k, target, j):
     pi = rng.integers(0, target.n_vertices, M).astype(np.int64)
     x = target.vertices[pi] + rng.normal(0, 0.01, (M, 3))
-    return MappedFrame(k, 100.0 + k / 30, x, pi, x - target.vertices[pi], 400 + k, rng.normal(size=(6, j)))
+    return MappedFrame(
+        k, 100.0 + k / 30, x, pi, x - target.vertices[pi], 400 + k, rng.normal(size=(6, j))
+    )
 
 
 def test_maps_contract_shapes_dtypes_padding(tmp_path, target):
@@ -114,7 +116,9 @@ def test_changing_point_count_is_refused(tmp_path, target):
     rng = np.random.default_rng(2)
     exp = MapExport(tmp_path, target)
     exp.add(FrameRow(0, 0.0, "mapped"), _frame(rng, 0, target, 6))
-    bad = MappedFrame(1, 1.0, np.zeros((3, 3)), np.zeros(3, np.int64), np.zeros((3, 3)), 3, np.eye(6))
+    bad = MappedFrame(
+        1, 1.0, np.zeros((3, 3)), np.zeros(3, np.int64), np.zeros((3, 3)), 3, np.eye(6)
+    )
     with pytest.raises(ValueError, match="tracked points changed shape"):
         exp.add(FrameRow(1, 1.0, "mapped"), bad)
 

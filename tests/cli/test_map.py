@@ -1,0 +1,184 @@
+"""`tcmap map`: defaults on the sample, the export reopened, inputs, bad input exit 2, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from itertools import islice
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+from tcmap_cli.cli.main import cli
+
+SHORT = 8
+
+
+def run(*args, **kw):
+    return CliRunner().invoke(cli, [str(a) for a in args], **kw)
+
+
+@pytest.fixture(scope="module")
+def sample(repo_root):
+    return repo_root / "sample_data" / "sheet-bend"
+
+
+@pytest.fixture(scope="module")
+def short(sample, tmp_path_factory):
+    """The sample's first 8 frames as a new recording, in a folder without a target.ply."""
+    from tcmap_cli.io import open_recording
+    from tcmap_cli.io.ros2_mcap_writer import write_rgbd_mcap
+
+    d = tmp_path_factory.mktemp("short")
+    with open_recording(sample / "recording.mcap") as rec:
+        write_rgbd_mcap(d / "rec.mcap", islice(rec.frames(), SHORT))
+    return d / "rec.mcap"
+
+
+def check_contract(out, k, n_target):
+    with np.load(out / "maps.npz") as z:
+        m = z["tracked_points"].shape[1]
+        assert m > 100
+        shapes = {
+            "stamp": (k,), "tracked_points": (k, m, 3), "target_index": (k, m),
+            "error": (k, m, 3), "error_norm": (k,), "n_retrieved": (k,),
+            "target_vertices": (n_target, 3), "fmap_cols": (k,),
+        }  # fmt: skip
+        for name, shape in shapes.items():
+            assert z[name].shape == shape, name
+        assert z["fmap"].shape[:2] == (k, 30) and z["fmap"].shape[2] == z["fmap_cols"].max()
+        assert z["target_index"].dtype == np.int64 and z["n_retrieved"].dtype == np.int64
+        assert z["target_faces"].dtype == np.int64 and z["target_faces"].shape[1] == 3
+        assert z["stamp"][0] == pytest.approx(1700000000.0)
+        np.testing.assert_allclose(
+            z["error"], z["tracked_points"] - z["target_vertices"][z["target_index"]]
+        )
+    df = pd.read_csv(out / "frames.csv")
+    assert len(df) == k and (df.status == "mapped").all()
+    assert (df.total_ms > 0).all()
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_map_as_typed_on_the_sample(sample, tmp_path, monkeypatch, caplog):
+    monkeypatch.chdir(tmp_path)
+    r = run("map", "--groundtruth", sample / "groundtruth.npz", "--ply", "--mcap-out", "res.mcap")
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "sheet-bend-map"
+    assert r.stdout.startswith(f"{out}: 40 of 40 frames mapped (0 skipped)")
+    # stderr notes go through logging (captured by pytest here)
+    assert "bundled sample" in caplog.text and "found beside the recording" in caplog.text
+    s = check_contract(out, 40, 532)
+    assert s["status"] == "complete" and s["method"] == "tc"
+    assert s["inputs"]["target"]["how"] == "default file"
+    assert s["streams"]["color"] == "/camera/camera/color/image_raw"
+    assert s["options"]["mapper"]["i_max"] == 30
+    assert s["timing"]["end_to_end"]["hz_median"] > 0
+    assert s["timing"]["stages"]["basis"]["p95_ms"] >= s["timing"]["stages"]["basis"]["median_ms"]
+    assert s["groundtruth"]["map_error_mean"] < 0.05
+    assert "map error mean" in r.stdout
+    tm = trimesh.load(out / "ply" / "frame_000039.ply", process=False)
+    assert tm.visual.vertex_colors.shape == (len(tm.vertices), 4)
+    from mcap.reader import make_reader
+
+    with (tmp_path / "res.mcap").open("rb") as fh:
+        summ = make_reader(fh).get_summary()
+    assert sorted(c.topic for c in summ.channels.values()) == [
+        "/tcmap/error", "/tcmap/matched_target", "/tcmap/target", "/tcmap/tracked_points",
+    ]  # fmt: skip
+    assert summ.statistics.message_count == 1 + 3 * 40
+    # a second run as typed goes to a new folder
+    r2 = run("map", sample / "recording.mcap", "--i-max", "12", "--nodes", "200", "-q")
+    assert r2.exit_code == 0, r2.output
+    assert (tmp_path / "sheet-bend-map-2" / "maps.npz").is_file()
+    assert r2.stderr == ""
+
+
+def test_map_ntc_from_an_ingest_folder(short, sample, tmp_path):
+    ing = tmp_path / "ing"
+    assert run("ingest", short, "-o", ing).exit_code == 0
+    out = tmp_path / "out"
+    r = run("map", ing, "--target", sample / "target.ply", "--method", "ntc", "-o", out)
+    assert r.exit_code == 0, r.output
+    s = check_contract(out, SHORT, 532)
+    assert s["method"] == "ntc" and s["inputs"]["source"]["kind"] == "ingest folder"
+    with np.load(out / "maps.npz") as z:
+        assert z["fmap_cols"].tolist() == [30] * SHORT  # J = I
+
+
+def test_target_defaults_to_the_last_frame(short, tmp_path, caplog):
+    out = tmp_path / "out"
+    r = run("map", short, "-o", out, "--literal", "--no-slant")
+    assert r.exit_code == 0, r.output
+    assert "using its last meshed frame 7" in caplog.text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["inputs"]["target"]["how"] == "recording frame 7"
+    assert s["options"]["mapper"]["align"] == "sign" and s["options"]["mapper"]["slant"] is False
+    with np.load(out / "maps.npz") as z:  # the last frame maps onto itself
+        assert np.linalg.norm(z["error"][-1], axis=1).mean() < 0.02
+    out2 = tmp_path / "out2"
+    r = run("map", short, "-o", out2, "--target", short, "--target-frame", "2", "-q")
+    assert r.exit_code == 0, r.output
+    s = json.loads((out2 / "summary.json").read_text())
+    assert s["inputs"]["target"]["how"] == "recording frame 2"
+
+
+def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    garbage = tmp_path / "bad.ply"
+    garbage.write_text("ply\nthis is not a mesh\n")
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "x").write_text("x")
+    cases = [
+        (["map", tmp_path / "missing.mcap"], "missing.mcap: no such recording"),
+        (["map", short, "--target", garbage], "bad.ply"),
+        (["map", short, "--target", tmp_path / "nope.ply"], "nope.ply: no such file"),
+        (["map", short, "--target", tmp_path / "nope.bag"], "no such target"),
+        (["map", short, "--target", sample / "target.ply", "--target-frame", "3"],
+         "--target-frame needs a recording"),
+        (["map", short, "--i-max", "5"], "i_initial ≤ i_update < i_max"),
+        (["map", short, "--groundtruth", garbage], "cannot read ground truth"),
+        (["map", short, "-o", full], "not empty (use --overwrite)"),
+        (["map", short, "--color", "nocolour"], "--color 'nocolour'"),
+        (["compare", short, "--target", garbage], "bad.ply"),
+    ]  # fmt: skip
+    for args, match in cases:
+        r = run(*args)
+        assert r.exit_code == 2, (args, r.output)
+        assert match in r.stderr, (args, r.stderr)
+        assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    r = run("map", short, "--method", "zoomin")
+    assert r.exit_code == 2 and "zoomin" in r.stderr
+
+
+def test_ctrl_c_keeps_the_frames_done(sample, tmp_path, repo_root):
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(repo_root), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tcmap_cli", "-vv", "map", sample / "recording.mcap", "-o", out],
+        stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if "frame 3 mapped" in line:
+            proc.send_signal(signal.SIGINT)
+            break
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=60) == 130, rest
+    assert "tcmap: interrupted" in rest
+    with np.load(out / "maps.npz") as z:
+        k = len(z["stamp"])
+        assert 4 <= k < 40
+        assert z["tracked_points"].shape[0] == k
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["frames"]["mapped"] == k
+    assert len(pd.read_csv(out / "frames.csv")) == k
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    shutil.rmtree(out)

@@ -214,6 +214,9 @@ class MapExport:
         self.frames: list[MappedFrame] = []
         self._last_flush = time.monotonic()
         self._dirty = False
+        #: total wall time spent rewriting the files, s (not part of any frame's ``export_ms``)
+        self.flush_s = 0.0
+        self.n_flushes = 0
 
     @property
     def maps_path(self) -> Path:
@@ -272,6 +275,7 @@ class MapExport:
 
     def flush(self) -> None:
         """Rewrite maps.npz and frames.csv with every frame so far (each atomically)."""
+        t0 = time.perf_counter()
         arrays = self.arrays()
         with atomic_path(self.maps_path) as tmp, tmp.open("wb") as fh:
             np.savez(fh, **arrays)
@@ -281,6 +285,8 @@ class MapExport:
             writer.writerows(r.cells() for r in self.rows)
         self._last_flush = time.monotonic()
         self._dirty = False
+        self.flush_s += time.perf_counter() - t0
+        self.n_flushes += 1
 
     def close(self) -> None:
         """Final flush (if anything is new since the last one)."""

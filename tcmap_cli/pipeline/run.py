@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli import __version__
+from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.io.export import TIMING_STAGES, FrameRow, MapExport, MappedFrame, write_json
 from tcmap_cli.io.mesh_io import save_mesh
@@ -252,6 +253,8 @@ def _summary(
         "timing": {
             **_timing_summary(rows),
             "wall_s": wall_s,
+            "flush_s": sink.export.flush_s,
+            "flushes": sink.export.n_flushes,
             "frames_per_s": len(rows) / wall_s if wall_s > 0 else None,
         },
         "outputs": {
@@ -274,6 +277,43 @@ def _summary(
             },
         }
     return summary
+
+
+def _loop(
+    source: FrameSource,
+    mapper: TimeConsistentMapper,
+    sinks: dict[str, _MethodSink],
+    on_frame: Callable[[FrameRow], None] | None,
+) -> None:
+    """Map each frame of ``source`` into every sink."""
+    for src in source.frames():
+        times = dict(src.timings_ms)
+        row = None
+        if src.mesh is None:
+            for sink in sinks.values():
+                row = sink.skipped(src, src.reason, times, 0)
+        else:
+            try:
+                res = mapper.step(src.mesh)
+            except (MappingError, SpectralError) as err:
+                log.info("frame %d skipped: %s", src.k, err)
+                for sink in sinks.values():
+                    row = sink.skipped(src, f"mapping: {err}", times, src.mesh.n_vertices)
+            else:
+                for name, sink in sinks.items():
+                    t = dict(times)
+                    if name == "tc":
+                        t.update({s: res.timings_ms[s] for s in _MAPPING_STAGES
+                                  if s in res.timings_ms})  # fmt: skip
+                        pi, fmap = res.pi_cur_to_tgt, res.fmap
+                    else:
+                        pi, fmap, ms = ntc_result(res, mapper)
+                        t.update(basis=res.timings_ms.get("basis", 0.0), map=ms)
+                    r = sink.mapped(src, res, pi, fmap, t)
+                    row = row or r
+                log.debug("frame %d mapped", src.k)
+        if on_frame is not None and row is not None:
+            on_frame(row)
 
 
 def run_map(
@@ -325,34 +365,9 @@ def run_map(
     status = "failed"
     t_start = time.perf_counter()
     try:
-        for src in source.frames():
-            times = dict(src.timings_ms)
-            row = None
-            if src.mesh is None:
-                for sink in sinks.values():
-                    row = sink.skipped(src, src.reason, times, 0)
-            else:
-                try:
-                    res = mapper.step(src.mesh)
-                except (MappingError, SpectralError) as err:
-                    log.info("frame %d skipped: %s", src.k, err)
-                    for sink in sinks.values():
-                        row = sink.skipped(src, f"mapping: {err}", times, src.mesh.n_vertices)
-                else:
-                    for name, sink in sinks.items():
-                        t = dict(times)
-                        if name == "tc":
-                            t.update({s: res.timings_ms[s] for s in _MAPPING_STAGES
-                                      if s in res.timings_ms})  # fmt: skip
-                            pi, fmap = res.pi_cur_to_tgt, res.fmap
-                        else:
-                            pi, fmap, ms = ntc_result(res, mapper)
-                            t.update(basis=res.timings_ms.get("basis", 0.0), map=ms)
-                        r = sink.mapped(src, res, pi, fmap, t)
-                        row = row or r
-                    log.debug("frame %d mapped", src.k)
-            if on_frame is not None and row is not None:
-                on_frame(row)
+        # Small per-frame linear algebra: BLAS threads only cost here (MEASURED.md).
+        with single_thread_blas():
+            _loop(source, mapper, sinks, on_frame)
         status = "complete"
     except KeyboardInterrupt:
         status = "interrupted"

@@ -27,7 +27,8 @@ fmap_cols      (K,) int64           J of each frame's C (columns before the zero
 
 Every file is written to a temporary sibling and renamed over the destination
 (:func:`~tcmap_cli.io.atomic.atomic_path`), and :class:`MapExport` rewrites ``maps.npz`` and
-``frames.csv`` every ``flush_every_s`` seconds, so an interrupted or crashed run leaves
+``frames.csv`` every ``flush_every_s`` seconds (or ten times as long as the last rewrite took,
+whichever is longer), so an interrupted or crashed run leaves
 complete, loadable files holding the frames done up to the last flush (the caller flushes once
 more on the way out).
 """
@@ -197,7 +198,7 @@ class MapExport:
     out_dir : the output folder (created).
     target : the target mesh the indices refer to (Y, its faces).
     flush_every_s : rewrite the files when this many seconds passed since the last write
-        (0 = after every frame).
+        (0 = after every frame), or 10× the last rewrite's duration if longer.
     """
 
     def __init__(
@@ -217,6 +218,7 @@ class MapExport:
         #: total wall time spent rewriting the files, s (not part of any frame's ``export_ms``)
         self.flush_s = 0.0
         self.n_flushes = 0
+        self._last_flush_s = 0.0
 
     @property
     def maps_path(self) -> Path:
@@ -240,7 +242,9 @@ class MapExport:
             self.frames.append(frame)
         self.rows.append(row)
         self._dirty = True
-        if time.monotonic() - self._last_flush >= self.flush_every_s:
+        # Rewriting grows with K: keep it under ~10 % of the run by spacing flushes out.
+        due = max(self.flush_every_s, 10.0 * self._last_flush_s) if self.flush_every_s else 0.0
+        if time.monotonic() - self._last_flush >= due:
             self.flush()
 
     def arrays(self) -> dict[str, NDArray[Any]]:
@@ -285,7 +289,8 @@ class MapExport:
             writer.writerows(r.cells() for r in self.rows)
         self._last_flush = time.monotonic()
         self._dirty = False
-        self.flush_s += time.perf_counter() - t0
+        self._last_flush_s = time.perf_counter() - t0
+        self.flush_s += self._last_flush_s
         self.n_flushes += 1
 
     def close(self) -> None:

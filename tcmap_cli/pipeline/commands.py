@@ -16,7 +16,7 @@ from typing import Any, Protocol
 from tcmap_cli.errors import InputError
 from tcmap_cli.io.export import FrameRow
 from tcmap_cli.mapping import MapperOptions
-from tcmap_cli.pipeline.compare import run_compare
+from tcmap_cli.pipeline.compare import PLOTS, run_compare
 from tcmap_cli.pipeline.groundtruth import GroundTruth
 from tcmap_cli.pipeline.run import MethodOutput, RunOptions, RunResult, run_map
 from tcmap_cli.pipeline.source import FrameSource, RecordingOptions, open_frame_source
@@ -120,6 +120,23 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
         raise InputError(msg)
 
 
+#: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
+_OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
+            *PLOTS)  # fmt: skip
+
+
+def _clear_outputs(out: Path) -> None:
+    """Remove a previous run's outputs, so stale frames (e.g. PLYs) cannot mix with new ones."""
+    import shutil
+
+    for name in _OUTPUTS:
+        p = out / name
+        if p.is_dir():
+            shutil.rmtree(p)
+        elif p.exists():
+            p.unlink()
+
+
 def _prepare(
     inputs: Inputs, out: Path | None, overwrite: bool, suffix: str
 ) -> tuple[Path, Path, GroundTruth | None]:
@@ -135,6 +152,8 @@ def _prepare(
         out = default_output_dir(Path(rec), suffix)
         log.warning("output: %s", out)
     check_output_dir(out, overwrite)
+    if overwrite:
+        _clear_outputs(out)
     return Path(rec), out, gt
 
 

@@ -284,9 +284,12 @@ def _loop(
     mapper: TimeConsistentMapper,
     sinks: dict[str, _MethodSink],
     on_frame: Callable[[FrameRow], None] | None,
+    groundtruth: GroundTruth | None,
 ) -> None:
     """Map each frame of ``source`` into every sink."""
     for src in source.frames():
+        if groundtruth is not None:  # fail early on the wrong ground truth (InputError)
+            groundtruth.frame_of(np.array([src.stamp]))
         times = dict(src.timings_ms)
         row = None
         if src.mesh is None:
@@ -367,7 +370,7 @@ def run_map(
     try:
         # Small per-frame linear algebra: BLAS threads only cost here (MEASURED.md).
         with single_thread_blas():
-            _loop(source, mapper, sinks, on_frame)
+            _loop(source, mapper, sinks, on_frame, groundtruth)
         status = "complete"
     except KeyboardInterrupt:
         status = "interrupted"

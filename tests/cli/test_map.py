@@ -122,6 +122,12 @@ def test_target_defaults_to_the_last_frame(short, tmp_path, caplog):
     assert s["options"]["mapper"]["align"] == "sign" and s["options"]["mapper"]["slant"] is False
     with np.load(out / "maps.npz") as z:  # the last frame maps onto itself
         assert np.linalg.norm(z["error"][-1], axis=1).mean() < 0.02
+    # --overwrite replaces the previous run's outputs (no stale PLYs)
+    (out / "ply").mkdir()
+    (out / "ply" / "frame_000099.ply").write_text("stale")
+    r = run("map", short, "-o", out, "--overwrite", "-q", "--target", short)
+    assert r.exit_code == 0, r.output
+    assert not (out / "ply").exists()
     out2 = tmp_path / "out2"
     r = run("map", short, "-o", out2, "--target", short, "--target-frame", "2", "-q")
     assert r.exit_code == 0, r.output
@@ -136,8 +142,13 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
     full = tmp_path / "full"
     full.mkdir()
     (full / "x").write_text("x")
+    wrong_gt = tmp_path / "wrong_gt.npz"
+    with np.load(sample / "groundtruth.npz") as z:
+        np.savez(wrong_gt, **{k: z[k] for k in z.files if k != "stamps"}, stamps=z["stamps"] + 9)
     cases = [
         (["map", tmp_path / "missing.mcap"], "missing.mcap: no such recording"),
+        (["map", short, "--groundtruth", wrong_gt], "no ground-truth frame within 0.001 s"),
+        (["map", short, "--groundtruth", tmp_path / "gt.npz"], "no such ground-truth file"),
         (["map", short, "--target", garbage], "bad.ply"),
         (["map", short, "--target", tmp_path / "nope.ply"], "nope.ply: no such file"),
         (["map", short, "--target", tmp_path / "nope.bag"], "no such target"),

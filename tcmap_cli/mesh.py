@@ -124,11 +124,14 @@ class Mesh:
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        return np.unique(e, axis=0)
+        # Unique on a 1-D key is ~10× faster than np.unique(axis=0).
+        key = np.unique(e[:, 0] * np.int64(self.n_vertices) + e[:, 1])
+        return np.column_stack([key // self.n_vertices, key % self.n_vertices])
 
     def adjacency(self) -> sp.csr_matrix:
         """(n, n) sparse bool: vertex adjacency through edges."""
-        e = self.edges
+        f = self.faces
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])  # duplicates are harmless
         n = self.n_vertices
         data = np.ones(2 * len(e), dtype=bool)
         return sp.csr_matrix(
@@ -138,10 +141,14 @@ class Mesh:
 
     def components(self) -> NDArray[np.int64]:
         """(n,) int64: connected-component label of each vertex (isolated vertices are their own)."""
+        return self._labels.copy()
+
+    @cached_property
+    def _labels(self) -> NDArray[np.int64]:
         _, labels = connected_components(self.adjacency(), directed=False)
         return labels.astype(np.int64)
 
-    @property
+    @cached_property
     def n_components(self) -> int:
         """Number of connected components among the vertices used by faces."""
         labels = self.components()
@@ -160,8 +167,7 @@ class Mesh:
 
     def largest_component(self) -> Mesh:
         """The connected component with the largest area."""
-        labels = self.components()
-        face_label = labels[self.faces[:, 0]]
+        face_label = self._labels[self.faces[:, 0]]
         comp_area = np.bincount(face_label, weights=self.face_areas)
         return self.submesh(face_label == int(np.argmax(comp_area)))
 

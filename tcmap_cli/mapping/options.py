@@ -7,7 +7,10 @@ from typing import Literal
 
 from tcmap_cli.errors import InputError
 
-__all__ = ["MapperOptions"]
+__all__ = ["PRESETS", "MapperOptions"]
+
+#: Named option sets (``--preset``): the default, the paper as printed, and a faster variant.
+PRESETS = ("default", "paper", "fast")
 
 
 @dataclass(frozen=True)
@@ -36,11 +39,17 @@ class MapperOptions:
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
         the extrinsic term: "rigid" (Kabsch) or "affine" (also absorbs uniform stretch, so a
         non-isometric target does not bias the term).
-    first_extrinsic_weight : the same for the first frame (after ICP), where the shape is
-        usually still far from the target (measured: a weight there worsens the first map).
+    first_extrinsic_weight : the same for the first frame (on the ICP-aligned points), where
+        the shape is usually still far from the target: measured, 3 worsens the first map of a
+        bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
+        flipping end to end (0.23 → 0.03 √area).
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
+    track_start : basis size at which the tracking refinement (11)–(12) starts; None =
+        i_update (the paper). Consecutive frames differ little, so starting higher (up to
+        i_max: a single pointwise step) trades little accuracy for speed.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
+
     max_points : above this many rows, the intermediate ZoomOut steps work on a random subset
         of this size (areas rescaled) and only the final pointwise step uses every point; this
         keeps 5000-node meshes within ~10× the cost of 500-node ones. 0 = never subsample.
@@ -58,8 +67,9 @@ class MapperOptions:
     smooth_modes: int = 20
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
-    first_extrinsic_weight: float = 0.0
+    first_extrinsic_weight: float = 1.0
     track_extrinsic_weight: float = 3.0
+    track_start: int | None = None
     eig_warm_start: bool = True
     icp_iterations: int = 30
     max_points: int = 1000
@@ -73,6 +83,9 @@ class MapperOptions:
             raise InputError(msg)
         if self.j_max is not None and self.j_max < self.i_max:
             msg = f"j_max ({self.j_max}) must be ≥ i_max ({self.i_max})"
+            raise InputError(msg)
+        if self.track_start is not None and not self.i_update <= self.track_start <= self.i_max:
+            msg = f"track_start must be in [i_update, i_max], got {self.track_start}"
             raise InputError(msg)
         if self.step < 1:
             msg = f"step must be ≥ 1, got {self.step}"
@@ -112,3 +125,20 @@ class MapperOptions:
         }
         base.update(changes)
         return cls(**base)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_preset(cls, name: str, **changes: object) -> MapperOptions:
+        """Options of a named preset, with ``changes`` on top.
+
+        ``default``: the measured-best variant (sub-vertex tracking, Procrustes alignment,
+        pointwise warm start, affine extrinsic term). ``paper``: :meth:`literal`. ``fast``: the
+        default with a ZoomOut step of 4 (the authors' code's value) in every refinement.
+        """
+        if name == "default":
+            return cls(**changes)  # type: ignore[arg-type]
+        if name == "paper":
+            return cls.literal(**changes)
+        if name == "fast":
+            return cls(**{"step": 4, **changes})  # type: ignore[arg-type]
+        msg = f"unknown preset {name!r} (choose from {', '.join(PRESETS)})"
+        raise InputError(msg)

@@ -320,7 +320,7 @@ def map_next_frame(
     if opts.eig_warm_start:
         # Transfer by barycentric interpolation on the previous surface: a smooth start, so
         # that 2–3 shift-invert iterations converge (a nearest-vertex transfer needs 5–6).
-        on_prev = project_to_surface(prev.retrieved, x_ret)
+        on_prev = project_to_surface(prev.retrieved, x_ret, n_vertices=1)
         warm = on_prev.interpolate(prev.retrieved_basis.subspace)
     basis_ret = _solve_basis(mesh, i_max, warm)
     phi_ret = basis_ret.evecs
@@ -330,7 +330,8 @@ def map_next_frame(
     t0 = time.perf_counter()
     x_prev = prev.tracked_points
     pim0 = nn_3d(x_prev, x_ret)
-    cm0 = fmap_from_pointwise(prev.basis[:, :i_up], prev.point_areas, phi_ret[:, :i_up], pim0)
+    i_tr = opts.track_start or i_up
+    cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
     if opts.track_extrinsic_weight > 0:
         s = opts.track_extrinsic_weight * _extrinsic_scale(prev.basis, mesh.area)
@@ -431,6 +432,8 @@ def ntc_map(result: FrameResult, target: TargetModel, opts: MapperOptions) -> ND
         np.eye(opts.i_initial),
         opts.i_max,
         step=opts.step,
+        src_sample=_sample(result.n_tracked, opts, result.k),
+        dst_sample=_sample(len(target.vertices), opts, 0),
     )
     return res.pi_src_to_dst
 

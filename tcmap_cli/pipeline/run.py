@@ -34,7 +34,8 @@ from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.io.export import TIMING_STAGES, FrameRow, MapExport, MappedFrame, write_json
 from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.results_mcap import ResultsMcap
-from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper, refine
+from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
+from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import rate_stats
@@ -93,20 +94,17 @@ def ntc_result(
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], float]:
     """Plain ZoomOut (NTC) of a TC frame: Π_NTC (M,), C_NTC (I_max, I_max), and its ms.
 
-    The same computation as :func:`tcmap_cli.mapping.ntc_map` (C = identity at I_initial,
-    J = I, no warm start, on the frame's tracked points and basis), keeping the map C too.
+    Π_NTC is :meth:`TimeConsistentMapper.ntc` (C = identity at I_initial, J = I, no warm
+    start, on the frame's tracked points and basis); C_NTC is the functional map of that
+    point map, eq. (9), at I = J = I_max.
     """
-    opts = mapper.options
     t0 = time.perf_counter()
-    res = refine(
-        result.basis,
-        result.point_areas,
-        mapper.target.basis.evecs,
-        np.eye(opts.i_initial),
-        opts.i_max,
-        step=opts.step,
+    pi = mapper.ntc(result)
+    i_max = mapper.options.i_max
+    fmap = fmap_from_pointwise(
+        result.basis[:, :i_max], result.point_areas, mapper.target.basis.evecs[:, :i_max], pi
     )
-    return res.pi_src_to_dst, res.fmap, 1e3 * (time.perf_counter() - t0)
+    return pi, fmap, 1e3 * (time.perf_counter() - t0)
 
 
 def _palette(y: NDArray[np.float64]) -> NDArray[np.uint8]:

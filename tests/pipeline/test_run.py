@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from tcmap_cli.bench.synthetic import make_sequence
-from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper
+from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper, refine
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.run import MethodOutput, ntc_result, run_map
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
@@ -89,8 +89,13 @@ def test_ntc_result_is_plain_zoomout(seq):
     res = mapper.step(seq.frames[0])
     res = mapper.step(seq.frames[1])
     pi, fmap, ms = ntc_result(res, mapper)
-    np.testing.assert_array_equal(pi, mapper.ntc(res))
+    # independently: ZoomOut from the identity at I_initial, J = I (no subsampling below 1000)
+    ref = refine(res.basis, res.point_areas, mapper.target.basis.evecs, np.eye(4), 30)
+    np.testing.assert_array_equal(pi, ref.pi_src_to_dst)
     assert fmap.shape == (30, 30) and ms > 0
+    np.testing.assert_allclose(
+        fmap, res.basis.T @ (res.point_areas[:, None] * mapper.target.basis.evecs[pi, :30])
+    )
 
 
 def test_ply_coloured_by_map(both):

@@ -193,3 +193,19 @@ def test_ctrl_c_keeps_the_frames_done(sample, tmp_path, repo_root):
     assert len(pd.read_csv(out / "frames.csv")) == k
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     shutil.rmtree(out)
+
+
+@pytest.mark.parametrize("name", ["tum_fr1_slambook2_ch7.bag", "slambook2_ch5_compressed.mcap"])
+def test_map_real_recordings(realdata_dir, tmp_path, name):
+    """Real sensor frames (a static scene, a moving camera): the containers map end to end."""
+    out = tmp_path / "out"
+    r = run("map", realdata_dir / "derived" / name, "-o", out, "-q")
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    k = s["frames"]["mapped"]
+    assert k == s["frames"]["total"] >= 2
+    assert s["inputs"]["target"]["how"] == f"recording frame {k - 1}"
+    with np.load(out / "maps.npz") as z:
+        assert z["tracked_points"].shape[0] == k
+        assert np.isfinite(z["error"]).all()
+        assert 0 <= z["target_index"].min() and z["target_index"].max() < len(z["target_vertices"])

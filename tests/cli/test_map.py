@@ -208,4 +208,4 @@ def test_map_real_recordings(realdata_dir, tmp_path, name):
     with np.load(out / "maps.npz") as z:
         assert z["tracked_points"].shape[0] == k
         assert np.isfinite(z["error"]).all()
-        assert 0 <= z["target_index"].min() and z["target_index"].max() < len(z["target_vertices"])
+        assert z["target_index"].min() >= 0 and z["target_index"].max() < len(z["target_vertices"])

@@ -7,8 +7,10 @@ frames, run, and return the summaries.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -157,6 +159,17 @@ def _prepare(
     return Path(rec), out, gt
 
 
+@contextlib.contextmanager
+def _io_errors() -> Iterator[None]:
+    """An OS error writing outputs (permissions, full disk) becomes one line, exit 2."""
+    try:
+        yield
+    except OSError as err:
+        where = err.filename if err.filename is not None else "output"
+        msg = f"{where}: {err.strerror or err}"
+        raise InputError(msg) from err
+
+
 def _open(inputs: Inputs, rec: Path) -> FrameSource:
     return open_frame_source(rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts)
 
@@ -187,7 +200,7 @@ def map_recording(
         raise InputError(msg)
     rec, out_dir, gt = _prepare(inputs, Path(out) if out is not None else None, overwrite, "map")
     target = _target(inputs, rec)
-    with _open(inputs, rec) as src:
+    with _io_errors(), _open(inputs, rec) as src:
         if progress is not None:
             progress.start(src.n_frames)
         res = run_map(
@@ -215,7 +228,7 @@ def compare_recording(
         inputs, Path(out) if out is not None else None, overwrite, "compare"
     )
     target = _target(inputs, rec)
-    with _open(inputs, rec) as src:
+    with _io_errors(), _open(inputs, rec) as src:
         if progress is not None:
             progress.start(src.n_frames)
         comparison = run_compare(

@@ -159,6 +159,8 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         (["map", short, "-o", full], "not empty (use --overwrite)"),
         (["map", short, "--color", "nocolour"], "--color 'nocolour'"),
         (["compare", short, "--target", garbage], "bad.ply"),
+        (["map", short, "--target", sample / "target.ply", "--mcap-out", full / "x" / "r.mcap"],
+         "full/x: File exists"),
     ]  # fmt: skip
     for args, match in cases:
         r = run(*args)

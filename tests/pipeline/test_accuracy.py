@@ -22,7 +22,7 @@ MAP_ERROR_MAX = 0.05  # mean map error of the current tracked points, ×√area
 DRIFT_MAX = 0.05  # median tracked-point drift from the first-frame material points, ×√area
 JUMPS_MAX = 0.01  # fraction of point-frames whose matched target point moves > 0.1·√area
 
-# Measured on this machine (main fe3859f merged), see the report of issue 5.
+# Measured on this machine (main 50f1f5e merged), see the report of issue 5.
 SEGMENTATION = (
     "perception: at the default ΔE 25 the segmentation loses the shaded, steep part of the "
     "object late in the sequence (last-frame mask IoU 0.90/0.94/0.90 on sheet-bend/hat-lift/"
@@ -30,10 +30,10 @@ SEGMENTATION = (
     "with ΔE 40 every threshold is met"
 )
 KNOWN = {
-    ("sample", 25.0, "drift"): f"measured 0.061 (max over frames of the median); {SEGMENTATION}",
-    ("sheet-bend", 25.0, "drift"): f"measured 0.074; {SEGMENTATION}",
-    ("sheet-bend", 25.0, "jumps"): f"measured 1.9 % (frames 14-18, 20 % at 18); {SEGMENTATION}",
-    ("hat-lift", 25.0, "drift"): f"measured 0.060; {SEGMENTATION}",
+    ("sample", 25.0, "drift"): f"measured 0.060 (max over frames of the median); {SEGMENTATION}",
+    ("sheet-bend", 25.0, "drift"): f"measured 0.077; {SEGMENTATION}",
+    ("sheet-bend", 25.0, "jumps"): f"measured 1.04 % (frames 14-18); {SEGMENTATION}",
+    ("hat-lift", 25.0, "drift"): f"measured 0.062; {SEGMENTATION}",
     ("beam-stretch", 25.0, "drift"): f"measured 0.055; {SEGMENTATION}",
 }
 
@@ -107,15 +107,33 @@ def test_tc_jumps(results, scenario, tol):
     assert gt["jump_fraction"] <= JUMPS_MAX, gt
 
 
+# Plain ZoomOut from C = I depends on the arbitrary signs of the eigenvectors, which are not
+# reproducible from run to run (measured on the sample at ΔE 40, three identical runs: NTC jumps
+# 0.33 %, 12.07 %, 12.07 %; TC 0.00 % each time). So NTC is compared with TC per scenario as
+# "jumpier, or consistently wrong", and strictly on the jumps summed over the scenarios.
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", SCENARIOS)
 @pytest.mark.parametrize("tol", TOLERANCES)
-def test_ntc_jumps_more_and_is_worse(results, scenario, tol):
+def test_ntc_is_worse(results, scenario, tol):
     comp, out = results(scenario, tol)
     tc, ntc = comp["methods"]["tc"], comp["methods"]["ntc"]
     assert ntc["frames"] == tc["frames"] > 0
-    assert ntc["map_jump_fraction"] > tc["map_jump_fraction"]
-    assert ntc["groundtruth"]["map_error_mean"] > tc["groundtruth"]["map_error_mean"]
+    jumpier = ntc["map_jump_fraction"] > tc["map_jump_fraction"]
+    wrong = ntc["groundtruth"]["map_error_mean"] > 2 * tc["groundtruth"]["map_error_mean"]
+    assert jumpier or wrong, (ntc, tc)
     # the export of each method carries the same scores
     s = json.loads((out / "ntc" / "summary.json").read_text())
     assert s["groundtruth"]["jump_fraction"] == pytest.approx(ntc["groundtruth"]["jump_fraction"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tol", TOLERANCES)
+def test_ntc_jumps_more_over_the_scenarios(results, tol):
+    total = {"tc": 0.0, "ntc": 0.0}
+    for scenario in SCENARIOS:
+        comp, _ = results(scenario, tol)
+        for m in total:
+            total[m] += comp["methods"][m]["map_jump_fraction"]
+    assert total["ntc"] > 2 * total["tc"], total

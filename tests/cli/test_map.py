@@ -171,11 +171,33 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
     assert r.exit_code == 2 and "zoomin" in r.stderr
 
 
-def test_ctrl_c_keeps_the_frames_done(sample, tmp_path, repo_root):
+@pytest.fixture(scope="module")
+def long_rec(sample, tmp_path_factory):
+    """The sample three times over (120 frames): long enough that Ctrl-C lands mid-run."""
+    from dataclasses import replace
+
+    from tcmap_cli.io import open_recording
+    from tcmap_cli.io.ros2_mcap_writer import write_rgbd_mcap
+
+    d = tmp_path_factory.mktemp("long")
+    with open_recording(sample / "recording.mcap") as rec:
+        frames = list(rec.frames())
+    dt = frames[1].stamp - frames[0].stamp
+    looped = (
+        replace(f, index=i * len(frames) + f.index, stamp=f.stamp + i * len(frames) * dt)
+        for i in range(3)
+        for f in frames
+    )
+    write_rgbd_mcap(d / "long.mcap", looped, compression="none")
+    (d / "target.ply").write_bytes((sample / "target.ply").read_bytes())
+    return d / "long.mcap"
+
+
+def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(repo_root), "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tcmap_cli", "-vv", "map", sample / "recording.mcap", "-o", out],
+        [sys.executable, "-m", "tcmap_cli", "-vv", "map", long_rec, "-o", out],
         stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
     )  # fmt: skip
     assert proc.stderr is not None
@@ -188,7 +210,7 @@ def test_ctrl_c_keeps_the_frames_done(sample, tmp_path, repo_root):
     assert "tcmap: interrupted" in rest
     with np.load(out / "maps.npz") as z:
         k = len(z["stamp"])
-        assert 4 <= k < 40
+        assert 4 <= k < 120
         assert z["tracked_points"].shape[0] == k
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["frames"]["mapped"] == k

@@ -33,6 +33,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "simulate": ("simulate", "simulate", "Simulate a deforming object: ROS 2 MCAP + ground truth."),
     "info": ("info", "info", "Describe a recording: topics, streams and object colour used."),
     "ingest": ("ingest", "ingest", "Segment and mesh every frame of a recording."),
+    "map": ("map", "map_cmd", "Time-consistent maps of a recording to a target, exported."),
+    "compare": ("compare", "compare", "Time-consistent maps against plain ZoomOut, with plots."),
     "control": ("control", "control", "Drive robots to deform the object into the target shape."),
     "stub": ("stub", "stub", "Fake open_abb robot servers on localhost (stub robots)."),
 }

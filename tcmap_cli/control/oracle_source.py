@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.control.config import RobotConfig
+from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation
 from tcmap_cli.control.sources import PoseProvider
 from tcmap_cli.errors import ConfigError
@@ -47,50 +48,28 @@ class ArapOracleSource:
         *,
         target_steps: int = 20,
     ) -> None:
-        from tcmap_cli.sim.arap import ArapModel, rigid_transform
+        from tcmap_cli.sim.arap import ArapModel
 
-        self._rigid = rigid_transform
         self.robots = list(robots)
-        grippers = list(scenario.grippers)
-        if len(grippers) != len(self.robots):
-            msg = (
-                f"scenario {scenario.name!r} has {len(grippers)} grippers, "
-                f"the robots yaml {len(self.robots)} robots"
-            )
-            raise ConfigError(msg)
-        names = [g.name for g in grippers]
-        if sorted(names) == sorted(r.name for r in self.robots):
-            grippers = [grippers[names.index(r.name)] for r in self.robots]
+        self.handles = RobotHandles.match(scenario, self.robots)
+        grippers = [scenario.grippers[i] for i in self.handles.order]
         self._poses = poses
         self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
-        rest = scenario.rest.vertices
-        self.centres = np.array([rest[g.vertex_ids].mean(axis=0) for g in grippers])  # (G, 3) m
+        self.centres = self.handles.centres  # (G, 3) m, world
         self.model = ArapModel(scenario.rest, [g.vertex_ids for g in grippers])
         # target: follow the scenario's own motion to s = 1 (warm-started ARAP steps)
-        order = [list(scenario.grippers).index(g) for g in grippers]
         cur, prev = None, None
         for s in np.linspace(0.0, 1.0, target_steps + 1)[1:]:
-            t = scenario.transforms(float(s))[order]
+            t = scenario.transforms(float(s))[self.handles.order]
             cur = self.model.solve(t, cur, prev)
             prev = t
         assert cur is not None
         self.target_world = cur  # (n, 3) m, world
         self._current: NDArray[np.float64] | None = None
         self._prev_t: NDArray[np.float64] | None = None
-        self._home_world = [
-            (r.wobj_in_world * r.home) for r in self.robots
-        ]  # TCP at home, world (mm)
 
     def _transforms(self) -> NDArray[np.float64]:
-        poses = self._poses()
-        out = []
-        for g, r in enumerate(self.robots):
-            now = r.wobj_in_world * poses[r.name]
-            home = self._home_world[g]
-            d_rot = now.rotation * home.rotation.inv()
-            d_p = (now.position_mm - home.position_mm) / 1000.0
-            out.append(self._rigid(d_rot.as_rotvec(), d_p, self.centres[g]))
-        return np.stack(out)
+        return self.handles.transforms(self._poses())
 
     def _to_camera(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
         r, t = self.camera_pose[:3, :3], self.camera_pose[:3, 3]

@@ -12,7 +12,7 @@ import contextlib
 import dataclasses
 import logging
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +20,7 @@ from tcmap_cli.control.cell import RobotCell
 from tcmap_cli.control.config import ControlConfig
 from tcmap_cli.control.loop import RunLog, RunResult, ShapeSource, run_control
 from tcmap_cli.control.sources import PipelineShapeSource, open_sim_source, realsense_frames
-from tcmap_cli.control.stub import run_stubs
+from tcmap_cli.control.stub import Fault, run_stubs
 from tcmap_cli.errors import ConfigError
 
 __all__ = ["SourceChoice", "resolve_source", "run_session"]
@@ -121,8 +121,12 @@ def run_session(
     target: Path | None = None,
     motion_time_scale: float = 0.0,
     stop: threading.Event | None = None,
+    faults: Mapping[str, Sequence[Fault]] | None = None,
 ) -> RunResult:
     """Run ``tcmap control`` once; logs and plots go to ``out_dir``.
+
+    ``faults`` (simulation only): faults the stub robots inject, by robot name (tests and
+    fault-injection runs).
 
     Returns the :class:`RunResult` whatever the stop reason (faults and refusals included);
     raises only for set-up problems (ConfigError, or RobotLinkError/ControlError while
@@ -132,14 +136,16 @@ def run_session(
     with contextlib.ExitStack() as stack:
         if source.kind == "sim":
             bound, stubs = stack.enter_context(
-                run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)
+                run_stubs(
+                    config, ephemeral=True, motion_time_scale=motion_time_scale, faults=faults
+                )
             )
 
             def poses():  # the simulated object follows the robots' TRUE poses
                 return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
 
             assert source.scenario is not None
-            kwargs = {"seed": config.control.seed}
+            kwargs: dict[str, object] = {"seed": config.control.seed, "log_dir": out_dir}
             if target is not None:
                 kwargs["target"] = target
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)

@@ -1,0 +1,278 @@
+"""``--sim SCENARIO``: the whole pipeline closed-loop on the simulator, driven by the robots.
+
+Each :meth:`SimShapeSource.observe`:
+
+1. reads the robots' true TCP poses (the stubs', mm, work-object frames) and moves the
+   scenario's gripper handles rigidly by each TCP's motion since home (:mod:`.handles`);
+2. solves ARAP, warm-started from the previous state (``tcmap_cli.sim.arap``);
+3. renders an RGB-D frame with the simulator's camera and sensor noise (``tcmap_cli.sim.render``);
+4. segments and meshes it (``tcmap_cli.perception.perceive``; the object colour is the one
+   chosen automatically on the first frame, then fixed);
+5. maps the mesh to the target with the time-consistent mapper (``tcmap_cli.mapping``) and
+   returns its tracked points X(k) and shape error e(k) (camera optical frame, metres).
+
+The default target is the scenario's final configuration, computed as ``tcmap simulate`` does
+(the ARAP object followed along the scenario's K frames), so the target is reachable from the
+rest shape the robots start at. A frame the perception skips or the mapper cannot map is
+rendered again with fresh sensor noise (the object does not move), up to ``retries`` times;
+then the observation fails with that error and the loop stops without further motion.
+
+Ground truth: the true shape error of the simulated mesh, ``‖V(k) − V_target‖`` over all its
+vertices (the oracle's measure; only when the target is the simulated mesh), is kept in
+:attr:`SimShapeSource.true_error_norms` and, with ``log_dir``, appended to ``sim.jsonl``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.control.config import RobotConfig
+from tcmap_cli.control.handles import RobotHandles
+from tcmap_cli.control.loop import Observation
+from tcmap_cli.control.sources import PoseProvider
+from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
+
+__all__ = ["DEFAULT_RESOLUTION", "SimShapeSource", "scenario_target"]
+
+log = logging.getLogger(__name__)
+
+#: (width, height) of the simulated camera: a D415 mode, small enough for ~10 Hz loops.
+DEFAULT_RESOLUTION = (424, 240)
+
+
+def scenario_target(scenario: Any, *, max_iter: int = 10) -> NDArray[np.float64]:
+    """(n, 3) float64 m, world frame: the scenario's last configuration, as ``tcmap simulate``.
+
+    The ARAP object is followed along the scenario's ``frames`` steps, warm-started, with the
+    simulator's iteration count, so the result is ``target.ply`` of ``tcmap simulate`` (moved
+    to the world frame).
+    """
+    from tcmap_cli.sim.arap import ArapModel
+
+    model = ArapModel(scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=max_iter)
+    k_total = int(scenario.frames)
+    current, prev = scenario.rest.vertices, None
+    for k in range(1, k_total):
+        t = scenario.transforms(k / (k_total - 1))
+        current = model.solve(t, current, prev)
+        prev = t
+    return current
+
+
+class SimShapeSource:
+    """The simulated object moved by the robots, seen by the simulated camera, mapped.
+
+    Parameters
+    ----------
+    scenario : the simulator's ``Scenario`` (``tcmap_cli.sim.scenario``).
+    robots : the robots (as many as the scenario has grippers; matched by name or order).
+    poses : the robots' true TCP poses now (mm, work-object frames), e.g. from the stubs.
+    target : the target mesh (metres, camera optical frame); None = the scenario's last
+        configuration (:func:`scenario_target`).
+    resolution : (width, height) of the simulated D415-like camera.
+    render_options : the renderer's sensor model (``tcmap_cli.sim.RenderOptions``).
+    mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None).
+    seed : seed of the sensor noise (frame k, attempt a use the stream ``[seed, k, a]``).
+    retries : renders tried again (fresh noise) for a frame that cannot be perceived or mapped.
+    arap_iterations : ARAP local/global iterations per observation.
+    log_dir : if given, ``sim.jsonl`` there gets one line per observation (ground truth).
+    """
+
+    def __init__(
+        self,
+        scenario: Any,
+        robots: Sequence[RobotConfig],
+        poses: PoseProvider,
+        *,
+        target: Any = None,
+        resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+        render_options: Any = None,
+        mapper_options: Any = None,
+        segment_options: Any = None,
+        mesh_options: Any = None,
+        seed: int = 0,
+        retries: int = 2,
+        arap_iterations: int = 10,
+        log_dir: str | Path | None = None,
+    ) -> None:
+        from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
+        from tcmap_cli.mesh import Mesh
+        from tcmap_cli.perception import MeshOptions, SegmentOptions
+        from tcmap_cli.sim import ArapModel, Renderer, d415_camera, to_camera
+
+        if retries < 0:
+            msg = f"retries must be ≥ 0, got {retries}"
+            raise ConfigError(msg)
+        self.scenario = scenario
+        self.handles = RobotHandles.match(scenario, robots)
+        self._poses = poses
+        self.camera = d415_camera(*resolution)
+        self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
+        self.renderer = Renderer(self.camera, self.camera_pose, render_options)
+        # the model keeps the scenario's gripper order (as tcmap simulate), so that the default
+        # target is exactly the simulator's target.ply
+        self.model = ArapModel(
+            scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=arap_iterations
+        )
+        self.faces = scenario.rest.faces
+        self.true_target: NDArray[np.float64] | None = None  # (n, 3) m, camera frame
+        if target is None:
+            self.true_target = to_camera(scenario_target(scenario), self.camera_pose)
+            target = Mesh(self.true_target, self.faces)
+        elif target.n_vertices == scenario.rest.n_vertices:
+            # a mesh of the same object (e.g. target.ply): ground truth stays comparable
+            self.true_target = np.asarray(target.vertices, dtype=np.float64)
+        self.mapper_options = mapper_options or MapperOptions()
+        self.mapper = TimeConsistentMapper(
+            TargetModel.from_mesh(target, self.mapper_options), self.mapper_options
+        )
+        self.segment_options = segment_options or SegmentOptions()
+        self.mesh_options = mesh_options or MeshOptions()
+        self.seed = int(seed)
+        self.retries = int(retries)
+        self._mesh_cls = Mesh
+        self._to_camera = to_camera
+        g = len(scenario.grippers)
+        self._current = scenario.rest.vertices.copy()  # (n, 3) m, world: the object now
+        self._prev_t = np.broadcast_to(np.eye(4), (g, 4, 4)).copy()  # scenario order
+        self._k = 0
+        self.true_error_norms: list[float] = []
+        self.n_retried = 0
+        self._sim_log = None
+        if log_dir is not None:
+            Path(log_dir).mkdir(parents=True, exist_ok=True)
+            self._sim_log = (Path(log_dir) / "sim.jsonl").open("w", encoding="utf-8")
+
+    # -- one observation --------------------------------------------------------------------
+
+    def _frame(self, attempt: int) -> Any:
+        """Render the object as it is now (world frame) into an ``RgbdFrame``."""
+        from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
+        from tcmap_cli.sim import FRAME_ID
+
+        mesh = self._mesh_cls(self._current, self.faces)
+        names = [g.name for g in self.scenario.grippers]
+        occ = [
+            o.mesh(self._prev_t[names.index(o.attach)] if o.attach else None)
+            for o in self.scenario.occluders
+        ]
+        img = self.renderer.render(mesh, occ, np.random.default_rng([self.seed, self._k, attempt]))
+        c = self.camera
+        return RgbdFrame(
+            index=self._k, stamp=time.time(), color=img.color, depth=img.depth,
+            intrinsics=CameraIntrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height),
+            frame_id=FRAME_ID,
+        )  # fmt: skip
+
+    def observe(self) -> Observation:
+        """Move the object to the robots' poses, render, perceive, map.
+
+        Raises
+        ------
+        FrameSkipped, MappingError
+            When no attempt at this frame gave a mapped mesh (the message says why).
+        SimulationError
+            When ARAP fails.
+        """
+        from tcmap_cli.perception import perceive
+
+        t0 = time.perf_counter()
+        t = self.handles.to_scenario_order(self.handles.transforms(self._poses()))
+        self._current = self.model.solve(t, self._current, self._prev_t)
+        self._prev_t = t
+        timings = {"arap": 1000 * (time.perf_counter() - t0), "render": 0.0, "perceive": 0.0}
+        last: TcmapError | None = None
+        for attempt in range(self.retries + 1):
+            t1 = time.perf_counter()
+            frame = self._frame(attempt)
+            t2 = time.perf_counter()
+            timings["render"] += 1000 * (t2 - t1)
+            try:
+                seen = perceive(frame, self.segment_options, self.mesh_options)
+            except FrameSkipped as err:
+                timings["perceive"] += 1000 * (time.perf_counter() - t2)
+                last = err
+                log.info("sim frame %d attempt %d skipped: %s", self._k, attempt, err.reason)
+                continue
+            t3 = time.perf_counter()
+            timings["perceive"] += 1000 * (t3 - t2)
+            if self.segment_options.color_lab is None:  # fix the colour after the first frame
+                self.segment_options = dataclasses.replace(
+                    self.segment_options, color_lab=seen.color_lab
+                )
+            try:
+                result = self.mapper.step(seen.mesh)
+            except (MappingError, SpectralError) as err:  # mapper state unchanged
+                timings["map"] = timings.get("map", 0.0) + 1000 * (time.perf_counter() - t3)
+                last = err
+                log.info("sim frame %d attempt %d not mapped: %s", self._k, attempt, err)
+                continue
+            timings["map"] = timings.get("map", 0.0) + 1000 * (time.perf_counter() - t3)
+            self.n_retried += attempt
+            return self._observation(result, frame.stamp, timings, attempt)
+        assert last is not None
+        msg = f"simulated frame {self._k}: {self.retries + 1} renders failed (last: {last})"
+        self._k += 1
+        if isinstance(last, FrameSkipped):
+            raise FrameSkipped(msg) from last
+        raise MappingError(msg) from last
+
+    def _observation(
+        self, result: Any, stamp: float, timings: dict[str, float], attempt: int
+    ) -> Observation:
+        true_norm = float("nan")
+        if self.true_target is not None:
+            now = self._to_camera(self._current, self.camera_pose)
+            true_norm = float(np.linalg.norm(now - self.true_target))
+            self.true_error_norms.append(true_norm)
+        if self._sim_log is not None:
+            line = {
+                "k": self._k, "attempts": attempt + 1, "error_norm": float(result.error_norm),
+                "true_error_norm": true_norm, "n_retrieved": int(result.n_retrieved),
+                "timings_ms": {k: round(v, 3) for k, v in timings.items()},
+            }  # fmt: skip
+            self._sim_log.write(json.dumps(line) + "\n")
+            self._sim_log.flush()
+        self._k += 1
+        return Observation(result.tracked_points, result.error_vector, stamp, timings)
+
+    def close(self) -> None:
+        """Close ``sim.jsonl``."""
+        if self._sim_log is not None:
+            self._sim_log.close()
+
+    @classmethod
+    def from_scenario(
+        cls,
+        scenario: str,
+        *,
+        robots: Sequence[RobotConfig],
+        poses: PoseProvider,
+        target: str | Path | None = None,
+        **kwargs: Any,
+    ) -> SimShapeSource:
+        """Load a simulator scenario by name or YAML path (and the target mesh, if given).
+
+        Raises
+        ------
+        ConfigError
+            If the simulator, perception or mapping subsystem is missing, or the scenario is
+            unknown; MeshError/InputError if the target mesh cannot be read.
+        """
+        try:
+            from tcmap_cli.io import load_mesh
+            from tcmap_cli.sim.scenario import load_scenario
+        except ImportError as err:
+            msg = f"--sim {scenario} needs the simulator and the readers, missing ({err})"
+            raise ConfigError(msg) from err
+        mesh = load_mesh(target) if target is not None else None
+        return cls(load_scenario(scenario), robots, poses, target=mesh, **kwargs)

@@ -40,16 +40,17 @@ robots:
                   hard_translation_mm: 15, hard_rotation_deg: 6}
     timeouts_s: {connect: 3, reply: 2, motion: 30, settle: 0.1}
 
-control:                         # paper section IV-A
-  alpha: 0.3
+control:                         # paper section IV-A; tuned on the simulated loop (README)
+  alpha: 0.5
   gamma: 1.0e-9
-  buffer_size: 6
-  explore_translation_mm: 2.0
-  explore_rotation_deg: 0.5
+  buffer_size: 10                # > 6: the least squares of eq. 24 average the perception noise
+  explore_translation_mm: 3.0    # the points jitter ~1 mm between frames at rest: explore above it
+  explore_rotation_deg: 1.0
+  dither: 0.5                    # persistent excitation (keeps the buffer's rank; not in the paper)
   max_iterations: 60
   stop_error_m: 0.0
   stop_ratio: 0.05
-  divergence_iterations: 5
+  divergence_iterations: 8       # a noisy ||e|| can rise 5 times in a row on a plateau
   increment_frame: wobj
   seed: 0
 

@@ -150,6 +150,7 @@ class ControlOptions:
     buffer_size: int = 6
     explore_translation_mm: float = 2.0
     explore_rotation_deg: float = 0.5
+    dither: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
     stop_ratio: float = 0.0
@@ -395,6 +396,7 @@ def parse_config(data: Any, path: str | Path = "<config>") -> ControlConfig:
         alpha=cn.num("alpha", 0.3, gt=0), gamma=cn.num("gamma", 1e-9, gt=0), buffer_size=b,
         explore_translation_mm=cn.num("explore_translation_mm", 2.0, gt=0),
         explore_rotation_deg=cn.num("explore_rotation_deg", 0.5, ge=0),
+        dither=cn.num("dither", 0.0, ge=0),
         max_iterations=cn.integer("max_iterations", 60, ge=1),
         stop_error_m=cn.num("stop_error_m", 0.0, ge=0), stop_ratio=cn.num("stop_ratio", 0.0, ge=0),
         divergence_iterations=cn.integer("divergence_iterations", 5, ge=1),
@@ -403,6 +405,10 @@ def parse_config(data: Any, path: str | Path = "<config>") -> ControlConfig:
     )  # fmt: skip
     if opts.alpha > 1:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
+    if opts.dither > 1:
+        raise cn.err(
+            "dither", f"must be in [0, 1] (a fraction of the exploration), got {opts.dither:g}"
+        )
     cn.done()
     base = path.parent
     target = Path(top.string("target")) if top.has("target") else None

@@ -56,6 +56,9 @@ control:                         # paper section IV-A
   buffer_size: 6                 # B >= 6 past actions per gripper
   explore_translation_mm: 2.0    # size of the B exploratory actions per gripper
   explore_rotation_deg: 0.5
+  dither: 0.0                    # add a random action of this fraction of the exploration size
+                                 # to every control action (persistent excitation; not in the
+                                 # paper; 0.5 with a camera + mapper, see sample_data/irb120.yaml)
   max_iterations: 60             # control iterations after the exploration
   stop_error_m: 0.0              # stop when ||e|| (m) falls below this ...
   stop_ratio: 0.05               # ... or below this fraction of the first ||e||

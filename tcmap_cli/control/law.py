@@ -32,6 +32,7 @@ __all__ = [
     "GripperBuffer",
     "StopReason",
     "control_action",
+    "dither_action",
     "estimate_interaction",
     "excited_directions",
     "exploratory_actions",
@@ -202,6 +203,30 @@ def exploratory_actions(
     u[:3] *= translation_m * scale
     u[3:] *= rotation_rad * scale
     return u.T
+
+
+def dither_action(
+    rng: np.random.Generator, translation_m: float, rotation_rad: float
+) -> NDArray[np.float64]:
+    """A random action of fixed size, added to each control action (persistent excitation).
+
+    Not in the paper. Eq. (25) only acts in the directions the buffer has excited, so a sliding
+    buffer filled with its own, near-collinear actions loses rank and never regains it; and a
+    tiny action's column is noise in ΔX (the perceived points jitter by ~1 mm between frames
+    even at rest), which inflates L̂ and shrinks the next actions. Measured on the simulated
+    sheet-bend loop (render → perceive → map): without it the loop stalled at 45–55 % error
+    reduction in 60 iterations, with every action on one line.
+
+    Returns
+    -------
+    (6,) float64: a translation of ``translation_m`` and a rotation of ``rotation_rad`` about
+    independent uniformly random axes.
+    """
+    t = rng.standard_normal(3)
+    r = rng.standard_normal(3)
+    t *= translation_m / max(float(np.linalg.norm(t)), 1e-12)
+    r *= rotation_rad / max(float(np.linalg.norm(r)), 1e-12)
+    return np.r_[t, r]
 
 
 class StopReason(enum.Enum):

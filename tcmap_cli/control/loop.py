@@ -31,6 +31,7 @@ from tcmap_cli.control.law import (
     GripperBuffer,
     StopReason,
     control_action,
+    dither_action,
     estimate_interaction,
     excited_directions,
     exploratory_actions,
@@ -358,6 +359,7 @@ def run_control(
                 step(g, a, "explore", 0.0)
         norms.append(float(np.linalg.norm(e)))
         t_control = time.monotonic()
+        dither_rng = np.random.default_rng([opts.seed, 1])
         j = 0
         while reason is None:
             if stop is not None and stop.is_set():
@@ -367,6 +369,11 @@ def run_control(
             buf = buffers[g]
             interaction = estimate_interaction(buf, opts.gamma)
             u = control_action(interaction, e, opts.alpha, excited_directions(buf, opts.gamma))
+            if opts.dither > 0:  # persistent excitation (law.dither_action)
+                u = u + dither_action(
+                    dither_rng, opts.dither * opts.explore_translation_mm / 1000.0,
+                    opts.dither * np.radians(opts.explore_rotation_deg),
+                )  # fmt: skip
             t_law = 1000 * (time.perf_counter() - t0)
             step(g, u, "control", t_law)
             norms.append(records[-1].error_norm)

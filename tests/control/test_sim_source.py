@@ -1,0 +1,247 @@
+"""``--sim SCENARIO``: the full closed loop on the simulator (ARAP → render → perceive → TC map).
+
+The closed-loop runs go through real loopback sockets to stub robots that tcmap starts itself,
+with the sample ``sample_data/irb120.yaml`` (scenario sheet-bend).
+"""
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+pytest.importorskip("tcmap_cli.sim.arap", reason="the simulator subsystem is not merged")
+
+from tcmap_cli.cli.main import cli
+from tcmap_cli.control.config import load_config
+from tcmap_cli.control.law import StopReason
+from tcmap_cli.control.pose import Pose, pose_difference
+from tcmap_cli.control.session import resolve_source, run_session, with_max_iterations
+from tcmap_cli.control.sim_source import SimShapeSource, scenario_target
+from tcmap_cli.control.sources import LinearSheetSource, open_sim_source
+from tcmap_cli.control.stub import Fault
+from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError
+from tcmap_cli.io import load_mesh
+from tcmap_cli.sim import load_scenario, to_camera
+
+SAMPLE = Path(__file__).resolve().parents[2] / "sample_data"
+YAML = SAMPLE / "irb120.yaml"
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_config(YAML)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("sheet-bend")
+
+
+def at_home(config):
+    poses = {r.name: r.home for r in config.robots}
+    return poses, (lambda: dict(poses))
+
+
+def test_default_target_is_the_simulators_target_ply(scenario):
+    # the scenario's last configuration, as `tcmap simulate` wrote sample_data/.../target.ply
+    target = to_camera(scenario_target(scenario), scenario.camera_pose)
+    ply = load_mesh(SAMPLE / "sheet-bend" / "target.ply")
+    assert np.abs(target - ply.vertices).max() < 1e-5
+    # and it is not the rest shape: the sheet arches into a bridge
+    assert np.linalg.norm(scenario_target(scenario) - scenario.rest.vertices) > 1.0
+
+
+def test_observation_matches_ground_truth_and_robot_motion(config, scenario):
+    poses, provider = at_home(config)
+    src = SimShapeSource(scenario, config.robots, provider, seed=3)
+    first = src.observe()
+    m = first.points.shape[0]
+    assert 400 <= m <= 600 and first.error.shape == (3 * m,)
+    # the mapper's ‖e‖ is the true shape error up to the map's own error (≈ 3 %)
+    assert abs(np.linalg.norm(first.error) / src.true_error_norms[0] - 1) < 0.1
+    # tracked points lie on the true surface (vertex spacing 11 mm)
+    true_cam = to_camera(src._current, src.camera_pose)
+    d = np.linalg.norm(first.points[:, None] - true_cam[None], axis=2).min(axis=1)
+    assert np.median(d) < 0.006
+    assert set(first.timings_ms) >= {"arap", "render", "perceive", "map"}
+    # left TCP +10 mm along x of its work object (= world axes in the sample yaml): its handle
+    # moves +10 mm along world x, the right handle stays
+    left, right = config.robots
+    poses["left"] = Pose(left.home.position_mm + [10.0, 0, 0], left.home.quat_wxyz)
+    second = src.observe()
+    assert second.points.shape == (m, 3)
+    h_left = scenario.grippers[[g.name for g in scenario.grippers].index("left")].vertex_ids
+    h_right = scenario.grippers[[g.name for g in scenario.grippers].index("right")].vertex_ids
+    moved = src._current - scenario.rest.vertices
+    assert np.allclose(moved[h_left], [0.01, 0, 0], atol=1e-9)
+    assert np.allclose(moved[h_right], 0, atol=1e-9)
+    # row m is the same material point: the points move by millimetres, not by the sheet
+    assert np.median(np.linalg.norm(second.points - first.points, axis=1)) < 0.01
+    src.close()
+
+
+def test_given_target_mesh_and_gripper_count_check(config, scenario, tmp_path):
+    ply = load_mesh(SAMPLE / "sheet-bend" / "target.ply")
+    src = SimShapeSource(scenario, config.robots, at_home(config)[1], target=ply)
+    assert np.allclose(src.true_target, ply.vertices)
+    with pytest.raises(ConfigError, match="has 2 grippers, the robots yaml 1 robots"):
+        SimShapeSource(scenario, config.robots[:1], at_home(config)[1])
+
+
+def test_unusable_frames_are_rendered_again_then_reported(config, scenario, monkeypatch):
+    import tcmap_cli.perception as perception
+
+    real = perception.perceive
+    calls = {"n": 0}
+
+    def flaky(frame, seg, mesh_opts):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise FrameSkipped("empty mask")
+        return real(frame, seg, mesh_opts)
+
+    monkeypatch.setattr(perception, "perceive", flaky)
+    src = SimShapeSource(scenario, config.robots, at_home(config)[1], retries=2)
+    obs = src.observe()  # the first render is skipped, the second one is mapped
+    assert src.n_retried == 1 and obs.points.shape[1] == 3
+
+    def never(frame, seg, mesh_opts):
+        raise FrameSkipped("too few points")
+
+    monkeypatch.setattr(perception, "perceive", never)
+    with pytest.raises(FrameSkipped, match=r"frame 1: 3 renders failed \(last: too few points\)"):
+        src.observe()
+    monkeypatch.setattr(perception, "perceive", real)
+
+    def unmappable(mesh):
+        raise MappingError("frame too small for I_max")
+
+    monkeypatch.setattr(src.mapper, "step", unmappable)
+    with pytest.raises(MappingError, match="frame 2: 3 renders failed.*too small"):
+        src.observe()
+
+
+def test_sim_source_choice(config):
+    assert resolve_source(config).scenario == "sheet-bend"  # camera: sim + scenario: in the yaml
+    assert resolve_source(config, sim="linear").scenario == "linear"
+    _, provider = at_home(config)
+    assert isinstance(open_sim_source("linear", config.robots, provider), LinearSheetSource)
+    src = open_sim_source("sheet-bend", config.robots, provider, seed=0)
+    assert isinstance(src, SimShapeSource)
+    with pytest.raises(ConfigError, match="nosuch: not a built-in scenario"):
+        open_sim_source("nosuch", config.robots, provider)
+
+
+def moves(trace):
+    """(robot, Pose) of every MoveL request in a trace, in order."""
+    out = []
+    for t in trace:
+        if t["kind"] == "exchange" and t["request"].startswith("01 "):
+            out.append((t["robot"], Pose.from_values([float(v) for v in t["request"][3:-1].split()])))
+    return out
+
+
+def check_motion_stayed_safe(config, trace):
+    last = {r.name: r.home for r in config.robots}
+    sent = moves(trace)
+    assert sent
+    for name, target in sent:
+        r = config.robot(name)
+        assert r.workspace.contains(target.position_mm), (name, target)
+        dt, dr = pose_difference(last[name], target)
+        # the soft limit, up to the request's rounding (3 decimals mm, 6 for quaternions)
+        assert dt <= r.step_limits.translation_mm + 2e-3
+        assert math.degrees(dr) <= r.step_limits.rotation_deg + 1e-3
+        last[name] = target
+    return sent
+
+
+def read_jsonl(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path):
+    # the sample yaml as a newcomer runs it (its own budget), stubs started by tcmap
+    out = tmp_path / "run"
+    result = run_session(config, resolve_source(config), out)
+    assert result.reason is StopReason.MAX_ITERATIONS, result.summary()
+    assert result.reduction >= 0.6, result.summary()
+    # the true shape error (simulated mesh against the target) fell as much
+    sim = read_jsonl(out / "sim.jsonl")
+    assert len(sim) == len(result.iterations) + 1
+    assert sim[-1]["true_error_norm"] <= 0.4 * sim[0]["true_error_norm"], sim[-1]
+    trace = read_jsonl(out / "trace.jsonl")
+    sent = check_motion_stayed_safe(config, trace)
+    assert len(sent) == result.n_moves_sent == len(result.iterations)
+    its = read_jsonl(out / "iterations.jsonl")
+    assert {"law", "arap", "render", "perceive", "map"} <= set(its[-1]["timings_ms"])
+
+
+def test_cli_runs_the_sample_yaml_alone(tmp_path):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(
+        cli, ["control", "--robots", str(YAML), "-o", str(out), "--max-iterations", "3"]
+    )
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    b = load_config(YAML).control.buffer_size
+    assert summary["reason"] == "max_iterations" and summary["n_moves_sent"] == 2 * b + 3
+    assert json.loads((out / "summary.json").read_text())["n_control_iterations"] == 3
+    assert len(read_jsonl(out / "iterations.jsonl")) == 2 * b + 3
+    assert len(read_jsonl(out / "sim.jsonl")) == 2 * b + 4
+    for png in ("error.png", "actions.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    # an unknown scenario: one line, exit 2, nothing sent
+    res = CliRunner().invoke(
+        cli, ["control", "--robots", str(YAML), "--sim", "nosuch", "-o", str(tmp_path / "x")]
+    )
+    assert res.exit_code == 2 and "nosuch: not a built-in scenario" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+def test_link_failure_mid_run_stops_all_motion(config, tmp_path):
+    # the right robot's (B + 6)-th MoveL, its 6th of the control phase: executed, then the
+    # connection drops before the reply
+    cfg = with_max_iterations(config, 20)
+    n_after = cfg.control.buffer_size + 5
+    out = tmp_path / "run"
+    result = run_session(
+        cfg, resolve_source(cfg), out, faults={"right": [Fault("drop", code=1, after=n_after)]}
+    )
+    assert result.reason is StopReason.FAULT
+    assert "robot right" in result.message and "connection closed" in result.message
+    trace = read_jsonl(out / "trace.jsonl")
+    sent = moves(trace)
+    # every MoveL but the failed one is a recorded iteration; the failed one is the last one
+    assert len(sent) == result.n_moves_sent == len(result.iterations) + 1
+    assert sent[-1][0] == "right"
+    assert sum(1 for name, _ in sent if name == "right") == n_after + 1
+    last_move = max(i for i, t in enumerate(trace) if t.get("request", "").startswith("01 "))
+    assert not any(t.get("request", "").startswith("01 ") for t in trace[last_move + 1 :])
+    assert json.loads((out / "summary.json").read_text())["reason"] == "fault"
+
+
+def test_perception_failure_mid_run_stops_all_motion(config, tmp_path, monkeypatch):
+    import tcmap_cli.perception as perception
+
+    real = perception.perceive
+    calls = {"n": 0}
+
+    def dies(frame, seg, mesh_opts):  # the camera goes blind after 8 frames
+        calls["n"] += 1
+        if calls["n"] > 8:
+            raise FrameSkipped("no object-coloured pixels")
+        return real(frame, seg, mesh_opts)
+
+    monkeypatch.setattr(perception, "perceive", dies)
+    cfg = dataclasses.replace(config, control=dataclasses.replace(config.control, seed=1))
+    out = tmp_path / "run"
+    result = run_session(cfg, resolve_source(cfg), out)
+    assert result.reason is StopReason.FAULT
+    assert result.message.startswith("shape source: simulated frame 8: 3 renders failed")
+    assert len(result.iterations) == 7 and result.n_moves_sent == 8
+    assert len(moves(read_jsonl(out / "trace.jsonl"))) == 8

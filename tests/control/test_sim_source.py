@@ -70,7 +70,7 @@ def test_observation_matches_ground_truth_and_robot_motion(config, scenario):
     assert set(first.timings_ms) >= {"arap", "render", "perceive", "map"}
     # left TCP +10 mm along x of its work object (= world axes in the sample yaml): its handle
     # moves +10 mm along world x, the right handle stays
-    left, right = config.robots
+    left = config.robot("left")
     poses["left"] = Pose(left.home.position_mm + [10.0, 0, 0], left.home.quat_wxyz)
     second = src.observe()
     assert second.points.shape == (m, 3)
@@ -121,7 +121,7 @@ def test_unusable_frames_are_rendered_again_then_reported(config, scenario, monk
         raise MappingError("frame too small for I_max")
 
     monkeypatch.setattr(src.mapper, "step", unmappable)
-    with pytest.raises(MappingError, match="frame 2: 3 renders failed.*too small"):
+    with pytest.raises(MappingError, match=r"frame 2: 3 renders failed.*too small"):
         src.observe()
 
 
@@ -141,7 +141,9 @@ def moves(trace):
     out = []
     for t in trace:
         if t["kind"] == "exchange" and t["request"].startswith("01 "):
-            out.append((t["robot"], Pose.from_values([float(v) for v in t["request"][3:-1].split()])))
+            out.append(
+                (t["robot"], Pose.from_values([float(v) for v in t["request"][3:-1].split()]))
+            )
     return out
 
 

@@ -28,7 +28,10 @@ __all__ = ["control"]
 @click.option(
     "-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
     default=Path("control_run"), show_default=True,
-    help="Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png.",
+    help=(
+        "Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png "
+        "(and sim.jsonl, ground truth, with --sim SCENARIO)."
+    ),
 )  # fmt: skip
 @click.option("--overwrite", is_flag=True, help="Replace the files of an earlier run in --out.")
 @click.option(

@@ -235,22 +235,10 @@ def open_sim_source(
 
     ``linear`` is built in (:class:`LinearSheetSource`); ``oracle:NAME`` runs the simulator's
     scenario NAME with ground-truth correspondences (:mod:`.oracle_source`, no camera or
-    mapper). Any other scenario goes to
-    ``tcmap_cli.control.sim_source.SimShapeSource.from_scenario(scenario, robots=robots,
-    poses=poses, seed=seed, target=target)`` (``target`` only when given), which must:
-
-    - build the scenario's ARAP object, camera and renderer, the perception options and a
-      ``TimeConsistentMapper`` on the target (the scenario's ``target.ply`` unless ``target``);
-    - assign gripper g = ``robots[g]`` (yaml order) to the scenario's handle set g;
-    - in ``observe()``: read ``poses()`` (true TCP poses from the stubs, mm, each robot's
-      work-object frame), convert to world with ``robots[g].wobj_in_world`` and to metres, and
-      move handle set g rigidly by ``T_g(k) = T_world_tcp_g(k) · T_world_tcp_g(home)⁻¹``
-      (expressed in the simulator's world/camera frame via the scenario's ``camera_pose``);
-      solve ARAP, render the RGB-D frame, ``perceive`` it, ``mapper.step(mesh)``, and return
-      ``Observation(points=result.tracked_points, error=result.error.reshape(-1),
-      stamp=frame.stamp, timings_ms={...})`` — M fixed after the first call, same row order;
-    - raise a TcmapError subclass (SimulationError, MappingError, FrameSkipped) when no shape
-      can be produced (the loop stops without further motion); ``close()`` frees resources.
+    mapper). Any other name (a built-in scenario or a scenario YAML) is the full pipeline,
+    :class:`tcmap_cli.control.sim_source.SimShapeSource` (ARAP → render → perceive → TC map),
+    built with ``SimShapeSource.from_scenario(scenario, robots=robots, poses=poses, **kwargs)``
+    (``seed``, ``target``, ``log_dir``, …; the other sources ignore what they do not use).
     """
     if scenario == "linear":
         return LinearSheetSource(robots, poses, seed=int(kwargs.get("seed", 0)))

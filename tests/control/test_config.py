@@ -78,6 +78,8 @@ def mutate(example, keys, value):
         (["robots", 0, "robot_type"], KeyError, r"robots\[0\]\.robot_type: is required"),
         (["control", "buffer_size"], 5, r"control\.buffer_size: must be >= 6"),
         (["control", "alpha"], 2.0, r"control\.alpha: must be in \(0, 1\]"),
+        (["control", "dither"], 1.5, r"control\.dither: must be in \[0, 1\]"),
+        (["control", "dither"], -0.1, r"control\.dither: must be >= 0"),
         (["control", "increment_frame"], "base", "must be one of wobj, tool"),
         (["camera"], "webcam", "must be sim, realsense or"),
         (["robots", 0, "host"], "192.168.125.1", "camera: sim drives stub robots"),

@@ -5,6 +5,7 @@ from tcmap_cli.control.law import (
     GripperBuffer,
     StopReason,
     control_action,
+    dither_action,
     estimate_interaction,
     excited_directions,
     exploratory_actions,
@@ -152,3 +153,14 @@ def test_plain_pseudo_inverse_inflates_actions_on_a_collinear_buffer():
 
     assert worst_ratio(restricted=False) > 5.0  # ‖e‖ jumps several-fold at some iteration
     assert worst_ratio(restricted=True) <= 1.0 + 1e-9
+
+
+def test_dither_has_the_given_sizes_and_random_axes():
+    rng = np.random.default_rng(0)
+    d = np.array([dither_action(rng, 0.0015, 0.01) for _ in range(200)])
+    assert np.allclose(np.linalg.norm(d[:, :3], axis=1), 0.0015)
+    assert np.allclose(np.linalg.norm(d[:, 3:], axis=1), 0.01)
+    # isotropic: every axis gets a share, and 6 of them span every action direction
+    unit = d / np.r_[[0.0015] * 3, [0.01] * 3]
+    assert np.abs(unit.mean(axis=0)).max() < 0.15  # 200 random axes: ≈ 0.04 per component
+    assert np.linalg.matrix_rank(d[:6]) == 6

@@ -40,6 +40,7 @@ from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation
 from tcmap_cli.control.sources import PoseProvider
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
+from tcmap_cli.mesh import Mesh
 
 __all__ = ["DEFAULT_RESOLUTION", "SimShapeSource", "scenario_target"]
 
@@ -47,6 +48,11 @@ log = logging.getLogger(__name__)
 
 #: (width, height) of the simulated camera: a D415 mode, small enough for ~10 Hz loops.
 DEFAULT_RESOLUTION = (424, 240)
+
+
+def _to_camera(points: NDArray[np.float64], camera_pose: NDArray[np.float64]) -> NDArray:
+    """(n, 3) points from the world frame to the camera optical frame (pose camera-to-world)."""
+    return (points - camera_pose[:3, 3]) @ camera_pose[:3, :3]
 
 
 def scenario_target(scenario: Any, *, max_iter: int = 10) -> NDArray[np.float64]:
@@ -93,7 +99,7 @@ class SimShapeSource:
         robots: Sequence[RobotConfig],
         poses: PoseProvider,
         *,
-        target: Any = None,
+        target: Mesh | None = None,
         resolution: tuple[int, int] = DEFAULT_RESOLUTION,
         render_options: Any = None,
         mapper_options: Any = None,
@@ -105,9 +111,8 @@ class SimShapeSource:
         log_dir: str | Path | None = None,
     ) -> None:
         from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
-        from tcmap_cli.mesh import Mesh
         from tcmap_cli.perception import MeshOptions, SegmentOptions
-        from tcmap_cli.sim import ArapModel, Renderer, d415_camera, to_camera
+        from tcmap_cli.sim import ArapModel, Renderer, d415_camera
 
         if retries < 0:
             msg = f"retries must be ≥ 0, got {retries}"
@@ -126,7 +131,7 @@ class SimShapeSource:
         self.faces = scenario.rest.faces
         self.true_target: NDArray[np.float64] | None = None  # (n, 3) m, camera frame
         if target is None:
-            self.true_target = to_camera(scenario_target(scenario), self.camera_pose)
+            self.true_target = _to_camera(scenario_target(scenario), self.camera_pose)
             target = Mesh(self.true_target, self.faces)
         elif target.n_vertices == scenario.rest.n_vertices:
             # a mesh of the same object (e.g. target.ply): ground truth stays comparable
@@ -139,8 +144,6 @@ class SimShapeSource:
         self.mesh_options = mesh_options or MeshOptions()
         self.seed = int(seed)
         self.retries = int(retries)
-        self._mesh_cls = Mesh
-        self._to_camera = to_camera
         g = len(scenario.grippers)
         self._current = scenario.rest.vertices.copy()  # (n, 3) m, world: the object now
         self._prev_t = np.broadcast_to(np.eye(4), (g, 4, 4)).copy()  # scenario order
@@ -159,7 +162,7 @@ class SimShapeSource:
         from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
         from tcmap_cli.sim import FRAME_ID
 
-        mesh = self._mesh_cls(self._current, self.faces)
+        mesh = Mesh(self._current, self.faces)
         names = [g.name for g in self.scenario.grippers]
         occ = [
             o.mesh(self._prev_t[names.index(o.attach)] if o.attach else None)
@@ -231,7 +234,7 @@ class SimShapeSource:
     ) -> Observation:
         true_norm = float("nan")
         if self.true_target is not None:
-            now = self._to_camera(self._current, self.camera_pose)
+            now = _to_camera(self._current, self.camera_pose)
             true_norm = float(np.linalg.norm(now - self.true_target))
             self.true_error_norms.append(true_norm)
         if self._sim_log is not None:

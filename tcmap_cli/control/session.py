@@ -125,6 +125,8 @@ def run_session(
 ) -> RunResult:
     """Run ``tcmap control`` once; logs and plots go to ``out_dir``.
 
+    ``target``: the target mesh; default the yaml's ``target:``, except for a ``--sim``
+    scenario other than the yaml's ``scenario:``, which uses its own target.
     ``faults`` (simulation only): faults the stub robots inject, by robot name (tests and
     fault-injection runs).
 
@@ -132,7 +134,16 @@ def run_session(
     raises only for set-up problems (ConfigError, or RobotLinkError/ControlError while
     connecting, before any motion).
     """
-    target = target or config.target
+    if target is None and config.target is not None:
+        if source.kind == "sim" and source.scenario != config.scenario:
+            # the yaml's target belongs to the yaml's scenario (or camera), not to this one
+            log.warning(
+                "--sim %s: not using the yaml's target %s (it goes with scenario %s); "
+                "the scenario's own target is used",
+                source.scenario, config.target, config.scenario,
+            )  # fmt: skip
+        else:
+            target = config.target
     with contextlib.ExitStack() as stack:
         if source.kind == "sim":
             bound, stubs = stack.enter_context(

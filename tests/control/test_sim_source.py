@@ -205,6 +205,17 @@ def test_cli_runs_the_sample_yaml_alone(tmp_path):
     assert len(res.output.strip().splitlines()) == 1
 
 
+def test_another_scenario_uses_its_own_target_not_the_yamls(config, tmp_path):
+    # the sample yaml names sheet-bend's target.ply; --sim hat-lift must not map to it
+    out = tmp_path / "run"
+    cfg = with_max_iterations(config, 1)
+    result = run_session(cfg, resolve_source(cfg, sim="hat-lift"), out)
+    assert result.reason is StopReason.MAX_ITERATIONS
+    sim = read_jsonl(out / "sim.jsonl")
+    assert all(np.isfinite(s["true_error_norm"]) for s in sim)  # the target is hat-lift's own
+    assert abs(sim[0]["error_norm"] / sim[0]["true_error_norm"] - 1) < 0.2
+
+
 def test_link_failure_mid_run_stops_all_motion(config, tmp_path):
     # the right robot's (B + 6)-th MoveL, its 6th of the control phase: executed, then the
     # connection drops before the reply

@@ -69,7 +69,7 @@ def test_refusal_exits_1_without_traceback(runner, robots_yaml, tmp_path):
     [
         ([], "--robots irb120.yaml is required"),
         (["--sim", "linear", "--camera", "realsense"], "give only one of --sim, --camera"),
-        (["--sim", "duck"], "scenario 'duck' needs the simulator integration"),
+        (["--sim", "duck"], "duck: not a built-in scenario (sheet-bend"),
     ],
 )
 def test_usage_errors_exit_2(runner, robots_yaml, tmp_path, args, match):

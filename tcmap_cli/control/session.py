@@ -12,7 +12,7 @@ import contextlib
 import dataclasses
 import logging
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +20,7 @@ from tcmap_cli.control.cell import RobotCell
 from tcmap_cli.control.config import ControlConfig
 from tcmap_cli.control.loop import RunLog, RunResult, ShapeSource, run_control
 from tcmap_cli.control.sources import PipelineShapeSource, open_sim_source, realsense_frames
-from tcmap_cli.control.stub import run_stubs
+from tcmap_cli.control.stub import Fault, run_stubs
 from tcmap_cli.errors import ConfigError
 
 __all__ = ["SourceChoice", "resolve_source", "run_session"]
@@ -121,25 +121,42 @@ def run_session(
     target: Path | None = None,
     motion_time_scale: float = 0.0,
     stop: threading.Event | None = None,
+    faults: Mapping[str, Sequence[Fault]] | None = None,
 ) -> RunResult:
     """Run ``tcmap control`` once; logs and plots go to ``out_dir``.
+
+    ``target``: the target mesh; default the yaml's ``target:``, except for a ``--sim``
+    scenario other than the yaml's ``scenario:``, which uses its own target.
+    ``faults`` (simulation only): faults the stub robots inject, by robot name (tests and
+    fault-injection runs).
 
     Returns the :class:`RunResult` whatever the stop reason (faults and refusals included);
     raises only for set-up problems (ConfigError, or RobotLinkError/ControlError while
     connecting, before any motion).
     """
-    target = target or config.target
+    if target is None and config.target is not None:
+        if source.kind == "sim" and source.scenario != config.scenario:
+            # the yaml's target belongs to the yaml's scenario (or camera), not to this one
+            log.warning(
+                "--sim %s: not using the yaml's target %s (it goes with scenario %s); "
+                "the scenario's own target is used",
+                source.scenario, config.target, config.scenario,
+            )  # fmt: skip
+        else:
+            target = config.target
     with contextlib.ExitStack() as stack:
         if source.kind == "sim":
             bound, stubs = stack.enter_context(
-                run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)
+                run_stubs(
+                    config, ephemeral=True, motion_time_scale=motion_time_scale, faults=faults
+                )
             )
 
             def poses():  # the simulated object follows the robots' TRUE poses
                 return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
 
             assert source.scenario is not None
-            kwargs = {"seed": config.control.seed}
+            kwargs: dict[str, object] = {"seed": config.control.seed, "log_dir": out_dir}
             if target is not None:
                 kwargs["target"] = target
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)

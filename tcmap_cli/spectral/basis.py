@@ -78,7 +78,11 @@ def _finish(
         n_zero = int((evals < 1e-8 * scale).sum())
         msg = f"the Laplacian has {n_zero} null vectors: the mesh is not connected"
         raise SpectralError(msg)
-    return evals[1 : k + 1].copy(), evecs[:, 1 : k + 1].copy()
+    vecs = evecs[:, 1 : k + 1].copy()
+    # Deterministic signs: the entry of largest magnitude of each eigenvector is positive.
+    big = vecs[np.abs(vecs).argmax(axis=0), np.arange(vecs.shape[1])]
+    vecs *= np.where(big < 0, -1.0, 1.0)
+    return evals[1 : k + 1].copy(), vecs
 
 
 def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]:
@@ -88,8 +92,12 @@ def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]
         msg = f"mesh has {n} vertices, too few for {k} eigenvectors"
         raise SpectralError(msg)
     a = sp.diags(op.mass)
+    # A fixed start vector makes the result (signs included) reproducible run to run.
+    v0 = np.random.default_rng(0).standard_normal(n)
     try:
-        evals, evecs = sla.eigsh(op.stiffness, k=nev, M=a, sigma=_shift(op), which="LM", tol=tol)
+        evals, evecs = sla.eigsh(
+            op.stiffness, k=nev, M=a, sigma=_shift(op), which="LM", tol=tol, v0=v0
+        )
     except (RuntimeError, sla.ArpackError, ValueError) as err:
         msg = f"eigen-decomposition failed: {err}"
         raise SpectralError(msg) from err

@@ -58,3 +58,11 @@ def test_disconnected_mesh(grid_mesh):
     f = np.concatenate([grid_mesh.faces, grid_mesh.faces + grid_mesh.n_vertices])
     with pytest.raises(SpectralError, match="not connected"):
         laplacian_basis(Mesh(v, f), 10)
+
+
+def test_reproducible_signs(grid_mesh):
+    a = laplacian_basis(grid_mesh, 12)
+    b = laplacian_basis(Mesh(grid_mesh.vertices.copy(), grid_mesh.faces.copy()), 12)
+    np.testing.assert_array_equal(a.evecs, b.evecs)
+    big = a.evecs[np.abs(a.evecs).argmax(axis=0), np.arange(12)]
+    assert (big > 0).all()

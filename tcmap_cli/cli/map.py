@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
+from tcmap_cli.mapping.options import PRESETS
 
 __all__ = ["TqdmProgress", "inputs_from", "is_quiet", "map_cmd", "mapping_options"]
 
@@ -76,13 +77,20 @@ def mapping_options(fn: F) -> F:
             show_default=True,
             help="Final basis size I_max.",
         ),
+        click.option(
+            "--step", type=click.IntRange(min=1), default=None, help="ZoomOut increment of I [1]."
+        ),
         click.option("--no-slant", is_flag=True, help="Classic J = I instead of the slanted J."),
         click.option(
-            "--literal",
-            is_flag=True,
-            help="The paper's Algorithm 1 as printed (sign alignment, block warm start, vertex "
-            "tracking, no extrinsic term) instead of the measured defaults.",
+            "--preset",
+            type=click.Choice(PRESETS),
+            default="default",
+            show_default=True,
+            help="Mapper variant: the measured default, the paper's Algorithm 1 as printed "
+            "(sign alignment, block warm start, vertex tracking, no extrinsic term), or fast "
+            "(step 4).",
         ),
+        click.option("--literal", is_flag=True, help="Same as --preset paper."),
     ]
     for opt in reversed(opts):
         fn = opt(fn)
@@ -96,13 +104,18 @@ def inputs_from(kw: dict[str, Any]) -> Any:
     from tcmap_cli.pipeline.commands import Inputs
     from tcmap_cli.pipeline.source import RecordingOptions
 
-    mapper_kw = {
+    mapper_kw: dict[str, Any] = {
         "i_initial": kw.pop("i_initial"),
         "i_update": kw.pop("i_update"),
         "i_max": kw.pop("i_max"),
         "slant": not kw.pop("no_slant"),
     }
-    mapper = MapperOptions.literal(**mapper_kw) if kw.pop("literal") else MapperOptions(**mapper_kw)
+    step = kw.pop("step")
+    if step is not None:
+        mapper_kw["step"] = step
+    preset = "paper" if kw.pop("literal") else kw.pop("preset")
+    kw.pop("preset", None)
+    mapper = MapperOptions.from_preset(preset, **mapper_kw)
     rec_opts = RecordingOptions(
         color_topic=kw.pop("color_topic"),
         depth_topic=kw.pop("depth_topic"),

@@ -169,6 +169,24 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     r = run("map", short, "--method", "zoomin")
     assert r.exit_code == 2 and "zoomin" in r.stderr
+    r = run("map", short, "--preset", "turbo")
+    assert r.exit_code == 2 and "turbo" in r.stderr
+
+
+def test_presets_reach_the_mapper(short, tmp_path):
+    """--preset / --literal / --step pick the mapper options recorded in the summary."""
+    import json
+
+    for args, expect in (
+        (["--preset", "fast"], {"step": 4, "tracking": "smooth"}),
+        (["--literal"], {"align": "sign", "tracking": "vertex"}),
+        (["--step", "2"], {"step": 2, "align": "procrustes"}),
+    ):
+        out = tmp_path / "-".join(a.strip("-") for a in args)
+        r = run("map", short, "-o", out, "-q", *args)
+        assert r.exit_code == 0, r.output
+        mapper = json.loads((out / "summary.json").read_text())["options"]["mapper"]
+        assert {k: mapper[k] for k in expect} == expect, mapper
 
 
 @pytest.fixture(scope="module")

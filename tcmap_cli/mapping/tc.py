@@ -17,6 +17,7 @@ Control", IEEE T-ASE, 2025, doi:10.1109/TASE.2025.3529180.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -31,6 +32,8 @@ from tcmap_cli.mapping.surface import project_to_surface
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "FrameResult",
@@ -64,7 +67,15 @@ class TargetModel:
             msg = f"target mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max}"
             raise MappingError(msg)
         if mesh.n_components > 1:
-            mesh = mesh.largest_component()
+            kept = mesh.largest_component()
+            log.warning(
+                "target mesh has %d connected components: mapping to the largest "
+                "(%d of %d vertices)",
+                mesh.n_components,
+                kept.n_vertices,
+                mesh.n_vertices,
+            )
+            mesh = kept
         return cls(mesh, laplacian_basis(mesh, k))
 
     @property

@@ -171,3 +171,13 @@ def test_target_too_small():
 def test_bad_options(kwargs, match):
     with pytest.raises(InputError, match=match):
         MapperOptions(**kwargs)
+
+
+def test_target_with_two_components_keeps_the_largest(caplog):
+    v, f = make_grid(20, 14, 0.3, 0.2)
+    v2, f2 = make_grid(4, 4, 0.02, 0.02)
+    mesh = Mesh(np.concatenate([v, v2 + [1.0, 0, 0]]), np.concatenate([f, f2 + len(v)]))
+    with caplog.at_level("WARNING"):
+        tgt = TargetModel.from_mesh(mesh, MapperOptions())
+    assert tgt.mesh.n_vertices == len(v)
+    assert "2 connected components" in caplog.text

@@ -47,7 +47,7 @@ control:                         # paper section IV-A; tuned on the simulated lo
   explore_translation_mm: 3.0    # the points jitter ~1 mm between frames at rest: explore above it
   explore_rotation_deg: 1.0
   dither: 0.5                    # persistent excitation (keeps the buffer's rank; not in the paper)
-  max_iterations: 60
+  max_iterations: 100            # seeds 0-3: -72 to -87 % (60 iterations: -58 to -85 %)
   stop_error_m: 0.0
   stop_ratio: 0.05
   divergence_iterations: 8       # a noisy ||e|| can rise 5 times in a row on a plateau

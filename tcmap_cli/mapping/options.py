@@ -54,8 +54,9 @@ class MapperOptions:
     icp_iterations : ICP iterations of the first-frame initialisation.
 
     max_points : above this many rows, the intermediate ZoomOut steps work on a random subset
-        of this size (areas rescaled) and only the final pointwise step uses every point; this
-        keeps 5000-node meshes within ~10× the cost of 500-node ones. 0 = never subsample.
+        of this size (areas rescaled) and only the final pointwise step uses every point.
+        Measured (bench, per frame): 1000 nodes 102 → 53 ms, 5000 nodes 256 → 191 ms at 600
+        instead of 1000, map error 0.010 → 0.012 √area. 0 = never subsample.
     """
 
     i_initial: int = 4
@@ -76,7 +77,7 @@ class MapperOptions:
     track_start: int | None = None
     eig_warm_start: bool = True
     icp_iterations: int = 30
-    max_points: int = 1000
+    max_points: int = 600
 
     def __post_init__(self) -> None:
         if not 0 < self.i_initial <= self.i_update < self.i_max:

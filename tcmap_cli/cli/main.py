@@ -23,6 +23,7 @@ from typing import Any  # noqa: E402
 import click  # noqa: E402
 
 from tcmap_cli import __version__  # noqa: E402
+from tcmap_cli._log import NOTE  # noqa: E402
 from tcmap_cli.errors import TcmapError  # noqa: E402
 
 __all__ = ["cli", "main"]
@@ -77,11 +78,27 @@ class LazyGroup(click.Group):
             ctx.exit(130)
 
 
+class _Formatter(logging.Formatter):
+    """``tcmap: message`` for notes, ``tcmap: warning: message`` for the other levels."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        msg = record.getMessage()
+        if record.levelno == NOTE:
+            return f"tcmap: {msg}"
+        text = f"tcmap: {record.levelname.lower()}: {msg}"
+        if record.exc_info:
+            text += "\n" + self.formatException(record.exc_info)
+        return text
+
+
 def configure_logging(verbose: int, quiet: bool) -> None:
-    """Logs go to stderr: WARNING by default, INFO with -v, DEBUG with -vv, ERROR with -q."""
-    level = logging.ERROR if quiet else max(logging.DEBUG, logging.WARNING - 10 * verbose)
-    logging.basicConfig(level=level, format="tcmap: %(levelname)s: %(message)s", stream=sys.stderr)
-    logging.getLogger("tcmap_cli").setLevel(level)
+    """Logs go to stderr: notes and warnings by default, INFO with -v, DEBUG with -vv, -q errors."""
+    level = logging.ERROR if quiet else max(logging.DEBUG, NOTE - 15 * verbose)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_Formatter())
+    pkg = logging.getLogger("tcmap_cli")
+    pkg.handlers[:] = [handler]  # one handler per invocation, on the current stderr
+    pkg.setLevel(level)
 
 
 @click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)

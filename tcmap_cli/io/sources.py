@@ -148,7 +148,8 @@ class McapSource:
             self.profile = reader.get_header().profile
             summary = reader.get_summary()
         except _mcap_errors() as err:
-            log.warning(
+            # Said once messages are read (how many before the cut); an empty file gets an error.
+            log.info(
                 "%s: no MCAP summary at the end (truncated or unfinished recording); reading it "
                 "sequentially, up to the cut", path,
             )  # fmt: skip
@@ -226,7 +227,8 @@ class McapSource:
                 n += 1
                 yield channel.topic, decoded
         except EndOfFile:
-            log.warning("%s: truncated: read %d messages before the cut", self.path, n)
+            if n:
+                log.warning("%s: truncated: read %d messages before the cut", self.path, n)
         except DecoderNotFoundError as err:
             msg = f"{self.path}: cannot decode messages: {err}"
             raise RecordingError(msg) from err

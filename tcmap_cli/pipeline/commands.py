@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from tcmap_cli._log import NOTE
 from tcmap_cli.errors import InputError
 from tcmap_cli.io.export import FrameRow
 from tcmap_cli.mapping import MapperOptions
@@ -145,14 +146,14 @@ def _prepare(
     rec = inputs.recording
     if rec is None:
         rec = bundled_sample()
-        log.warning("no RECORDING given: mapping the bundled sample %s", rec)
+        log.log(NOTE, "no RECORDING given: mapping the bundled sample %s", rec)
     if not Path(rec).exists():
         msg = f"{rec}: no such recording"
         raise InputError(msg)
     gt = GroundTruth.load(inputs.groundtruth) if inputs.groundtruth is not None else None
     if out is None:
         out = default_output_dir(Path(rec), suffix)
-        log.warning("output: %s", out)
+        log.log(NOTE, "output: %s", out)
     check_output_dir(out, overwrite)
     if overwrite:
         _clear_outputs(out)

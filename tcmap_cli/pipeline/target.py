@@ -15,6 +15,8 @@ from tcmap_cli.pipeline.source import FrameSource
 
 __all__ = ["TargetChoice", "default_target_path", "resolve_target"]
 
+from tcmap_cli._log import NOTE
+
 log = logging.getLogger(__name__)
 
 
@@ -106,7 +108,7 @@ def resolve_target(
     if target is None:
         found = default_target_path(recording)
         if found is not None and target_frame is None:
-            log.warning("target: %s (found beside the recording)", found)
+            log.log(NOTE, "target: %s (found beside the recording)", found)
             return TargetChoice(load_mesh(found), found, "default file")
         path = Path(recording)
         how_default = True
@@ -125,7 +127,7 @@ def resolve_target(
         mesh, k = _frame_of(src, target_frame)
     which = "last meshed frame" if target_frame is None else "frame"
     if how_default:
-        log.warning("target: no target.ply beside %s; using its %s %d", path, which, k)
+        log.log(NOTE, "target: no target.ply beside %s; using its %s %d", path, which, k)
     else:
-        log.warning("target: %s, %s %d", path, which, k)
+        log.log(NOTE, "target: %s, %s %d", path, which, k)
     return TargetChoice(mesh, path, f"recording frame {k}", k)

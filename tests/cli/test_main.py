@@ -61,3 +61,26 @@ def test_library_error_is_one_line_exit_2(runner, failing_command):
 def test_debug_shows_the_exception(runner, failing_command):
     res = runner.invoke(main_mod.cli, ["--debug", "boom"])
     assert isinstance(res.exception, MeshError)
+
+
+def test_notes_and_warnings_on_stderr(runner, monkeypatch):
+    import logging
+
+    from tcmap_cli._log import NOTE
+
+    @click.command()
+    def talk() -> None:
+        log = logging.getLogger("tcmap_cli.test")
+        log.log(NOTE, "output: out/")
+        log.warning("a.mcap: truncated")
+        log.info("hidden by default")
+
+    monkeypatch.setitem(main_mod.COMMANDS, "talk", ("main", "_talk", "talks"))
+    monkeypatch.setattr(main_mod, "_talk", talk, raising=False)
+    res = runner.invoke(main_mod.cli, ["talk"])
+    assert res.exit_code == 0
+    assert res.stderr.splitlines() == ["tcmap: output: out/", "tcmap: warning: a.mcap: truncated"]
+    res = runner.invoke(main_mod.cli, ["-q", "talk"])
+    assert res.stderr == ""
+    res = runner.invoke(main_mod.cli, ["-v", "talk"])
+    assert "tcmap: info: hidden by default" in res.stderr

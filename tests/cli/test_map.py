@@ -166,7 +166,10 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         r = run(*args)
         assert r.exit_code == 2, (args, r.output)
         assert match in r.stderr, (args, r.stderr)
-        assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+        # notes ("tcmap: output: …") may come first; the error is one line, the last
+        errors = [ln for ln in r.stderr.splitlines() if ln.startswith("tcmap: error:")]
+        assert len(errors) == 1 and r.stderr.splitlines()[-1] == errors[0], r.stderr
+        assert "Traceback" not in r.stderr, r.stderr
     r = run("map", short, "--method", "zoomin")
     assert r.exit_code == 2 and "zoomin" in r.stderr
     r = run("map", short, "--preset", "turbo")

@@ -202,7 +202,8 @@ def test_cli_runs_the_sample_yaml_alone(tmp_path):
         cli, ["control", "--robots", str(YAML), "--sim", "nosuch", "-o", str(tmp_path / "x")]
     )
     assert res.exit_code == 2 and "nosuch: not a built-in scenario" in res.output
-    assert len(res.output.strip().splitlines()) == 1
+    lines = res.output.strip().splitlines()
+    assert [ln for ln in lines if ln.startswith("tcmap: error:")] == lines[-1:], lines
 
 
 def test_another_scenario_uses_its_own_target_not_the_yamls(config, tmp_path):

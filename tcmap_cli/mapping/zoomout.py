@@ -101,11 +101,12 @@ DENSE_BLOCK = 1_500_000
 
 
 class _DenseSteps:
-    """Intermediate pointwise steps with the constant parts of the score precomputed.
+    """Intermediate pointwise steps as one augmented matrix product each.
 
-    argmin_p ‖q − p‖² = argmax_p (q·p − ½‖p‖²); the extrinsic columns contribute the same
-    ``q_e·p_e − ½‖p_e‖²`` at every level, so it is computed once (float32) and each level costs
-    one (M × I)(I × N) product, an add and an argmax.
+    argmin_p ‖q − p‖² = argmax_p (q·p − ½‖p‖²), and with the extrinsic columns (q_e, p_e) the
+    score gains q_e·p_e − ½‖p_e‖². Both extra terms fold into the product: the queries get the
+    columns [1, q_e] and the points [−½(‖p‖² + ‖p_e‖²), p_e], so each level costs one
+    (M × (I + 4))(· × N) float32 product and an argmax.
     """
 
     def __init__(
@@ -114,21 +115,29 @@ class _DenseSteps:
         extra_src: NDArray[np.float64] | None,
         extra_dst: NDArray[np.float64] | None,
     ) -> None:
-        self.q = np.ascontiguousarray(phi_src, dtype=np.float32)
-        self.const: NDArray[np.float32] | None = None
-        if extra_src is not None and extra_dst is not None:
-            es = extra_src.astype(np.float32)
-            ed = extra_dst.astype(np.float32)
-            self.const = es @ ed.T - 0.5 * np.einsum("ij,ij->i", ed, ed)[None, :]
+        m = phi_src.shape[0]
+        n_extra = 0 if extra_src is None or extra_dst is None else extra_src.shape[1]
+        # Query block [1 | q_e | Φ_src]: level I uses the first 1 + e + I columns (a view).
+        self.lead = 1 + n_extra
+        self.q = np.empty((m, self.lead + phi_src.shape[1]), dtype=np.float32)
+        self.q[:, 0] = 1.0
+        self.q[:, self.lead :] = phi_src
+        self.ed: NDArray[np.float32] | None = None
+        self.half_ed2: NDArray[np.float32] | float = 0.0
+        if n_extra:
+            self.q[:, 1 : self.lead] = extra_src
+            self.ed = np.asarray(extra_dst, dtype=np.float32)
+            self.half_ed2 = 0.5 * np.einsum("ij,ij->i", self.ed, self.ed)
 
     def __call__(
         self, i: int, phi_dst_j: NDArray[np.float64], fmap: NDArray[np.float64]
     ) -> NDArray[np.int64]:
         p = (phi_dst_j @ fmap.T).astype(np.float32)  # (N, i)
-        score = self.q[:, :i] @ p.T
-        score -= 0.5 * np.einsum("ij,ij->i", p, p)[None, :]
-        if self.const is not None:
-            score += self.const
+        head = [(-0.5 * np.einsum("ij,ij->i", p, p) - self.half_ed2)[:, None]]
+        if self.ed is not None:
+            head.append(self.ed)
+        p_aug = np.concatenate([*head, p], axis=1)  # (N, 1 + e + i)
+        score = self.q[:, : self.lead + i] @ p_aug.T
         return np.argmax(score, axis=1)
 
 

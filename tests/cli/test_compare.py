@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from itertools import islice
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -11,24 +10,14 @@ import pytest
 from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
+from tests.cli.conftest import short_recording
 
 SHORT = 10
 
 
 @pytest.fixture(scope="module")
-def sample(repo_root):
-    return repo_root / "sample_data" / "sheet-bend"
-
-
-@pytest.fixture(scope="module")
 def short(sample, tmp_path_factory):
-    from tcmap_cli.io import open_recording
-    from tcmap_cli.io.ros2_mcap_writer import write_rgbd_mcap
-
-    d = tmp_path_factory.mktemp("short")
-    with open_recording(sample / "recording.mcap") as rec:
-        write_rgbd_mcap(d / "rec.mcap", islice(rec.frames(), SHORT))
-    return d / "rec.mcap"
+    return short_recording(sample, tmp_path_factory.mktemp("short"), SHORT)
 
 
 def test_compare_writes_everything(short, sample, tmp_path):

@@ -8,7 +8,6 @@ import shutil
 import signal
 import subprocess
 import sys
-from itertools import islice
 
 import numpy as np
 import pandas as pd
@@ -17,6 +16,7 @@ import trimesh
 from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
+from tests.cli.conftest import short_recording
 
 SHORT = 8
 
@@ -26,20 +26,8 @@ def run(*args, **kw):
 
 
 @pytest.fixture(scope="module")
-def sample(repo_root):
-    return repo_root / "sample_data" / "sheet-bend"
-
-
-@pytest.fixture(scope="module")
 def short(sample, tmp_path_factory):
-    """The sample's first 8 frames as a new recording, in a folder without a target.ply."""
-    from tcmap_cli.io import open_recording
-    from tcmap_cli.io.ros2_mcap_writer import write_rgbd_mcap
-
-    d = tmp_path_factory.mktemp("short")
-    with open_recording(sample / "recording.mcap") as rec:
-        write_rgbd_mcap(d / "rec.mcap", islice(rec.frames(), SHORT))
-    return d / "rec.mcap"
+    return short_recording(sample, tmp_path_factory.mktemp("short"), SHORT)
 
 
 def check_contract(out, k, n_target):

@@ -112,8 +112,8 @@ def test_ntc_jumps_more_over_the_scenarios(results):
 
 
 @pytest.mark.slow
-def test_report_figures(results, capsys):
-    """Print the per-scenario figures (run with -s): the product's quality numbers."""
+def test_tc_map_is_closer_than_ntc_everywhere(results, capsys):
+    """TC's map error is below plain ZoomOut's on every scenario; prints the figures (-s)."""
     lines = []
     for scenario in SCENARIOS:
         comp, _ = results(scenario)
@@ -124,6 +124,6 @@ def test_report_figures(results, capsys):
             f" jumps {100 * g['jump_fraction']:.2f} % | NTC map error {gn['map_error_mean']:.3f}"
             f" jumps {100 * gn['jump_fraction']:.2f} %"
         )
+        assert g["map_error_mean"] < gn["map_error_mean"], (scenario, g, gn)
     with capsys.disabled():
         print("\n" + "\n".join(lines))
-    assert len(lines) == len(SCENARIOS)

@@ -68,27 +68,36 @@ def project_to_surface(
     _, near = knn_3d(queries, mesh.vertices, n_vertices)  # (P, k)
     cand = inc[near].reshape(len(queries), -1)  # (P, k·v_max), -1 = padding
     valid = cand >= 0
-    cand_safe = np.where(valid, cand, 0)
-    tri = mesh.faces[cand_safe]  # (P, C, 3)
-    v = mesh.vertices
-    a, b, c = v[tri[..., 0]], v[tri[..., 1]], v[tri[..., 2]]
-    q = queries[:, None, :]
-    e0, e1, d = b - a, c - a, q - a
-    d00 = np.einsum("pci,pci->pc", e0, e0)
-    d01 = np.einsum("pci,pci->pc", e0, e1)
-    d11 = np.einsum("pci,pci->pc", e1, e1)
-    d20 = np.einsum("pci,pci->pc", d, e0)
-    d21 = np.einsum("pci,pci->pc", d, e1)
-    den = d00 * d11 - d01 * d01
-    den = np.where(np.abs(den) > 1e-30, den, 1e-30)
-    wv = (d11 * d20 - d01 * d21) / den
-    ww = (d00 * d21 - d01 * d20) / den
-    bary = np.stack([1.0 - wv - ww, wv, ww], axis=-1)
-    bary = np.clip(bary, 0.0, None)
+    cand = np.where(valid, cand, 0)
+    # Per-face terms once (F,), then per candidate only the query-dependent ones.
+    org, e0, e1, d00, d01, d11, inv_den = _face_terms(mesh)
+    d = queries[:, None, :] - org[cand]  # (P, C, 3)
+    f0, f1 = e0[cand], e1[cand]
+    d20 = np.einsum("pci,pci->pc", d, f0)
+    d21 = np.einsum("pci,pci->pc", d, f1)
+    c00, c01, c11, inv = d00[cand], d01[cand], d11[cand], inv_den[cand]
+    wv = (c11 * d20 - c01 * d21) * inv
+    ww = (c00 * d21 - c01 * d20) * inv
+    bary = np.clip(np.stack([1.0 - wv - ww, wv, ww], axis=-1), 0.0, None)
     bary /= bary.sum(axis=-1, keepdims=True)
-    pts = bary[..., 0:1] * a + bary[..., 1:2] * b + bary[..., 2:3] * c
-    dist2 = np.einsum("pci,pci->pc", pts - q, pts - q)
-    dist2 = np.where(valid, dist2, np.inf)
+    off = bary[..., 1:2] * f0 + bary[..., 2:3] * f1 - d  # closest point − query
+    dist2 = np.where(valid, np.einsum("pci,pci->pc", off, off), np.inf)
     best = np.argmin(dist2, axis=1)
     rows = np.arange(len(queries))
-    return SurfacePoints(tri[rows, best], bary[rows, best], pts[rows, best])
+    face = cand[rows, best]
+    return SurfacePoints(mesh.faces[face], bary[rows, best], queries + off[rows, best])
+
+
+def _face_terms(mesh: Mesh) -> tuple[NDArray[np.float64], ...]:
+    """Per face: first vertex, both edges from it, their Gram entries and 1 / determinant."""
+    v = mesh.vertices
+    f = mesh.faces
+    org = v[f[:, 0]]
+    e0 = v[f[:, 1]] - org
+    e1 = v[f[:, 2]] - org
+    d00 = np.einsum("fi,fi->f", e0, e0)
+    d01 = np.einsum("fi,fi->f", e0, e1)
+    d11 = np.einsum("fi,fi->f", e1, e1)
+    den = d00 * d11 - d01 * d01
+    inv_den = 1.0 / np.where(np.abs(den) > 1e-30, den, 1e-30)
+    return org, e0, e1, d00, d01, d11, inv_den

@@ -14,10 +14,9 @@ from typing import Any
 import numpy as np
 
 from tcmap_cli._threads import single_thread_blas
-from tcmap_cli.bench.synthetic import SheetMotion, make_sequence, sample_sheet, score_sequence
+from tcmap_cli.bench.synthetic import SheetMotion, bent_copy, make_sequence, score_sequence
 from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper, ntc_map, zoomout
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
-from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import laplacian_basis
 
 __all__ = ["bench_mapper", "bench_zoomout", "run_benchmarks"]
@@ -72,18 +71,6 @@ def bench_mapper(
     }
 
 
-def _bent_pair(n_nodes: int, seed: int) -> tuple[Mesh, Mesh, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    motion = SheetMotion(kind="bend", bend_angle=2.5)
-    uv, faces = sample_sheet(motion.width, motion.height, n_nodes, rng)
-    perm = rng.permutation(len(uv))
-    inv = np.empty_like(perm)
-    inv[perm] = np.arange(len(perm))
-    src = Mesh(motion.position(uv, 0.0), faces)
-    dst = Mesh(motion.position(uv, 1.0)[perm], inv[faces])
-    return src, dst, inv
-
-
 def _time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     out = None
     ts = []
@@ -98,7 +85,7 @@ def bench_zoomout(
     n_nodes: int, *, k_start: int = 10, k_max: int = 50, repeats: int = 3, seed: int = 0
 ) -> dict[str, Any]:
     """Plain ZoomOut k_start → k_max: ours against pyFM's on the same bases and initial map."""
-    src, dst, gt = _bent_pair(n_nodes, seed)
+    src, dst, gt = bent_copy(n_nodes, seed)
     with single_thread_blas():
         b_src = laplacian_basis(src, k_max)
         b_dst = laplacian_basis(dst, k_max)

@@ -24,7 +24,14 @@ from scipy.spatial.transform import Rotation
 from tcmap_cli.mapping.tc import FrameResult
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["SheetMotion", "SyntheticSequence", "make_sequence", "sample_sheet", "score_sequence"]
+__all__ = [
+    "SheetMotion",
+    "SyntheticSequence",
+    "bent_copy",
+    "make_sequence",
+    "sample_sheet",
+    "score_sequence",
+]
 
 
 @dataclass(frozen=True)
@@ -150,10 +157,8 @@ def make_sequence(
     for tau in taus:
         n_k = int(n_nodes * rng.uniform(0.9, 1.1))
         uv, faces = sample_sheet(motion.width, motion.height, n_k, rng)
-        perm = rng.permutation(len(uv))
-        inv = np.empty_like(perm)
-        inv[perm] = np.arange(len(perm))
-        uv = uv[perm]
+        inv = _shuffle(len(uv), rng)
+        uv = uv[np.argsort(inv)]
         faces = inv[faces]
         pts = motion.position(uv, float(tau)) + rng.normal(0.0, noise, (len(uv), 3))
         frames.append(Mesh(pts, faces))
@@ -161,6 +166,30 @@ def make_sequence(
     t_uv, t_faces = sample_sheet(motion.width, motion.height, target_nodes or n_nodes, None)
     target = Mesh(motion.position(t_uv, 1.0), t_faces)
     return SyntheticSequence(motion, tuple(frames), tuple(uvs), taus, target, t_uv)
+
+
+def _shuffle(n: int, rng: np.random.Generator) -> NDArray[np.int64]:
+    """A random vertex renumbering: old vertex i becomes new vertex ``inv[i]``."""
+    perm = rng.permutation(n)
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(n)
+    return inv
+
+
+def bent_copy(
+    n_nodes: int = 500, seed: int = 0, bend_angle: float = 2.5
+) -> tuple[Mesh, Mesh, NDArray[np.int64]]:
+    """A jittered flat sheet, an isometrically bent copy with shuffled vertices, and the truth.
+
+    Returns ``(src, dst, gt_src_to_dst)``: src vertex i is dst vertex ``gt_src_to_dst[i]``.
+    """
+    rng = np.random.default_rng(seed)
+    motion = SheetMotion(kind="bend", bend_angle=bend_angle)
+    uv, faces = sample_sheet(motion.width, motion.height, n_nodes, rng)
+    inv = _shuffle(len(uv), rng)
+    src = Mesh(motion.position(uv, 0.0), faces)
+    dst = Mesh(motion.position(uv, 1.0)[np.argsort(inv)], inv[faces])
+    return src, dst, inv
 
 
 def score_sequence(

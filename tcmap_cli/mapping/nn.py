@@ -35,18 +35,26 @@ def nn_brute(queries: NDArray[np.floating], points: NDArray[np.floating]) -> NDA
     return out
 
 
-def nn_3d(queries: NDArray[np.float64], points: NDArray[np.float64]) -> NDArray[np.int64]:
-    """Nearest point (KD-tree) in 3-D: for each query (m, 3), an index into ``points`` (n, 3)."""
-    _, idx = cKDTree(points).query(queries, k=1)
+def nn_3d(
+    queries: NDArray[np.float64], points: NDArray[np.float64], tree: cKDTree | None = None
+) -> NDArray[np.int64]:
+    """Nearest point (KD-tree) in 3-D: for each query (m, 3), an index into ``points`` (n, 3).
+
+    ``tree`` is an already built ``cKDTree(points)``, to share between queries.
+    """
+    _, idx = (tree or cKDTree(points)).query(queries, k=1)
     return idx.astype(np.int64)
 
 
 def knn_3d(
-    queries: NDArray[np.float64], points: NDArray[np.float64], k: int
+    queries: NDArray[np.float64],
+    points: NDArray[np.float64],
+    k: int,
+    tree: cKDTree | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """The ``k`` nearest points in 3-D: distances (m, k) in the points' unit and indices (m, k)."""
     k = min(k, len(points))
-    dist, idx = cKDTree(points).query(queries, k=k)
+    dist, idx = (tree or cKDTree(points)).query(queries, k=k)
     if k == 1:
         dist, idx = dist[:, None], idx[:, None]
     return dist, idx.astype(np.int64)

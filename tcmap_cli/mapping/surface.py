@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from tcmap_cli.mapping.nn import knn_3d
 from tcmap_cli.mesh import Mesh
@@ -61,11 +62,14 @@ def project_to_surface(
     queries: NDArray[np.float64],
     *,
     n_vertices: int = 2,
-    incidence: NDArray[np.int64] | None = None,
+    tree: cKDTree | None = None,
 ) -> SurfacePoints:
-    """Closest point on ``mesh`` of each query (P, 3), searched around its nearest vertices."""
-    inc = vertex_faces(mesh) if incidence is None else incidence
-    _, near = knn_3d(queries, mesh.vertices, n_vertices)  # (P, k)
+    """Closest point on ``mesh`` of each query (P, 3), searched around its nearest vertices.
+
+    ``tree`` is an already built ``cKDTree(mesh.vertices)``, to share with other queries.
+    """
+    inc = vertex_faces(mesh)
+    _, near = knn_3d(queries, mesh.vertices, n_vertices, tree)  # (P, k)
     cand = inc[near].reshape(len(queries), -1)  # (P, k·v_max), -1 = padding
     valid = cand >= 0
     cand = np.where(valid, cand, 0)

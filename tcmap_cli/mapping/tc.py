@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.nn import nn_3d
@@ -349,7 +350,8 @@ def map_next_frame(
     # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
     t0 = time.perf_counter()
     x_prev = prev.tracked_points
-    pim0 = nn_3d(x_prev, x_ret)
+    tree_ret = cKDTree(x_ret)  # shared by the initialisation and the projection below
+    pim0 = nn_3d(x_prev, x_ret, tree_ret)
     i_tr = opts.track_start or i_up
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
@@ -369,11 +371,10 @@ def map_next_frame(
         dst_sample=_sample(len(x_ret), opts, prev.k + 1),
     )
     pim = track.pi_src_to_dst
-    q = _align(track.fmap, opts.align)
-    phi_ret_aligned = phi_ret @ q
+    q = _align(track.fmap, opts.align)  # applied to the M picked rows, not all M_ret
     if opts.tracking == "vertex":
         x = x_ret[pim]
-        phi = phi_ret_aligned[pim]
+        phi = phi_ret[pim] @ q
         areas = basis_ret.mass[pim]
         track_ids = np.repeat(pim[:, None], 3, axis=1)
         track_w = np.zeros((len(pim), 3))
@@ -389,9 +390,9 @@ def map_next_frame(
             # they follow the interior's smooth displacement instead of dragging it.
             a = a * np.where(mesh.boundary_vertices[pim], opts.boundary_weight, 1.0)
         disp_s = _low_pass(prev.basis[:, : opts.smooth_modes], a, disp)
-        surf = project_to_surface(mesh, x_prev + disp_s)
+        surf = project_to_surface(mesh, x_prev + disp_s, tree=tree_ret)
         x = surf.points
-        phi = surf.interpolate(phi_ret_aligned)
+        phi = surf.interpolate(phi_ret) @ q
         areas = prev.point_areas
         track_ids, track_w = surf.vertex_ids, surf.weights
     areas = areas * (mesh.area / areas.sum())

@@ -4,26 +4,17 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from tcmap_cli.bench.synthetic import SheetMotion, sample_sheet
+from tcmap_cli.bench.synthetic import bent_copy
 from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping import zoomout
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
-from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import laplacian_basis
 
 
 @pytest.fixture(scope="module")
 def bent_pair():
     """A jittered sheet and an isometrically bent copy of it with permuted vertices."""
-    rng = np.random.default_rng(7)
-    motion = SheetMotion(kind="bend", bend_angle=2.5)
-    uv, faces = sample_sheet(motion.width, motion.height, 500, rng)
-    src = Mesh(motion.position(uv, 0.0), faces)
-    perm = rng.permutation(len(uv))
-    inv = np.empty_like(perm)
-    inv[perm] = np.arange(len(perm))
-    dst = Mesh(motion.position(uv, 1.0)[perm], inv[faces])
-    gt_src_to_dst = inv  # src vertex i is dst vertex inv[i]
+    src, dst, gt_src_to_dst = bent_copy(500, seed=7)
     return src, dst, gt_src_to_dst, laplacian_basis(src, 40), laplacian_basis(dst, 40)
 
 

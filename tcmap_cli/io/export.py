@@ -23,6 +23,9 @@ target_vertices (N, 3) float64      m, camera optical frame: Y
 target_faces   (F, 3) int64         the target's triangles
 fmap           (K, I_max, J_max)    float64, C(I_max, k) zero-padded to the largest J
 fmap_cols      (K,) int64           J of each frame's C (columns before the zero padding)
+visible        (K, M) bool          False where the tracked point's material was not on the
+                                    retrieved surface: carried by the smooth displacement
+                                    field, its row of X, Π, E is an estimate, not a measurement
 ============== ==================== =========================================================
 
 Every file is written to a temporary sibling and renamed over the destination
@@ -87,6 +90,7 @@ MAPS_ARRAYS = (
     "target_faces",
     "fmap",
     "fmap_cols",
+    "visible",
 )
 
 
@@ -145,6 +149,7 @@ class MappedFrame:
     error : E(k) (M, 3) float64, m.
     n_retrieved : int, M_ret(k).
     fmap : C(I_max, k) (I_max, J) float64.
+    visible : (M,) bool, measured (True) or carried hidden (False) rows; None = all visible.
     """
 
     k: int
@@ -154,6 +159,7 @@ class MappedFrame:
     error: NDArray[np.float64]
     n_retrieved: int
     fmap: NDArray[np.float64]
+    visible: NDArray[np.bool_] | None = None
 
     @property
     def point_error(self) -> NDArray[np.float64]:
@@ -275,6 +281,10 @@ class MapExport:
             "target_faces": np.asarray(self.target.faces, dtype=np.int64),
             "fmap": fmap,
             "fmap_cols": cols,
+            "visible": np.array(
+                [np.ones(m, dtype=bool) if f.visible is None else f.visible for f in fr],
+                dtype=bool,
+            ).reshape(len(fr), m),
         }
 
     def flush(self) -> None:

@@ -37,6 +37,13 @@ class MapperOptions:
     boundary_weight : weight, in that low-pass fit, of tracked points matched to a boundary
         vertex of the retrieved mesh (1 = like the others; measured on the rendered sample,
         where the sheet's ends leave the view, 0 lowers the drift from 0.066 to 0.060 √area).
+    hidden_edge : a tracked point whose smoothly moved position projects onto the retrieved
+        boundary from more than this many median edge lengths away is hidden (its material is
+        not visible): it keeps the moved position instead of being snapped onto the edge.
+        0 = never.
+    hidden_far : the same for a projection anywhere on the surface. 0 = never.
+    hidden_map_weight : weight of hidden points (relative to their area) in the functional
+        maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
@@ -46,12 +53,17 @@ class MapperOptions:
         the shape is usually still far from the target: measured, 3 worsens the first map of a
         bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
         flipping end to end (0.23 → 0.03 √area).
+    first_refits : after the first frame's map, fit the extrinsic alignment to that map
+        (``extrinsic_fit``) and refine again, this many times.
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
     track_start : basis size at which the tracking refinement (11)–(12) starts; None =
         i_update (the paper). Consecutive frames differ little, so starting higher (up to
         i_max: a single pointwise step) trades little accuracy for speed.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
+    icp_normals : in that ICP and the first nearest-neighbour map, match only points whose
+        normals agree (within 60°), so that a partial view of a closed target cannot slide
+        onto its far side.
 
     max_points : above this many rows, the intermediate ZoomOut steps work on a random subset
         of this size (areas rescaled) and only the final pointwise step uses every point.
@@ -70,13 +82,18 @@ class MapperOptions:
     tracking: Literal["vertex", "smooth"] = "smooth"
     smooth_modes: int = 20
     boundary_weight: float = 0.0
+    hidden_edge: float = 0.5
+    hidden_far: float = 2.0
+    hidden_map_weight: float = 1.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0
+    first_refits: int = 2
     track_extrinsic_weight: float = 3.0
     track_start: int | None = None
     eig_warm_start: bool = True
     icp_iterations: int = 30
+    icp_normals: bool = True
     max_points: int = 600
 
     def __post_init__(self) -> None:

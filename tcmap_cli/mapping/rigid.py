@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["RigidFit", "affine_fit", "icp", "kabsch"]
+__all__ = ["RigidFit", "affine_fit", "compatible_nn", "icp", "kabsch", "oriented_normals"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,9 +46,21 @@ def kabsch(
 
 
 def icp(
-    src: NDArray[np.float64], dst: NDArray[np.float64], *, iterations: int = 30, tol: float = 1e-7
+    src: NDArray[np.float64],
+    dst: NDArray[np.float64],
+    *,
+    iterations: int = 30,
+    tol: float = 1e-7,
+    normals: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    min_cos: float = 0.5,
 ) -> RigidFit:
-    """Point-to-point ICP of ``src`` (n, 3) onto ``dst`` (m, 3), from the identity."""
+    """Point-to-point ICP of ``src`` (n, 3) onto ``dst`` (m, 3), from the identity.
+
+    With ``normals`` = (src normals (n, 3), dst normals (m, 3)), unit and consistently
+    oriented, each point is matched to the nearest ``dst`` point whose normal is within
+    arccos(``min_cos``) of its own (rotated) normal, among its 8 nearest: a partial view then
+    cannot slide onto the far side of a closed target.
+    """
     tree = cKDTree(dst)
     r = np.eye(3)
     t = np.zeros(3)
@@ -56,7 +68,10 @@ def icp(
     fit = RigidFit(r, t)
     for _ in range(iterations):
         moved = src @ r.T + t
-        _, idx = tree.query(moved)
+        if normals is None:
+            _, idx = tree.query(moved)
+        else:
+            idx = compatible_nn(tree, moved, normals[0] @ r.T, normals[1], min_cos)
         step = kabsch(moved, dst[idx])
         r = step.rotation @ r
         t = step.rotation @ t + step.translation
@@ -65,6 +80,46 @@ def icp(
             break
         prev = step.rms
     return fit
+
+
+def compatible_nn(
+    tree: cKDTree,
+    points: NDArray[np.float64],
+    n_src: NDArray[np.float64],
+    n_dst: NDArray[np.float64],
+    min_cos: float,
+    k: int = 8,
+) -> NDArray[np.int64]:
+    """Nearest of the ``k`` nearest whose normal agrees (cos ≥ ``min_cos``), else the nearest."""
+    _, near = tree.query(points, k=min(k, tree.n))
+    near = near.reshape(len(points), -1)
+    ok = np.einsum("pkd,pd->pk", n_dst[near], n_src) >= min_cos
+    first = np.where(ok.any(axis=1), np.argmax(ok, axis=1), 0)
+    return near[np.arange(len(points)), first].astype(np.int64)
+
+
+def oriented_normals(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """(n, 3) unit vertex normals of a mesh in the camera frame, consistently oriented.
+
+    Area-weighted face normals summed at the vertices. A closed mesh (every edge shared by two
+    faces) is oriented outwards (positive signed volume); an open one (a view from the camera
+    at the origin) towards the camera.
+    """
+    v0, v1, v2 = (vertices[faces[:, i]] for i in range(3))
+    fn = np.cross(v1 - v0, v2 - v0)
+    n = np.zeros_like(vertices)
+    for i in range(3):
+        np.add.at(n, faces[:, i], fn)
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e[:, 0] * np.int64(len(vertices)) + e[:, 1], return_counts=True)
+    if np.all(counts == 2):
+        flip = np.einsum("fi,fi->", v0, np.cross(v1, v2)) < 0  # 6 × signed volume
+    else:
+        flip = np.einsum("fi,fi->", fn, -(v0 + v1 + v2)) < 0  # most area faces away
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    return -n if flip else n
 
 
 def affine_fit(src: NDArray[np.float64], dst: NDArray[np.float64]) -> RigidFit:

@@ -28,8 +28,9 @@ from scipy.spatial import cKDTree
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
-from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
+from tcmap_cli.mapping.rigid import affine_fit, compatible_nn, icp, kabsch, oriented_normals
 from tcmap_cli.mapping.surface import project_to_surface
+from tcmap_cli.mapping.track import carry_points
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -108,6 +109,9 @@ class FrameResult:
     retrieved : the retrieved mesh of frame k.
     retrieved_basis : its own eigenbasis (kept to warm-start the next solve).
     rho : ρ(k) = sqrt(area(M(k)) / area(N)) (eq. 19).
+    visible : (M,) bool, False for tracked points whose material is not on the retrieved
+        surface (carried by the smooth displacement field, see :mod:`tcmap_cli.mapping.track`);
+        None = all visible.
     """
 
     k: int
@@ -126,6 +130,14 @@ class FrameResult:
     retrieved: Mesh = field(repr=False)
     retrieved_basis: SpectralBasis = field(repr=False)
     rho: float = 1.0
+    visible: NDArray[np.bool_] | None = field(default=None, repr=False)
+
+    @property
+    def visible_mask(self) -> NDArray[np.bool_]:
+        """(M,) bool: ``visible``, all True when not set."""
+        if self.visible is None:
+            return np.ones(self.n_tracked, dtype=bool)
+        return self.visible
 
     @property
     def error_vector(self) -> NDArray[np.float64]:
@@ -240,9 +252,16 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
     t0 = time.perf_counter()
     x = mesh.vertices
     y = target.vertices
-    fit = icp(x, y, iterations=opts.icp_iterations)
-    x_icp = fit.apply(x)
-    pi0 = nn_3d(x_icp, y)
+    if opts.icp_normals:
+        n_x = oriented_normals(x, mesh.faces)
+        n_y = oriented_normals(y, target.mesh.faces)
+        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))
+        x_icp = fit.apply(x)
+        pi0 = compatible_nn(cKDTree(y), x_icp, n_x @ fit.rotation.T, n_y, 0.5)
+    else:
+        fit = icp(x, y, iterations=opts.icp_iterations)
+        x_icp = fit.apply(x)
+        pi0 = nn_3d(x_icp, y)
     t_icp = _ms(t0)
 
     t0 = time.perf_counter()
@@ -267,6 +286,15 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
         opts.first_extrinsic_weight,
         1,
     )
+    for _ in range(opts.first_refits):
+        # Re-fit the extrinsic alignment to the map just found (affine: absorbs stretch that
+        # the rigid ICP cannot) and refine again from it.
+        c1 = fmap_from_pointwise(
+            basis.evecs[:, : opts.i_update], basis.mass, target.basis.evecs[:, : opts.i_update],
+            res.pi_src_to_dst,
+        )  # fmt: skip
+        res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
+                             target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1)  # fmt: skip
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
     w = np.zeros((mesh.n_vertices, 3))
@@ -295,17 +323,6 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
         retrieved_basis=basis,
         rho=rho,
     )
-
-
-def _low_pass(
-    phi: NDArray[np.float64], weights: NDArray[np.float64], values: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Weighted least-squares fit of ``values`` (M, d) in span{1, phi} (M, S), evaluated."""
-    basis = np.concatenate([np.ones((len(phi), 1)), phi], axis=1)
-    gram = basis.T @ (weights[:, None] * basis)
-    rhs = basis.T @ (weights[:, None] * values)
-    coef = np.linalg.solve(gram + 1e-12 * np.trace(gram) * np.eye(len(gram)), rhs)
-    return basis @ coef
 
 
 def _align(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
@@ -372,6 +389,7 @@ def map_next_frame(
     )
     pim = track.pi_src_to_dst
     q = _align(track.fmap, opts.align)  # applied to the M picked rows, not all M_ret
+    visible = np.ones(len(pim), dtype=bool)
     if opts.tracking == "vertex":
         x = x_ret[pim]
         phi = phi_ret[pim] @ q
@@ -380,36 +398,42 @@ def map_next_frame(
         track_w = np.zeros((len(pim), 3))
         track_w[:, 0] = 1.0
     else:
-        # Sub-vertex: move by the matched displacement, low-passed in the previous tracked basis
-        # (plus the constant), then project onto the retrieved surface.
-        disp = x_ret[pim] - x_prev
-        a = prev.point_areas
-        if opts.boundary_weight < 1.0:
-            # Points matched to the retrieved boundary are unreliable where part of the surface
-            # has just gone out of view (they pile up on the new edge): down-weight them so
-            # they follow the interior's smooth displacement instead of dragging it.
-            a = a * np.where(mesh.boundary_vertices[pim], opts.boundary_weight, 1.0)
-        disp_s = _low_pass(prev.basis[:, : opts.smooth_modes], a, disp)
-        surf = project_to_surface(mesh, x_prev + disp_s, tree=tree_ret)
-        x = surf.points
-        phi = surf.interpolate(phi_ret) @ q
+        carried = carry_points(
+            x_prev,
+            prev.basis,
+            prev.point_areas,
+            prev.visible_mask,
+            mesh,
+            pim,
+            phi_ret,
+            q,
+            smooth_modes=opts.smooth_modes,
+            boundary_weight=opts.boundary_weight,
+            hidden_edge=opts.hidden_edge,
+            hidden_far=opts.hidden_far,
+            tree=tree_ret,
+        )
+        x, phi, visible = carried.points, carried.basis, carried.visible
         areas = prev.point_areas
-        track_ids, track_w = surf.vertex_ids, surf.weights
-    areas = areas * (mesh.area / areas.sum())
+        track_ids, track_w = carried.vertex_ids, carried.weights
+    # The visible points stand for the retrieved surface; hidden ones keep their share.
+    areas = areas * (mesh.area / areas[visible].sum())
     t_track = _ms(t0)
 
     # --- III-C warm start (16) and refinement (17)–(18) with the slanted J (19)–(20).
     t0 = time.perf_counter()
-    rho = float(np.sqrt(mesh.area / target.mesh.area))
+    rho = float(np.sqrt(areas.sum() / target.mesh.area))
+    # Hidden rows are extrapolated: their weight in the functional map is an option.
+    map_areas = areas * np.where(visible, 1.0, opts.hidden_map_weight)
     if opts.warm == "block":
         c0 = prev.fmap[:i_up, :i_up]
     else:
         c0 = fmap_from_pointwise(
-            phi[:, :i_up], areas, target.basis.evecs[:, :i_up], prev.pi_cur_to_tgt
+            phi[:, :i_up], map_areas, target.basis.evecs[:, :i_up], prev.pi_cur_to_tgt
         )
     res = _map_to_target(
         phi,
-        areas,
+        map_areas,
         x,
         c0,
         basis_ret.evals,
@@ -440,6 +464,7 @@ def map_next_frame(
         retrieved=mesh,
         retrieved_basis=basis_ret,
         rho=rho,
+        visible=visible,
     )
 
 

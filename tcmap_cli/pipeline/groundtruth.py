@@ -9,6 +9,9 @@ target):
 - map error (frame k): mean over tracked points of ‖Y[Π(k)[m]] − true image of m‖;
 - drift (frame k): median over tracked points of the distance, on the target configuration,
   between the true image of the material point the point sits on now and at the first frame;
+- tracking error: the same distance per point and frame, summarised over every point-frame
+  after the first frame (median and 90th percentile): how far a tracked point has slid off
+  its material, hidden points included (they are scored where the mapper carried them);
 - jumps: fraction of point-frames whose matched target point Y[Π] moves more than 0.1·√area
   between consecutive mapped frames (see :func:`tcmap_cli.pipeline.metrics.jump_mask`).
 """
@@ -16,7 +19,7 @@ target):
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -151,12 +154,14 @@ class Scores:
     drift : (K,) float64, median tracked-point drift per frame.
     jump_frac : (K,) float64, fraction of points jumping at each frame (0 at the first).
     scale : √(true target area), m.
+    tracking : (K, M) float64, per-point drift (0 at the first frame); empty if not computed.
     """
 
     map_error: NDArray[np.float64]
     drift: NDArray[np.float64]
     jump_frac: NDArray[np.float64]
     scale: float
+    tracking: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
 
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (the figures the tests and the report quote)."""
@@ -164,6 +169,15 @@ class Scores:
         if k == 0:
             return {"frames": 0}
         n_trans = max(k - 1, 1)
+        later = self.tracking[1:].ravel()
+        track = (
+            {
+                "tracking_median": float(np.median(later)),
+                "tracking_p90": float(np.percentile(later, 90)),
+            }
+            if later.size
+            else {"tracking_median": 0.0, "tracking_p90": 0.0}
+        )
         return {
             "frames": k,
             "unit": "sqrt(target area)",
@@ -175,6 +189,7 @@ class Scores:
             "drift_median_last": float(self.drift[-1]),
             "drift_median_max": float(self.drift.max()),
             "jump_fraction": float(self.jump_frac[1:].sum() / n_trans),
+            **track,
         }
 
 
@@ -204,13 +219,13 @@ def score_maps(
     frames = gt.frame_of(stamps)
     y = np.asarray(target_vertices)
     err = np.empty(k)
-    drift = np.empty(k)
+    track = np.empty(np.shape(target_index), dtype=np.float64)
     first = None
     for i in range(k):  # one closest-point query per frame (vectorised over the points)
         img = gt.true_images(int(frames[i]), tracked_points[i])
         err[i] = np.linalg.norm(y[target_index[i]] - img, axis=1).mean() / scale
         first = img if first is None else first
-        drift[i] = np.median(np.linalg.norm(img - first, axis=1)) / scale
+        track[i] = np.linalg.norm(img - first, axis=1) / scale
     jumps = jump_mask(y, target_index, scale)
     frac = np.concatenate([[0.0], jumps.mean(axis=1)]) if k > 1 else np.zeros(1)
-    return Scores(err, drift, frac, scale)
+    return Scores(err, np.median(track, axis=1), frac, scale, track)

@@ -138,7 +138,8 @@ class _MethodSink:
         t0 = time.perf_counter()
         y = self.target.vertices
         x = res.tracked_points
-        frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap)
+        frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
+                            res.visible_mask)  # fmt: skip
         if self.out.ply:
             from scipy.spatial import cKDTree
 
@@ -211,6 +212,12 @@ def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
     }
 
 
+def _hidden_fraction(sink: _MethodSink) -> float:
+    """Share of the tracked point-frames flagged hidden (carried, not measured)."""
+    vis = [f.visible for f in sink.export.frames if f.visible is not None]
+    return float(1.0 - np.mean(np.concatenate(vis))) if vis else 0.0
+
+
 def _summary(
     name: str,
     sink: _MethodSink,
@@ -248,6 +255,7 @@ def _summary(
             "skipped_reasons": reasons,
             "tracked_points": int(sink.export.frames[0].tracked_points.shape[0]) if n_mapped else 0,
         },
+        "hidden_fraction": _hidden_fraction(sink),
         "timing": {
             **_timing_summary(rows),
             "wall_s": wall_s,

@@ -1,0 +1,150 @@
+"""Occlusion-aware sub-vertex tracking: carry the tracked points from frame k−1 to frame k.
+
+Each tracked point m has a spectral match ``pim[m]`` on the retrieved mesh of frame k (the
+basis-tracking step). Taken one by one these matches are noisy, and a point whose material is
+hidden (by an occluder, by turning away from the camera, by leaving the view) has no true match
+at all: it is matched to whatever visible vertex is closest in spectral space, usually on the
+new boundary. So the displacement field ``x_ret[pim] − X(k−1)`` is fitted, by weighted least
+squares, in the span of the constant and the first ``smooth_modes`` vectors of the tracked basis
+Φ(k−1), with zero weight for points that were hidden at k−1 or whose match lies on the retrieved
+boundary. Every point moves by that smooth field; then
+
+- a point whose moved position projects onto the retrieved surface nearby stays **visible**: it
+  is placed on the surface (the closest point, sub-vertex) and its basis row is interpolated
+  from the retrieved basis;
+- a point that projects onto the boundary from more than ``hidden_edge`` mesh edges away, or
+  onto the surface from more than ``hidden_far`` edges away, is **hidden**: it keeps the moved
+  position (not snapped onto the visible edge, where it would pile up with its neighbours) and
+  its basis row is extended smoothly from the visible rows (the linear map between the previous
+  and the new basis, fitted on the visible points, applied to its previous row).
+
+Hidden points keep their rows everywhere downstream (see ``docs/mapper.md``): X(k), Π(k) and
+e(k) always have M rows, each about the same material point, and ``visible`` says which rows
+are measured and which are carried.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from tcmap_cli.mapping.surface import project_to_surface
+from tcmap_cli.mesh import Mesh
+
+__all__ = ["CarriedPoints", "carry_points", "low_pass"]
+
+
+@dataclass(frozen=True, eq=False)
+class CarriedPoints:
+    """Tracked points of frame k, carried from frame k−1.
+
+    Attributes
+    ----------
+    points : X(k) (M, 3) float64, metres, camera optical frame.
+    basis : Φ^M(k) (M, I) float64, rows aligned to the previous basis.
+    visible : (M,) bool, False where the point's material is not on the retrieved surface.
+    vertex_ids : (M, 3) int64, retrieved vertices a visible point is interpolated from (a
+        hidden point: those of its closest surface point).
+    weights : (M, 3) float64, the barycentric weights.
+    """
+
+    points: NDArray[np.float64]
+    basis: NDArray[np.float64]
+    visible: NDArray[np.bool_]
+    vertex_ids: NDArray[np.int64]
+    weights: NDArray[np.float64]
+
+
+def low_pass(
+    phi: NDArray[np.float64], weights: NDArray[np.float64], values: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Weighted least-squares fit of ``values`` (M, d) in span{1, phi} (M, S), evaluated."""
+    basis = np.concatenate([np.ones((len(phi), 1)), phi], axis=1)
+    gram = basis.T @ (weights[:, None] * basis)
+    rhs = basis.T @ (weights[:, None] * values)
+    coef = np.linalg.solve(gram + 1e-12 * np.trace(gram) * np.eye(len(gram)), rhs)
+    return basis @ coef
+
+
+def _extend_rows(
+    phi_prev: NDArray[np.float64],
+    phi_new: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    rows: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """Rows ``rows`` of the new basis, from the previous basis by a map fitted on the others.
+
+    T = argmin Σ_m w_m ‖Φ_prev[m] T − Φ_new[m]‖² over the rows with weight, with a small ridge
+    towards the identity (the bases are aligned, so T ≈ I when little has changed).
+    """
+    gram = phi_prev.T @ (weights[:, None] * phi_prev)
+    lam = 1e-3 * np.trace(gram) / len(gram)
+    eye = np.eye(gram.shape[0], phi_new.shape[1])
+    rhs = phi_prev.T @ (weights[:, None] * phi_new) + lam * eye
+    t = np.linalg.solve(gram + lam * np.eye(len(gram)), rhs)
+    return phi_prev[rows] @ t
+
+
+def carry_points(
+    x_prev: NDArray[np.float64],
+    basis_prev: NDArray[np.float64],
+    areas_prev: NDArray[np.float64],
+    visible_prev: NDArray[np.bool_],
+    mesh: Mesh,
+    pim: NDArray[np.int64],
+    phi_ret: NDArray[np.float64],
+    align: NDArray[np.float64],
+    *,
+    smooth_modes: int,
+    boundary_weight: float,
+    hidden_edge: float,
+    hidden_far: float,
+    tree: cKDTree | None = None,
+) -> CarriedPoints:
+    """Move the tracked points by the smooth displacement field and decide their visibility.
+
+    Parameters
+    ----------
+    x_prev : X(k−1) (M, 3) float64, m.
+    basis_prev : Φ^M(k−1) (M, I) float64.
+    areas_prev : A^M(k−1) (M,) float64, m².
+    visible_prev : (M,) bool, visibility at k−1.
+    mesh : the retrieved mesh of frame k (M_ret vertices).
+    pim : (M,) int64, spectral match of each tracked point among the retrieved vertices.
+    phi_ret : (M_ret, I) float64, the retrieved basis.
+    align : (I, I) float64, Q with Φ_ret Q ≈ Φ^M(k−1) on matched rows (applied to the M
+        interpolated rows only).
+    smooth_modes : basis vectors (besides the constant) of the displacement fit.
+    boundary_weight : weight in that fit of points matched to a boundary vertex.
+    hidden_edge, hidden_far : visibility thresholds in median edge lengths of ``mesh``
+        (a value ≤ 0 disables the test: every point is projected and visible).
+    tree : ``cKDTree(mesh.vertices)``, if already built.
+    """
+    x_ret = mesh.vertices
+    w = areas_prev * visible_prev
+    if boundary_weight < 1.0:
+        w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)
+    if not np.any(w > 0):  # nothing reliable: fall back to every match
+        w = areas_prev
+    disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
+    moved = x_prev + disp
+    surf = project_to_surface(mesh, moved, tree=tree)
+    hidden = np.zeros(len(moved), dtype=bool)
+    if hidden_edge > 0 or hidden_far > 0:
+        e = mesh.edges
+        h = float(np.median(np.linalg.norm(x_ret[e[:, 0]] - x_ret[e[:, 1]], axis=1)))
+        dist = np.linalg.norm(surf.points - moved, axis=1)
+        on_edge = np.all(mesh.boundary_vertices[surf.vertex_ids] | (surf.weights <= 1e-9), axis=1)
+        if hidden_edge > 0:
+            hidden |= on_edge & (dist > hidden_edge * h)
+        if hidden_far > 0:
+            hidden |= dist > hidden_far * h
+    points = np.where(hidden[:, None], moved, surf.points)
+    basis = surf.interpolate(phi_ret) @ align
+    if hidden.any():
+        fit_w = areas_prev * ~hidden
+        basis[hidden] = _extend_rows(basis_prev, basis, fit_w, hidden)
+    return CarriedPoints(points, basis, ~hidden, surf.vertex_ids, surf.weights)

@@ -1,0 +1,132 @@
+"""Ground-truth accuracy of TC and NTC on the stress scenarios: every scenario × seed.
+
+Simulates each scenario of ``tests/fixtures/scenarios`` (640×480, 40 frames, RealSense-like
+noise) for seeds 0–2, segments it with the object colour given (so that perception is not what
+is measured), maps it with TC and NTC in one pass and scores both against the ground truth.
+Distances are in units of √(target area). Columns:
+
+- ``map``: mean over frames of the mean map error of the current tracked points;
+- ``trk med`` / ``trk p90``: tracking error (distance between the material point a tracked
+  point sits on now and at the first frame) over every point-frame after the first;
+- ``jumps``: share of point-frames whose matched target point moves > 0.1 √area;
+- ``hid``: share of point-frames flagged hidden; ``ms``: median TC mapping time per frame.
+
+Run from the repository root (recordings and perception are cached in ``--keep``)::
+
+    OMP_NUM_THREADS=1 python tests/bench/bench_accuracy.py [--keep DIR] [--set key=value ...]
+
+``--set`` overrides mapper options (e.g. ``--set tracking=vertex``) for A/B runs.
+Not collected by pytest (the file name does not start with ``test_``).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import ast
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from tcmap_cli.io import open_recording
+from tcmap_cli.mapping import MapperOptions
+from tcmap_cli.perception import MeshOptions, SegmentOptions
+from tcmap_cli.perception.ingest import ingest_recording
+from tcmap_cli.perception.segmentation import rgb_to_lab
+from tcmap_cli.pipeline import GroundTruth, open_frame_source, run_compare
+from tcmap_cli.pipeline.target import resolve_target
+from tcmap_cli.sim import RenderOptions, d415_camera, load_scenario, write_simulation
+
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
+SCENARIOS = ("beam-twist", "sheet-occluded", "square-twist", "sheet-u", "hat-fold")
+GOAL = {"map": 0.04, "trk med": 0.03, "trk p90": 0.08, "jumps": 0.003}
+
+
+def prepare(scenario: str, seed: int, base: Path, frames: int, size: tuple[int, int]) -> Path:
+    """Simulate and ingest once (cached); return the simulation folder."""
+    data = base / f"{scenario}-s{seed}-{frames}f-{size[0]}x{size[1]}"
+    if not (data / "groundtruth.npz").is_file():
+        write_simulation(data, load_scenario(SCENARIO_DIR / f"{scenario}.yaml"),
+                         d415_camera(*size), RenderOptions(), seed=seed, frames=frames)  # fmt: skip
+    if not (data / "ingest" / "frames.csv").is_file():
+        seg = SegmentOptions(color_lab=rgb_to_lab(RenderOptions().object_rgb))
+        with open_recording(data / "recording.mcap") as rec:
+            ingest_recording(rec, data / "ingest", seg, MeshOptions(), overwrite=True)
+    return data
+
+
+def score(data: Path, out: Path, options: MapperOptions) -> dict:
+    """TC and NTC scores of one prepared recording."""
+    ing = data / "ingest"
+    target = resolve_target(data / "recording.mcap", data / "target.ply", None, open_frame_source)
+    with open_frame_source(ing) as src:
+        comp = run_compare(src, target, out, options,
+                           groundtruth=GroundTruth.load(data / "groundtruth.npz"))  # fmt: skip
+    tc, ntc = comp["methods"]["tc"], comp["methods"]["ntc"]
+    g, gn = tc["groundtruth"], ntc["groundtruth"]
+    with open(out / "tc" / "summary.json") as fh:
+        hidden = json.load(fh).get("hidden_fraction", 0.0)
+    return {
+        "map": g["map_error_mean"],
+        "trk med": g["tracking_median"],
+        "trk p90": g["tracking_p90"],
+        "jumps": g["jump_fraction"],
+        "hid": hidden,
+        "ntc map": gn["map_error_mean"],
+        "ntc jumps": gn["jump_fraction"],
+        "ms": tc["ms_median"],
+    }
+
+
+def _parse_set(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--keep", type=Path, help="cache recordings and outputs in this folder")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--size", type=int, nargs=2, default=(640, 480))
+    ap.add_argument("--set", nargs="*", default=[], help="mapper option overrides key=value")
+    args = ap.parse_args()
+    options = MapperOptions(**_parse_set(args.set))
+    cols = ("map", "trk med", "trk p90", "jumps", "hid", "ntc map", "ntc jumps", "ms")
+    print(f"{'scenario':15s} seed " + " ".join(f"{c:>9s}" for c in cols) + "  goal")
+    fails = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        base = args.keep or Path(tmp)
+        base.mkdir(parents=True, exist_ok=True)
+        for scenario in args.scenarios:
+            for seed in args.seeds:
+                data = prepare(scenario, seed, base, args.frames, tuple(args.size))
+                r = score(data, Path(tmp) / f"{scenario}-{seed}", options)
+                ok = all(r[k] <= v for k, v in GOAL.items()) and r["map"] < r["ntc map"]
+                fails += not ok
+                cells = []
+                for c in cols:
+                    pct = c in ("jumps", "hid", "ntc jumps")
+                    cells.append(f"{100 * r[c]:8.2f}%" if pct else f"{r[c]:9.3f}")
+                print(f"{scenario:15s} {seed:4d} " + " ".join(cells) + ("  ok" if ok else "  MISS"),
+                      flush=True)  # fmt: skip
+    print(f"{fails} scenario-seed(s) miss the goal (map ≤ 0.04, tracking median ≤ 0.03, "
+          "p90 ≤ 0.08, jumps ≤ 0.3 %, TC map error < NTC's)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

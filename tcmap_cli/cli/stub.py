@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import click
 
 if TYPE_CHECKING:
-    from tcmap_cli.control.config import ControlConfig
+    from tcmap_cli.robot.config import CellConfig
 
 __all__ = ["stub"]
 
@@ -44,11 +44,11 @@ def robots(
     byte, and starts at the robot's `home` pose. Prints `NAME HOST:PORT` per robot when ready.
     """
     from tcmap_cli.control.config import load_config
-    from tcmap_cli.control.stub import serve_stubs
+    from tcmap_cli.robot.stub import serve_stubs
 
     config = load_config(robots_yaml)
 
-    def ready(bound: ControlConfig) -> None:
+    def ready(bound: CellConfig) -> None:
         for r in bound.robots:
             click.echo(f"{r.name} {r.host}:{r.port}")
 

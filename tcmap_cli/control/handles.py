@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.control.config import RobotConfig
-from tcmap_cli.control.pose import Pose
 from tcmap_cli.errors import ConfigError
+from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.robot.pose import Pose
 
 __all__ = ["RobotHandles"]
 

@@ -1,7 +1,7 @@
 """The closed loop: observe the shape, act with one gripper, observe again (paper section IV).
 
 The loop only knows a :class:`ShapeSource` (anything that returns the tracked points and the
-shape error after each command) and a :class:`~tcmap_cli.control.cell.RobotCell`. That decouples
+shape error after each command) and a :class:`~tcmap_cli.robot.cell.RobotCell`. That decouples
 it from the camera, the mapper and the simulator.
 
 Order of a run: one observation; B exploratory actions per gripper (gripper after gripper), each
@@ -17,7 +17,7 @@ import json
 import logging
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -25,7 +25,6 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.control.cell import RobotCell
 from tcmap_cli.control.config import ControlOptions
 from tcmap_cli.control.law import (
     GripperBuffer,
@@ -39,10 +38,13 @@ from tcmap_cli.control.law import (
 )
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
 from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.robot.cell import RobotCell
+from tcmap_cli.robot.pose import Pose
 
 __all__ = [
     "IterationRecord",
     "Observation",
+    "PoseProvider",
     "RunLog",
     "RunResult",
     "ShapeSource",
@@ -50,6 +52,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: true TCP pose of every robot by name (mm, its work-object frame), e.g. read from the stubs.
+PoseProvider = Callable[[], Mapping[str, Pose]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,7 +206,7 @@ class RunLog:
         self._iters = (self.out_dir / "iterations.jsonl").open("w", encoding="utf-8")
 
     def trace(self, event: Mapping[str, Any]) -> None:
-        """Sink for :class:`~tcmap_cli.control.link.RobotLink` events (thread-safe)."""
+        """Sink for :class:`~tcmap_cli.robot.link.RobotLink` events (thread-safe)."""
         with self._lock:
             if not self._trace.closed:
                 self._trace.write(json.dumps(event) + "\n")

@@ -20,11 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.control.config import RobotConfig
 from tcmap_cli.control.handles import RobotHandles
-from tcmap_cli.control.loop import Observation
-from tcmap_cli.control.sources import PoseProvider
-from tcmap_cli.errors import ConfigError
+from tcmap_cli.control.loop import Observation, PoseProvider
+from tcmap_cli.robot.config import RobotConfig
 
 __all__ = ["ArapOracleSource"]
 
@@ -94,9 +92,6 @@ class ArapOracleSource:
         cls, scenario: str, *, robots: Sequence[RobotConfig], poses: PoseProvider, **_: Any
     ) -> ArapOracleSource:
         """Load a simulator scenario by name or YAML path."""
-        try:
-            from tcmap_cli.sim.scenario import load_scenario
-        except ImportError as err:
-            msg = f"--sim oracle:{scenario} needs the simulator (tcmap_cli.sim), missing ({err})"
-            raise ConfigError(msg) from err
+        from tcmap_cli.sim.scenario import load_scenario
+
         return cls(load_scenario(scenario), robots, poses)

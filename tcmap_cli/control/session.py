@@ -15,15 +15,17 @@ import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from tcmap_cli.control.cell import RobotCell
 from tcmap_cli.control.config import ControlConfig
-from tcmap_cli.control.loop import RunLog, RunResult, ShapeSource, run_control
-from tcmap_cli.control.sources import PipelineShapeSource, open_sim_source, realsense_frames
-from tcmap_cli.control.stub import Fault, run_stubs
+from tcmap_cli.control.loop import PoseProvider, RunLog, RunResult, ShapeSource, run_control
+from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
 from tcmap_cli.errors import ConfigError
+from tcmap_cli.robot.cell import RobotCell
+from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.robot.stub import Fault, run_stubs
 
-__all__ = ["SourceChoice", "resolve_source", "run_session"]
+__all__ = ["SourceChoice", "open_sim_source", "resolve_source", "run_session"]
 
 log = logging.getLogger(__name__)
 
@@ -80,24 +82,45 @@ def resolve_source(
     return SourceChoice(cam.kind)
 
 
+def open_sim_source(
+    scenario: str, robots: Sequence[RobotConfig], poses: PoseProvider, **kwargs: Any
+) -> ShapeSource:
+    """Open the shape source of a simulation scenario, driven by the robots' true poses.
+
+    ``linear`` is built in (:class:`~tcmap_cli.control.sources.LinearSheetSource`);
+    ``oracle:NAME`` runs the simulator's scenario NAME with ground-truth correspondences
+    (:mod:`.oracle_source`, no camera or mapper). Any other name (a built-in scenario or a
+    scenario YAML) is the full pipeline, :class:`~tcmap_cli.control.sim_source.SimShapeSource`
+    (ARAP → render → perceive → TC map), built with ``SimShapeSource.from_scenario(scenario,
+    robots=robots, poses=poses, **kwargs)`` (``seed``, ``target``, ``log_dir``, …; the other
+    sources ignore what they do not use).
+    """
+    if scenario == "linear":
+        return LinearSheetSource(robots, poses, seed=int(kwargs.get("seed", 0)))
+    if scenario.startswith("oracle:"):
+        from tcmap_cli.control.oracle_source import ArapOracleSource
+
+        name = scenario[len("oracle:") :]
+        return ArapOracleSource.from_scenario(name, robots=robots, poses=poses)
+    from tcmap_cli.control.sim_source import SimShapeSource
+
+    return SimShapeSource.from_scenario(scenario, robots=robots, poses=poses, **kwargs)
+
+
 def _pipeline_source(
     frames: Callable[[], Iterator[object]], target: Path | None, what: str
 ) -> ShapeSource:
-    """Perception + time-consistent mapper over frames (interfaces of the project brief).
+    """Perception + time-consistent mapper over frames.
 
-    ``frames`` is only called once the target and the subsystems are known to be there.
+    ``frames`` is only called once the target is known to be there.
     """
+    from tcmap_cli.io import load_mesh
+    from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
+    from tcmap_cli.perception import MeshOptions, SegmentOptions, perceive
+
     if target is None:
         msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
         raise ConfigError(msg)
-    try:
-        from tcmap_cli.io import load_mesh
-        from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
-        from tcmap_cli.perception import MeshOptions, SegmentOptions, perceive
-    except ImportError as err:
-        msg = f"{what} needs the perception and mapping subsystems, missing in this build ({err})"
-        raise ConfigError(msg) from err
-
     opts = MapperOptions()
     mapper = TimeConsistentMapper(TargetModel.from_mesh(load_mesh(target), opts), opts)
     seg, mesh_opts = SegmentOptions(), MeshOptions()
@@ -105,11 +128,8 @@ def _pipeline_source(
 
 
 def _recording_frames(path: Path) -> Iterator[object]:
-    try:
-        from tcmap_cli.io import open_recording
-    except ImportError as err:
-        msg = f"{path}: --replay needs the recording reader, missing in this build ({err})"
-        raise ConfigError(msg) from err
+    from tcmap_cli.io import open_recording
+
     return iter(open_recording(path).frames())
 
 
@@ -174,7 +194,9 @@ def run_session(
         stack.callback(shape.close)
         run_log = RunLog(out_dir)
         stack.callback(run_log.close)
-        cell = stack.enter_context(RobotCell(config, run_log.trace))
+        cell = stack.enter_context(
+            RobotCell(config, run_log.trace, increment_frame=config.control.increment_frame)
+        )
         cell.connect()
         log.info("robots connected: %s", ", ".join(f"{r.name}@{r.port}" for r in config.robots))
         return run_control(shape, cell, config.control, run_log, stop)

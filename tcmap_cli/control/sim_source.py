@@ -35,12 +35,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.control.config import RobotConfig
 from tcmap_cli.control.handles import RobotHandles
-from tcmap_cli.control.loop import Observation
-from tcmap_cli.control.sources import PoseProvider
+from tcmap_cli.control.loop import Observation, PoseProvider
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.robot.config import RobotConfig
 
 __all__ = ["DEFAULT_RESOLUTION", "SimShapeSource", "scenario_target"]
 
@@ -268,14 +267,11 @@ class SimShapeSource:
         Raises
         ------
         ConfigError
-            If the simulator, perception or mapping subsystem is missing, or the scenario is
-            unknown; MeshError/InputError if the target mesh cannot be read.
+            If the scenario is unknown; MeshError/InputError if the target mesh cannot be
+            read.
         """
-        try:
-            from tcmap_cli.io import load_mesh
-            from tcmap_cli.sim.scenario import load_scenario
-        except ImportError as err:
-            msg = f"--sim {scenario} needs the simulator and the readers, missing ({err})"
-            raise ConfigError(msg) from err
+        from tcmap_cli.io import load_mesh
+        from tcmap_cli.sim.scenario import load_scenario
+
         mesh = load_mesh(target) if target is not None else None
         return cls(load_scenario(scenario), robots, poses, target=mesh, **kwargs)

@@ -3,38 +3,32 @@
 - :class:`LinearSheetSource`: a synthetic sheet whose points follow the grippers linearly; the
   built-in ``--sim linear`` scenario and the closed-loop tests use it with the stub robots.
 - :class:`PipelineShapeSource`: RGB-D frames → perception → time-consistent mapper, for a
-  recording replay or a live camera (built on the interfaces fixed in the project brief).
+  recording replay or a live camera.
 - :func:`realsense_frames`: live RGB-D frames from an Intel RealSense (optional pyrealsense2).
 
-The full ``--sim SCENARIO`` loop (ARAP object moved by the stubs' poses, rendered, perceived and
-mapped) plugs in as ``tcmap_cli.control.sim_source.SimShapeSource`` (see :func:`open_sim_source`).
+The simulator's sources are :mod:`.oracle_source` and :mod:`.sim_source`; which source a run
+uses is chosen in :mod:`.session`.
 """
 
 from __future__ import annotations
 
 import importlib
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.control.config import RobotConfig
-from tcmap_cli.control.loop import Observation, ShapeSource
-from tcmap_cli.control.pose import Pose
+from tcmap_cli.control.loop import Observation, PoseProvider
 from tcmap_cli.errors import ConfigError, FrameSkipped
+from tcmap_cli.robot.config import RobotConfig
 
 __all__ = [
     "LinearSheetSource",
     "PipelineShapeSource",
-    "PoseProvider",
-    "open_sim_source",
     "realsense_frames",
 ]
-
-#: true TCP pose of every robot by name (mm, its work-object frame), e.g. read from the stubs.
-PoseProvider = Callable[[], Mapping[str, Pose]]
 
 
 class LinearSheetSource:
@@ -226,35 +220,3 @@ def _realsense_stream(rs: Any, width: int, height: int, fps: int) -> Iterator[An
             k += 1
     finally:
         pipe.stop()
-
-
-def open_sim_source(
-    scenario: str, robots: Sequence[RobotConfig], poses: PoseProvider, **kwargs: Any
-) -> ShapeSource:
-    """Open the shape source of a simulation scenario, driven by the robots' true poses.
-
-    ``linear`` is built in (:class:`LinearSheetSource`); ``oracle:NAME`` runs the simulator's
-    scenario NAME with ground-truth correspondences (:mod:`.oracle_source`, no camera or
-    mapper). Any other name (a built-in scenario or a scenario YAML) is the full pipeline,
-    :class:`tcmap_cli.control.sim_source.SimShapeSource` (ARAP → render → perceive → TC map),
-    built with ``SimShapeSource.from_scenario(scenario, robots=robots, poses=poses, **kwargs)``
-    (``seed``, ``target``, ``log_dir``, …; the other sources ignore what they do not use).
-    """
-    if scenario == "linear":
-        return LinearSheetSource(robots, poses, seed=int(kwargs.get("seed", 0)))
-    if scenario.startswith("oracle:"):
-        from tcmap_cli.control.oracle_source import ArapOracleSource
-
-        return ArapOracleSource.from_scenario(
-            scenario[len("oracle:") :], robots=robots, poses=poses
-        )
-    try:
-        mod = importlib.import_module("tcmap_cli.control.sim_source")
-    except ImportError as err:
-        msg = (
-            f"simulation scenario {scenario!r} needs the simulator integration "
-            "(tcmap_cli.control.sim_source), which this build does not have; "
-            "use --sim linear for the built-in synthetic sheet"
-        )
-        raise ConfigError(msg) from err
-    return mod.SimShapeSource.from_scenario(scenario, robots=robots, poses=poses, **kwargs)

@@ -4,14 +4,10 @@ import numpy as np
 import pytest
 import yaml
 
-from tcmap_cli.control.config import (
-    OnExceed,
-    example_config_text,
-    load_config,
-    parse_config,
-)
-from tcmap_cli.control.pose import IncrementFrame
+from tcmap_cli.control.config import example_config_text, load_config, parse_config
 from tcmap_cli.errors import ConfigError
+from tcmap_cli.robot.config import OnExceed
+from tcmap_cli.robot.pose import IncrementFrame
 
 
 @pytest.fixture

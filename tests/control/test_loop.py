@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 import yaml
 
-from tcmap_cli.control.cell import RobotCell
-from tcmap_cli.control.config import OnExceed, example_config_text, parse_config
+from tcmap_cli.control.config import example_config_text, parse_config
 from tcmap_cli.control.law import StopReason
 from tcmap_cli.control.loop import Observation, RunLog, run_control
-from tcmap_cli.control.pose import pose_difference
 from tcmap_cli.control.sources import LinearSheetSource
-from tcmap_cli.control.stub import Fault, run_stubs
 from tcmap_cli.errors import ControlError, MappingError
+from tcmap_cli.robot.cell import RobotCell
+from tcmap_cli.robot.config import OnExceed
+from tcmap_cli.robot.pose import pose_difference
+from tcmap_cli.robot.stub import Fault, run_stubs
 
 
 @pytest.fixture

@@ -18,13 +18,18 @@ pytest.importorskip("tcmap_cli.sim.arap", reason="the simulator subsystem is not
 from tcmap_cli.cli.main import cli
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.law import StopReason
-from tcmap_cli.control.pose import Pose, pose_difference
-from tcmap_cli.control.session import resolve_source, run_session, with_max_iterations
+from tcmap_cli.control.session import (
+    open_sim_source,
+    resolve_source,
+    run_session,
+    with_max_iterations,
+)
 from tcmap_cli.control.sim_source import SimShapeSource, scenario_target
-from tcmap_cli.control.sources import LinearSheetSource, open_sim_source
-from tcmap_cli.control.stub import Fault
+from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError
 from tcmap_cli.io import load_mesh
+from tcmap_cli.robot.pose import Pose, pose_difference
+from tcmap_cli.robot.stub import Fault
 from tcmap_cli.sim import load_scenario, to_camera
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data"

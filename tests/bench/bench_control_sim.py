@@ -1,6 +1,6 @@
 """Benchmark (not collected by pytest): the full simulated closed loop and a fault-injection run.
 
-    OMP_NUM_THREADS=1 python tests/control/bench_sim_loop.py [--seeds 0 1 2] [--fault-after 15]
+    OMP_NUM_THREADS=1 python tests/bench/bench_control_sim.py [--seeds 0 1 2] [--fault-after 15]
 
 Runs ``sample_data/irb120.yaml`` (scenario sheet-bend: ARAP → render 424×240 → perceive → TC
 map → control law → MoveL over loopback to stub robots) once per seed and prints the error
@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from tcmap_cli.control.cell import RobotCell
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.loop import RunLog, run_control
 from tcmap_cli.control.sim_source import SimShapeSource
-from tcmap_cli.control.stub import Fault, run_stubs
+from tcmap_cli.robot.cell import RobotCell
+from tcmap_cli.robot.stub import Fault, run_stubs
 
 YAML = Path(__file__).resolve().parents[2] / "sample_data" / "irb120.yaml"
 STAGES = ("arap", "render", "perceive", "map", "law", "move", "observe", "total")

@@ -1,7 +1,7 @@
 """Fake open_abb servers on 127.0.0.1, one per robot, for tests and simulation.
 
 Each :class:`StubRobot` follows SERVER.mod: it parses requests with the server's ``ParseMsg``
-rules (:func:`~tcmap_cli.control.protocol.rapid_parse`), answers byte-exact replies, and holds
+rules (:func:`~tcmap_cli.robot.protocol.rapid_parse`), answers byte-exact replies, and holds
 the flange pose, tool, work object, speed and zone. Like RAPID it serves one client at a time,
 starts with an identity tool and work object, answers nothing to 99 (and waits for the next
 client), and drops the connection where the controller would raise an error (more than 10
@@ -29,19 +29,20 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
-from tcmap_cli.control.config import ControlConfig, is_loopback
-from tcmap_cli.control.pose import Pose, pose_difference
-from tcmap_cli.control.protocol import (
+from tcmap_cli.errors import ConfigError
+from tcmap_cli.robot.config import CellConfig, is_loopback
+from tcmap_cli.robot.pose import Pose, pose_difference
+from tcmap_cli.robot.protocol import (
     MAX_REQUEST_CHARS,
     Code,
     format_pose_data,
     format_reply,
     rapid_parse,
 )
-from tcmap_cli.errors import ConfigError
 
 __all__ = [
     "FAULT_KINDS",
@@ -54,6 +55,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: any cell config (e.g. a whole control config): run_stubs gives back the same type.
+C = TypeVar("C", bound=CellConfig)
 
 FAULT_KINDS = ("split", "merge", "delay", "drop", "bad", "silent")
 
@@ -414,13 +418,13 @@ def flange_for(home: Pose, tool: Pose, work_object: Pose) -> Pose:
 
 @contextlib.contextmanager
 def run_stubs(
-    config: ControlConfig,
+    config: C,
     *,
     ephemeral: bool = False,
     motion_time_scale: float = 0.0,
     faults: Mapping[str, Sequence[Fault]] | None = None,
     replay: str | Path | None = None,
-) -> Iterator[tuple[ControlConfig, dict[str, StubRobot]]]:
+) -> Iterator[tuple[C, dict[str, StubRobot]]]:
     """Start one stub per robot of ``config`` (each at its home pose) and stop them after.
 
     Yields the config with the ports actually bound (``ephemeral=True`` binds every stub to a
@@ -446,12 +450,12 @@ def run_stubs(
 
 
 def serve_stubs(
-    config: ControlConfig,
+    config: C,
     *,
     duration_s: float | None = None,
     motion_time_scale: float = 0.0,
     replay: str | Path | None = None,
-    on_ready: Callable[[ControlConfig], None] | None = None,
+    on_ready: Callable[[C], None] | None = None,
     stop: threading.Event | None = None,
 ) -> None:
     """Run the stubs of ``config`` until ``duration_s`` passes, ``stop`` is set, or Ctrl-C.

@@ -1,6 +1,6 @@
 """Benchmark (not collected by pytest): the loopback closed loop and a fault-injection run.
 
-    OMP_NUM_THREADS=1 python tests/control/bench_loop.py [--repeats 5]
+    OMP_NUM_THREADS=1 python tests/bench/bench_control_loop.py [--repeats 5]
 
 Runs the example irb120.yaml against stub robots on 127.0.0.1 with the built-in linear sheet
 (M = 64 points), and prints the error reduction, the control rate and per-stage medians; then
@@ -18,11 +18,11 @@ from pathlib import Path
 
 import yaml
 
-from tcmap_cli.control.cell import RobotCell
 from tcmap_cli.control.config import example_config_text, parse_config
 from tcmap_cli.control.loop import RunLog, run_control
 from tcmap_cli.control.sources import LinearSheetSource
-from tcmap_cli.control.stub import Fault, run_stubs
+from tcmap_cli.robot.cell import RobotCell
+from tcmap_cli.robot.stub import Fault, run_stubs
 
 
 def one_run(config, out: Path, faults=None):

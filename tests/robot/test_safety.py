@@ -4,22 +4,17 @@ import numpy as np
 import pytest
 import yaml
 
-from tcmap_cli.control.config import (
-    OnExceed,
-    SpeedConfig,
-    StepLimits,
-    example_config_text,
-    parse_config,
-)
-from tcmap_cli.control.pose import Pose
-from tcmap_cli.control.safety import (
+from tcmap_cli.control.config import example_config_text, parse_config
+from tcmap_cli.errors import ControlError
+from tcmap_cli.robot.config import OnExceed, SpeedConfig, StepLimits
+from tcmap_cli.robot.pose import Pose
+from tcmap_cli.robot.safety import (
     check_separation,
     check_speed,
     check_target,
     limit_action,
     segment_point_distance,
 )
-from tcmap_cli.errors import ControlError
 
 
 @pytest.fixture

@@ -11,9 +11,9 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tcmap_cli.control.config import OnExceed, RobotConfig, SafetyConfig, SpeedConfig, StepLimits
-from tcmap_cli.control.pose import Pose, pose_difference
 from tcmap_cli.errors import ControlError
+from tcmap_cli.robot.config import OnExceed, RobotConfig, SafetyConfig, SpeedConfig, StepLimits
+from tcmap_cli.robot.pose import Pose, pose_difference
 
 __all__ = [
     "check_separation",

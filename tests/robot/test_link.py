@@ -4,9 +4,9 @@ import time
 import numpy as np
 import pytest
 
-from tcmap_cli.control.link import LinkState, LinkTimeouts, RobotLink
-from tcmap_cli.control.pose import Pose
 from tcmap_cli.errors import RobotLinkError
+from tcmap_cli.robot.link import LinkState, LinkTimeouts, RobotLink
+from tcmap_cli.robot.pose import Pose
 
 FAST = LinkTimeouts(connect_s=2.0, reply_s=1.0, motion_s=0.5, settle_s=0.03)
 POSE = b"3 1 302.00 -0.50 558.00 0.707 0.000 0.707 0.000"

@@ -29,8 +29,8 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from tcmap_cli.control.pose import Pose
 from tcmap_cli.errors import ControlError, RobotLinkError
+from tcmap_cli.robot.pose import Pose
 
 __all__ = [
     "MAX_REQUEST_CHARS",

@@ -15,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tcmap_cli.control.config import ControlConfig, RobotConfig
-from tcmap_cli.control.link import LinkState, RobotLink, TraceSink
-from tcmap_cli.control.pose import Pose, compose_increment, pose_difference
-from tcmap_cli.control.protocol import format_pose_params
-from tcmap_cli.control.safety import check_separation, check_speed, check_target, limit_action
 from tcmap_cli.errors import ControlError, RobotLinkError
+from tcmap_cli.robot.config import CellConfig, RobotConfig
+from tcmap_cli.robot.link import LinkState, RobotLink, TraceSink
+from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
+from tcmap_cli.robot.protocol import format_pose_params
+from tcmap_cli.robot.safety import check_separation, check_speed, check_target, limit_action
 
 __all__ = ["MovePlan", "RobotCell"]
 
@@ -48,14 +48,23 @@ class MovePlan:
 
 
 class RobotCell:
-    """The robots of a :class:`ControlConfig`, with their nominal poses.
+    """The robots of a :class:`CellConfig`, with their nominal poses.
 
     The nominal pose of a robot is the last target it reached (checked against the pose read
     back); increments are composed on it, so the 2-decimal pose replies do not accumulate.
+    ``increment_frame`` says in which frame an action's increment is given (work object or
+    tool).
     """
 
-    def __init__(self, config: ControlConfig, trace: TraceSink | None = None) -> None:
+    def __init__(
+        self,
+        config: CellConfig,
+        trace: TraceSink | None = None,
+        *,
+        increment_frame: IncrementFrame = IncrementFrame.WOBJ,
+    ) -> None:
         self.config = config
+        self.increment_frame = increment_frame
         self.links: dict[str, RobotLink] = {
             r.name: RobotLink(r.name, r.host, r.port, r.timeouts, trace) for r in config.robots
         }
@@ -124,7 +133,7 @@ class RobotCell:
         ------
         ControlError
             If the cell is halted, or the action/target breaks a limit (see
-            :mod:`tcmap_cli.control.safety`).
+            :mod:`tcmap_cli.robot.safety`).
         """
         if self.halted is not None:
             msg = f"robot cell is halted ({self.halted}): no motion is sent"
@@ -135,7 +144,7 @@ class RobotCell:
             raise ControlError(msg)
         u_lim, clamped = limit_action(u, cfg.step_limits, robot)
         current = self.nominal[robot]
-        target = compose_increment(current, u_lim, self.config.control.increment_frame)
+        target = compose_increment(current, u_lim, self.increment_frame)
         # check exactly what goes on the wire: the request's 3 / 6 decimals
         params, decimals = format_pose_params(target)
         target = Pose.from_values([round(v, d) for v, d in zip(params, decimals, strict=True)])

@@ -7,10 +7,10 @@ import pytest
 import yaml
 
 from tcmap_cli.control.config import example_config_text, parse_config
-from tcmap_cli.control.link import LinkState, LinkTimeouts, RobotLink
-from tcmap_cli.control.pose import Pose, pose_difference
-from tcmap_cli.control.stub import Fault, StubRobot, load_replay, run_stubs
 from tcmap_cli.errors import ConfigError, RobotLinkError
+from tcmap_cli.robot.link import LinkState, LinkTimeouts, RobotLink
+from tcmap_cli.robot.pose import Pose, pose_difference
+from tcmap_cli.robot.stub import Fault, StubRobot, load_replay, run_stubs
 
 FAST = LinkTimeouts(connect_s=2.0, reply_s=1.0, motion_s=0.5, settle_s=0.05)
 

@@ -21,8 +21,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from tcmap_cli.control.pose import Pose
-from tcmap_cli.control.protocol import (
+from tcmap_cli.errors import ControlError, RobotLinkError
+from tcmap_cli.robot.pose import Pose
+from tcmap_cli.robot.protocol import (
     Code,
     Reply,
     ScanStatus,
@@ -32,7 +33,6 @@ from tcmap_cli.control.protocol import (
     parse_robot_info,
     scan_reply,
 )
-from tcmap_cli.errors import ControlError, RobotLinkError
 
 __all__ = ["LinkState", "LinkTimeouts", "RobotInfo", "RobotLink", "TraceSink"]
 
@@ -366,7 +366,7 @@ class RobotLink:
     def move_linear(self, target: Pose) -> None:
         """Code 01: MoveL to an absolute target; returns when the server reports it finished.
 
-        The caller is responsible for safety checks (:mod:`tcmap_cli.control.safety`). On any
+        The caller is responsible for safety checks (:mod:`tcmap_cli.robot.safety`). On any
         fault the link is UNKNOWN and the move is never re-sent.
         """
         params, decs = format_pose_params(target)

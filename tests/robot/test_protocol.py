@@ -3,8 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from tcmap_cli.control.pose import IncrementFrame, Pose, compose_increment, pose_difference
-from tcmap_cli.control.protocol import (
+from tcmap_cli.errors import ControlError, RobotLinkError
+from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
+from tcmap_cli.robot.protocol import (
     Code,
     ScanStatus,
     format_pose_data,
@@ -16,7 +17,6 @@ from tcmap_cli.control.protocol import (
     rapid_parse,
     scan_reply,
 )
-from tcmap_cli.errors import ControlError, RobotLinkError
 
 POSE_REPLY = b"3 1 302.00 -0.50 558.00 0.707 0.000 0.707 0.000"
 

@@ -1,0 +1,36 @@
+"""The robot package knows nothing of shape control, and control's sources form no cycle."""
+
+import ast
+from pathlib import Path
+
+import tcmap_cli
+
+PKG = Path(tcmap_cli.__file__).parent
+
+
+def _imports(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_robot_never_imports_control():
+    bad = {
+        f"{p.name}: {m}"
+        for p in (PKG / "robot").glob("*.py")
+        for m in _imports(p)
+        if m.startswith("tcmap_cli.control")
+    }
+    assert not bad
+
+
+def test_sources_import_no_simulation_source():
+    # the simulation sources build on sources' values; the factory lives in the session
+    sources = _imports(PKG / "control" / "sources.py")
+    assert not {m for m in sources if m.endswith(("sim_source", "oracle_source", "session"))}
+    for name in ("sim_source.py", "oracle_source.py"):
+        assert "tcmap_cli.control.sources" not in _imports(PKG / "control" / name)

@@ -20,7 +20,7 @@ robots:
   - name: left
     host: 127.0.0.1              # the controller's address (192.168.125.1 on a real IRB120)
     port: 5000                   # SERVER.mod's serverPort; 0 = any free port (stubs only)
-    robot_type: "120"            # must appear in the type the controller reports (code 98)
+    robot_type: "120"            # model the controller reports (code 98 "IRB 120-3/0.6"), exact
     tool: {position_mm: [0, 0, 120], quaternion_wxyz: [1, 0, 0, 0]}        # TCP on the flange
     work_object: {position_mm: [0, 400, 0], quaternion_wxyz: [1, 0, 0, 0]} # table in the base
     # wobj_in_world: {position_mm: [0, 0, 0], quaternion_wxyz: [1, 0, 0, 0]}  # default identity

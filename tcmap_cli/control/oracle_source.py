@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation, PoseProvider
 from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.sim.run import scenario_target, to_camera
 
 __all__ = ["ArapOracleSource"]
 
@@ -35,7 +36,6 @@ class ArapOracleSource:
     scenario : the simulator's ``Scenario`` (``tcmap_cli.sim.scenario``).
     robots : the robots; as many as the scenario has grippers.
     poses : the robots' true TCP poses now (mm, work-object frames), e.g. from the stubs.
-    target_steps : ARAP steps along the scenario's motion to reach its target configuration.
     """
 
     def __init__(
@@ -43,8 +43,6 @@ class ArapOracleSource:
         scenario: Any,
         robots: Sequence[RobotConfig],
         poses: PoseProvider,
-        *,
-        target_steps: int = 20,
     ) -> None:
         from tcmap_cli.sim.arap import ArapModel
 
@@ -55,23 +53,12 @@ class ArapOracleSource:
         self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
         self.centres = self.handles.centres  # (G, 3) m, world
         self.model = ArapModel(scenario.rest, [g.vertex_ids for g in grippers])
-        # target: follow the scenario's own motion to s = 1 (warm-started ARAP steps)
-        cur, prev = None, None
-        for s in np.linspace(0.0, 1.0, target_steps + 1)[1:]:
-            t = scenario.transforms(float(s))[self.handles.order]
-            cur = self.model.solve(t, cur, prev)
-            prev = t
-        assert cur is not None
-        self.target_world = cur  # (n, 3) m, world
+        self.target_world = scenario_target(scenario)  # (n, 3) m, world
         self._current: NDArray[np.float64] | None = None
         self._prev_t: NDArray[np.float64] | None = None
 
     def _transforms(self) -> NDArray[np.float64]:
         return self.handles.transforms(self._poses())
-
-    def _to_camera(self, pts: NDArray[np.float64]) -> NDArray[np.float64]:
-        r, t = self.camera_pose[:3, :3], self.camera_pose[:3, 3]
-        return (pts - t) @ r
 
     def observe(self) -> Observation:
         """Solve ARAP for the robots' poses now; points and error in the camera frame."""
@@ -79,8 +66,8 @@ class ArapOracleSource:
         t = self._transforms()
         self._current = self.model.solve(t, self._current, self._prev_t)
         self._prev_t = t
-        x = self._to_camera(self._current)
-        y = self._to_camera(self.target_world)
+        x = to_camera(self._current, self.camera_pose)
+        y = to_camera(self.target_world, self.camera_pose)
         ms = 1000 * (time.perf_counter() - t0)
         return Observation(x, (x - y).reshape(-1), time.time(), {"arap": ms})
 

@@ -40,37 +40,14 @@ from tcmap_cli.control.loop import Observation, PoseProvider
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.sim.run import scenario_target, to_camera
 
-__all__ = ["DEFAULT_RESOLUTION", "SimShapeSource", "scenario_target"]
+__all__ = ["DEFAULT_RESOLUTION", "SimShapeSource"]
 
 log = logging.getLogger(__name__)
 
 #: (width, height) of the simulated camera: a D415 mode, small enough for ~10 Hz loops.
 DEFAULT_RESOLUTION = (424, 240)
-
-
-def _to_camera(points: NDArray[np.float64], camera_pose: NDArray[np.float64]) -> NDArray:
-    """(n, 3) points from the world frame to the camera optical frame (pose camera-to-world)."""
-    return (points - camera_pose[:3, 3]) @ camera_pose[:3, :3]
-
-
-def scenario_target(scenario: Any, *, max_iter: int = 10) -> NDArray[np.float64]:
-    """(n, 3) float64 m, world frame: the scenario's last configuration, as ``tcmap simulate``.
-
-    The ARAP object is followed along the scenario's ``frames`` steps, warm-started, with the
-    simulator's iteration count, so the result is ``target.ply`` of ``tcmap simulate`` (moved
-    to the world frame).
-    """
-    from tcmap_cli.sim.arap import ArapModel
-
-    model = ArapModel(scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=max_iter)
-    k_total = int(scenario.frames)
-    current, prev = scenario.rest.vertices, None
-    for k in range(1, k_total):
-        t = scenario.transforms(k / (k_total - 1))
-        current = model.solve(t, current, prev)
-        prev = t
-    return current
 
 
 class SimShapeSource:
@@ -82,7 +59,7 @@ class SimShapeSource:
     robots : the robots (as many as the scenario has grippers; matched by name or order).
     poses : the robots' true TCP poses now (mm, work-object frames), e.g. from the stubs.
     target : the target mesh (metres, camera optical frame); None = the scenario's last
-        configuration (:func:`scenario_target`).
+        configuration (:func:`tcmap_cli.sim.scenario_target`).
     resolution : (width, height) of the simulated D415-like camera.
     render_options : the renderer's sensor model (``tcmap_cli.sim.RenderOptions``).
     mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None).
@@ -130,7 +107,7 @@ class SimShapeSource:
         self.faces = scenario.rest.faces
         self.true_target: NDArray[np.float64] | None = None  # (n, 3) m, camera frame
         if target is None:
-            self.true_target = _to_camera(scenario_target(scenario), self.camera_pose)
+            self.true_target = to_camera(scenario_target(scenario), self.camera_pose)
             target = Mesh(self.true_target, self.faces)
         elif target.n_vertices == scenario.rest.n_vertices:
             # a mesh of the same object (e.g. target.ply): ground truth stays comparable
@@ -233,7 +210,7 @@ class SimShapeSource:
     ) -> Observation:
         true_norm = float("nan")
         if self.true_target is not None:
-            now = _to_camera(self._current, self.camera_pose)
+            now = to_camera(self._current, self.camera_pose)
             true_norm = float(np.linalg.norm(now - self.true_target))
             self.true_error_norms.append(true_norm)
         if self._sim_log is not None:

@@ -20,7 +20,13 @@ from tcmap_cli.robot.config import CellConfig, RobotConfig
 from tcmap_cli.robot.link import LinkState, RobotLink, TraceSink
 from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
 from tcmap_cli.robot.protocol import format_pose_params
-from tcmap_cli.robot.safety import check_separation, check_speed, check_target, limit_action
+from tcmap_cli.robot.safety import (
+    check_robot_type,
+    check_separation,
+    check_speed,
+    check_target,
+    limit_action,
+)
 
 __all__ = ["MovePlan", "RobotCell"]
 
@@ -103,15 +109,7 @@ class RobotCell:
             link = self.links[r.name]
             link.connect()
             info = link.robot_info()
-            if (
-                r.robot_type.replace(" ", "").lower()
-                not in info.robot_type.replace(" ", "").lower()
-            ):
-                msg = (
-                    f"robot {r.name} at {r.host}:{r.port} reports type {info.robot_type!r}, "
-                    f"expected {r.robot_type!r}"
-                )
-                raise ControlError(msg)
+            check_robot_type(r.robot_type, info.robot_type, f"{r.name} at {r.host}:{r.port}")
             link.set_tool(r.tool)
             link.set_work_object(r.work_object)
             link.set_speed(r.speed.tcp_mm_s, r.speed.ori_deg_s)

@@ -6,6 +6,7 @@ Every refusal raises :class:`~tcmap_cli.errors.ControlError` naming the robot an
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable
 
 import numpy as np
@@ -16,6 +17,7 @@ from tcmap_cli.robot.config import OnExceed, RobotConfig, SafetyConfig, SpeedCon
 from tcmap_cli.robot.pose import Pose, pose_difference
 
 __all__ = [
+    "check_robot_type",
     "check_separation",
     "check_speed",
     "check_target",
@@ -140,4 +142,31 @@ def check_speed(speed: SpeedConfig, safety: SafetyConfig, robot: str = "robot") 
             f"robot {robot}: speed {speed.tcp_mm_s:g} mm/s / {speed.ori_deg_s:g} deg/s is over "
             f"the cap {safety.max_tcp_speed_mm_s:g} mm/s / {safety.max_ori_speed_deg_s:g} deg/s"
         )
+        raise ControlError(msg)
+
+
+#: "IRB 120-3/0.6" → model "120", variant "3/0.6" (code 98's type; the "IRB" is optional).
+_ROBOT_TYPE = re.compile(r"^\s*(?:IRB)?\s*([0-9]+[A-Z]*)\s*(?:-\s*(\S+))?\s*$", re.IGNORECASE)
+
+
+def check_robot_type(expected: str, reported: str, robot: str = "robot") -> None:
+    """Refuse a robot whose reported type (code 98) is not the expected model.
+
+    The model must match exactly: ``120`` (or ``IRB 120``) accepts ``IRB 120-3/0.6`` but not
+    ``IRB 1200-5/0.9`` nor ``IRB 120T-3/0.6``; an expected type with a variant
+    (``120-3/0.6``) must match the variant too. Case and spaces are ignored.
+
+    Raises
+    ------
+    ControlError
+        If either type cannot be read as ``[IRB] MODEL[-VARIANT]`` or they differ.
+    """
+    want, got = _ROBOT_TYPE.match(expected), _ROBOT_TYPE.match(reported)
+    ok = want is not None and got is not None
+    if ok and want is not None and got is not None:
+        ok = want[1].upper() == got[1].upper()
+        if want[2] is not None:
+            ok = ok and (got[2] or "").upper() == want[2].upper()
+    if not ok:
+        msg = f"robot {robot} reports type {reported!r}, expected {expected!r}"
         raise ControlError(msg)

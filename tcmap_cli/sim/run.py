@@ -29,6 +29,8 @@ __all__ = [
     "START_STAMP",
     "SimFrame",
     "SimSummary",
+    "deform_along",
+    "scenario_target",
     "simulate",
     "to_camera",
     "write_simulation",
@@ -125,6 +127,46 @@ def _edge_strain(mesh: Mesh, vertices: NDArray[np.float64]) -> NDArray[np.float6
     return np.abs(np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1) / l0 - 1.0)
 
 
+def deform_along(
+    scenario: Scenario, frames: int | None = None, *, max_iter: int = 10
+) -> Iterator[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """Follow the scenario's motion with the ARAP object, frame after frame, warm-started.
+
+    Frame k is at normalised time k / (K - 1) (K = ``frames``, default the scenario's): frame 0
+    is the rest shape, the last frame the target configuration.
+
+    Yields
+    ------
+    transforms : (G, 4, 4) float64, the grippers' rigid motions from rest (world, metres),
+        scenario order.
+    vertices : (n, 3) float64, metres, world frame: the object at frame k.
+    """
+    k_total = int(frames if frames is not None else scenario.frames)
+    if k_total < 2:
+        msg = f"frames must be ≥ 2, got {k_total}"
+        raise SimulationError(msg)
+    model = ArapModel(scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=max_iter)
+    current, prev_t = scenario.rest.vertices, None
+    for k in range(k_total):
+        transforms = scenario.transforms(k / (k_total - 1))
+        if k > 0:
+            current = model.solve(transforms, current, prev_t)
+        prev_t = transforms
+        yield transforms, current
+
+
+def scenario_target(scenario: Scenario, *, max_iter: int = 10) -> NDArray[np.float64]:
+    """(n, 3) float64 m, world frame: the scenario's last configuration.
+
+    The same object as the last frame of :func:`simulate` (``target.ply`` of ``tcmap
+    simulate``, there in the camera frame).
+    """
+    current = scenario.rest.vertices
+    for _, current in deform_along(scenario, max_iter=max_iter):  # noqa: B007
+        pass
+    return current
+
+
 def simulate(
     scenario: Scenario,
     camera: PinholeCamera | None = None,
@@ -140,19 +182,9 @@ def simulate(
     target configuration. ``frames`` overrides the scenario's K.
     """
     camera = camera or d415_camera()
-    k_total = int(frames if frames is not None else scenario.frames)
-    if k_total < 2:
-        msg = f"frames must be ≥ 2, got {k_total}"
-        raise SimulationError(msg)
-    model = ArapModel(scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=max_iter)
     renderer = Renderer(camera, scenario.camera_pose, options)
     names = [g.name for g in scenario.grippers]
-    current, prev_t = scenario.rest.vertices, None
-    for k in range(k_total):
-        transforms = scenario.transforms(k / (k_total - 1))
-        if k > 0:
-            current = model.solve(transforms, current, prev_t)
-        prev_t = transforms
+    for k, (transforms, current) in enumerate(deform_along(scenario, frames, max_iter=max_iter)):
         mesh = Mesh(current, scenario.rest.faces)
         occ = [
             o.mesh(transforms[names.index(o.attach)] if o.attach else None)

@@ -2,14 +2,14 @@
 
 import json
 
-import pytest
+import numpy as np
 import yaml
 from click.testing import CliRunner
 
-pytest.importorskip("tcmap_cli.sim.arap", reason="the simulator subsystem is not merged")
-pytest.importorskip("tcmap_cli.sim.scenario", reason="the simulator subsystem is not merged")
-
 from tcmap_cli.cli.main import cli
+from tcmap_cli.control.config import parse_config
+from tcmap_cli.control.oracle_source import ArapOracleSource
+from tcmap_cli.sim import load_scenario, simulate, to_camera
 
 
 def robot(name, x, box_x):
@@ -43,3 +43,16 @@ def test_oracle_sheet_bend_closed_loop(tmp_path):
     summary = json.loads(res.stdout)
     assert summary["reduction"] >= 0.6, summary
     assert summary["n_moves_sent"] == 12 + 40
+
+
+def test_oracle_aims_at_the_simulators_last_frame():
+    # the same target as `tcmap simulate` (its last frame), so oracle and full sim agree
+    safety = {"min_tool_distance_mm": 60, "max_tcp_speed_mm_s": 100, "max_ori_speed_deg_s": 45}
+    robots = [robot("left", -150, (-230, -60)), robot("right", 150, (60, 230))]
+    cfg = parse_config({"safety": safety, "robots": robots}, "sheet.yaml")
+    scenario = load_scenario("sheet-bend")
+    poses = {r.name: r.home for r in cfg.robots}
+    src = ArapOracleSource(scenario, cfg.robots, lambda: poses)
+    *_, last = simulate(scenario, frames=scenario.frames)
+    y = to_camera(src.target_world, scenario.camera_pose)
+    assert np.abs(y - last.vertices).max() < 1e-9

@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-pytest.importorskip("tcmap_cli.sim.arap", reason="the simulator subsystem is not merged")
-
 from tcmap_cli.cli.main import cli
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.law import StopReason
@@ -24,13 +22,13 @@ from tcmap_cli.control.session import (
     run_session,
     with_max_iterations,
 )
-from tcmap_cli.control.sim_source import SimShapeSource, scenario_target
+from tcmap_cli.control.sim_source import SimShapeSource
 from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError
 from tcmap_cli.io import load_mesh
 from tcmap_cli.robot.pose import Pose, pose_difference
 from tcmap_cli.robot.stub import Fault
-from tcmap_cli.sim import load_scenario, to_camera
+from tcmap_cli.sim import load_scenario, scenario_target, to_camera
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data"
 YAML = SAMPLE / "irb120.yaml"

@@ -22,9 +22,11 @@ from tcmap_cli.sim.run import (
 )
 from tcmap_cli.sim.scenario import (
     SCENARIOS,
+    Distractor,
     GripperSpec,
     Occluder,
     Scenario,
+    SceneLook,
     Waypoint,
     load_scenario,
     min_jerk,
@@ -39,6 +41,7 @@ __all__ = [
     "SCENARIOS",
     "START_STAMP",
     "ArapModel",
+    "Distractor",
     "GripperSpec",
     "Occluder",
     "PinholeCamera",
@@ -46,6 +49,7 @@ __all__ = [
     "Renderer",
     "Rendering",
     "Scenario",
+    "SceneLook",
     "SimFrame",
     "SimSummary",
     "Waypoint",

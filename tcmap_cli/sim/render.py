@@ -10,7 +10,8 @@ Sensor model (scaled by ``RenderOptions.noise``; 0 gives ideal images):
   with the square of the distance; a D415 has ≈ 1–2 mm at 1 m),
 - dropouts: pixels seen at grazing angles are lost (always below ``dropout_cos[0]`` of the
   incidence cosine, with a linear ramp up to ``dropout_cos[1]``) plus random speckle dropouts,
-- colour: Lambertian shading of a uniform colour plus Gaussian pixel noise.
+- colour: Lambertian shading of a uniform colour per surface (object, table, occluders, static
+  distractors each with their own colour) plus Gaussian pixel noise.
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ class RenderOptions:
         Ambient share of the shading, in [0, 1].
     light_dir : (3,) float
         Direction towards the light, world frame (normalised on use).
+    light_intensity : float
+        Scales the diffuse term: shade = ambient + (1 - ambient) · intensity · max(0, n·l),
+        colours clipped to 255.
     table_z : float | None, metres
         Height of the table plane (world z); None renders no table.
     table_half_size : float, metres
@@ -67,12 +71,22 @@ class RenderOptions:
     background_rgb: tuple[int, int, int] = (20, 20, 20)
     ambient: float = 0.35
     light_dir: tuple[float, float, float] = (0.3, -0.5, 1.0)
+    light_intensity: float = 1.0
     table_z: float | None = 0.0
     table_half_size: float = 2.0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.noise) and self.noise >= 0):
             msg = f"noise must be a number ≥ 0, got {self.noise}"
+            raise SimulationError(msg)
+        if not (np.isfinite(self.light_intensity) and self.light_intensity >= 0):
+            msg = f"light_intensity must be a number ≥ 0, got {self.light_intensity}"
+            raise SimulationError(msg)
+        if not 0 <= self.ambient <= 1:
+            msg = f"ambient must be in [0, 1], got {self.ambient}"
+            raise SimulationError(msg)
+        if not np.linalg.norm(self.light_dir) > 1e-9:
+            msg = f"light_dir must not be zero, got {self.light_dir}"
             raise SimulationError(msg)
         lo, hi = self.dropout_cos
         if not 0 <= lo <= hi <= 1:
@@ -179,8 +193,13 @@ class Renderer:
         obj: Mesh,
         occluders: Sequence[Mesh] = (),
         rng: np.random.Generator | None = None,
+        props: Sequence[tuple[Mesh, tuple[int, int, int]]] = (),
     ) -> Rendering:
-        """Render ``obj`` (world frame, metres) with optional occluding meshes (world frame)."""
+        """Render ``obj`` (world frame, metres) with occluders and coloured props (world frame).
+
+        ``occluders`` take ``options.occluder_rgb``; each of ``props`` is a (mesh, 8-bit RGB)
+        pair, e.g. a static distractor object with its own colour.
+        """
         import open3d as o3d
 
         opts = self.options
@@ -199,6 +218,7 @@ class Renderer:
         table_id = add(self._table) if self._table is not None else -1
         for occ in occluders:
             add(occ)
+        prop_ids = [add(mesh) for mesh, _ in props]
         hit = scene.cast_rays(o3d.core.Tensor(self._rays))
         # float32 throughout the per-pixel work (it dominates the frame time at 640×480).
         t = hit["t_hit"].numpy()
@@ -209,6 +229,8 @@ class Renderer:
         label[valid] = 1
         label[valid & (gid == table_id)] = 2
         label[mask] = 3
+        for k, pid in enumerate(prop_ids):  # 4 + k: the k-th prop
+            label[valid & (gid == pid)] = 4 + k
 
         # Shading normals: smooth with sharp creases on the object, geometric elsewhere.
         n_geo = hit["primitive_normals"].numpy()
@@ -222,11 +244,13 @@ class Renderer:
         # Two-sided Lambert: flip normals that face away from the camera.
         view = np.einsum("hwc,hwc->hw", normals, self._dir_unit)
         lit = np.einsum("hwc,c->hw", normals, self._light) * np.where(view > 0, -1.0, 1.0)
-        shade = opts.ambient + (1.0 - opts.ambient) * np.clip(lit, 0.0, 1.0)
+        diffuse = (1.0 - opts.ambient) * opts.light_intensity
+        shade = opts.ambient + diffuse * np.clip(lit, 0.0, 1.0)
         shade[~valid] = 1.0
 
         palette = np.array(
-            [opts.background_rgb, opts.occluder_rgb, opts.table_rgb, opts.object_rgb],
+            [opts.background_rgb, opts.occluder_rgb, opts.table_rgb, opts.object_rgb]
+            + [rgb for _, rgb in props],
             dtype=np.float32,
         )
         color = palette[label] * shade[..., None].astype(np.float32)

@@ -145,7 +145,10 @@ def simulate(
         msg = f"frames must be ≥ 2, got {k_total}"
         raise SimulationError(msg)
     model = ArapModel(scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=max_iter)
-    renderer = Renderer(camera, scenario.camera_pose, options)
+    renderer = Renderer(
+        camera, scenario.camera_pose, scenario.look.apply(options or RenderOptions())
+    )
+    props = [(d.mesh(), d.rgb) for d in scenario.distractors]
     names = [g.name for g in scenario.grippers]
     current, prev_t = scenario.rest.vertices, None
     for k in range(k_total):
@@ -158,7 +161,7 @@ def simulate(
             o.mesh(transforms[names.index(o.attach)] if o.attach else None)
             for o in scenario.occluders
         ]
-        img = renderer.render(mesh, occ, np.random.default_rng([seed, k]))
+        img = renderer.render(mesh, occ, np.random.default_rng([seed, k]), props)
         yield SimFrame(
             index=k,
             stamp=START_STAMP + k / scenario.fps,

@@ -19,13 +19,23 @@ Schema (mapping, all keys optional except ``shape`` and ``grippers``)::
     grippers: list of {name, point: [x, y, z] m (object frame) + radius: m | vertices: [ids],
                        waypoints: list of {t, translate: [x, y, z] m, rotate_deg: [x, y, z]}}
     occluders: list of {center: [x, y, z] m, size: [x, y, z] m, attach: gripper name | null}
+    object: {color: colour}                  (default the renderer's orange)
+    table: {color: colour}                   (default the renderer's grey-blue)
+    light: {direction: [x, y, z] world, towards the light, intensity: float ≥ 0 (default 1),
+            ambient: float in [0, 1] (default 0.35)}
+    distractors: list of static objects standing in the scene, world frame (table z = 0):
+                 {type: box, center: [x, y, z] m, size: [x, y, z] m, color: colour} or
+                 {type: cylinder, center: [x, y, z] m, radius: m, height: m, color: colour}
+                 (cylinder axis along world z; ``center`` is the solid's centre)
+
+A colour is ``"#rrggbb"`` or ``[r, g, b]`` with 8-bit integers.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,12 +47,15 @@ from tcmap_cli.mesh import Mesh
 from tcmap_cli.sim import shapes
 from tcmap_cli.sim.arap import rigid_transform
 from tcmap_cli.sim.camera import look_at
+from tcmap_cli.sim.render import RenderOptions
 
 __all__ = [
     "SCENARIOS",
+    "Distractor",
     "GripperSpec",
     "Occluder",
     "Scenario",
+    "SceneLook",
     "Waypoint",
     "load_scenario",
     "min_jerk",
@@ -125,6 +138,60 @@ class Occluder:
 
 
 @dataclass(frozen=True)
+class Distractor:
+    """A static object of its own colour standing in the scene (world frame, metres).
+
+    Attributes
+    ----------
+    kind : "box" | "cylinder"
+    center : (3,) float64, metres, world frame: centre of the solid
+    size : (3,) float64, metres: box extents, or (2 radius, 2 radius, height) for a cylinder
+    rgb : (3,) int, 8-bit RGB base colour
+    """
+
+    kind: str
+    center: NDArray[np.float64]
+    size: NDArray[np.float64]
+    rgb: tuple[int, int, int]
+
+    def mesh(self) -> Mesh:
+        """Build the solid's triangle mesh (world frame, metres)."""
+        import trimesh
+
+        if self.kind == "box":
+            solid = trimesh.creation.box(extents=self.size)
+        else:
+            solid = trimesh.creation.cylinder(
+                radius=float(self.size[0]) / 2, height=float(self.size[2]), sections=48
+            )
+        return Mesh(np.asarray(solid.vertices) + self.center, np.asarray(solid.faces))
+
+
+@dataclass(frozen=True)
+class SceneLook:
+    """Scenario overrides of the renderer's appearance; None keeps the renderer's setting.
+
+    Attributes
+    ----------
+    object_rgb, table_rgb : (3,) int 8-bit RGB | None
+    light_dir : (3,) float | None, world frame, towards the light
+    light_intensity : float | None, scales the diffuse term (1 = the renderer's default)
+    ambient : float | None, ambient share of the shading in [0, 1]
+    """
+
+    object_rgb: tuple[int, int, int] | None = None
+    table_rgb: tuple[int, int, int] | None = None
+    light_dir: tuple[float, float, float] | None = None
+    light_intensity: float | None = None
+    ambient: float | None = None
+
+    def apply(self, options: RenderOptions) -> RenderOptions:
+        """``options`` with this scenario's settings in place of the renderer's."""
+        changes = {k: v for k, v in vars(self).items() if v is not None}
+        return replace(options, **changes)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything the simulator needs, world frame (table z = 0), metres.
 
@@ -137,6 +204,8 @@ class Scenario:
     occluders : tuple of Occluder
     frames : int, number of frames K (frame 0 at rest, frame K-1 the target)
     fps : float, frames per second of the recording
+    look : SceneLook, colours and light that override the renderer's defaults
+    distractors : tuple of Distractor, static objects with their own colours
     """
 
     name: str
@@ -146,6 +215,8 @@ class Scenario:
     occluders: tuple[Occluder, ...] = ()
     frames: int = 40
     fps: float = 30.0
+    look: SceneLook = SceneLook()
+    distractors: tuple[Distractor, ...] = ()
 
     def transforms(self, s: float) -> NDArray[np.float64]:
         """(G, 4, 4) gripper transforms at normalised time ``s`` (world frame, relative to rest)."""
@@ -178,6 +249,90 @@ def _mapping(value: Any, where: str) -> Mapping[str, Any]:
         msg = f"{where}: expected a mapping, got {type(value).__name__}"
         raise SimulationError(msg)
     return value
+
+
+def _color(value: Any, where: str) -> tuple[int, int, int]:
+    if isinstance(value, str):
+        text = value.strip().lstrip("#")
+        if len(text) == 6 and all(c in "0123456789abcdefABCDEF" for c in text):
+            return (int(text[0:2], 16), int(text[2:4], 16), int(text[4:6], 16))
+    elif (
+        isinstance(value, list | tuple)
+        and len(value) == 3
+        and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in value)
+    ):
+        return (int(value[0]), int(value[1]), int(value[2]))
+    msg = f'{where}: expected a colour "#rrggbb" or [r, g, b] in 0..255, got {value!r}'
+    raise SimulationError(msg)
+
+
+def _keys(spec: Mapping[str, Any], known: set[str], where: str) -> None:
+    unknown = set(spec) - known
+    if unknown:
+        msg = f"{where}: unknown keys {', '.join(sorted(unknown))} (known: {', '.join(sorted(known))})"
+        raise SimulationError(msg)
+
+
+def _look(spec: Mapping[str, Any]) -> SceneLook:
+    obj = _mapping(spec.get("object", {}) or {}, "object")
+    table = _mapping(spec.get("table", {}) or {}, "table")
+    light = _mapping(spec.get("light", {}) or {}, "light")
+    _keys(obj, {"color"}, "object")
+    _keys(table, {"color"}, "table")
+    _keys(light, {"direction", "intensity", "ambient"}, "light")
+    direction = None
+    if "direction" in light:
+        d = _vec(light["direction"], "light.direction")
+        if np.linalg.norm(d) < 1e-9:
+            msg = f"light.direction: must not be zero, got {d.tolist()}"
+            raise SimulationError(msg)
+        direction = (float(d[0]), float(d[1]), float(d[2]))
+    intensity = ambient = None
+    if "intensity" in light:
+        intensity = _number(light, "intensity", 1.0, "light")
+        if intensity < 0:
+            msg = f"light.intensity: must be ≥ 0, got {intensity}"
+            raise SimulationError(msg)
+    if "ambient" in light:
+        ambient = _number(light, "ambient", 0.35, "light")
+        if not 0 <= ambient <= 1:
+            msg = f"light.ambient: must be in [0, 1], got {ambient}"
+            raise SimulationError(msg)
+    return SceneLook(
+        object_rgb=_color(obj["color"], "object.color") if "color" in obj else None,
+        table_rgb=_color(table["color"], "table.color") if "color" in table else None,
+        light_dir=direction,
+        light_intensity=intensity,
+        ambient=ambient,
+    )
+
+
+def _distractor(spec: Any, k: int) -> Distractor:
+    where = f"distractors[{k}]"
+    d = _mapping(spec, where)
+    kind = d.get("type")
+    if kind == "box":
+        _keys(d, {"type", "center", "size", "color"}, where)
+        size = _vec(d.get("size"), f"{where}.size")
+    elif kind == "cylinder":
+        _keys(d, {"type", "center", "radius", "height", "color"}, where)
+        r, h = _number(d, "radius", 0.0, where), _number(d, "height", 0.0, where)
+        size = np.array([2 * r, 2 * r, h])
+    else:
+        msg = f"{where}.type: expected box or cylinder, got {kind!r}"
+        raise SimulationError(msg)
+    if np.any(size <= 0):
+        msg = f"{where}: sizes must be positive, got {size.tolist()}"
+        raise SimulationError(msg)
+    if "color" not in d:
+        msg = f"{where}: needs a 'color'"
+        raise SimulationError(msg)
+    return Distractor(
+        str(kind),
+        _vec(d.get("center"), f"{where}.center"),
+        size,
+        _color(d["color"], f"{where}.color"),
+    )
 
 
 _SHAPES = {"sheet": shapes.sheet, "beam": shapes.beam, "hat": shapes.hat}
@@ -252,6 +407,7 @@ def parse_scenario(spec: Mapping[str, Any], base_dir: Path | None = None) -> Sce
     """
     spec = _mapping(spec, "scenario")
     known = {"name", "frames", "fps", "shape", "lift", "camera", "grippers", "occluders"}
+    known |= {"object", "table", "light", "distractors"}
     unknown = set(spec) - known
     if unknown:
         msg = f"unknown scenario keys: {', '.join(sorted(unknown))}"
@@ -295,6 +451,11 @@ def parse_scenario(spec: Mapping[str, Any], base_dir: Path | None = None) -> Sce
             msg = f"occluders[{k}].size: must be positive, got {size.tolist()}"
             raise SimulationError(msg)
         occluders.append(Occluder(_vec(oo.get("center"), f"occluders[{k}].center"), size, attach))
+    raw_distractors = spec.get("distractors", []) or []
+    if not isinstance(raw_distractors, list):
+        msg = "distractors: expected a list"
+        raise SimulationError(msg)
+    distractors = tuple(_distractor(d, k) for k, d in enumerate(raw_distractors))
     frames = int(_number(spec, "frames", 40, "scenario"))
     fps = _number(spec, "fps", 30.0, "scenario")
     if frames < 2 or fps <= 0:
@@ -308,6 +469,8 @@ def parse_scenario(spec: Mapping[str, Any], base_dir: Path | None = None) -> Sce
         occluders=tuple(occluders),
         frames=frames,
         fps=fps,
+        look=_look(spec),
+        distractors=distractors,
     )
 
 

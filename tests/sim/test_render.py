@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -148,3 +150,31 @@ def test_bad_camera_and_options():
         Renderer(CAM, np.eye(3))
     with pytest.raises(SimulationError, match="coincide"):
         look_at([0, 0, 1], [0, 0, 1])
+
+
+def test_props_have_their_own_colour_and_light_intensity_scales_the_diffuse_term():
+    pose = _down(0.8)
+    table = (69, 109, 80)
+    import trimesh
+
+    solid = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    box = Mesh(np.asarray(solid.vertices) + [0.15, 0.0, 0.05], np.asarray(solid.faces))
+    obj = _plane(0.01, 0.05)
+    base = RenderOptions(noise=0.0, table_rgb=table, ambient=0.2, light_dir=(0, 0, 1))
+    out = Renderer(CAM, pose, base).render(obj, props=[(box, (32, 80, 192))])
+    u_box = round(CAM.fx * 0.15 / 0.7 + CAM.cx)  # box top at z = 0.1, 0.7 m from the camera
+    v0 = round(CAM.cy)
+    # Lit head-on (n·l = 1): every surface shows its base colour exactly.
+    np.testing.assert_array_equal(out.color[v0, u_box], [32, 80, 192])
+    np.testing.assert_array_equal(out.color[v0, int(CAM.cx)], RenderOptions().object_rgb)
+    np.testing.assert_array_equal(out.color[2, 2], table)
+    assert out.mask[v0, int(CAM.cx)] and not out.mask[v0, u_box]
+    # Half the intensity: shade = 0.2 + 0.8 · 0.5 = 0.6 of the base colour.
+    dim = Renderer(CAM, pose, replace(base, light_intensity=0.5)).render(obj)
+    np.testing.assert_allclose(dim.color[2, 2], np.rint(0.6 * np.array(table)), atol=1)
+    with pytest.raises(SimulationError, match="light_intensity"):
+        RenderOptions(light_intensity=-1)
+    with pytest.raises(SimulationError, match="ambient"):
+        RenderOptions(ambient=1.5)
+    with pytest.raises(SimulationError, match="light_dir"):
+        RenderOptions(light_dir=(0, 0, 0))

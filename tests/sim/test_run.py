@@ -9,6 +9,7 @@ from tcmap_cli.sim import (
     RenderOptions,
     d415_camera,
     load_scenario,
+    parse_scenario,
     simulate,
     write_simulation,
 )
@@ -125,3 +126,24 @@ def test_noise_free_run_and_bad_frames():
     assert len(frames) == 3 and not np.isnan(frames[-1].depth[frames[-1].mask]).any()
     with pytest.raises(SimulationError, match="frames must be"):
         list(simulate(load_scenario("hat-lift"), frames=1))
+
+
+def test_scenario_colours_and_distractors_reach_the_frames():
+    spec = {
+        "shape": {"type": "sheet", "width": 0.2, "height": 0.14, "spacing": 0.02},
+        "camera": {"distance": 0.6, "elevation_deg": 80},
+        "table": {"color": "#456d50"},
+        "object": {"color": "#2050c0"},
+        "light": {"direction": [0, 0, 1], "ambient": 0.3},
+        "distractors": [
+            {"type": "box", "center": [0.17, 0, 0.03], "size": [0.06] * 3, "color": "#c82890"}
+        ],
+        "grippers": [{"point": [-0.1, 0, 0], "radius": 0.03, "waypoints": [{"t": 1}]}],
+    }
+    f = next(simulate(parse_scenario(spec), d415_camera(160, 120), RenderOptions(noise=0.0)))
+    colours = {tuple(c) for c in f.color.reshape(-1, 3)}
+    # The sheet and the table face the light nearly head-on; the box top is lit head-on.
+    obj = np.median(f.color[f.mask], axis=0)
+    np.testing.assert_allclose(obj, [32, 80, 192], atol=3)
+    np.testing.assert_allclose(np.median(f.color[~f.mask], axis=0), [69, 109, 80], atol=3)
+    assert (200, 40, 144) in colours and not f.mask[f.color[..., 0] == 200].any()

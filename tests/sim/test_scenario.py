@@ -139,3 +139,72 @@ def test_parse_scenario_checks_occluders_and_names():
         parse_scenario(bad)
     with pytest.raises(SimulationError, match="frames must be"):
         parse_scenario({**base, "frames": 1})
+
+
+SCENE_YAML = """
+frames: 3
+shape: {type: sheet, width: 0.2, height: 0.14, spacing: 0.02}
+camera: {distance: 0.6, elevation_deg: 60}
+object: {color: "#eb5014"}
+table: {color: [69, 109, 80]}
+light: {direction: [1, 0, 1], intensity: 0.8, ambient: 0.25}
+distractors:
+  - {type: box, center: [0.2, 0.1, 0.03], size: [0.05, 0.05, 0.06], color: "#2050c0"}
+  - {type: cylinder, center: [-0.15, 0.1, 0.04], radius: 0.025, height: 0.08, color: [200, 40, 140]}
+grippers:
+  - {name: a, point: [-0.1, 0, 0], radius: 0.03, waypoints: [{t: 1, translate: [0.02, 0, 0.02]}]}
+"""
+
+
+def test_yaml_scene_colours_light_and_distractors(tmp_path):
+    from tcmap_cli.sim import RenderOptions
+
+    (tmp_path / "s.yaml").write_text(SCENE_YAML, encoding="utf-8")
+    sc = load_scenario(tmp_path / "s.yaml")
+    opts = sc.look.apply(RenderOptions(noise=0.5))
+    assert opts.object_rgb == (235, 80, 20) and opts.table_rgb == (69, 109, 80)
+    assert opts.light_dir == (1.0, 0.0, 1.0) and opts.light_intensity == 0.8
+    assert opts.ambient == 0.25 and opts.noise == 0.5  # unrelated settings kept
+    box, cyl = sc.distractors
+    assert (box.kind, box.rgb) == ("box", (32, 80, 192))
+    np.testing.assert_allclose(box.mesh().vertices.min(axis=0), [0.175, 0.075, 0.0])
+    assert (cyl.kind, cyl.rgb) == ("cylinder", (200, 40, 140))
+    lo, hi = cyl.mesh().vertices.min(axis=0), cyl.mesh().vertices.max(axis=0)
+    np.testing.assert_allclose(hi - lo, [0.05, 0.05, 0.08], atol=1e-4)  # 2 r, 2 r, height
+    np.testing.assert_allclose((hi + lo) / 2, [-0.15, 0.1, 0.04], atol=1e-4)
+    # Without these keys the renderer's defaults are untouched.
+    plain = load_scenario("sheet-bend")
+    assert plain.look.apply(RenderOptions()) == RenderOptions() and plain.distractors == ()
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        ("table: {color: '#12345'}\n", r"table\.color: expected a colour"),
+        ("object: {color: [300, 0, 0]}\n", r"object\.color: expected a colour"),
+        ("table: {colour: red}\n", r"table: unknown keys colour"),
+        ("light: {direction: [0, 0, 0]}\n", r"light\.direction: must not be zero"),
+        ("light: {intensity: -1}\n", r"light\.intensity: must be ≥ 0"),
+        ("light: {ambient: 2}\n", r"light\.ambient: must be in \[0, 1\]"),
+        ("distractors: {a: 1}\n", "distractors: expected a list"),
+        ("distractors: [{type: cone, color: red}]\n", r"distractors\[0\]\.type: expected box"),
+        (
+            "distractors: [{type: box, center: [0, 0, 0], size: [0.1, 0.1, 0.1]}]\n",
+            r"distractors\[0\]: needs a 'color'",
+        ),
+        (
+            "distractors: [{type: cylinder, center: [0, 0, 0], radius: 0, height: 1, "
+            "color: '#ffffff'}]\n",
+            r"distractors\[0\]: sizes must be positive",
+        ),
+    ],
+)
+def test_bad_scene_options_name_the_key(tmp_path, extra, match):
+    path = tmp_path / "bad.yaml"
+    path.write_text(
+        "shape: {type: sheet}\ngrippers: [{point: [-0.15, 0, 0], waypoints: [{t: 1}]}]\n" + extra,
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError, match=match) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value)

@@ -182,7 +182,10 @@ def simulate(
     target configuration. ``frames`` overrides the scenario's K.
     """
     camera = camera or d415_camera()
-    renderer = Renderer(camera, scenario.camera_pose, options)
+    renderer = Renderer(
+        camera, scenario.camera_pose, scenario.look.apply(options or RenderOptions())
+    )
+    props = [(d.mesh(), d.rgb) for d in scenario.distractors]
     names = [g.name for g in scenario.grippers]
     for k, (transforms, current) in enumerate(deform_along(scenario, frames, max_iter=max_iter)):
         mesh = Mesh(current, scenario.rest.faces)
@@ -190,7 +193,7 @@ def simulate(
             o.mesh(transforms[names.index(o.attach)] if o.attach else None)
             for o in scenario.occluders
         ]
-        img = renderer.render(mesh, occ, np.random.default_rng([seed, k]))
+        img = renderer.render(mesh, occ, np.random.default_rng([seed, k]), props)
         yield SimFrame(
             index=k,
             stamp=START_STAMP + k / scenario.fps,

@@ -18,6 +18,10 @@ class InputError(TcmapError):
     """Bad input given by the user (a value, a path, an option combination)."""
 
 
+class OutputError(InputError):
+    """An output cannot be claimed or written: in use, not empty, an input, not writable."""
+
+
 class MeshError(TcmapError):
     """A mesh is invalid (NaN vertices, out-of-range faces, empty) or cannot be read/written."""
 
@@ -71,6 +75,7 @@ __all__ = [
     "InputError",
     "MappingError",
     "MeshError",
+    "OutputError",
     "PerceptionError",
     "RecordingError",
     "RobotLinkError",

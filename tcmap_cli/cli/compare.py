@@ -7,14 +7,8 @@ from typing import Any
 
 import click
 
-from tcmap_cli.cli.map import (
-    TqdmProgress,
-    command_line,
-    format_scores,
-    inputs_from,
-    is_quiet,
-    mapping_options,
-)
+from tcmap_cli.cli.map import command_line, format_scores, inputs_from, mapping_options
+from tcmap_cli.cli.options import TqdmProgress, is_quiet, output_option
 
 __all__ = ["compare"]
 
@@ -23,8 +17,7 @@ __all__ = ["compare"]
 @mapping_options
 @click.option("--ntc", "ntc", is_flag=True,
               help="Compare against plain ZoomOut per frame (the only baseline, so also without it).")  # fmt: skip
-@click.option("-o", "--output", "out", type=click.Path(path_type=Path),
-              help="Output folder (default: a new folder named after RECORDING).")  # fmt: skip
+@output_option("Output folder (default: a new folder named after RECORDING).")
 @click.pass_context
 def compare(ctx: click.Context, ntc: bool, out: Path | None, **kw: Any) -> None:
     """Run the time-consistent mapper and plain ZoomOut (NTC) on RECORDING in one pass.

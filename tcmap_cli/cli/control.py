@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from tcmap_cli.cli.options import output_option, overwrite_option
+
 __all__ = ["control"]
 
 
@@ -25,15 +27,12 @@ __all__ = ["control"]
     "--replay", type=click.Path(exists=True, dir_okay=False, path_type=Path),
     help="Replay a recording as the camera.",
 )  # fmt: skip
-@click.option(
-    "-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-    default=Path("control_run"), show_default=True,
-    help=(
-        "Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png "
-        "(and sim.jsonl, ground truth, with --sim SCENARIO)."
-    ),
+@output_option(
+    "Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png "
+    "(and sim.jsonl, ground truth, with --sim SCENARIO).",
+    dest="out_dir", default=Path("control_run"), aliases=("--out",),
 )  # fmt: skip
-@click.option("--overwrite", is_flag=True, help="Replace the files of an earlier run in --out.")
+@overwrite_option
 @click.option(
     "--max-iterations", type=click.IntRange(min=1), help="Override control.max_iterations."
 )
@@ -63,6 +62,7 @@ def control(
     from tcmap_cli.control.law import StopReason
     from tcmap_cli.control.session import resolve_source, run_session, with_max_iterations
     from tcmap_cli.errors import ControlError, InputError
+    from tcmap_cli.io.output import claim_folder
 
     if print_example_config:
         click.echo(example_config_text(), nl=False)
@@ -72,12 +72,11 @@ def control(
         raise InputError(msg)
     config = with_max_iterations(load_config(robots_yaml), max_iterations)
     source = resolve_source(config, sim=sim, camera=camera, replay=replay)
-    if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
-        msg = f"{out_dir}: output folder is not empty (use --overwrite)"
-        raise InputError(msg)
-    result = run_session(
-        config, source, out_dir, target=target, motion_time_scale=motion_time_scale
-    )
+    inputs = [robots_yaml, target, replay, config.target]
+    with claim_folder(out_dir, overwrite=overwrite, inputs=inputs):
+        result = run_session(
+            config, source, out_dir, target=target, motion_time_scale=motion_time_scale
+        )
     click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
     if result.reason is StopReason.INTERRUPTED:
         click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)

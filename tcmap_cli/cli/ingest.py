@@ -14,18 +14,24 @@ from tcmap_cli.cli.info import (
     seg_options,
     segment_options_from,
 )
+from tcmap_cli.cli.options import (
+    is_quiet,
+    nodes_option,
+    output_option,
+    overwrite_option,
+    quiet_option,
+)
 
 __all__ = ["ingest"]
 
 
 @click.command("ingest")
 @click.argument("rec", type=click.Path(path_type=Path))
-@click.option("-o", "--output", "out", required=True, type=click.Path(path_type=Path),
-              help="Output directory (frame_NNNNNN.ply, frames.csv, ingest.json).")  # fmt: skip
-@click.option("--overwrite", is_flag=True, help="Replace an existing non-empty output directory.")
+@output_option("Output folder (frame_NNNNNN.ply, frames.csv, ingest.json).", required=True)
+@overwrite_option
+@quiet_option
 @click.option("--save-masks", is_flag=True, help="Also write each mask as mask_NNNNNN.png.")
-@click.option("--nodes", type=click.IntRange(min=10), default=500, show_default=True,
-              help="Target vertices per mesh (reached within ±15 %).")  # fmt: skip
+@nodes_option
 @recording_options
 @seg_options
 @click.pass_context
@@ -40,13 +46,15 @@ def ingest(
     """
     from tqdm import tqdm
 
+    from tcmap_cli.io.output import claim_folder
     from tcmap_cli.perception import MeshOptions, ingest_recording
-    from tcmap_cli.perception.ingest import check_output_dir
 
-    check_output_dir(out, overwrite)  # fail before reading anything
+    quiet = is_quiet(ctx, kw)
+    mesh_opts = MeshOptions(nodes=nodes)
     seg = segment_options_from(kw)
-    quiet = bool((ctx.obj or {}).get("quiet"))
-    with open_from_options(rec, kw) as recording:
+    # claimed before reading anything; built as a hidden sibling and published at the end
+    claim = claim_folder(out, overwrite=overwrite, inputs=[rec], create=False)
+    with claim, open_from_options(rec, kw) as recording:
         # disable=None: a bar on terminals only, not in logs or pipes
         bar = tqdm(
             total=recording.n_color,
@@ -58,7 +66,7 @@ def ingest(
         )
         with bar:
             summary = ingest_recording(
-                recording, out, seg, MeshOptions(nodes=nodes), save_masks=save_masks,
+                recording, out, seg, mesh_opts, save_masks=save_masks,
                 overwrite=overwrite, on_frame=lambda _r: bar.update(1),
             )  # fmt: skip
     from tcmap_cli.perception import lab_to_hex

@@ -14,7 +14,15 @@ from typing import Any
 import click
 
 from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
-from tcmap_cli.mapping.options import PRESETS
+from tcmap_cli.cli.options import (
+    TqdmProgress,
+    is_quiet,
+    mapper_options,
+    nodes_option,
+    output_option,
+    overwrite_option,
+    quiet_option,
+)
 
 __all__ = ["TqdmProgress", "inputs_from", "is_quiet", "map_cmd", "mapping_options"]
 
@@ -22,7 +30,11 @@ F = Callable[..., Any]
 
 
 def mapping_options(fn: F) -> F:
-    """Target, ground truth, meshing and mapper options (shared by map and compare)."""
+    """Recording, target, ground truth, meshing and mapper options (shared by map and compare).
+
+    Also the output policy's ``--overwrite`` and the command's ``-q``; each command adds its
+    own ``-o``.
+    """
     opts = [
         click.argument("recording", required=False, type=click.Path(path_type=Path)),
         click.option(
@@ -43,54 +55,10 @@ def mapping_options(fn: F) -> F:
             help="groundtruth.npz from `tcmap simulate`: adds map error, drift and jumps "
             "(in √area of the target) to the summary.",
         ),
-        click.option(
-            "--overwrite", is_flag=True, help="Replace an existing non-empty output folder."
-        ),
-        click.option(
-            "-q", "--quiet", is_flag=True, help="No progress bar or notes (as `tcmap -q`)."
-        ),
-        click.option(
-            "--nodes",
-            type=click.IntRange(min=10),
-            default=500,
-            show_default=True,
-            help="Target vertices per frame mesh.",
-        ),
-        click.option(
-            "--i-initial",
-            type=click.IntRange(min=1),
-            default=4,
-            show_default=True,
-            help="Basis size the first frame's map starts at.",
-        ),
-        click.option(
-            "--i-update",
-            type=click.IntRange(min=1),
-            default=5,
-            show_default=True,
-            help="Basis size later frames start at.",
-        ),
-        click.option(
-            "--i-max",
-            type=click.IntRange(min=2),
-            default=30,
-            show_default=True,
-            help="Final basis size I_max.",
-        ),
-        click.option(
-            "--step", type=click.IntRange(min=1), default=None, help="ZoomOut increment of I [1]."
-        ),
-        click.option("--no-slant", is_flag=True, help="Classic J = I instead of the slanted J."),
-        click.option(
-            "--preset",
-            type=click.Choice(PRESETS),
-            default="default",
-            show_default=True,
-            help="Mapper variant: the measured default, the paper's Algorithm 1 as printed "
-            "(sign alignment, block warm start, vertex tracking, no extrinsic term), or fast "
-            "(step 4).",
-        ),
-        click.option("--literal", is_flag=True, help="Same as --preset paper."),
+        overwrite_option,
+        quiet_option,
+        nodes_option,
+        mapper_options,
     ]
     for opt in reversed(opts):
         fn = opt(fn)
@@ -99,23 +67,10 @@ def mapping_options(fn: F) -> F:
 
 def inputs_from(kw: dict[str, Any]) -> Any:
     """Build :class:`~tcmap_cli.pipeline.commands.Inputs` from the options (pops them)."""
-    from tcmap_cli.mapping import MapperOptions
     from tcmap_cli.perception import MeshOptions
     from tcmap_cli.pipeline.commands import Inputs
     from tcmap_cli.pipeline.source import RecordingOptions
 
-    mapper_kw: dict[str, Any] = {
-        "i_initial": kw.pop("i_initial"),
-        "i_update": kw.pop("i_update"),
-        "i_max": kw.pop("i_max"),
-        "slant": not kw.pop("no_slant"),
-    }
-    step = kw.pop("step")
-    if step is not None:
-        mapper_kw["step"] = step
-    preset = "paper" if kw.pop("literal") else kw.pop("preset")
-    kw.pop("preset", None)
-    mapper = MapperOptions.from_preset(preset, **mapper_kw)
     rec_opts = RecordingOptions(
         color_topic=kw.pop("color_topic"),
         depth_topic=kw.pop("depth_topic"),
@@ -132,55 +87,8 @@ def inputs_from(kw: dict[str, Any]) -> Any:
         rec_opts=rec_opts,
         seg_opts=segment_options_from(kw),
         mesh_opts=MeshOptions(nodes=kw.pop("nodes")),
-        mapper=mapper,
+        mapper=kw.pop("mapper"),
     )
-
-
-class TqdmProgress:
-    """A tqdm bar on stderr (frames/s), only on terminals; silenced by ``-q``."""
-
-    def __init__(self, desc: str, quiet: bool) -> None:
-        self.desc = desc
-        self.quiet = quiet
-        self.bar: Any = None
-        self.skipped = 0
-
-    def start(self, total: int | None) -> None:
-        """Open the bar."""
-        from tqdm import tqdm
-
-        self.bar = tqdm(
-            total=total,
-            unit="frame",
-            file=sys.stderr,
-            disable=True if self.quiet else None,  # None: on terminals only
-            desc=self.desc,
-            leave=False,
-            dynamic_ncols=True,
-        )
-
-    def update(self, row: Any) -> None:
-        """Advance by one recording frame."""
-        self.skipped += row.status == "skipped"
-        if self.bar is not None:
-            if self.skipped:
-                self.bar.set_postfix(skipped=self.skipped, refresh=False)
-            self.bar.update(1)
-
-    def close(self) -> None:
-        """Close the bar."""
-        if self.bar is not None:
-            self.bar.close()
-
-
-def is_quiet(ctx: click.Context, kw: dict[str, Any]) -> bool:
-    """``-q`` given to the command or to the group; the command's also silences the notes."""
-    import logging
-
-    if kw.pop("quiet"):
-        logging.getLogger("tcmap_cli").setLevel(logging.ERROR)
-        return True
-    return bool((ctx.obj or {}).get("quiet"))
 
 
 def command_line() -> str:
@@ -201,8 +109,7 @@ def format_scores(gt: dict[str, Any] | None) -> str:
 
 @click.command("map")
 @mapping_options
-@click.option("-o", "--output", "out", type=click.Path(path_type=Path),
-              help="Output folder (default: a new folder named after RECORDING).")  # fmt: skip
+@output_option("Output folder (default: a new folder named after RECORDING).")
 @click.option("--method", type=click.Choice(["tc", "ntc"]), default="tc", show_default=True,
               help="tc = time-consistent mapper; ntc = plain ZoomOut per frame (same points).")  # fmt: skip
 @click.option(

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from tcmap_cli.errors import InputError
+from tcmap_cli.cli.options import output_option, overwrite_option
 
 OUTPUT_FILES = ("recording.mcap", "groundtruth.npz", "target.ply")
 
@@ -26,14 +26,8 @@ def _resolution(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     short_help="Simulate an ARAP-deformed object as a RealSense-like ROS 2 MCAP with ground truth.",
 )
 @click.argument("scenario", metavar="SCENARIO")
-@click.option(
-    "-o",
-    "--output",
-    "output",
-    required=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Output folder for recording.mcap, groundtruth.npz and target.ply.",
-)
+@output_option("Output folder for recording.mcap, groundtruth.npz and target.ply.",
+               dest="output", required=True)  # fmt: skip
 @click.option(
     "--frames",
     type=click.IntRange(min=2),
@@ -75,7 +69,7 @@ def _resolution(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     show_default=True,
     help="MCAP chunk compression.",
 )
-@click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@overwrite_option
 def simulate(
     scenario: str,
     output: Path,
@@ -94,25 +88,22 @@ def simulate(
     grippers; frame 0 is the rest shape and the last frame is the target (target.ply, camera
     frame, metres). Prints a JSON summary on stdout.
     """
+    from tcmap_cli.io.output import claim_folder
     from tcmap_cli.sim import RenderOptions, d415_camera, load_scenario, write_simulation
 
-    existing = [name for name in OUTPUT_FILES if (output / name).exists()]
-    if existing and not overwrite:
-        msg = f"{output}: {', '.join(existing)} already exist(s); use --overwrite to replace"
-        raise InputError(msg)
-    if output.exists() and not output.is_dir():
-        msg = f"{output}: exists and is not a folder"
-        raise InputError(msg)
     scen = load_scenario(scenario)
-    summary = write_simulation(
-        output,
-        scen,
-        d415_camera(*resolution),
-        RenderOptions(noise=noise, color_noise=color_noise),
-        seed=seed,
-        frames=frames,
-        compression=compression,
-    )
+    scenario_file = Path(scenario) if Path(scenario).is_file() else None
+    claim = claim_folder(output, overwrite=overwrite, inputs=[scenario_file], outputs=OUTPUT_FILES)
+    with claim:
+        summary = write_simulation(
+            output,
+            scen,
+            d415_camera(*resolution),
+            RenderOptions(noise=noise, color_noise=color_noise),
+            seed=seed,
+            frames=frames,
+            compression=compression,
+        )
     report = {
         "scenario": scen.name,
         "recording": str(summary.recording),

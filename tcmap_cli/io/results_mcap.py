@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from tcmap_cli.errors import OutputError
+from tcmap_cli.io.output import AtomicFile
 
 __all__ = ["ERROR_TOPIC", "MATCHED_TOPIC", "TARGET_TOPIC", "TRACKED_TOPIC", "ResultsMcap"]
 
@@ -61,13 +63,9 @@ class ResultsMcap:
         from mcap_protobuf.schema import register_schema
 
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.frame_id = frame_id or "camera_color_optical_frame"
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.name}.", suffix=".tmp.mcap", dir=self.path.parent
-        )
-        os.close(fd)
-        self._tmp = Path(tmp)
+        self._file = AtomicFile(self.path)
+        self._tmp = self._file.tmp
         self._fh = self._tmp.open("wb")
         self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="tcmap")
@@ -105,10 +103,14 @@ class ResultsMcap:
         return msg
 
     def _write(self, topic: str, stamp_ns: int, data: bytes) -> None:
-        self._writer.add_message(
-            self._ch[topic], log_time=stamp_ns, publish_time=stamp_ns, data=data,
-            sequence=self._seq,
-        )  # fmt: skip
+        try:
+            self._writer.add_message(
+                self._ch[topic], log_time=stamp_ns, publish_time=stamp_ns, data=data,
+                sequence=self._seq,
+            )  # fmt: skip
+        except OSError as err:  # a full disk: name the destination, not the temporary file
+            msg = f"{self.path}: cannot write ({err.strerror or err})"
+            raise OutputError(msg) from err
         self._seq += 1
 
     def write_frame(
@@ -158,10 +160,14 @@ class ResultsMcap:
             try:
                 self._writer.finish()
                 self._fh.close()
-                self._tmp.replace(self.path)
-            finally:
-                if self._tmp.exists():
-                    self._tmp.unlink()
+            except OSError as err:
+                self._file.discard()
+                msg = f"{self.path}: cannot write ({err.strerror or err})"
+                raise OutputError(msg) from err
+            except BaseException:
+                self._file.discard()
+                raise
+            self._file.commit()
         return self.path
 
     def abort(self) -> None:
@@ -169,4 +175,4 @@ class ResultsMcap:
         if not self._closed:
             self._closed = True
             self._fh.close()
-            self._tmp.unlink(missing_ok=True)
+            self._file.discard()

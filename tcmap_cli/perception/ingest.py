@@ -30,9 +30,10 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.errors import FrameSkipped, InputError, PerceptionError, RecordingError
+from tcmap_cli.errors import FrameSkipped, OutputError, PerceptionError, RecordingError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.io.mesh_io import save_mesh
+from tcmap_cli.io.output import make_folder, publish_folder
 from tcmap_cli.io.pairing import PairingStats
 from tcmap_cli.io.recording import Recording
 from tcmap_cli.mesh import Mesh
@@ -86,21 +87,11 @@ class IngestSummary:
 def check_output_dir(out_dir: Path, overwrite: bool) -> None:
     """Refuse an existing non-empty output (without ``overwrite``) or a file in its place."""
     if out_dir.exists() and not out_dir.is_dir():
-        msg = f"{out_dir}: exists and is not a directory"
-        raise InputError(msg)
+        msg = f"{out_dir}: exists and is not a folder"
+        raise OutputError(msg)
     if out_dir.is_dir() and any(out_dir.iterdir()) and not overwrite:
-        msg = f"{out_dir}: output directory exists and is not empty (use --overwrite)"
-        raise InputError(msg)
-
-
-def _swap_into_place(tmp: Path, out_dir: Path) -> None:
-    old = None
-    if out_dir.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old-", dir=out_dir.parent))
-        out_dir.replace(old / out_dir.name)
-    tmp.replace(out_dir)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        msg = f"{out_dir}: output folder exists and is not empty (use --overwrite)"
+        raise OutputError(msg)
 
 
 def _vertex_colors(frame: RgbdFrame, mesh: Mesh) -> NDArray[np.uint8]:
@@ -137,7 +128,7 @@ def ingest_recording(
 
     Raises
     ------
-    InputError
+    OutputError
         ``out_dir`` exists without ``overwrite``.
     RecordingError
         Unreadable messages, or no colour/depth pair in the recording.
@@ -146,7 +137,7 @@ def ingest_recording(
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, overwrite)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(out_dir.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     stats = PairingStats()
     n_ok = 0
@@ -203,7 +194,7 @@ def ingest_recording(
             "meshed": n_ok,
         }
         (tmp / "ingest.json").write_text(json.dumps(meta, indent=2) + "\n")
-        _swap_into_place(tmp, out_dir)
+        publish_folder(tmp, out_dir)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

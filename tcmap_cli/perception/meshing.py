@@ -33,7 +33,13 @@ from tcmap_cli.errors import FrameSkipped, InputError, MeshError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["MeshOptions", "grid_mesh", "mesh_from_depth"]
+__all__ = ["MAX_NODES", "MIN_NODES", "MeshOptions", "grid_mesh", "mesh_from_depth"]
+
+#: ``nodes`` range: below MIN_NODES every frame would be skipped (a frame needs ``min_vertices``
+#: vertices); above MAX_NODES a frame maps at well under 1 Hz and most objects have fewer
+#: pixels than that anyway (the count would silently stop at the pixel count).
+MIN_NODES = 30
+MAX_NODES = 20000
 
 
 @dataclass(frozen=True)
@@ -62,8 +68,14 @@ class MeshOptions:
     max_iterations: int = 6
 
     def __post_init__(self) -> None:
-        if self.nodes < 10:
-            msg = f"--nodes {self.nodes}: need at least 10"
+        if not MIN_NODES <= self.nodes <= MAX_NODES:
+            msg = f"--nodes {self.nodes}: must be in {MIN_NODES}–{MAX_NODES}"
+            raise InputError(msg)
+        if self.nodes < self.min_vertices:
+            msg = (
+                f"--nodes {self.nodes}: below min_vertices ({self.min_vertices}); "
+                "every frame would be skipped"
+            )
             raise InputError(msg)
         if self.stride is not None and not self.stride >= 1:
             msg = f"stride {self.stride}: must be >= 1 pixel"

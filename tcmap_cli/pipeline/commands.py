@@ -16,8 +16,9 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
-from tcmap_cli.errors import InputError
+from tcmap_cli.errors import InputError, OutputError
 from tcmap_cli.io.export import FrameRow
+from tcmap_cli.io.output import OutputClaim, claim_file, claim_folder
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.compare import PLOTS, run_compare
 from tcmap_cli.pipeline.groundtruth import GroundTruth
@@ -114,13 +115,17 @@ def default_output_dir(recording: Path, suffix: str, base: Path | None = None) -
 
 
 def check_output_dir(out: Path, overwrite: bool) -> None:
-    """Refuse a file in the way, or an existing non-empty folder without ``overwrite``."""
+    """Refuse a file in the way, or an existing non-empty folder without ``overwrite``.
+
+    A quick check before any work; :func:`~tcmap_cli.io.output.claim_folder` checks again
+    under the claim.
+    """
     if out.exists() and not out.is_dir():
         msg = f"{out}: exists and is not a folder"
-        raise InputError(msg)
+        raise OutputError(msg)
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         msg = f"{out}: output folder exists and is not empty (use --overwrite)"
-        raise InputError(msg)
+        raise OutputError(msg)
 
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
@@ -128,20 +133,31 @@ _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", 
             *PLOTS)  # fmt: skip
 
 
-def _clear_outputs(out: Path) -> None:
-    """Remove a previous run's outputs, so stale frames (e.g. PLYs) cannot mix with new ones."""
-    import shutil
-
-    for name in _OUTPUTS:
-        p = out / name
-        if p.is_dir():
-            shutil.rmtree(p)
-        elif p.exists():
-            p.unlink()
+def _claim_output(
+    out: Path | None, rec: Path, inputs: Inputs, overwrite: bool, suffix: str
+) -> OutputClaim:
+    """Claim ``out`` (or a new folder named after the recording) under the output policy."""
+    sources = [rec, inputs.target, inputs.groundtruth]
+    if out is not None:
+        claim = claim_folder(out, overwrite=overwrite, inputs=sources)
+        claim.remove_previous(_OUTPUTS)
+        return claim
+    for _ in range(100):  # another run may take the same default name meanwhile: take the next
+        cand = default_output_dir(rec, suffix)
+        try:
+            claim = claim_folder(cand, inputs=sources)
+        except OutputError:
+            if cand.exists():
+                continue
+            raise
+        log.log(NOTE, "output: %s", cand)
+        return claim
+    msg = f"{rec}: no free default output folder name; give -o"
+    raise OutputError(msg)
 
 
 def _prepare(
-    inputs: Inputs, out: Path | None, overwrite: bool, suffix: str
+    inputs: Inputs, out: Path | None, overwrite: bool, suffix: str, stack: contextlib.ExitStack
 ) -> tuple[Path, Path, GroundTruth | None]:
     rec = inputs.recording
     if rec is None:
@@ -150,14 +166,11 @@ def _prepare(
     if not Path(rec).exists():
         msg = f"{rec}: no such recording"
         raise InputError(msg)
+    if out is not None:
+        check_output_dir(out, overwrite)  # before loading anything
     gt = GroundTruth.load(inputs.groundtruth) if inputs.groundtruth is not None else None
-    if out is None:
-        out = default_output_dir(Path(rec), suffix)
-        log.log(NOTE, "output: %s", out)
-    check_output_dir(out, overwrite)
-    if overwrite:
-        _clear_outputs(out)
-    return Path(rec), out, gt
+    claim = stack.enter_context(_claim_output(out, Path(rec), inputs, overwrite, suffix))
+    return Path(rec), claim.path, gt
 
 
 @contextlib.contextmanager
@@ -199,9 +212,18 @@ def map_recording(
     if method not in ("tc", "ntc"):
         msg = f"--method {method!r}: expected tc or ntc"
         raise InputError(msg)
-    rec, out_dir, gt = _prepare(inputs, Path(out) if out is not None else None, overwrite, "map")
-    target = _target(inputs, rec)
-    with _io_errors(), _open(inputs, rec) as src:
+    with contextlib.ExitStack() as stack:
+        rec, out_dir, gt = _prepare(
+            inputs, Path(out) if out is not None else None, overwrite, "map", stack
+        )
+        if mcap_out is not None:
+            sources = [rec, inputs.target, inputs.groundtruth]
+            stack.enter_context(
+                claim_file(mcap_out, overwrite=overwrite, inputs=sources, option="--mcap-out")
+            )
+        target = _target(inputs, rec)
+        src = stack.enter_context(_open(inputs, rec))
+        stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
         res = run_map(
@@ -225,11 +247,13 @@ def compare_recording(
     command: str = "",
 ) -> tuple[Path, dict[str, Any]]:
     """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
-    rec, out_dir, gt = _prepare(
-        inputs, Path(out) if out is not None else None, overwrite, "compare"
-    )
-    target = _target(inputs, rec)
-    with _io_errors(), _open(inputs, rec) as src:
+    with contextlib.ExitStack() as stack:
+        rec, out_dir, gt = _prepare(
+            inputs, Path(out) if out is not None else None, overwrite, "compare", stack
+        )
+        target = _target(inputs, rec)
+        src = stack.enter_context(_open(inputs, rec))
+        stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
         comparison = run_compare(

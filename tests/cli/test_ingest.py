@@ -60,7 +60,7 @@ def test_ingest_refuses_to_overwrite(rec, tmp_path):
     r = run("ingest", rec, "-o", out, "--nodes", "100")
     assert r.exit_code == 2
     assert r.stderr.strip() == (
-        f"tcmap: error: {out}: output directory exists and is not empty (use --overwrite)"
+        f"tcmap: error: {out}: output folder exists and is not empty (use --overwrite)"
     )
     assert (out / "frames.csv").read_bytes() == before
     r = run("ingest", rec, "-o", out, "--nodes", "100", "--overwrite")

@@ -148,7 +148,7 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         (["map", short, "--color", "nocolour"], "--color 'nocolour'"),
         (["compare", short, "--target", garbage], "bad.ply"),
         (["map", short, "--target", sample / "target.ply", "--mcap-out", full / "x" / "r.mcap"],
-         "full/x: File exists"),
+         "full/x: exists and is not a folder"),
     ]  # fmt: skip
     for args, match in cases:
         r = run(*args)

@@ -5,7 +5,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from tcmap_cli.errors import RecordingError
+from tcmap_cli.errors import OutputError, RecordingError
 from tcmap_cli.io.ros2_mcap_writer import (
     DEFAULT_COLOR_TOPIC,
     DEFAULT_DEPTH_TOPIC,
@@ -173,5 +173,5 @@ def test_bad_input_leaves_no_file_and_keeps_an_existing_one(tmp_path, make, kwar
 def test_unwritable_destination(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    with pytest.raises(RecordingError, match="cannot write recording"):
+    with pytest.raises(OutputError, match="file: exists and is not a folder"):
         write_rgbd_mcap(blocker / "rec.mcap", _frames(1))

@@ -103,8 +103,12 @@ def test_skips_with_reasons():
 
 
 def test_bad_options():
-    with pytest.raises(InputError, match="--nodes 3: need at least 10"):
+    with pytest.raises(InputError, match="--nodes 3: must be in 30–20000"):
         MeshOptions(nodes=3)
+    with pytest.raises(InputError, match="--nodes 10000000: must be in 30–20000"):
+        MeshOptions(nodes=10_000_000)
+    with pytest.raises(InputError, match=r"--nodes 40: below min_vertices \(50\)"):
+        MeshOptions(nodes=40, min_vertices=50)
     with pytest.raises(InputError, match=r"stride 0\.5: must be >= 1 pixel"):
         MeshOptions(stride=0.5)
 

@@ -21,17 +21,9 @@ def repo_root() -> Path:
 
 
 @pytest.fixture(scope="session")
-def shared_dir() -> Path:
-    """The read-only ``shared/`` folder beside the clone (CI copies it there)."""
-    for cand in (REPO_ROOT.parent / "shared", REPO_ROOT.parent.parent / "shared"):
-        if (cand / "realdata").is_dir():
-            return cand
-    pytest.skip("../shared/realdata not found beside the repository")
-
-
-@pytest.fixture(scope="session")
-def realdata_dir(shared_dir: Path) -> Path:
-    return shared_dir / "realdata"
+def realdata_dir() -> Path:
+    """Real RGB-D recordings shipped with the tests (``tests/data/realdata``, see its README)."""
+    return REPO_ROOT / "tests" / "data" / "realdata"
 
 
 def make_grid(nx: int, ny: int, width: float = 1.0, height: float = 0.7):

@@ -4,7 +4,7 @@
 
 1. decode + segment + mesh of one 640×480 raw frame (rgb8 + 16UC1 from a ROS 2 CDR MCAP),
    medians per stage over ``--repeat`` runs, one thread (BLAS and OpenCV);
-2. the same on the real TUM frames of ../shared/realdata (if present);
+2. the same on the real TUM frames of tests/data/realdata;
 3. end-to-end reading throughput (MCAP read + CDR decode + pairing + image decode);
 4. peak RSS of a full ingest pass over a short and a 10× longer recording, each in a fresh
    process, to show that memory does not grow with the recording length.
@@ -117,7 +117,7 @@ def main() -> None:
             Path(tmp) / "short.mcap", (make_frame(k % 5, 640, 480) for k in range(args.frames))
         )
         bench_frame(short, args.repeat, "synthetic ROS 2 MCAP rgb8+16UC1")
-        real = ROOT.parent / "shared" / "realdata" / "derived"
+        real = ROOT / "tests" / "data" / "realdata"
         if (real / "tum_fr1_slambook2_ch7.mcap").is_file():
             bench_frame(
                 real / "tum_fr1_slambook2_ch7.mcap", args.repeat, "real TUM MCAP rgb8+16UC1"

@@ -49,7 +49,7 @@ def test_info_json(rec):
 
 
 def test_info_real_foxglove(realdata_dir):
-    r = run("info", realdata_dir / "derived" / "kinect_pairs_foxglove.mcap", "--json")
+    r = run("info", realdata_dir / "kinect_pairs_foxglove.mcap", "--json")
     assert r.exit_code == 0, r.output
     d = json.loads(r.stdout)
     assert d["streams"]["color"] == "/camera/color/image"

@@ -232,7 +232,7 @@ def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
 def test_map_real_recordings(realdata_dir, tmp_path, name):
     """Real sensor frames (a static scene, a moving camera): the containers map end to end."""
     out = tmp_path / "out"
-    r = run("map", realdata_dir / "derived" / name, "-o", out, "-q")
+    r = run("map", realdata_dir / name, "-o", out, "-q")
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
     k = s["frames"]["mapped"]

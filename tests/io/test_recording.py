@@ -170,7 +170,7 @@ def test_overrides_choose_other_streams_and_bad_override_lists_candidates(tmp_pa
 
 
 def test_real_tum_mcap_and_bag_agree_with_right_units_and_intrinsics(realdata_dir):
-    d = realdata_dir / "derived"
+    d = realdata_dir
     rec_m, fm = _read(d / "tum_fr1_slambook2_ch7.mcap")
     rec_b, fb = _read(d / "tum_fr1_slambook2_ch7.bag")
     assert len(fm) == len(fb) == 2
@@ -192,7 +192,7 @@ def test_real_tum_mcap_and_bag_agree_with_right_units_and_intrinsics(realdata_di
 
 
 def test_real_compressed_and_foxglove_frames(realdata_dir):
-    d = realdata_dir / "derived"
+    d = realdata_dir
     rec_c, fc = _read(d / "slambook2_ch5_compressed.mcap")
     assert rec_c.streams.color.endswith("/image_raw/compressed")
     assert rec_c.streams.depth.endswith("/compressedDepth")
@@ -216,7 +216,7 @@ def test_real_compressed_and_foxglove_frames(realdata_dir):
 def test_real_frames_mesh_to_the_requested_size(realdata_dir):
     from tcmap_cli.perception import auto_color
 
-    _, frames = _read(realdata_dir / "derived" / "tum_fr1_slambook2_ch7.mcap")
+    _, frames = _read(realdata_dir / "tum_fr1_slambook2_ch7.mcap")
     for f in frames:
         opts = SegmentOptions(color_lab=auto_color(f))
         mesh = perceive(f, opts, MeshOptions()).mesh

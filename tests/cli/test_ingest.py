@@ -109,9 +109,7 @@ def test_ingest_unknown_encoding_exit_2_and_debug_traceback(tmp_path):
 
 
 def test_ingest_real_compressed(realdata_dir, tmp_path):
-    r = run(
-        "ingest", realdata_dir / "slambook2_ch5_compressed.mcap", "-o", tmp_path / "out"
-    )
+    r = run("ingest", realdata_dir / "slambook2_ch5_compressed.mcap", "-o", tmp_path / "out")
     assert r.exit_code == 0, r.output
     rows = list(csv.DictReader((tmp_path / "out" / "frames.csv").open()))
     assert len(rows) == 5

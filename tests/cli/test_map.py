@@ -148,7 +148,7 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         (["map", short, "--color", "nocolour"], "--color 'nocolour'"),
         (["compare", short, "--target", garbage], "bad.ply"),
         (["map", short, "--target", sample / "target.ply", "--mcap-out", full / "x" / "r.mcap"],
-         "full/x: File exists"),
+         "full/x: exists and is not a folder"),
     ]  # fmt: skip
     for args, match in cases:
         r = run(*args)
@@ -232,7 +232,7 @@ def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
 def test_map_real_recordings(realdata_dir, tmp_path, name):
     """Real sensor frames (a static scene, a moving camera): the containers map end to end."""
     out = tmp_path / "out"
-    r = run("map", realdata_dir / "derived" / name, "-o", out, "-q")
+    r = run("map", realdata_dir / name, "-o", out, "-q")
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
     k = s["frames"]["mapped"]

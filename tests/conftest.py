@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-# The per-frame linear algebra is small; two BLAS threads make it much slower (MEASURED.md).
+# The per-frame linear algebra is small; two BLAS threads make it much slower (docs/mapper.md).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

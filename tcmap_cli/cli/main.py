@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 
 # The per-frame linear algebra is small: two BLAS/OpenMP threads make it 17–100× slower on this
-# kind of machine (MEASURED.md). Set before numpy is first imported; an explicit value wins.
+# kind of machine (measured; docs/mapper.md). Set before numpy is first imported; an explicit value wins.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 

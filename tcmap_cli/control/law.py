@@ -8,8 +8,12 @@ by eq. (25)::
     u_g = −α L̂_g⁺ e                              (6,)
 
 The paper prints "− γ I₆" in (24); a Tikhonov term is "+ γ" (with − γ a near-singular U Uᵀ gets
-worse), so tcmap uses + γ (``../shared/ALGORITHM.md``). For a good estimate L̂ = L the error obeys
+worse), so tcmap uses + γ (``docs/mapper.md``). For a good estimate L̂ = L the error obeys
 Δe = −α e (eq. 26): it decays geometrically by (1 − α) per iteration.
+
+Hidden tracked points (material not visible in the frame) keep their rows in e and ΔX with the
+positions the mapper carried them to, so every row of L̂ refers to the same material point in
+every column; the law treats them like the others (``docs/mapper.md``, "Hidden points").
 
 References
 ----------

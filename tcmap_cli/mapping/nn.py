@@ -1,7 +1,7 @@
 """Nearest-neighbour queries for the pointwise steps of ZoomOut.
 
 In spectral space (dimension 5–60, a few hundred to a few thousand points) a brute-force search
-by one matrix product in float32 beats KD-trees by 5–30× (MEASURED.md): ``‖q − p‖² = ‖q‖² −
+by one matrix product in float32 beats KD-trees by 5–30× (measured, docs/mapper.md): ``‖q − p‖² = ‖q‖² −
 2 q·p + ‖p‖²``, minimised over ``p`` row by row. Rows are processed in chunks so the distance
 block stays in cache. In 3-D a KD-tree (scipy's cKDTree) is used instead.
 """

@@ -1,4 +1,4 @@
-"""Options of the time-consistent mapper (defaults from the paper and ALGORITHM.md)."""
+"""Options of the time-consistent mapper (defaults: the paper's, and docs/mapper.md)."""
 
 from __future__ import annotations
 
@@ -37,11 +37,12 @@ class MapperOptions:
     boundary_weight : weight, in that low-pass fit, of tracked points matched to a boundary
         vertex of the retrieved mesh (1 = like the others; measured on the rendered sample,
         where the sheet's ends leave the view, 0 lowers the drift from 0.066 to 0.060 √area).
-    hidden_edge : a tracked point whose smoothly moved position projects onto the retrieved
-        boundary from more than this many median edge lengths away is hidden (its material is
-        not visible): it keeps the moved position instead of being snapped onto the edge.
-        0 = never.
-    hidden_far : the same for a projection anywhere on the surface. 0 = never.
+    hidden_edge : a tracked point whose smoothly moved position lies beyond the retrieved
+        boundary by more than this many median edge lengths (in the plane of the closest face)
+        is hidden (its material is not visible): it keeps the moved position instead of being
+        snapped onto the edge. 0 = never.
+    hidden_far : the same for a moved position this many edges from the surface in any
+        direction. 0 = never.
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the

@@ -1,4 +1,4 @@
-"""The time-consistent mapper (paper Algorithm 1, sections III-A to III-D, as ALGORITHM.md fixes it).
+"""The time-consistent mapper (paper Algorithm 1, sections III-A to III-D; see docs/mapper.md).
 
 State is explicit: every frame returns a frozen :class:`FrameResult` that holds what the next
 frame needs; :func:`map_first_frame` starts a sequence and :func:`map_next_frame` continues it.

@@ -12,8 +12,9 @@ boundary. Every point moves by that smooth field; then
 - a point whose moved position projects onto the retrieved surface nearby stays **visible**: it
   is placed on the surface (the closest point, sub-vertex) and its basis row is interpolated
   from the retrieved basis;
-- a point that projects onto the boundary from more than ``hidden_edge`` mesh edges away, or
-  onto the surface from more than ``hidden_far`` edges away, is **hidden**: it keeps the moved
+- a point that lies beyond the retrieved boundary by more than ``hidden_edge`` median edge
+  lengths (measured in the plane of the closest face), or more than ``hidden_far`` edges away
+  from the surface in any direction, is **hidden**: it keeps the moved
   position (not snapped onto the visible edge, where it would pile up with its neighbours) and
   its basis row is extended smoothly from the visible rows (the linear map between the previous
   and the new basis, fitted on the visible points, applied to its previous row).
@@ -136,12 +137,18 @@ def carry_points(
     if hidden_edge > 0 or hidden_far > 0:
         e = mesh.edges
         h = float(np.median(np.linalg.norm(x_ret[e[:, 0]] - x_ret[e[:, 1]], axis=1)))
-        dist = np.linalg.norm(surf.points - moved, axis=1)
-        on_edge = np.all(mesh.boundary_vertices[surf.vertex_ids] | (surf.weights <= 1e-9), axis=1)
+        off = moved - surf.points
+        tri = x_ret[surf.vertex_ids]  # (M, 3, 3)
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+        # Beyond the boundary the offset to the closest point lies in the surface's plane;
+        # over the surface it is along the normal (noise, or a point carried off the surface).
+        along = np.einsum("pd,pd->p", off, normal)[:, None] * normal
+        tangential = np.linalg.norm(off - along, axis=1)
         if hidden_edge > 0:
-            hidden |= on_edge & (dist > hidden_edge * h)
+            hidden |= tangential > hidden_edge * h
         if hidden_far > 0:
-            hidden |= dist > hidden_far * h
+            hidden |= np.linalg.norm(off, axis=1) > hidden_far * h
     points = np.where(hidden[:, None], moved, surf.points)
     basis = surf.interpolate(phi_ret) @ align
     if hidden.any():

@@ -5,7 +5,7 @@ median of the valid masked depth in a small window around it (robust to sensor n
 mixed pixels on the silhouette), the samples are back-projected with the pinhole intrinsics, and
 every grid cell becomes two triangles (the shorter 3D diagonal) or one (three valid corners).
 A regular grid gives the homogeneously sampled, well-shaped triangles that the cotangent
-Laplacian needs (MEASURED.md: best triangles, 0.4 ms; decimating a full-resolution mesh takes
+Laplacian needs (measured: best triangles, 0.4 ms; decimating a full-resolution mesh takes
 300–700 ms). Triangles spanning a depth discontinuity — steeper than ``max_slope_deg`` with
 respect to the image plane — are dropped, then vertices where two fans touch at a single point
 (bow-ties) and their faces, then everything but the largest connected component and degenerate

@@ -105,7 +105,8 @@ def plot_point_errors(
 ) -> Path:
     """Fig. 15: per-point error ‖E(k)[m]‖ as images (TC top, NTC middle), mean ± σ below.
 
-    Points are sorted by their mean TC error over the sequence.
+    Points are sorted by their mean TC error over the sequence. Hidden point-frames (``visible``
+    False: the row is carried, not measured) are shaded grey over both images.
     """
     plt = _pyplot()
     e_tc = np.asarray(tc["point_error"])
@@ -125,8 +126,13 @@ def plot_point_errors(
     ):
         im = ax.imshow(e[:, order].T, aspect="auto", origin="lower", cmap="viridis",
                        vmin=0, vmax=vmax, extent=extent, interpolation="nearest")  # fmt: skip
+        if "visible" in tc and np.size(tc["visible"]):
+            hidden = ~np.asarray(tc["visible"], dtype=bool)[:, order].T
+            ax.imshow(np.ma.masked_where(~hidden, hidden.astype(float)), aspect="auto",
+                      origin="lower", cmap="gray", vmin=0, vmax=2, alpha=0.7, extent=extent,
+                      interpolation="nearest")  # fmt: skip
         ax.set_ylabel("tracked point m")
-        ax.set_title(title)
+        ax.set_title(title + (" — grey: hidden" if "visible" in tc else ""))
     fig.colorbar(im, ax=axes[:2], label="point error [m]")
     ax = axes[2]
     for e, color, label in ((e_tc, TC_COLOR, "TC"), (e_ntc, NTC_COLOR, "NTC")):

@@ -2,7 +2,7 @@
 
 One pass over the recording feeds every requested method: ``tc`` (the time-consistent mapper)
 and ``ntc`` (plain ZoomOut on the same tracked points and basis, as the paper's NTC baseline,
-ALGORITHM.md), each into its own output folder with the same export contract
+see docs/mapper.md), each into its own output folder with the same export contract
 (:mod:`tcmap_cli.io.export`), so the two are comparable point by point.
 
 A frame without a mesh, or one the mapper cannot map, is recorded as skipped with the reason,
@@ -374,7 +374,7 @@ def run_map(
     status = "failed"
     t_start = time.perf_counter()
     try:
-        # Small per-frame linear algebra: BLAS threads only cost here (MEASURED.md).
+        # Small per-frame linear algebra: BLAS threads only cost here (docs/mapper.md).
         with single_thread_blas():
             _loop(source, mapper, sinks, on_frame, groundtruth)
         status = "complete"

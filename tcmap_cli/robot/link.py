@@ -1,6 +1,6 @@
 """A TCP client for one robot running open_abb's RAPID server.
 
-Rules (issue 6): one request in flight per robot; bytes are accumulated until the reply is
+Rules: one request in flight per robot; bytes are accumulated until the reply is
 complete by its expected token count (a ``recv`` is never taken to be one reply); the echoed
 code, ok flag and token count are checked, values must be finite and quaternions unit; connect,
 reply and motion have time-outs; after every (re)connect the link pings and checks the answer

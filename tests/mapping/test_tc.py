@@ -63,7 +63,7 @@ def test_literal_algorithm_drifts_and_smooth_tracking_does_not(bend_seq, bend_ru
         f"\nliteral: map error max {s_lit['map_error'].max():.4f}, drift {s_lit['drift'][-1]:.4f},"
         f" worst jumps {s_lit['jump_frac'].max():.4f}; default drift {s_def['drift'][-1]:.4f}"
     )
-    # Snapping tracked points to re-sampled vertices is a random walk (ALGORITHM.md):
+    # Snapping tracked points to re-sampled vertices is a random walk (docs/mapper.md):
     assert s_lit["drift"][-1] > 2 * s_def["drift"][-1]
     assert s_lit["map_error"].max() <= 0.05  # the literal map itself is still good here
 
@@ -115,7 +115,7 @@ def test_slant_rule_is_eq20():
 def test_stretched_beam_with_and_without_slant(beam_seqs):
     """Both stay accurate with the default's extrinsic terms; the slant is never worse here.
 
-    Measured (ALGORITHM.md asks for the comparison): with the paper's algorithm as printed the
+    Measured: with the paper's algorithm as printed the
     slant's effect on this beam is inconsistent — the first map flips end to end on some seeds
     with either J rule — so the assertion is on the default mapper.
     """

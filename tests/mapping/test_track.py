@@ -1,0 +1,72 @@
+"""Occlusion-aware tracking: hidden points are carried by the smooth field and flagged."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from tcmap_cli.mapping.track import carry_points, low_pass
+from tcmap_cli.mesh import Mesh
+from tcmap_cli.spectral import laplacian_basis
+from tests.conftest import make_grid
+
+SHIFT = np.array([0.006, 0.002, 0.0])  # m, the sheet's motion between the two frames
+CUT = 0.2  # m: after the motion, material beyond x = CUT is behind an occluder
+
+
+@pytest.fixture(scope="module")
+def occluded_step():
+    """A 30 × 20 cm sheet (1 cm edges) moves by SHIFT; its part beyond x = CUT is hidden.
+
+    The spectral matches are those a real matcher gives where material is hidden: the visible
+    points' true vertices, and for the hidden ones the nearest visible vertex (on the new edge).
+    """
+    v, f = make_grid(31, 21, 0.3, 0.2)
+    prev = Mesh(v, f)
+    basis = laplacian_basis(prev, 30)
+    moved = v + SHIFT
+    keep = moved[f].max(axis=1)[:, 0] <= CUT + 1e-9
+    cur = Mesh(moved, f).submesh(keep)
+    pim = cKDTree(cur.vertices).query(moved)[1]
+    truth_hidden = moved[:, 0] > CUT + 0.005
+    return prev, basis, cur, pim, moved, truth_hidden
+
+
+def _carry(step, **kw):
+    prev, basis, cur, pim, _, _ = step
+    args = {"smooth_modes": 20, "boundary_weight": 0.0, "hidden_edge": 0.5, "hidden_far": 2.0}
+    args.update(kw)
+    n = prev.n_vertices
+    phi_ret = laplacian_basis(cur, 30).evecs
+    return carry_points(prev.vertices, basis.evecs, basis.mass, np.ones(n, dtype=bool), cur, pim,
+                        phi_ret, np.eye(30), **args)  # fmt: skip
+
+
+def test_hidden_points_are_flagged_and_carried(occluded_step):
+    _, _, _, _, moved, truth_hidden = occluded_step
+    res = _carry(occluded_step)
+    hidden = ~res.visible
+    # Every point more than half an edge beyond the new edge is flagged, no visible one is.
+    assert np.array_equal(hidden, truth_hidden)
+    err = np.linalg.norm(res.points - moved, axis=1)
+    assert err[hidden].max() < 1e-3  # carried by the smooth field to where the material went
+    assert err[~hidden].max() < 1e-3  # on the surface where the material is
+    assert np.all(res.basis[hidden] != 0) and res.basis.shape == (len(moved), 30)
+
+
+def test_without_the_visibility_test_points_pile_on_the_edge(occluded_step):
+    _, _, _, _, moved, truth_hidden = occluded_step
+    res = _carry(occluded_step, hidden_edge=0.0, hidden_far=0.0)
+    assert res.visible.all()
+    err = np.linalg.norm(res.points - moved, axis=1)
+    assert np.median(err[truth_hidden]) > 0.02  # snapped onto the visible edge, cm away
+
+
+def test_hidden_rows_do_not_steer_the_field():
+    """Points hidden at k−1 get no weight: the field follows the visible points only."""
+    v, _ = make_grid(11, 11, 0.1, 0.1)
+    phi = np.column_stack([v[:, 0], v[:, 1]])
+    values = np.tile([1.0, 0.0, 0.0], (len(v), 1))
+    values[v[:, 0] > 0.05] = [0.0, 5.0, 0.0]  # garbage where the points are hidden
+    w = np.where(v[:, 0] > 0.05, 0.0, 1.0)
+    fitted = low_pass(phi, w, values)
+    np.testing.assert_allclose(fitted[w > 0], values[w > 0], atol=1e-9)

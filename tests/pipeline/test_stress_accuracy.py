@@ -1,0 +1,90 @@
+"""Ground-truth accuracy on the stress scenarios (tests/fixtures/scenarios), 640×480, 40 frames.
+
+Seed 0 of each scenario is simulated, segmented with the object colour given (perception is not
+what is tested), mapped by TC and NTC in one pass and scored (units of √target area). Where the
+mapper meets the goal (map error ≤ 0.04, tracking median ≤ 0.03 and p90 ≤ 0.08, jumps ≤ 0.3 %)
+the goal is asserted; where it does not yet, the ceiling is the measured figure plus a margin,
+so that a regression fails. ``tests/bench/bench_accuracy.py`` prints the full table (seeds 0–2).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tcmap_cli.perception import SegmentOptions
+from tcmap_cli.perception.segmentation import rgb_to_lab
+from tcmap_cli.pipeline import GroundTruth, open_frame_source, run_compare
+from tcmap_cli.pipeline.target import resolve_target
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
+GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
+        "jump_fraction": 0.003}  # fmt: skip
+#: Ceilings per scenario: the goal, or (not met yet) the measured seed-0 figure plus a margin.
+CEILINGS = {
+    "square-twist": GOAL,
+    "hat-fold": GOAL,
+    "beam-twist": {
+        **GOAL,
+        "map_error_mean": 0.06,
+        "tracking_median": 0.04,
+        "tracking_p90": 0.17,
+    },
+    "sheet-u": {
+        "map_error_mean": 0.06,
+        "tracking_median": 0.045,
+        "tracking_p90": 0.28,
+        "jump_fraction": 0.05,
+    },
+    "sheet-occluded": {
+        "map_error_mean": 0.08,
+        "tracking_median": 0.07,
+        "tracking_p90": 0.36,
+        "jump_fraction": 0.15,
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def scored(tmp_path_factory):
+    from tcmap_cli.sim import RenderOptions, d415_camera, load_scenario, write_simulation
+
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            data = tmp_path_factory.mktemp(name)
+            write_simulation(data, load_scenario(SCENARIOS / f"{name}.yaml"),
+                             d415_camera(640, 480), RenderOptions(), seed=0)  # fmt: skip
+            rec = data / "recording.mcap"
+            seg = SegmentOptions(color_lab=rgb_to_lab(RenderOptions().object_rgb))
+            target = resolve_target(rec, data / "target.ply", None, open_frame_source)
+            with open_frame_source(rec, seg_opts=seg) as src:
+                comp = run_compare(src, target, data / "out",
+                                   groundtruth=GroundTruth.load(data / "groundtruth.npz"))  # fmt: skip
+            cache[name] = (comp["methods"], data / "out")
+        return cache[name]
+
+    return get
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", sorted(CEILINGS))
+def test_stress_scenario_accuracy(scored, scenario):
+    methods, _ = scored(scenario)
+    g = methods["tc"]["groundtruth"]
+    for key, ceiling in CEILINGS[scenario].items():
+        assert g[key] <= ceiling, (scenario, key, g)
+    assert g["map_error_mean"] < methods["ntc"]["groundtruth"]["map_error_mean"], scenario
+
+
+@pytest.mark.slow
+def test_occluded_points_are_flagged_in_maps_npz(scored):
+    import numpy as np
+
+    _, out = scored("sheet-occluded")
+    with np.load(out / "tc" / "maps.npz") as z:
+        vis, x = z["visible"], z["tracked_points"]
+    assert vis.dtype == bool and vis.shape == x.shape[:2]
+    assert vis[0].all() and 0.01 < 1 - vis.mean() < 0.5  # the plate hides 19–25 % of the image

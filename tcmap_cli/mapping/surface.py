@@ -7,10 +7,15 @@ proximity is slower still, so the search is done on the faces around the few nea
 the triangle that contains the orthogonal projection is found exactly; outside the mesh the
 barycentric coordinates are clamped (a point at most a fraction of a face away from the
 boundary).
+
+A mesh is queried in two consecutive frames (as the retrieved mesh, then as the previous one the
+next basis is transferred from), so its KD-tree, vertex-to-face table and per-face terms are
+kept per mesh object (weakly: they go with the mesh).
 """
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +25,7 @@ from scipy.spatial import cKDTree
 from tcmap_cli.mapping.nn import knn_3d
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["SurfacePoints", "project_to_surface", "vertex_faces"]
+__all__ = ["SurfacePoints", "mesh_tree", "project_to_surface", "vertex_faces"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +62,31 @@ def vertex_faces(mesh: Mesh) -> NDArray[np.int64]:
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class _MeshQuery:
+    """What closest-point queries on one mesh reuse: its vertex KD-tree and per-face terms."""
+
+    tree: cKDTree
+    incident: NDArray[np.int64]
+    face_terms: tuple[NDArray[np.float64], ...]
+
+
+_QUERIES: weakref.WeakKeyDictionary[Mesh, _MeshQuery] = weakref.WeakKeyDictionary()
+
+
+def _query_data(mesh: Mesh) -> _MeshQuery:
+    data = _QUERIES.get(mesh)
+    if data is None:
+        data = _MeshQuery(cKDTree(mesh.vertices), vertex_faces(mesh), _face_terms(mesh))
+        _QUERIES[mesh] = data
+    return data
+
+
+def mesh_tree(mesh: Mesh) -> cKDTree:
+    """``cKDTree(mesh.vertices)``, built once per mesh object."""
+    return _query_data(mesh).tree
+
+
 def project_to_surface(
     mesh: Mesh,
     queries: NDArray[np.float64],
@@ -66,15 +96,16 @@ def project_to_surface(
 ) -> SurfacePoints:
     """Closest point on ``mesh`` of each query (P, 3), searched around its nearest vertices.
 
-    ``tree`` is an already built ``cKDTree(mesh.vertices)``, to share with other queries.
+    ``tree`` is an already built ``cKDTree(mesh.vertices)`` (default: :func:`mesh_tree`).
     """
-    inc = vertex_faces(mesh)
-    _, near = knn_3d(queries, mesh.vertices, n_vertices, tree)  # (P, k)
+    data = _query_data(mesh)
+    inc = data.incident
+    _, near = knn_3d(queries, mesh.vertices, n_vertices, tree or data.tree)  # (P, k)
     cand = inc[near].reshape(len(queries), -1)  # (P, k·v_max), -1 = padding
     valid = cand >= 0
     cand = np.where(valid, cand, 0)
     # Per-face terms once (F,), then per candidate only the query-dependent ones.
-    org, e0, e1, d00, d01, d11, inv_den = _face_terms(mesh)
+    org, e0, e1, d00, d01, d11, inv_den = data.face_terms
     d = queries[:, None, :] - org[cand]  # (P, C, 3)
     f0, f1 = e0[cand], e1[cand]
     d20 = np.einsum("pci,pci->pc", d, f0)

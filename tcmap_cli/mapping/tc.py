@@ -23,13 +23,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
-from tcmap_cli.mapping.surface import project_to_surface
+from tcmap_cli.mapping.surface import mesh_tree, project_to_surface
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -350,7 +349,7 @@ def map_next_frame(
     # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
     t0 = time.perf_counter()
     x_prev = prev.tracked_points
-    tree_ret = cKDTree(x_ret)  # shared by the initialisation and the projection below
+    tree_ret = mesh_tree(mesh)  # shared by the initialisation, the projection and frame k+1
     pim0 = nn_3d(x_prev, x_ret, tree_ret)
     i_tr = opts.track_start or i_up
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)

@@ -106,39 +106,46 @@ class _DenseSteps:
     argmin_p ‖q − p‖² = argmax_p (q·p − ½‖p‖²), and with the extrinsic columns (q_e, p_e) the
     score gains q_e·p_e − ½‖p_e‖². Both extra terms fold into the product: the queries get the
     columns [1, q_e] and the points [−½(‖p‖² + ‖p_e‖²), p_e], so each level costs one
-    (M × (I + 4))(· × N) float32 product and an argmax.
+    (M × (I + 4))(· × N) float32 product and an argmax. The points are kept transposed
+    (features × N) in buffers allocated once, so a level writes ``C Φ_dstᵀ`` in place and
+    nothing is concatenated or converted per level.
     """
 
     def __init__(
         self,
         phi_src: NDArray[np.float64],
+        phi_dst: NDArray[np.float64],
         extra_src: NDArray[np.float64] | None,
         extra_dst: NDArray[np.float64] | None,
     ) -> None:
-        m = phi_src.shape[0]
-        n_extra = 0 if extra_src is None or extra_dst is None else extra_src.shape[1]
+        m, n = phi_src.shape[0], phi_dst.shape[0]
+        extras = None if extra_src is None or extra_dst is None else (extra_src, extra_dst)
         # Query block [1 | q_e | Φ_src]: level I uses the first 1 + e + I columns (a view).
-        self.lead = 1 + n_extra
+        self.lead = 1 + (0 if extras is None else extras[0].shape[1])
         self.q = np.empty((m, self.lead + phi_src.shape[1]), dtype=np.float32)
         self.q[:, 0] = 1.0
         self.q[:, self.lead :] = phi_src
-        self.ed: NDArray[np.float32] | None = None
+        # Point block, transposed: row 0 = −½(‖p‖² + ‖p_e‖²), then p_eᵀ, then (C Φ_dstᵀ).
+        self.phi_dst_t = np.ascontiguousarray(phi_dst.T, dtype=np.float32)  # (J_max, N)
+        self.pt = np.empty((self.lead + phi_src.shape[1], n), dtype=np.float32)
         self.half_ed2: NDArray[np.float32] | float = 0.0
-        if n_extra:
-            self.q[:, 1 : self.lead] = extra_src
-            self.ed = np.asarray(extra_dst, dtype=np.float32)
-            self.half_ed2 = 0.5 * np.einsum("ij,ij->i", self.ed, self.ed)
+        if extras is not None:
+            self.q[:, 1 : self.lead] = extras[0]
+            self.pt[1 : self.lead] = extras[1].T
+            ed = self.pt[1 : self.lead]
+            self.half_ed2 = 0.5 * np.einsum("in,in->n", ed, ed)
+        self.score = np.empty((m, n), dtype=np.float32)
 
-    def __call__(
-        self, i: int, phi_dst_j: NDArray[np.float64], fmap: NDArray[np.float64]
-    ) -> NDArray[np.int64]:
-        p = (phi_dst_j @ fmap.T).astype(np.float32)  # (N, i)
-        head = [(-0.5 * np.einsum("ij,ij->i", p, p) - self.half_ed2)[:, None]]
-        if self.ed is not None:
-            head.append(self.ed)
-        p_aug = np.concatenate([*head, p], axis=1)  # (N, 1 + e + i)
-        score = self.q[:, : self.lead + i] @ p_aug.T
-        return np.argmax(score, axis=1)
+    def __call__(self, i: int, j: int, fmap: NDArray[np.float64]) -> NDArray[np.int64]:
+        """Nearest dst row (of ``Φ_dst[:, :j] Cᵀ``) of each src row at level ``i``."""
+        p_t = self.pt[self.lead : self.lead + i]  # (i, N), contiguous rows
+        np.matmul(fmap.astype(np.float32), self.phi_dst_t[:j], out=p_t)
+        head = self.pt[0]
+        np.einsum("in,in->n", p_t, p_t, out=head)
+        head *= -0.5
+        head -= self.half_ed2
+        np.matmul(self.q[:, : self.lead + i], self.pt[: self.lead + i], out=self.score)
+        return np.argmax(self.score, axis=1)
 
 
 def refine(
@@ -200,11 +207,14 @@ def refine(
     ex_d = None if extra_dst is None or d_rows is None else extra_dst[d_rows]
     if d_rows is None:
         ex_d = extra_dst
-    dense = _DenseSteps(ph_s, ex_s, ex_d) if ph_s.shape[0] * ph_d.shape[0] <= DENSE_BLOCK else None
+    small = ph_s.shape[0] * ph_d.shape[0] <= DENSE_BLOCK
+    dense = _DenseSteps(ph_s, ph_d, ex_s, ex_d) if small else None
+    # Eq. (9) per level as (Φ_srcᵀ diag(A))[:I] Φ_dst[Π, :J]: the weighted transpose once.
+    ph_s_wt = np.ascontiguousarray((a_s[:, None] * ph_s[:, :i_max]).T)  # (I_max, M)
     pi = np.zeros(ph_s.shape[0], dtype=np.int64)
     while i < i_max:
         if dense is not None:
-            pi = dense(i, ph_d[:, :j], fmap)
+            pi = dense(i, j, fmap)
         else:
             pi = _pointwise(ph_s[:, :i], ph_d[:, :j], fmap, ex_s, ex_d)
         if d_rows is not None:
@@ -213,10 +223,10 @@ def refine(
         i = min(i + step, i_max)
         j = slant_j(slant, i) if slant is not None else min(i, j_max)
         js.append(j)
-        fmap = fmap_from_pointwise(ph_s[:, :i], a_s, phi_dst[:, :j], pi)
+        fmap = ph_s_wt[:i] @ phi_dst[pi, :j]
     if final_pointwise or n_q == 0 or src_sample is not None:
         if dense is not None and src_sample is None and dst_sample is None:
-            pi = dense(i, phi_dst[:, :j], fmap)
+            pi = dense(i, j, fmap)
         else:
             pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst)
         n_q += 1

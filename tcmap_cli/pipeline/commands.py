@@ -189,8 +189,11 @@ def map_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    prefetch: int = RunOptions.prefetch,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
+
+    ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
 
     Returns
     -------
@@ -209,7 +212,9 @@ def map_recording(
             target,
             {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
             inputs.mapper,
-            run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
+            run_options=RunOptions(
+                inputs={"command": command, "recording": str(rec)}, prefetch=prefetch
+            ),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
         )

@@ -19,7 +19,7 @@ import platform
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -39,6 +39,7 @@ from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import rate_stats
+from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
 from tcmap_cli.pipeline.target import TargetChoice
 
@@ -75,9 +76,12 @@ class RunOptions:
     ----------
     flush_every_s : rewrite maps.npz/frames.csv at least this often (s) while running.
     inputs : extra JSON-able facts for summary.json's ``inputs`` (command line, paths).
+    prefetch : frames read, segmented and meshed ahead of the mapper in a producer thread
+        (0 = all on one thread); the outputs are the same either way.
     """
 
     flush_every_s: float = 2.0
+    prefetch: int = 2
     inputs: dict[str, Any] = field(default_factory=dict)
 
 
@@ -221,6 +225,7 @@ def _summary(
     gt: GroundTruth | None,
     status: str,
     wall_s: float,
+    done_s: list[float],
 ) -> dict[str, Any]:
     rows = sink.export.rows
     reasons: dict[str, int] = {}
@@ -254,6 +259,7 @@ def _summary(
             "flush_s": sink.export.flush_s,
             "flushes": sink.export.n_flushes,
             "frames_per_s": len(rows) / wall_s if wall_s > 0 else None,
+            "throughput": _throughput(done_s, run_opts.prefetch),
         },
         "outputs": {
             "maps": str(sink.export.maps_path),
@@ -277,15 +283,30 @@ def _summary(
     return summary
 
 
+def _throughput(done_s: list[float], depth: int) -> dict[str, Any]:
+    """Wall-clock rate of the frames after the first (its target basis and ICP are one-off).
+
+    With the producer thread the per-stage times overlap, so their sum per frame is no longer
+    the rate; this is: frames finished per second of wall time, between the first and last.
+    """
+    span = done_s[-1] - done_s[0] if len(done_s) > 1 else 0.0
+    return {
+        "frames_per_s": (len(done_s) - 1) / span if span > 0 else None,
+        "frames": len(done_s),
+        "prefetch": depth,
+    }
+
+
 def _loop(
-    source: FrameSource,
+    frames: Iterable[SourceFrame],
     mapper: TimeConsistentMapper,
     sinks: dict[str, _MethodSink],
     on_frame: Callable[[FrameRow], None] | None,
     groundtruth: GroundTruth | None,
+    done_s: list[float],
 ) -> None:
-    """Map each frame of ``source`` into every sink."""
-    for src in source.frames():
+    """Map each frame into every sink; ``done_s`` gets the time each frame was finished."""
+    for src in frames:
         if groundtruth is not None:  # fail early on the wrong ground truth (InputError)
             groundtruth.frame_of(np.array([src.stamp]))
         times = dict(src.timings_ms)
@@ -313,6 +334,7 @@ def _loop(
                     r = sink.mapped(src, res, pi, fmap, t)
                     row = row or r
                 log.debug("frame %d mapped", src.k)
+        done_s.append(time.perf_counter())
         if on_frame is not None and row is not None:
             on_frame(row)
 
@@ -364,11 +386,17 @@ def run_map(
         if m in outputs
     }
     status = "failed"
+    done_s: list[float] = []
     t_start = time.perf_counter()
     try:
-        # Small per-frame linear algebra: BLAS threads only cost here (MEASURED.md).
+        # Small per-frame linear algebra: BLAS threads only cost here. Perception of the next
+        # frames runs ahead in a producer thread (the limit is process-wide, so it too).
         with single_thread_blas():
-            _loop(source, mapper, sinks, on_frame, groundtruth)
+            frames = prefetch(source.frames(), run_opts.prefetch, "tcmap-perception")
+            try:
+                _loop(frames, mapper, sinks, on_frame, groundtruth, done_s)
+            finally:
+                frames.close()  # stops and joins the producer before the source is closed
         status = "complete"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -384,7 +412,7 @@ def run_map(
                 sink.close()
                 try:
                     summaries[name] = _summary(name, sink, source, target, opts, run_opts,
-                                               groundtruth, status, wall)  # fmt: skip
+                                               groundtruth, status, wall, done_s)  # fmt: skip
                 except Exception as err:  # never lose the outputs for a scoring failure
                     if status != "complete":
                         log.warning("summary of %s: %s", name, err)

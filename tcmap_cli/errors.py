@@ -30,6 +30,13 @@ class PerceptionError(TcmapError):
     """Segmentation or meshing failed for a frame (the caller may skip the frame)."""
 
 
+class ObjectChoiceError(PerceptionError):
+    """The object colour (automatic or given) gives a background-like mask, or none is visible.
+
+    The message lists the candidate colours to try with ``--color``; ``--force`` goes on.
+    """
+
+
 class FrameSkipped(PerceptionError):  # noqa: N818  (it is a signal, not a failure)
     """A frame has no usable mesh; ``reason`` says why. Callers skip it and go on."""
 
@@ -71,6 +78,7 @@ __all__ = [
     "InputError",
     "MappingError",
     "MeshError",
+    "ObjectChoiceError",
     "PerceptionError",
     "RecordingError",
     "RobotLinkError",

@@ -12,7 +12,14 @@ from typing import Any
 
 import click
 
-__all__ = ["info", "open_from_options", "recording_options", "seg_options", "segment_options_from"]
+__all__ = [
+    "force_option",
+    "info",
+    "open_from_options",
+    "recording_options",
+    "seg_options",
+    "segment_options_from",
+]
 
 F = Callable[..., Any]
 
@@ -59,7 +66,7 @@ def seg_options(fn: F) -> F:
             "--color",
             "color",
             metavar="'#RRGGBB'|L,a,b",
-            help="Object colour (default: the dominant saturated colour of the first frame).",
+            help="Object colour (default: chosen on the first frame; see `tcmap info`).",
         ),
         click.option(
             "--tolerance",
@@ -78,6 +85,16 @@ def seg_options(fn: F) -> F:
     for opt in reversed(opts):
         fn = opt(fn)
     return fn
+
+
+def force_option(fn: F) -> F:
+    """``--force``: go on when the object mask looks like background."""
+    return click.option(
+        "--force",
+        is_flag=True,
+        help="Go on even if the object mask looks like background (table, floor, wall) or "
+        "nothing object-like is visible.",
+    )(fn)
 
 
 def open_from_options(rec: Path, kw: dict[str, Any]) -> Any:
@@ -136,33 +153,91 @@ def _format_text(d: dict[str, Any]) -> str:
     lines.append(f"colour:     {s['color']} ({s['color_encoding']})")
     lines.append(f"depth:      {s['depth']} ({s['depth_encoding']})")
     lines.append(f"intrinsics: {s['intrinsics']}")
-    seg = d["segmentation"]
+    lines.extend(_format_segmentation(d["segmentation"]))
+    return "\n".join(lines)
+
+
+def _format_segmentation(seg: dict[str, Any]) -> list[str]:
     if "error" in seg:
-        lines.append(f"object colour: not available: {seg['error']}")
-    else:
-        k = seg["intrinsics"]
+        return [f"object colour: not available: {seg['error']}"]
+    lines = []
+    choice = seg["choice"]
+    if "color_hex" in seg:
         lab = ",".join(f"{x:g}" for x in seg["color_lab"])
         lines.append(
             f"object colour: {seg['color_hex']} (L,a,b = {lab}; {seg['source']}), "
             f"ΔE <= {seg['tolerance']:g}: {seg['first_frame_mask_pixels']} pixels in frame 0"
         )
+    else:
+        lines.append("object colour: none chosen")
+    if "warning" in seg:
+        lines.append(f"WARNING: {seg['warning']}")
+    cands = choice["candidates"]
+    if cands:
+        chosen = (choice["chosen"] or {}).get("color_hex")
         lines.append(
-            f"camera: {k['width']}x{k['height']}, fx {k['fx']:g}, fy {k['fy']:g}, "
-            f"cx {k['cx']:g}, cy {k['cy']:g}"
+            f"candidates ({choice['dominant_planes']} dominant plane(s)):\n"
+            "      hex       L*     a*     b*  share  borders  on-plane  solidity    score  note"
         )
-    return "\n".join(lines)
+        for c in cands:
+            mark = "->" if c["color_hex"] == chosen else "  "
+            note = "; ".join(c["background"]) or ("object-like" if c["score"] > 0 else "small")
+            lab = c["color_lab"]
+            lines.append(
+                f"  {mark} {c['color_hex']}  {lab[0]:5.1f} {lab[1]:6.1f} {lab[2]:6.1f} "
+                f"{100 * c['share']:5.1f}%  {c['borders']:7d}  {100 * c['on_plane']:7.0f}%  "
+                f"{c['solidity']:8.2f}  {c['score']:7.0f}  {note}"
+            )
+    k = seg["intrinsics"]
+    lines.append(
+        f"camera: {k['width']}x{k['height']}, fx {k['fx']:g}, fy {k['fy']:g}, "
+        f"cx {k['cx']:g}, cy {k['cy']:g}"
+    )
+    return lines
+
+
+def _write_preview(recording: Any, seg: Any, path: Path) -> None:
+    """Draw the first frame with the candidates outlined and the chosen mask filled."""
+    from tcmap_cli.errors import InputError
+    from tcmap_cli.perception.ingest import first_frame_choice
+    from tcmap_cli.render.preview import draw_candidates, write_preview
+
+    frame, choice, error = first_frame_choice(recording, seg)
+    if frame is None:
+        msg = f"{recording.path}: no preview: {error}"
+        raise InputError(msg)
+    masks, labels, chosen = [], [], None
+    if choice is not None:
+        for k, c in enumerate(choice.candidates):
+            masks.append(c.mask)
+            labels.append(f"{k + 1} {c.color_hex} {100 * c.share:.0f}%")
+        chosen = choice.chosen.mask if choice.chosen is not None else None
+    try:
+        write_preview(path, draw_candidates(frame.color, masks, labels, chosen))
+    except OSError as err:
+        msg = f"{path}: cannot write the preview: {err.strerror or err}"
+        raise InputError(msg) from err
 
 
 @click.command("info")
 @click.argument("rec", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the description as JSON.")
+@click.option(
+    "--preview",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the first frame as PNG with each colour candidate outlined and labelled and "
+    "the chosen mask filled.",
+)
 @recording_options
 @seg_options
-def info(rec: Path, as_json: bool, **kw: Any) -> None:
+def info(rec: Path, as_json: bool, preview: Path | None, **kw: Any) -> None:
     """Describe recording REC and the streams and object colour `tcmap ingest` would use.
 
     Lists topics, types, counts, rates, encodings and duration, then the chosen colour, depth
-    and camera-info streams and the object colour (automatic or --color).
+    and camera-info streams, and the object colour (automatic or --color) with the candidate
+    table: hex, L*a*b*, share of the pixels with depth, image borders touched, fraction on a
+    dominant plane, solidity, score, and why a candidate looks like background (a WARNING when
+    the chosen or given colour does: ingest/map would stop).
 
     REC is an .mcap file (any profile), a ROS 1 .bag, a rosbag2 directory or a .db3 file.
     """
@@ -171,4 +246,6 @@ def info(rec: Path, as_json: bool, **kw: Any) -> None:
     seg = segment_options_from(kw)
     with open_from_options(rec, kw) as recording:
         desc = describe_recording(recording, seg)
+        if preview is not None:
+            _write_preview(recording, seg, preview)
     click.echo(json.dumps(desc, indent=2) if as_json else _format_text(desc))

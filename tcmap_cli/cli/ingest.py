@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from tcmap_cli.cli.info import (
+    force_option,
     open_from_options,
     recording_options,
     seg_options,
@@ -28,15 +29,18 @@ __all__ = ["ingest"]
               help="Target vertices per mesh (reached within ±15 %).")  # fmt: skip
 @recording_options
 @seg_options
+@force_option
 @click.pass_context
 def ingest(
     ctx: click.Context, rec: Path, out: Path, overwrite: bool, save_masks: bool, nodes: int,
-    **kw: Any,
+    force: bool, **kw: Any,
 ) -> None:  # fmt: skip
     """Segment the object in every frame of recording REC and mesh its visible surface.
 
     Meshes are in the colour camera's optical frame, in metres. Frames without a usable mesh
-    are listed in frames.csv with the reason. Progress goes to stderr.
+    are listed in frames.csv with the reason. Progress goes to stderr. The object colour is
+    chosen (or, with --color, checked) on the first frame; a mask that looks like background
+    stops with exit 2 and the candidate colours, unless --force.
     """
     from tqdm import tqdm
 
@@ -59,7 +63,7 @@ def ingest(
         with bar:
             summary = ingest_recording(
                 recording, out, seg, MeshOptions(nodes=nodes), save_masks=save_masks,
-                overwrite=overwrite, on_frame=lambda _r: bar.update(1),
+                overwrite=overwrite, force=force, on_frame=lambda _r: bar.update(1),
             )  # fmt: skip
     from tcmap_cli.perception import lab_to_hex
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
+from tcmap_cli.cli.info import force_option, recording_options, seg_options, segment_options_from
 from tcmap_cli.mapping.options import PRESETS
 
 __all__ = ["TqdmProgress", "inputs_from", "is_quiet", "map_cmd", "mapping_options"]
@@ -94,7 +94,7 @@ def mapping_options(fn: F) -> F:
     ]
     for opt in reversed(opts):
         fn = opt(fn)
-    return recording_options(seg_options(fn))
+    return recording_options(seg_options(force_option(fn)))
 
 
 def inputs_from(kw: dict[str, Any]) -> Any:
@@ -133,6 +133,7 @@ def inputs_from(kw: dict[str, Any]) -> Any:
         seg_opts=segment_options_from(kw),
         mesh_opts=MeshOptions(nodes=kw.pop("nodes")),
         mapper=mapper,
+        force=kw.pop("force"),
     )
 
 

@@ -1,5 +1,6 @@
 """Segmentation of the object in RGB-D frames and meshing of its visible surface."""
 
+from tcmap_cli.perception.choice import Candidate, ObjectChoice, choose_object
 from tcmap_cli.perception.ingest import (
     FrameRecord,
     IngestSummary,
@@ -7,29 +8,29 @@ from tcmap_cli.perception.ingest import (
     ingest_recording,
 )
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
-from tcmap_cli.perception.pipeline import Perceived, perceive
+from tcmap_cli.perception.pipeline import Perceived, Perceiver, perceive
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
-    auto_color,
     lab_to_hex,
     parse_color,
-    resolve_color,
     segment,
 )
 
 __all__ = [
+    "Candidate",
     "FrameRecord",
     "IngestSummary",
     "MeshOptions",
+    "ObjectChoice",
     "Perceived",
+    "Perceiver",
     "SegmentOptions",
-    "auto_color",
+    "choose_object",
     "describe_recording",
     "ingest_recording",
     "lab_to_hex",
     "mesh_from_depth",
     "parse_color",
     "perceive",
-    "resolve_color",
     "segment",
 ]

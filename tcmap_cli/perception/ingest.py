@@ -36,14 +36,17 @@ from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.pairing import PairingStats
 from tcmap_cli.io.recording import Recording
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.perception.choice import ObjectChoice, choose_object
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
-from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, resolve_color, segment
+from tcmap_cli.perception.pipeline import Perceiver
+from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, mask_from_match
 
 __all__ = [
     "FrameRecord",
     "IngestSummary",
     "check_output_dir",
     "describe_recording",
+    "first_frame_choice",
     "ingest_recording",
 ]
 
@@ -120,11 +123,14 @@ def ingest_recording(
     *,
     save_masks: bool = False,
     overwrite: bool = False,
+    force: bool = False,
     on_frame: Callable[[FrameRecord], None] | None = None,
 ) -> IngestSummary:
     """Segment and mesh every frame of a recording and write the results (layout above).
 
-    The object colour, when not given, is chosen on the first frame and kept for all frames.
+    The object colour is chosen (or, given, checked) on the first frame with depth by a
+    :class:`~tcmap_cli.perception.pipeline.Perceiver` and kept for all frames; the choice, its
+    score and the candidates go into ``ingest.json``.
 
     Parameters
     ----------
@@ -133,6 +139,7 @@ def ingest_recording(
     seg_opts, mesh_opts : perception settings.
     save_masks : bool, also write each mask as a PNG.
     overwrite : bool, replace an existing non-empty ``out_dir``.
+    force : bool, go on when the object mask looks like background.
     on_frame : called after each frame (progress reporting).
 
     Raises
@@ -142,7 +149,10 @@ def ingest_recording(
     RecordingError
         Unreadable messages, or no colour/depth pair in the recording.
     PerceptionError
-        No frame gave a mesh, or no object colour can be chosen.
+        No frame gave a mesh (the first frame's reason, e.g. a depth problem, is named).
+    ObjectChoiceError
+        The object mask looks like background or nothing object-like is visible (not with
+        ``force``); the message lists the candidate colours.
     """
     out_dir = Path(out_dir)
     check_output_dir(out_dir, overwrite)
@@ -157,15 +167,15 @@ def ingest_recording(
         with (tmp / "frames.csv").open("w", newline="") as fcsv:
             writer = csv.writer(fcsv)
             writer.writerow(CSV_FIELDS)
+            perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(recording.path))
             for frame in recording.frames(stats):
-                if seg_opts.color_lab is None:
-                    seg_opts = resolve_color(frame, seg_opts)
                 t0 = time.perf_counter()
-                mask = segment(frame, seg_opts)
-                n_mask = int(mask.sum())
-                if save_masks:
-                    cv2.imwrite(str(tmp / f"mask_{frame.index:06d}.png"), mask.view("u1") * 255)
+                n_mask = 0
                 try:
+                    mask = perceiver.segment(frame)
+                    n_mask = int(mask.sum())
+                    if save_masks:
+                        cv2.imwrite(str(tmp / f"mask_{frame.index:06d}.png"), mask.view("u1") * 255)
                     mesh = mesh_from_depth(frame, mask, mesh_opts)
                 except FrameSkipped as skip:
                     rec = FrameRecord(
@@ -193,10 +203,11 @@ def ingest_recording(
         if n_ok == 0:
             msg = f"{recording.path}: none of the {records} frames gave a mesh ({first_reason})"
             raise PerceptionError(msg)
+        seg_opts = perceiver.seg_opts
         assert seg_opts.color_lab is not None
         meta: dict[str, Any] = {
             "recording": recording.describe(),
-            "segmentation": {**asdict(seg_opts), "color_hex": lab_to_hex(seg_opts.color_lab)},
+            "segmentation": perceiver.describe(),
             "meshing": asdict(mesh_opts),
             "pairing": asdict(stats),
             "frames": records,
@@ -212,31 +223,48 @@ def ingest_recording(
     return IngestSummary(out_dir, records, n_ok, records - n_ok, seg_opts.color_lab, stats, median)
 
 
-def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[str, Any]:
-    """``Recording.describe()`` plus the object colour that ingest would use (``segmentation``).
+def first_frame_choice(
+    recording: Recording, seg_opts: SegmentOptions
+) -> tuple[RgbdFrame | None, ObjectChoice | None, str]:
+    """The first frame, the object choice on it and an error ('' if none) — never raises.
 
-    The colour and the first frame's mask size come from the first frame; when the recording has
-    no frame or no saturated colour, ``segmentation.error`` says why instead.
+    The error says why there is no choice: no colour/depth pair, or a depth problem.
+    """
+    frame = next(iter(recording.frames(PairingStats())), None)
+    if frame is None:
+        return None, None, "no colour/depth pair"
+    try:
+        return frame, choose_object(frame, seg_opts), ""
+    except PerceptionError as err:
+        return frame, None, str(err)
+
+
+def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[str, Any]:
+    """``Recording.describe()`` plus the object choice that ingest would make (``segmentation``).
+
+    ``segmentation`` holds the colour (``color_hex``, ``color_lab``), its first-frame mask
+    size, the candidates with their scores (``choice``) and a ``warning`` when ingest would
+    refuse the colour; ``error`` says why there is no choice at all (no frame, depth problems).
     """
     desc = recording.describe()
     seg: dict[str, Any] = {"source": "--color" if seg_opts.color_lab else "auto (first frame)"}
-    stats = PairingStats()
-    try:
-        frame = next(iter(recording.frames(stats)), None)
-        if frame is None:
-            seg["error"] = "no colour/depth pair"
-        else:
-            opts = resolve_color(frame, seg_opts)
-            assert opts.color_lab is not None
+    frame, choice, error = first_frame_choice(recording, seg_opts)
+    if choice is None or frame is None:
+        seg["error"] = error
+    else:
+        seg["choice"] = choice.as_dict()
+        seg["intrinsics"] = asdict(frame.intrinsics)
+        seg["first_frame_stamp"] = frame.stamp
+        seg["tolerance"] = seg_opts.tolerance
+        if choice.problem:
+            seg["warning"] = f"{choice.problem}; {choice.suggestions()}"
+        if choice.chosen is not None:
+            lab = choice.chosen.color_lab
+            lab8 = cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab)
             seg.update(
-                color_lab=[round(x, 2) for x in opts.color_lab],
-                color_hex=lab_to_hex(opts.color_lab),
-                tolerance=opts.tolerance,
-                first_frame_mask_pixels=int(segment(frame, opts).sum()),
-                first_frame_stamp=frame.stamp,
-                intrinsics=asdict(frame.intrinsics),
+                color_lab=[round(x, 2) for x in lab],
+                color_hex=lab_to_hex(lab),
+                first_frame_mask_pixels=int(mask_from_match(frame, lab8, lab, seg_opts).sum()),
             )
-    except PerceptionError as err:
-        seg["error"] = str(err)
     desc["segmentation"] = seg
     return desc

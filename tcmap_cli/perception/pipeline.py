@@ -1,19 +1,27 @@
-"""Per-frame perception: segment, then mesh, with timings."""
+"""One stateful perceiver: the object colour is chosen (and checked) once, then kept.
+
+Every consumer of RGB-D frames — ``tcmap ingest``, ``map``/``compare`` and the control sources —
+goes through :class:`Perceiver`, so the object cannot switch to another colour mid-run and a
+background-like choice is refused in the same way everywhere.
+"""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli.errors import FrameSkipped, ObjectChoiceError, PerceptionError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.perception.choice import ObjectChoice, choose_object
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
-from tcmap_cli.perception.segmentation import SegmentOptions, resolve_color, segment
+from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, segment
 
-__all__ = ["Perceived", "perceive"]
+__all__ = ["Perceived", "Perceiver", "perceive"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -25,7 +33,8 @@ class Perceived:
     mesh : Mesh, metres, camera optical frame.
     mask : (H, W) bool, the segmented object.
     color_lab : (L*, a*, b*) the object colour used.
-    timings_ms : dict, milliseconds: ``segment``, ``mesh``, ``total``.
+    timings_ms : dict, milliseconds: ``segment``, ``mesh``, ``total`` (and ``choose`` on the
+        frame the colour was chosen on).
     """
 
     mesh: Mesh
@@ -34,37 +43,145 @@ class Perceived:
     timings_ms: dict[str, float]
 
 
-def perceive(frame: RgbdFrame, seg_opts: SegmentOptions, mesh_opts: MeshOptions) -> Perceived:
-    """Segment the object and mesh its visible surface.
+class Perceiver:
+    """Segment the object and mesh its visible surface, frame after frame.
+
+    On the first frame with valid depth the colour candidates are found and scored
+    (:func:`~tcmap_cli.perception.choice.choose_object`): without a colour the best object-like
+    candidate is chosen; with one (``--color``) it is checked. A background-like or missing
+    object stops with :class:`ObjectChoiceError` (listing the candidates) unless ``force``.
+    The colour is then fixed for every later frame.
 
     Parameters
     ----------
-    frame : RgbdFrame.
-    seg_opts : SegmentOptions; ``color_lab`` None picks the automatic colour of *this* frame
-        (``ingest_recording`` fixes it on the first frame instead, for consistency over time).
+    seg_opts : SegmentOptions; ``color_lab`` None = choose automatically.
     mesh_opts : MeshOptions.
-
-    Returns
-    -------
-    Perceived, the mesh in metres in the camera optical frame.
-
-    Raises
-    ------
-    FrameSkipped
-        When the frame has no usable mesh (the reason says why).
-    PerceptionError
-        When no object colour can be chosen automatically.
+    force : bool, go on with a background-like or non-object-like choice (a warning is kept in
+        :attr:`choice`).
+    where : str, prefix of error messages (e.g. the recording's path).
     """
-    t0 = time.perf_counter()
-    seg_opts = resolve_color(frame, seg_opts)
-    mask = segment(frame, seg_opts)
-    t1 = time.perf_counter()
-    mesh = mesh_from_depth(frame, mask, mesh_opts)
-    t2 = time.perf_counter()
-    assert seg_opts.color_lab is not None
-    return Perceived(
-        mesh,
-        mask,
-        seg_opts.color_lab,
-        {"segment": 1e3 * (t1 - t0), "mesh": 1e3 * (t2 - t1), "total": 1e3 * (t2 - t0)},
-    )
+
+    def __init__(
+        self,
+        seg_opts: SegmentOptions | None = None,
+        mesh_opts: MeshOptions | None = None,
+        *,
+        force: bool = False,
+        where: str = "",
+    ) -> None:
+        self.seg_opts = seg_opts or SegmentOptions()
+        self.mesh_opts = mesh_opts or MeshOptions()
+        self.force = force
+        self.where = where
+        self.choice: ObjectChoice | None = None
+        self.choose_ms = 0.0
+
+    @property
+    def color_lab(self) -> tuple[float, float, float] | None:
+        """The object colour in use (None before the first frame without ``--color``)."""
+        return self.seg_opts.color_lab
+
+    def choose(self, frame: RgbdFrame) -> ObjectChoice:
+        """Choose (or check) the object colour on ``frame`` and fix it; idempotent.
+
+        Raises
+        ------
+        PerceptionError
+            The frame has no valid depth (or none inside ``depth_range``).
+        ObjectChoiceError
+            The mask is background-like or nothing object-like is visible (not with ``force``).
+        """
+        if self.choice is not None:
+            return self.choice
+        t0 = time.perf_counter()
+        choice = choose_object(frame, self.seg_opts)
+        self.choose_ms = 1e3 * (time.perf_counter() - t0)
+        prefix = f"{self.where}: " if self.where else ""
+        chosen = choice.chosen
+        if chosen is None and self.force:
+            chosen = choice.candidates[0] if choice.candidates else None
+        if chosen is None:
+            msg = (
+                f"{prefix}frame {frame.index}: no saturated colour to segment (chroma >= "
+                f"{self.seg_opts.min_chroma:g}); give the object colour with --color"
+            )
+            if choice.candidates:
+                msg = (
+                    f"{prefix}frame {frame.index}: nothing object-like is visible; "
+                    f"{choice.suggestions()}; check with `tcmap info --preview`, or --force"
+                )
+            raise ObjectChoiceError(msg)
+        if choice.problem and not self.force:
+            msg = (
+                f"{prefix}frame {frame.index}: {choice.problem}; {choice.suggestions()}; "
+                "check with `tcmap info --preview`, or --force to go on"
+            )
+            raise ObjectChoiceError(msg)
+        self.choice = choice
+        self.seg_opts = replace(self.seg_opts, color_lab=chosen.color_lab)
+        return choice
+
+    def segment(self, frame: RgbdFrame) -> NDArray[np.bool_]:
+        """The object mask (H, W) bool of ``frame`` (choosing the colour on the first call).
+
+        Raises
+        ------
+        FrameSkipped
+            The frame has no valid depth and no colour has been chosen yet.
+        ObjectChoiceError
+            As :meth:`choose`.
+        """
+        if self.seg_opts.color_lab is None or self.choice is None:
+            try:
+                self.choose(frame)
+            except ObjectChoiceError:
+                raise
+            except PerceptionError as err:  # a depth problem: skip, choose on a later frame
+                reason = str(err).removeprefix(f"frame {frame.index}: ")
+                raise FrameSkipped(reason) from err
+        return segment(frame, self.seg_opts)
+
+    def perceive(self, frame: RgbdFrame) -> Perceived:
+        """Segment and mesh ``frame`` (metres, camera optical frame).
+
+        Raises
+        ------
+        FrameSkipped
+            The frame has no usable mesh (the reason says why).
+        ObjectChoiceError
+            As :meth:`choose`.
+        """
+        first = self.choice is None
+        t0 = time.perf_counter()
+        mask = self.segment(frame)
+        t1 = time.perf_counter()
+        if not mask.any():
+            raise FrameSkipped(
+                f"no pixel matches the object colour {lab_to_hex(self.seg_opts.color_lab)}"  # type: ignore[arg-type]
+            )
+        mesh = mesh_from_depth(frame, mask, self.mesh_opts)
+        t2 = time.perf_counter()
+        times = {"segment": 1e3 * (t1 - t0), "mesh": 1e3 * (t2 - t1), "total": 1e3 * (t2 - t0)}
+        if first:
+            times["choose"] = self.choose_ms
+        assert self.seg_opts.color_lab is not None
+        return Perceived(mesh, mask, self.seg_opts.color_lab, times)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able: the segmentation options, the colour in use and the choice."""
+        seg: dict[str, Any] = asdict(self.seg_opts)
+        if self.seg_opts.color_lab is not None:
+            seg["color_hex"] = lab_to_hex(self.seg_opts.color_lab)
+        if self.choice is not None:
+            seg["choice"] = self.choice.as_dict()
+            seg["forced"] = bool(self.force and self.choice.problem)
+        return seg
+
+
+def perceive(frame: RgbdFrame, seg_opts: SegmentOptions, mesh_opts: MeshOptions) -> Perceived:
+    """Segment and mesh one frame on its own: a fresh :class:`Perceiver` for this frame.
+
+    Without ``seg_opts.color_lab`` the colour is chosen on *this* frame; to keep one colour
+    over a sequence use one :class:`Perceiver` for all its frames.
+    """
+    return Perceiver(seg_opts, mesh_opts).perceive(frame)

@@ -7,10 +7,10 @@ less than hue) of the object colour. The raw mask is opened and closed with elli
 OpenCV's uint8 Lab conversion is used for speed (≈ 10× faster than scikit-image); it stores
 L·255/100, a+128, b+128, which :func:`color_match` undoes in its look-up tables.
 
-Automatic colour (no ``--color``): the dominant saturated colour of a frame, i.e. among pixels
-with valid depth and chroma ≥ ``min_chroma``, the peak of the 10°-hue histogram; the colour is the
-median L, a, b of the pixels in that peak (±10°). It is chosen on the first frame and then kept
-for the whole recording, so the object's identity cannot jump between frames.
+Without ``--color`` the colour is chosen once, on the first frame, by
+:mod:`tcmap_cli.perception.choice` (colour candidates scored against the dominant planes and the
+image borders) and then kept for the whole recording by
+:class:`~tcmap_cli.perception.pipeline.Perceiver`, so the object cannot jump between frames.
 
 References
 ----------
@@ -21,23 +21,22 @@ control", IEEE T-ASE 2025, doi:10.1109/TASE.2025.3529180.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.errors import InputError, PerceptionError
+from tcmap_cli.errors import InputError
 from tcmap_cli.io.frames import RgbdFrame
 
 __all__ = [
     "SegmentOptions",
-    "auto_color",
     "color_match",
     "lab_to_hex",
+    "mask_from_match",
     "parse_color",
-    "resolve_color",
     "rgb_to_lab",
     "segment",
 ]
@@ -152,49 +151,6 @@ def color_match(
     return cv2.add(cv2.add(c0, c1), c2) <= _UNITS
 
 
-def auto_color(frame: RgbdFrame, opts: SegmentOptions | None = None) -> tuple[float, float, float]:
-    """Return the dominant saturated colour of a frame (see the module docstring), CIELAB floats.
-
-    Raises
-    ------
-    PerceptionError
-        If fewer than 0.2 % of the pixels with depth are saturated (no coloured object).
-    """
-    opts = opts or SegmentOptions()
-    lab8 = _lab8(frame.color)
-    a = lab8[..., 1].astype(np.float32) - 128.0
-    b = lab8[..., 2].astype(np.float32) - 128.0
-    valid = np.isfinite(frame.depth)
-    if opts.depth_range is not None:
-        near, far = opts.depth_range
-        with np.errstate(invalid="ignore"):
-            valid &= (frame.depth >= near) & (frame.depth <= far)
-    sat = valid & (np.hypot(a, b) >= opts.min_chroma)
-    n_sat = int(sat.sum())
-    if n_sat < max(20, 0.002 * max(1, int(valid.sum()))):
-        msg = (
-            f"frame {frame.index}: no saturated colour to segment ({n_sat} pixels with chroma >= "
-            f"{opts.min_chroma}); give the object colour with --color"
-        )
-        raise PerceptionError(msg)
-    hue = (np.degrees(np.arctan2(b[sat], a[sat])) + 360.0) % 360.0
-    bins = (hue // 10).astype(np.int64) % 36
-    hist = np.bincount(bins, minlength=36).astype(np.float64)
-    smooth = hist + np.roll(hist, 1) + np.roll(hist, -1)
-    peak = int(np.argmax(smooth))
-    near_peak = np.isin(bins, [(peak - 1) % 36, peak, (peak + 1) % 36])
-    sel = lab8[sat][near_peak].astype(np.float64)
-    med = np.median(sel, axis=0)
-    return float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)
-
-
-def resolve_color(frame: RgbdFrame, opts: SegmentOptions) -> SegmentOptions:
-    """Return ``opts`` with ``color_lab`` fixed: unchanged if set, else :func:`auto_color`."""
-    if opts.color_lab is not None:
-        return opts
-    return replace(opts, color_lab=auto_color(frame, opts))
-
-
 def _kernel(d: int) -> NDArray[np.uint8]:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
 
@@ -205,16 +161,36 @@ def segment(frame: RgbdFrame, opts: SegmentOptions) -> NDArray[np.bool_]:
     Parameters
     ----------
     frame : RgbdFrame.
-    opts : SegmentOptions; ``color_lab`` None means the automatic colour of this frame.
+    opts : SegmentOptions with ``color_lab`` set (the Perceiver chooses it when not given).
 
     Returns
     -------
     mask : (H, W) bool, True on the largest connected region of object-coloured pixels (all
         False when nothing matches).
+
+    Raises
+    ------
+    InputError
+        If ``opts.color_lab`` is None.
     """
-    opts = resolve_color(frame, opts)
-    assert opts.color_lab is not None
-    raw = color_match(_lab8(frame.color), opts.color_lab, opts.lightness_weight, opts.tolerance)
+    if opts.color_lab is None:
+        msg = "segment() needs an object colour; Perceiver chooses one automatically"
+        raise InputError(msg)
+    return mask_from_match(frame, _lab8(frame.color), opts.color_lab, opts)
+
+
+def mask_from_match(
+    frame: RgbdFrame,
+    lab8: NDArray[np.uint8],
+    color_lab: tuple[float, float, float],
+    opts: SegmentOptions,
+) -> NDArray[np.bool_]:
+    """The mask :func:`segment` gives for ``color_lab``, from the frame's uint8 Lab image.
+
+    ``lab8`` (H, W, 3) uint8 is OpenCV's Lab conversion of ``frame.color`` (computed once by
+    callers that try several colours).
+    """
+    raw = color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance)
     if opts.depth_range is not None:
         near, far = opts.depth_range
         with np.errstate(invalid="ignore"):

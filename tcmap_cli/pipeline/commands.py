@@ -8,6 +8,7 @@ frames, run, and return the summaries.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 from collections.abc import Iterator
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
-from tcmap_cli.errors import InputError
+from tcmap_cli.errors import InputError, PerceptionError
 from tcmap_cli.io.export import FrameRow
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.compare import PLOTS, run_compare
@@ -64,6 +65,7 @@ class Inputs:
     groundtruth : ``groundtruth.npz`` of ``tcmap simulate``, to score the maps.
     rec_opts : stream choice. seg_opts, mesh_opts : perception (None = defaults).
     mapper : mapper options.
+    force : go on when the object mask looks like background (``--force``).
     """
 
     recording: Path | None = None
@@ -74,6 +76,7 @@ class Inputs:
     seg_opts: Any = None
     mesh_opts: Any = None
     mapper: MapperOptions = field(default_factory=MapperOptions)
+    force: bool = False
 
 
 def bundled_sample() -> Path:
@@ -172,7 +175,24 @@ def _io_errors() -> Iterator[None]:
 
 
 def _open(inputs: Inputs, rec: Path) -> FrameSource:
-    return open_frame_source(rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts)
+    return open_frame_source(
+        rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts, force=inputs.force
+    )
+
+
+def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
+    """Raise when no frame was mapped (the outputs stay, the reasons are named)."""
+    frames = summary.get("frames", {})
+    if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
+        return
+    reasons = frames.get("skipped_reasons", {})
+    top = sorted(reasons.items(), key=lambda kv: -kv[1])[:2]
+    why = "; ".join(f"{n} × {r}" for r, n in top) or "the recording has no frame"
+    msg = (
+        f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
+        f"details in {out_dir / 'frames.csv'}"
+    )
+    raise PerceptionError(msg)
 
 
 def _target(inputs: Inputs, rec: Path) -> TargetChoice:
@@ -213,6 +233,7 @@ def map_recording(
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
         )
+    _require_mapped(rec, out_dir, res.summaries[method])
     return out_dir, res
 
 
@@ -241,4 +262,6 @@ def compare_recording(
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
         )
+    tc = json.loads((out_dir / "tc" / "summary.json").read_text())
+    _require_mapped(rec, out_dir / "tc", tc)
     return out_dir, comparison

@@ -94,7 +94,9 @@ class FrameSource:
 class RecordingSource(FrameSource):
     """Frames of a recording, segmented and meshed as ``tcmap ingest`` does.
 
-    The object colour, when not given, is chosen on the first frame and kept for all frames.
+    One :class:`~tcmap_cli.perception.Perceiver` chooses (or checks) the object colour on the
+    first frame with depth and keeps it for all frames; ``force`` goes on with a
+    background-like mask.
     """
 
     def __init__(
@@ -103,8 +105,10 @@ class RecordingSource(FrameSource):
         rec_opts: RecordingOptions,
         seg_opts: Any,
         mesh_opts: Any,
+        force: bool = False,
     ) -> None:
         from tcmap_cli.io import open_recording
+        from tcmap_cli.perception import Perceiver
 
         self.path = Path(path)
         self.recording = open_recording(
@@ -116,7 +120,7 @@ class RecordingSource(FrameSource):
             depth_scale=rec_opts.depth_scale,
             pair_tolerance=rec_opts.pair_tolerance,
         )
-        self.seg_opts = seg_opts
+        self.perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(self.path))
         self.mesh_opts = mesh_opts
 
     @property
@@ -126,7 +130,7 @@ class RecordingSource(FrameSource):
 
     def frames(self) -> Iterator[SourceFrame]:
         """Decode, segment and mesh each frame (skipped frames carry the reason)."""
-        from tcmap_cli.perception import mesh_from_depth, resolve_color, segment
+        from tcmap_cli.perception import mesh_from_depth
 
         it = iter(self.recording.frames())
         while True:
@@ -135,15 +139,14 @@ class RecordingSource(FrameSource):
             if frame is None:
                 return
             t1 = time.perf_counter()
-            if self.seg_opts.color_lab is None:
-                self.seg_opts = resolve_color(frame, self.seg_opts)
-            mask = segment(frame, self.seg_opts)
-            t2 = time.perf_counter()
-            times = {"read": 1e3 * (t1 - t0), "segment": 1e3 * (t2 - t1)}
+            times = {"read": 1e3 * (t1 - t0)}
             try:
+                mask = self.perceiver.segment(frame)
+                t2 = time.perf_counter()
+                times["segment"] = 1e3 * (t2 - t1)
                 mesh = mesh_from_depth(frame, mask, self.mesh_opts)
             except FrameSkipped as skip:
-                times["mesh"] = 1e3 * (time.perf_counter() - t2)
+                times.setdefault("segment", 1e3 * (time.perf_counter() - t1))
                 yield SourceFrame(
                     frame.index, frame.stamp, None, skip.reason, times, frame.frame_id
                 )
@@ -155,12 +158,8 @@ class RecordingSource(FrameSource):
         """The recording's description (streams, topics) and the perception options used."""
         from dataclasses import asdict
 
-        from tcmap_cli.perception import lab_to_hex
-
         desc = self.recording.describe()
-        seg = asdict(self.seg_opts)
-        if self.seg_opts.color_lab is not None:
-            seg["color_hex"] = lab_to_hex(self.seg_opts.color_lab)
+        seg = self.perceiver.describe()
         return {
             "kind": "recording",
             "path": str(self.path),
@@ -240,8 +239,11 @@ def open_frame_source(
     rec_opts: RecordingOptions | None = None,
     seg_opts: Any = None,
     mesh_opts: Any = None,
+    force: bool = False,
 ) -> FrameSource:
     """Open a recording (any container ingest reads) or an ingest output folder.
+
+    ``force``: go on when the object mask looks like background (see ``Perceiver``).
 
     Raises
     ------
@@ -260,5 +262,5 @@ def open_frame_source(
         return IngestFolderSource(path)
     seg = seg_opts if seg_opts is not None else SegmentOptions()
     return RecordingSource(
-        path, rec_opts or RecordingOptions(), replace(seg), mesh_opts or MeshOptions()
+        path, rec_opts or RecordingOptions(), replace(seg), mesh_opts or MeshOptions(), force
     )

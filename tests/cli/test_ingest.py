@@ -109,9 +109,13 @@ def test_ingest_unknown_encoding_exit_2_and_debug_traceback(tmp_path):
 
 
 def test_ingest_real_compressed(realdata_dir, tmp_path):
-    r = run(
-        "ingest", realdata_dir / "derived" / "slambook2_ch5_compressed.mcap", "-o", tmp_path / "out"
-    )
+    rec = realdata_dir / "derived" / "slambook2_ch5_compressed.mcap"
+    # A room with furniture and no manipulated object: refused, with the candidates listed.
+    r = run("ingest", rec, "-o", tmp_path / "out")
+    assert r.exit_code == 2
+    assert "frame 0: nothing object-like is visible; candidates for --color: #" in r.stderr
+    assert not (tmp_path / "out").exists()
+    r = run("ingest", rec, "-o", tmp_path / "out", "--force")
     assert r.exit_code == 0, r.output
     rows = list(csv.DictReader((tmp_path / "out" / "frames.csv").open()))
     assert len(rows) == 5

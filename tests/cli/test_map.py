@@ -230,9 +230,16 @@ def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
 
 @pytest.mark.parametrize("name", ["tum_fr1_slambook2_ch7.bag", "slambook2_ch5_compressed.mcap"])
 def test_map_real_recordings(realdata_dir, tmp_path, name):
-    """Real sensor frames (a static scene, a moving camera): the containers map end to end."""
+    """Real sensor frames (a static scene, a moving camera): the containers map end to end.
+
+    The scenes show furniture and floors but no manipulated object, so the run stops and says
+    so (listing the candidates) unless --force.
+    """
     out = tmp_path / "out"
     r = run("map", realdata_dir / "derived" / name, "-o", out, "-q")
+    assert r.exit_code == 2
+    assert "frame 0: nothing object-like is visible; candidates for --color: #" in r.stderr
+    r = run("map", realdata_dir / "derived" / name, "-o", out, "-q", "--force", "--overwrite")
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
     k = s["frames"]["mapped"]

@@ -214,12 +214,12 @@ def test_real_compressed_and_foxglove_frames(realdata_dir):
 
 
 def test_real_frames_mesh_to_the_requested_size(realdata_dir):
-    from tcmap_cli.perception import auto_color
+    from tcmap_cli.perception import Perceiver
 
     _, frames = _read(realdata_dir / "derived" / "tum_fr1_slambook2_ch7.mcap")
     for f in frames:
-        opts = SegmentOptions(color_lab=auto_color(f))
-        mesh = perceive(f, opts, MeshOptions()).mesh
+        # No object in view: --force takes the best candidate (a large region of the desk).
+        mesh = Perceiver(SegmentOptions(), MeshOptions(), force=True).perceive(f).mesh
         assert 425 <= mesh.n_vertices <= 575
         assert mesh.n_components == 1
         # manifold: every edge in at most two faces, no vertex where two fans touch (bow-tie)

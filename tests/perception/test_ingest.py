@@ -11,7 +11,7 @@ import pytest
 from tcmap_cli.errors import InputError, PerceptionError
 from tcmap_cli.io import load_mesh, open_recording
 from tcmap_cli.perception import MeshOptions, SegmentOptions, ingest_recording, perceive
-from tcmap_cli.perception.segmentation import resolve_color
+from tcmap_cli.perception.choice import choose_object
 from tests.io import recwriters as rw
 from tests.io.scene import make_frame
 
@@ -39,7 +39,7 @@ def test_ingest_writes_meshes_csv_and_metadata(bag, tmp_path):
     assert [r.k for r in seen] == [0, 1, 2]
     rows = list(csv.DictReader((out / "frames.csv").open()))
     assert [r["status"] for r in rows] == ["ok"] * 3
-    opts = resolve_color(frames[0], SegmentOptions())
+    opts = SegmentOptions(color_lab=choose_object(frames[0], SegmentOptions()).chosen.color_lab)
     for row, frame in zip(rows, frames, strict=True):
         mesh = load_mesh(out / f"frame_{int(row['k']):06d}.ply")
         want = perceive(frame, opts, MeshOptions(nodes=300))
@@ -79,7 +79,8 @@ def test_all_zero_depth_fails_and_writes_nothing(tmp_path):
         open_recording(path) as rec,
         pytest.raises(
             PerceptionError,
-            match=r"zero\.bag: none of the 2 frames gave a mesh \(frame 0: no valid depth inside",
+            match=r"zero\.bag: none of the 2 frames gave a mesh \(frame 0: no valid depth \(every "
+            r"depth pixel is zero or missing\)",
         ),
     ):
         ingest_recording(rec, out, SegmentOptions(color_lab=(42.7, 63.0, 40.0)), MeshOptions())

@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from tcmap_cli.errors import FrameSkipped
-from tcmap_cli.perception import MeshOptions, SegmentOptions, auto_color, perceive
+from tcmap_cli.perception import MeshOptions, SegmentOptions, choose_object, perceive
 from tests.io.scene import make_frame
 
 
 def test_perceive_returns_mesh_mask_colour_and_timings():
     frame = make_frame(1, 320, 240)
     p = perceive(frame, SegmentOptions(), MeshOptions(nodes=300))
-    assert p.color_lab == pytest.approx(auto_color(frame))
+    assert p.color_lab == pytest.approx(choose_object(frame, SegmentOptions()).chosen.color_lab)
     assert p.mask.shape == (240, 320) and p.mask.dtype == bool
     assert abs(p.mesh.n_vertices - 300) <= 45
-    assert set(p.timings_ms) == {"segment", "mesh", "total"}
+    assert set(p.timings_ms) == {"choose", "segment", "mesh", "total"}
     assert p.timings_ms["total"] >= p.timings_ms["mesh"] > 0
     # every vertex projects into the mask
     k = frame.intrinsics
@@ -31,6 +31,6 @@ def test_perceive_returns_mesh_mask_colour_and_timings():
 def test_perceive_skips_frames_without_depth():
     frame = make_frame(0)
     dry = replace(frame, depth=np.full_like(frame.depth, np.nan))
-    with pytest.raises(FrameSkipped, match="no valid depth inside the mask") as info:
-        perceive(dry, SegmentOptions(color_lab=auto_color(frame)), MeshOptions())
+    with pytest.raises(FrameSkipped, match=r"no valid depth \(every depth pixel is zero") as info:
+        perceive(dry, SegmentOptions(color_lab=(50.0, 60.0, 40.0)), MeshOptions())
     assert info.value.reason.startswith("no valid depth")

@@ -9,7 +9,14 @@ import pytest
 
 from tcmap_cli.errors import InputError, PerceptionError
 from tcmap_cli.io.frames import RgbdFrame
-from tcmap_cli.perception import SegmentOptions, auto_color, lab_to_hex, parse_color, segment
+from tcmap_cli.perception import (
+    Perceiver,
+    SegmentOptions,
+    choose_object,
+    lab_to_hex,
+    parse_color,
+    segment,
+)
 from tcmap_cli.perception.segmentation import color_match, rgb_to_lab
 from tests.io.scene import OBJECT_RGB, make_frame
 
@@ -59,10 +66,12 @@ def test_segment_matches_ground_truth_at_full_resolution():
 
 def test_auto_color_finds_the_object_and_segment_uses_it():
     frame = make_frame(0)
-    lab = auto_color(frame)
+    lab = choose_object(frame, SegmentOptions()).chosen.color_lab
     # shading 0.8..1.0 of the base colour: the median is close to it
     assert np.linalg.norm(np.subtract(lab, rgb_to_lab(OBJECT_RGB))) < 8
-    assert _iou(segment(frame, SegmentOptions()), _truth(frame)) > 0.99
+    assert _iou(Perceiver().segment(frame), _truth(frame)) > 0.99
+    with pytest.raises(InputError, match="needs an object colour"):
+        segment(frame, SegmentOptions())
 
 
 def test_largest_component_and_speckle_removal():
@@ -89,7 +98,7 @@ def test_no_object_colour():
     frame = make_frame(0)
     grey = replace(frame, color=np.full_like(frame.color, 128))
     with pytest.raises(PerceptionError, match=r"no saturated colour to segment .*--color"):
-        auto_color(grey)
+        Perceiver().segment(grey)
     assert not segment(grey, SegmentOptions(color_lab=rgb_to_lab(OBJECT_RGB))).any()
 
 

@@ -1,0 +1,447 @@
+"""Which coloured region is the manipulated object: candidates, scores and a background check.
+
+A recording tcmap has never seen often shows a saturated support surface (green felt, wood, a
+carpet) over most of the image, static objects of other colours, and a shaded object anywhere in
+the image. The choice is made once, on the first frame, in four steps:
+
+1. **Depth first.** Pixels without depth (or outside ``depth_range``) never count; a frame
+   without any valid depth is a depth problem and reported as one.
+2. **Dominant planes.** Up to two planes are fitted by RANSAC (open3d ``segment_plane``) to the
+   back-projected depth, each kept if it holds at least 15 % of the points and looks like a
+   support surface or a wall (over half of the valid-depth pixels, or three image borders
+   touched: a flat object is a plane too, but a small inner one). A pixel is on a
+   plane when it lies within ``1 cm + 1 cm · z²`` of it (the sensor's noise grows with z²).
+3. **Colour candidates.** Saturated pixels (chroma ≥ ``min_chroma``) are peeled greedily: the
+   chroma-weighted a*b* histogram's highest peak gives a colour (the median L*a*b* of the pixels
+   near the peak), the pixels that colour segments are removed, and so on up to
+   :data:`MAX_CANDIDATES`. Each candidate's mask is the one :func:`segment` would give.
+4. **Scores.** Each mask is described by its share of the valid-depth pixels, the image borders
+   it touches, the fraction of its pixels on a dominant plane, the fraction of that plane it
+   covers and its solidity (area / convex-hull area). It is **background-like** when it covers
+   more than half of the valid-depth pixels, touches three or more borders, or lies on a
+   dominant plane (≥ 80 % of its pixels on it while covering ≥ 50 % of the plane or touching a
+   border; an object lying flat on a grey table covers a small part of that plane, away from
+   the image borders). Among the others, a candidate is **object-like** when it is compact:
+   0.4–40 % of the valid-depth pixels, at most two borders touched, solidity ≥ 0.65. The largest
+   ``pixels × solidity × (1 − on-plane fraction / 2) × (1 − share)`` wins.
+
+The same check runs on a colour given with ``--color``, so a wrong choice never passes silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tcmap_cli.errors import PerceptionError
+from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
+from tcmap_cli.perception.segmentation import (
+    SegmentOptions,
+    color_match,
+    lab_to_hex,
+    mask_from_match,
+)
+
+__all__ = [
+    "MAX_CANDIDATES",
+    "Candidate",
+    "ObjectChoice",
+    "choose_object",
+    "dominant_planes",
+    "valid_depth",
+]
+
+#: Points (a fixed-seed random sample of the back-projected depth) the plane RANSAC looks at.
+RANSAC_POINTS = 3000
+#: At most this many colour candidates are listed and scored.
+MAX_CANDIDATES = 6
+#: Fraction of the valid-depth pixels a candidate needs to be object-like.
+MIN_OBJECT_SHARE = 0.004
+#: An object-like candidate's area / convex-hull area is at least this.
+MIN_SOLIDITY = 0.65
+#: An object-like candidate covers at most this fraction of the valid-depth pixels.
+MAX_OBJECT_SHARE = 0.4
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One colour candidate for the object, described on the frame it was found on.
+
+    Attributes
+    ----------
+    color_lab : (L*, a*, b*) floats, L* in 0..100.
+    color_hex : str, ``#rrggbb`` (sRGB).
+    pixels : int, pixels of the mask :func:`segment` gives for this colour.
+    share : float, ``pixels`` / valid-depth pixels.
+    borders : int, image borders (0–4) the mask touches.
+    on_plane : float, fraction of the mask's pixels on a dominant plane.
+    plane_cover : float, largest fraction of a dominant plane's pixels the mask covers.
+    solidity : float, mask area / area of its convex hull (1 = convex).
+    score : float, object-likeness (0 when background-like or too small).
+    background : tuple of str, why the mask looks like background (empty: it does not).
+    mask : (h, w) bool or None, the mask on the frame the choice looked at (every
+        ``stride``-th pixel, see :func:`choose_object`), for previews.
+    """
+
+    color_lab: tuple[float, float, float]
+    color_hex: str
+    pixels: int
+    share: float
+    borders: int
+    on_plane: float
+    plane_cover: float
+    solidity: float
+    score: float
+    background: tuple[str, ...]
+    mask: NDArray[np.bool_] | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def object_like(self) -> bool:
+        """True when the candidate may be the manipulated object (its score is positive)."""
+        return self.score > 0
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-able description (rounded), as written to ``summary.json``/``ingest.json``."""
+        return {
+            "color_hex": self.color_hex,
+            "color_lab": [round(x, 1) for x in self.color_lab],
+            "pixels": self.pixels,
+            "share": round(self.share, 4),
+            "borders": self.borders,
+            "on_plane": round(self.on_plane, 3),
+            "plane_cover": round(self.plane_cover, 3),
+            "solidity": round(self.solidity, 3),
+            "score": round(self.score, 1),
+            "background": list(self.background),
+        }
+
+
+@dataclass(frozen=True)
+class ObjectChoice:
+    """The object colour chosen (or given) on a frame, with the candidates and the check.
+
+    Attributes
+    ----------
+    source : "auto" or "--color".
+    chosen : Candidate for the colour used, or None when nothing object-like is visible.
+    candidates : tuple of Candidate, best first (object-like ones before background-like).
+    n_planes : int, dominant (support-like) planes found.
+    frame_index : int, the frame the choice was made on.
+    """
+
+    source: str
+    chosen: Candidate | None
+    candidates: tuple[Candidate, ...]
+    n_planes: int
+    frame_index: int
+
+    @property
+    def problem(self) -> str:
+        """Why the choice cannot be trusted ('' when it can)."""
+        if self.chosen is None:
+            return "nothing object-like is visible"
+        if self.chosen.background:
+            return (
+                f"the {self.source} mask looks like background: {'; '.join(self.chosen.background)}"
+            )
+        return ""
+
+    def suggestions(self) -> str:
+        """The candidates to try as ``--color``, as one short phrase."""
+        others = [
+            c
+            for c in self.candidates
+            if self.chosen is None or c.color_hex != self.chosen.color_hex
+        ]
+        if not others:
+            return "no other saturated colour is visible"
+        parts = [
+            f"{c.color_hex} ({100 * c.share:.1f} %{', background-like' if c.background else ''})"
+            for c in others
+        ]
+        return "candidates for --color: " + ", ".join(parts)
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-able description for ``summary.json``/``ingest.json``."""
+        return {
+            "source": self.source,
+            "frame": self.frame_index,
+            "chosen": self.chosen.as_dict() if self.chosen is not None else None,
+            "problem": self.problem,
+            "dominant_planes": self.n_planes,
+            "candidates": [c.as_dict() for c in self.candidates],
+        }
+
+
+def valid_depth(frame: RgbdFrame, depth_range: tuple[float, float] | None) -> NDArray[np.bool_]:
+    """(H, W) bool: pixels with finite, positive depth inside ``depth_range`` (metres).
+
+    Raises
+    ------
+    PerceptionError
+        If no pixel has depth, or none lies inside ``depth_range`` (saying which).
+    """
+    d = frame.depth
+    with np.errstate(invalid="ignore"):
+        has = np.isfinite(d) & (d > 0)
+        if not has.any():
+            msg = f"frame {frame.index}: no valid depth (every depth pixel is zero or missing)"
+            raise PerceptionError(msg)
+        if depth_range is None:
+            return has
+        near, far = depth_range
+        inside = has & (d >= near) & (d <= far)
+    if not inside.any():
+        lo, hi = np.percentile(d[has], [1, 99])
+        msg = (
+            f"frame {frame.index}: no depth inside --depth-range {near:g},{far:g} m "
+            f"(the depth spans {lo:.2f}–{hi:.2f} m)"
+        )
+        raise PerceptionError(msg)
+    return inside
+
+
+def _on_plane_tolerance(z: NDArray[np.float32]) -> NDArray[np.float32]:
+    return np.float32(0.01) + np.float32(0.01) * z * z
+
+
+def dominant_planes(
+    frame: RgbdFrame, valid: NDArray[np.bool_], max_planes: int = 2, stride: int = 2
+) -> list[NDArray[np.bool_]]:
+    """Pixels (H, W) bool on each dominant plane of the depth image, largest first.
+
+    RANSAC (open3d ``segment_plane``, 100 iterations, fixed seed) on the valid pixels
+    back-projected at every ``stride``-th row and column (at most :data:`RANSAC_POINTS` of them), with an inlier distance of
+    ``1.5 cm · max(1, median z²)`` (a Kinect's depth steps reach several cm at 3 m); a plane is
+    kept if it holds ≥ 15 % of those points, then the next is searched among the rest.
+    """
+    import open3d as o3d
+
+    k = frame.intrinsics
+    h, w = valid.shape
+    vs, us = np.mgrid[0:h:stride, 0:w:stride]
+    sub = valid[::stride, ::stride]
+    z = frame.depth[::stride, ::stride][sub].astype(np.float64)
+    pts = np.column_stack([(us[sub] - k.cx) / k.fx * z, (vs[sub] - k.cy) / k.fy * z, z])
+    if len(pts) < 50:
+        return []
+    if len(pts) > RANSAC_POINTS:  # a few thousand points locate a dominant plane just as well
+        pts = pts[np.random.default_rng(0).choice(len(pts), RANSAC_POINTS, replace=False)]
+    o3d.utility.random.seed(0)
+    # Every pixel's 3D point, for the per-pixel plane distances.
+    uu, vv = np.meshgrid(
+        (np.arange(w, dtype=np.float32) - k.cx) / k.fx,
+        (np.arange(h, dtype=np.float32) - k.cy) / k.fy,
+    )
+    depth = np.where(valid, frame.depth, np.float32(np.nan))
+    tol = _on_plane_tolerance(depth)
+    planes: list[NDArray[np.bool_]] = []
+    rest = pts
+    n_total = len(pts)
+    ransac_tol = 0.015 * max(1.0, float(np.median(z)) ** 2)
+    for _ in range(max_planes):
+        if len(rest) < 0.15 * n_total or len(rest) < 50:
+            break
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(rest))
+        model, inliers = cloud.segment_plane(
+            distance_threshold=ransac_tol, ransac_n=3, num_iterations=100
+        )
+        if len(inliers) < 0.15 * n_total:
+            break
+        a, b, c, d = (np.float32(x) for x in model)
+        with np.errstate(invalid="ignore"):
+            dist = np.abs((a * uu + b * vv + c) * depth + d)
+            planes.append(dist <= tol)
+        keep = np.ones(len(rest), dtype=bool)
+        keep[np.asarray(inliers)] = False
+        rest = rest[keep]
+    return planes
+
+
+def _borders(mask: NDArray[np.bool_], valid: NDArray[np.bool_]) -> int:
+    """Borders (0–4) of the image's valid-depth area the mask touches.
+
+    The area is the box of rows and columns that are at least 20 % valid (depth sensors lose a
+    band along the image edges); touching means coming within 2 % of its size of an edge.
+    """
+    rows = np.flatnonzero(valid.mean(axis=1) >= 0.2)
+    cols = np.flatnonzero(valid.mean(axis=0) >= 0.2)
+    if not len(rows) or not len(cols):
+        rows, cols = np.array([0, mask.shape[0] - 1]), np.array([0, mask.shape[1] - 1])
+    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+    mr = max(2, int(0.02 * (r1 - r0 + 1)))
+    mc = max(2, int(0.02 * (c1 - c0 + 1)))
+    sides = (
+        mask[: r0 + mr],
+        mask[max(r1 + 1 - mr, 0) :],
+        mask[:, : c0 + mc],
+        mask[:, max(c1 + 1 - mc, 0) :],
+    )
+    return sum(int(side.any()) for side in sides)
+
+
+def _is_support(plane: NDArray[np.bool_], valid: NDArray[np.bool_]) -> bool:
+    """Whether a plane looks like a support surface or a wall (not like a flat object).
+
+    It does when it holds over half of the valid-depth pixels or touches three image borders.
+    """
+    return bool(plane.sum() > 0.5 * valid.sum() or _borders(plane, valid) >= 3)
+
+
+def _solidity(mask: NDArray[np.bool_]) -> float:
+    contours, _ = cv2.findContours(mask.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return 0.0
+    hull = cv2.convexHull(np.concatenate(contours))
+    return float(min(1.0, mask.sum() / max(cv2.contourArea(hull), 1.0)))
+
+
+def describe_mask(
+    mask: NDArray[np.bool_],
+    color_lab: tuple[float, float, float],
+    valid: NDArray[np.bool_],
+    planes: list[NDArray[np.bool_]],
+    min_object_share: float = MIN_OBJECT_SHARE,
+    scale: int = 1,
+) -> Candidate:
+    """Describe and score one candidate mask (see the module docstring).
+
+    ``scale``: the mask is every ``scale``-th pixel of the frame; pixel counts are given at
+    full resolution (× scale²).
+    """
+    mask = mask & valid
+    n = int(mask.sum())
+    n_valid = max(1, int(valid.sum()))
+    share = n / n_valid
+    borders = _borders(mask, valid)
+    on_plane = cover = 0.0
+    if n and planes:
+        on_any = np.logical_or.reduce(planes) if len(planes) > 1 else planes[0]
+        on_plane = float((mask & on_any).sum() / n)
+        cover = max(float((mask & p).sum() / max(1, int(p.sum()))) for p in planes)
+    solidity = _solidity(mask) if n else 0.0
+    why = []
+    if share > 0.5:
+        why.append(f"covers {100 * share:.0f} % of the pixels with depth")
+    if borders >= 3:
+        why.append(f"touches {borders} image borders")
+    if on_plane >= 0.8 and (cover >= 0.5 or borders >= 1):
+        why.append(f"lies on the dominant plane ({100 * on_plane:.0f} % of its pixels)")
+    score = 0.0
+    compact = (
+        solidity >= MIN_SOLIDITY and borders <= 2 and min_object_share <= share <= MAX_OBJECT_SHARE
+    )
+    if not why and compact:
+        score = n * scale**2 * solidity * (1.0 - 0.5 * on_plane) * (1.0 - share)
+    return Candidate(
+        color_lab=tuple(round(float(x), 2) for x in color_lab),  # type: ignore[arg-type]
+        color_hex=lab_to_hex(color_lab),
+        pixels=n * scale**2,
+        share=share,
+        borders=borders,
+        on_plane=on_plane,
+        plane_cover=cover,
+        solidity=solidity,
+        score=score,
+        background=tuple(why),
+        mask=mask,
+    )
+
+
+def _peel_colors(
+    lab8: NDArray[np.uint8], sat: NDArray[np.bool_], opts: SegmentOptions
+) -> list[tuple[float, float, float]]:
+    """Candidate colours: repeatedly take the chroma-weighted a*b* histogram peak and remove it."""
+    pix = lab8[sat]  # (N, 3) uint8 Lab of the saturated pixels only
+    n_min = max(20, int(0.001 * sat.size))
+    a = pix[:, 1].astype(np.float32) - 128.0
+    b = pix[:, 2].astype(np.float32) - 128.0
+    chroma = np.hypot(a, b)
+    side = 256 // _AB_BIN
+    flat = (pix[:, 1] // _AB_BIN).astype(np.int64) * side + pix[:, 2] // _AB_BIN
+    left = np.ones(len(pix), dtype=bool)
+    colors: list[tuple[float, float, float]] = []
+    radius2 = (0.5 * opts.tolerance) ** 2
+    while len(colors) < MAX_CANDIDATES and int(left.sum()) >= n_min:
+        hist = np.bincount(flat[left], weights=chroma[left], minlength=side * side)
+        hist = cv2.GaussianBlur(hist.reshape(side, side).astype(np.float32), (5, 5), 1.0)
+        pa, pb = np.unravel_index(int(np.argmax(hist)), hist.shape)
+        ca, cb = (pa + 0.5) * _AB_BIN - 128.0, (pb + 0.5) * _AB_BIN - 128.0
+        near = left & ((a - ca) ** 2 + (b - cb) ** 2 <= radius2)
+        if not near.any():
+            break
+        pick = pix[near]
+        med = np.median(pick[:: max(1, len(pick) // 4000)], axis=0)  # ≤ ~4000 pixels suffice
+        lab = (float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0))
+        colors.append(lab)
+        matched = color_match(pix[:, None, :], lab, opts.lightness_weight, opts.tolerance)[:, 0]
+        left &= ~(matched | near)
+    return colors
+
+
+#: a*b* units per bin of the candidate histogram.
+_AB_BIN = 4
+
+
+#: The choice works on every ``s``-th pixel, s = round(width / THUMB_WIDTH) (≥ 1): the
+#: candidates' shapes do not need full resolution and this keeps the choice well under 50 ms.
+THUMB_WIDTH = 320
+
+
+def _thumbnail(frame: RgbdFrame, opts: SegmentOptions) -> tuple[RgbdFrame, SegmentOptions, int]:
+    """Every s-th pixel of the frame, intrinsics and kernel sizes scaled to match, and s."""
+    s = max(1, round(frame.width / THUMB_WIDTH))
+    if s == 1:
+        return frame, opts, 1
+    k = frame.intrinsics
+    thumb = RgbdFrame(
+        frame.index,
+        frame.stamp,
+        np.ascontiguousarray(frame.color[::s, ::s]),
+        np.ascontiguousarray(frame.depth[::s, ::s]),
+        CameraIntrinsics(
+            k.fx / s, k.fy / s, k.cx / s, k.cy / s, -(-k.width // s), -(-k.height // s)
+        ),
+        frame.frame_id,
+    )
+    small = replace(opts, open_px=-(-opts.open_px // s), close_px=-(-opts.close_px // s))
+    return thumb, small, s
+
+
+def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
+    """Find the colour candidates of a frame, score them and pick (or check) the object.
+
+    With ``opts.color_lab`` set the given colour is described and checked (``source``
+    "--color"); otherwise the best object-like candidate is chosen (``source`` "auto",
+    ``chosen`` None when there is none).
+
+    Raises
+    ------
+    PerceptionError
+        If the frame has no valid depth, or none inside ``opts.depth_range``.
+    """
+    valid_depth(frame, opts.depth_range)  # depth problems first, named as such
+    frame, opts, scale = _thumbnail(frame, opts)
+    valid = valid_depth(frame, opts.depth_range)
+    lab8 = cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab)
+    a = lab8[..., 1].astype(np.int16) - 128
+    b = lab8[..., 2].astype(np.int16) - 128
+    sat = valid & (a * a + b * b >= opts.min_chroma**2)
+    planes = [p for p in dominant_planes(frame, valid) if _is_support(p, valid)]
+    cands = []
+    for lab in _peel_colors(lab8, sat, opts):
+        mask = mask_from_match(frame, lab8, lab, opts)
+        cands.append(describe_mask(mask, lab, valid, planes, scale=scale))
+    # Merge duplicates (two peaks that segment to the same region): keep the larger.
+    cands.sort(key=lambda c: (c.score, c.pixels), reverse=True)
+    if opts.color_lab is not None:
+        mask = mask_from_match(frame, lab8, opts.color_lab, opts)
+        chosen: Candidate | None = describe_mask(mask, opts.color_lab, valid, planes, scale=scale)
+        source = "--color"
+    else:
+        chosen = cands[0] if cands and cands[0].object_like else None
+        source = "auto"
+    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index)

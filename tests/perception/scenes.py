@@ -1,0 +1,114 @@
+"""Simulated 640×480 scenes unlike the defaults: saturated tables, distractors, shading.
+
+Each scene is a scenario mapping for :func:`tcmap_cli.sim.parse_scenario`. The tables (green
+felt, wood) have CIELAB chroma ≥ 20 and cover at least four times the object's pixels.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+GREEN = "#456d50"  # green felt, chroma ≈ 24
+WOOD = "#a57346"  # wood, chroma ≈ 36
+
+
+def _two_grippers(half: float, lift: float = 0.02) -> list[dict[str, Any]]:
+    return [
+        {
+            "name": "left",
+            "point": [-half, 0.0, 0.0],
+            "radius": 0.03,
+            "waypoints": [{"t": 1.0, "translate": [0.02, 0.0, lift], "rotate_deg": [0, -25, 0]}],
+        },
+        {
+            "name": "right",
+            "point": [half, 0.0, 0.0],
+            "radius": 0.03,
+            "waypoints": [{"t": 1.0, "translate": [-0.02, 0.0, lift], "rotate_deg": [0, 25, 0]}],
+        },
+    ]
+
+
+SCENES: dict[str, dict[str, Any]] = {
+    # An orange sheet held 4 cm above green felt.
+    "green-sheet": {
+        "shape": {"type": "sheet", "width": 0.2, "height": 0.14, "spacing": 0.012},
+        "lift": 0.04,
+        "camera": {"distance": 0.6, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#eb5014"},
+        "table": {"color": GREEN},
+        "grippers": _two_grippers(0.1),
+    },
+    # An orange hat on wood: hues only ~20° apart, told apart by chroma.
+    "wood-hat": {
+        "shape": {"type": "hat", "radius": 0.1, "bump_height": 0.03, "bump_radius": 0.045},
+        "lift": 0.03,
+        "camera": {"distance": 0.6, "elevation_deg": 60.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#e0501e"},
+        "table": {"color": WOOD},
+        "grippers": _two_grippers(0.1),
+    },
+    # A red beam with a static blue box beside it, on green felt.
+    "green-beam-distractor": {
+        "shape": {"type": "beam", "length": 0.26, "width": 0.05, "height": 0.04, "spacing": 0.015},
+        "lift": 0.04,
+        "camera": {"distance": 0.6, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#c8283c"},
+        "table": {"color": GREEN},
+        "distractors": [
+            {
+                "type": "box",
+                "center": [0.06, 0.12, 0.03],
+                "size": [0.06, 0.06, 0.06],
+                "color": "#2050c0",
+            },
+        ],
+        "grippers": _two_grippers(0.13),
+    },
+    # A blue sheet in the lower-left corner of the image, on wood, with a yellow cylinder.
+    "wood-offcentre": {
+        "shape": {"type": "sheet", "width": 0.16, "height": 0.12, "spacing": 0.012},
+        "lift": 0.03,
+        "camera": {"distance": 0.6, "elevation_deg": 60.0, "target": [0.2, 0.12, 0.0]},
+        "object": {"color": "#2864c8"},
+        "table": {"color": WOOD},
+        "distractors": [
+            {
+                "type": "cylinder",
+                "center": [0.3, 0.2, 0.04],
+                "radius": 0.025,
+                "height": 0.08,
+                "color": "#dcc81e",
+            },
+        ],
+        "grippers": _two_grippers(0.08),
+    },
+    # A magenta hat lit from the side with little ambient light: its crown is strongly shaded.
+    "green-shaded-hat": {
+        "shape": {"type": "hat", "radius": 0.11, "bump_height": 0.05, "bump_radius": 0.05},
+        "lift": 0.03,
+        "camera": {"distance": 0.6, "elevation_deg": 60.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#c83c96"},
+        "table": {"color": "#3c7850"},  # a brighter felt: chroma ≈ 28 under this light
+        "light": {"direction": [1.0, 0.0, 0.8], "intensity": 1.25, "ambient": 0.1},
+        "grippers": _two_grippers(0.11),
+    },
+    # An orange square cloth on wood, lit from the side, with a green box distractor.
+    "wood-square-shaded": {
+        "shape": {"type": "sheet", "width": 0.15, "height": 0.15, "spacing": 0.01},
+        "lift": 0.05,
+        "camera": {"distance": 0.55, "elevation_deg": 50.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#f06414"},
+        "table": {"color": WOOD},
+        "light": {"direction": [-1.0, -0.3, 0.4], "intensity": 1.8, "ambient": 0.2},
+        "distractors": [
+            {
+                "type": "box",
+                "center": [-0.14, 0.08, 0.025],
+                "size": [0.05, 0.05, 0.05],
+                "color": "#28a03c",
+            },
+        ],
+        "grippers": _two_grippers(0.075),
+    },
+}

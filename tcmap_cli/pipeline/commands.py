@@ -198,9 +198,12 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
     frames = summary.get("frames", {})
     if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
         return
-    reasons = frames.get("skipped_reasons", {})
-    top = sorted(reasons.items(), key=lambda kv: -kv[1])[:2]
-    why = "; ".join(f"{n} × {r}" for r, n in top) or "the recording has no frame"
+    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
+    for reason, n in frames.get("skipped_reasons", {}).items():
+        g = groups.setdefault(reason.split(" (")[0], [0, reason])
+        g[0] += n
+    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
+    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
     msg = (
         f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
         f"details in {out_dir / 'frames.csv'}"

@@ -6,7 +6,11 @@ felt, wood) have CIELAB chroma ≥ 20 and cover at least four times the object's
 
 from __future__ import annotations
 
+import functools
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 GREEN = "#456d50"  # green felt, chroma ≈ 24
 WOOD = "#a57346"  # wood, chroma ≈ 36
@@ -112,3 +116,32 @@ SCENES: dict[str, dict[str, Any]] = {
         "grippers": _two_grippers(0.075),
     },
 }
+
+#: Frames per simulated scene recording (few: the tests look at the choice and a short map).
+SCENE_FRAMES = 4
+
+
+@functools.cache
+def simulated_scene(name: str, base: Path) -> Path:
+    """Folder with ``recording.mcap``, ``groundtruth.npz`` and ``target.ply`` of scene ``name``.
+
+    Simulated once per test session (``base`` is the session's temporary folder).
+    """
+    from tcmap_cli.sim import parse_scenario, write_simulation
+
+    out = base / "scenes" / name
+    write_simulation(
+        out, parse_scenario({"name": name, **SCENES[name]}), seed=1, frames=SCENE_FRAMES
+    )
+    return out
+
+
+def first_frame(folder: Path) -> tuple[Any, np.ndarray]:
+    """The first decoded frame of a scene recording and the simulator's object mask (H, W)."""
+    from tcmap_cli.io import open_recording
+
+    with open_recording(folder / "recording.mcap") as rec:
+        frame = next(iter(rec.frames()))
+    with np.load(folder / "groundtruth.npz") as gt:
+        mask = gt["masks"][0]
+    return frame, mask

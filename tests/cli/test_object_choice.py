@@ -1,0 +1,111 @@
+"""The object choice through the CLI: map without --color, the self-check, info's table and preview."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from tcmap_cli.cli.main import cli
+from tests.perception.scenes import SCENE_FRAMES, SCENES, simulated_scene
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def scene_dirs(tmp_path_factory):
+    base = tmp_path_factory.getbasetemp()
+    return {name: simulated_scene(name, base) for name in SCENES}
+
+
+def _map(folder, out, *extra):
+    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
+            "-o", out, "-q", *extra)  # fmt: skip
+    assert r.exit_code == 0, r.output
+    return json.loads((out / "summary.json").read_text())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_map_without_color_is_as_accurate_as_with_it(scene_dirs, tmp_path, name):
+    folder = scene_dirs[name]
+    auto = _map(folder, tmp_path / "auto")
+    given = _map(folder, tmp_path / "given", "--color", SCENES[name]["object"]["color"])
+    assert auto["frames"]["mapped"] == given["frames"]["mapped"] == SCENE_FRAMES
+    e_auto = auto["groundtruth"]["map_error_mean"]
+    e_given = given["groundtruth"]["map_error_mean"]
+    assert e_auto <= 1.10 * e_given
+    assert e_auto < 0.2  # the object was mapped, not the table (0.5–1.0 √area)
+    choice = auto["inputs"]["source"]["segmentation"]["choice"]
+    assert choice["source"] == "auto" and choice["problem"] == ""
+    assert choice["chosen"]["color_hex"] == auto["inputs"]["source"]["segmentation"]["color_hex"]
+    assert any(c["background"] for c in choice["candidates"])  # the table, listed as such
+
+
+def test_table_colour_is_refused_and_force_goes_on(scene_dirs, tmp_path):
+    folder = scene_dirs["green-sheet"]
+    table = SCENES["green-sheet"]["table"]["color"]
+    r = run("map", folder / "recording.mcap", "-o", tmp_path / "m", "-q", "--color", table)
+    assert r.exit_code == 2
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "Traceback" not in r.output
+    assert "frame 0: the --color mask looks like background: covers 9" in line
+    assert "touches 4 image borders" in line and "candidates for --color: #" in line
+    r = run("ingest", folder / "recording.mcap", "-o", tmp_path / "i", "--color", table)
+    assert r.exit_code == 2 and "looks like background" in r.stderr
+    assert not (tmp_path / "i").exists()
+    r = run("ingest", folder / "recording.mcap", "-o", tmp_path / "i", "--color", table, "--force")
+    assert r.exit_code == 0, r.output
+    meta = json.loads((tmp_path / "i" / "ingest.json").read_text())
+    assert meta["segmentation"]["forced"] is True
+    assert meta["segmentation"]["choice"]["chosen"]["share"] > 0.5
+
+
+def test_info_lists_the_candidates_and_draws_the_preview(scene_dirs, tmp_path):
+    folder = scene_dirs["green-beam-distractor"]
+    png = tmp_path / "preview.png"
+    r = run("info", folder / "recording.mcap", "--preview", png)
+    assert r.exit_code == 0, r.output
+    out = r.stdout
+    assert "candidates (1 dominant plane(s)):" in out
+    assert "hex       L*     a*     b*  share  borders  on-plane  solidity" in out
+    rows = [ln for ln in out.splitlines() if ln.startswith(("  -> #", "     #"))]
+    assert len(rows) >= 3  # beam, box, table
+    assert rows[0].startswith("  -> #") and "object-like" in rows[0]  # the beam, chosen
+    assert any("lies on the dominant plane" in ln for ln in rows)  # the table
+    assert "WARNING" not in out
+    img = cv2.imread(str(png))
+    assert img.shape == (480, 640, 3)
+    with np.load(folder / "groundtruth.npz") as gt:
+        truth = gt["masks"][0]
+    # The chosen mask is filled in red: the beam's pixels turned redder, the table's did not.
+    src = json.loads(run("info", folder / "recording.mcap", "--json").stdout)
+    assert src["segmentation"]["choice"]["chosen"]["pixels"] == pytest.approx(truth.sum(), rel=0.1)
+    red = img[..., 2].astype(int) - img[..., 1].astype(int)
+    assert np.median(red[truth]) > 100 and np.median(red[~truth]) < 0
+    # A given table colour is shown as a warning (ingest/map would stop).
+    table = SCENES["green-beam-distractor"]["table"]["color"]
+    r = run("info", folder / "recording.mcap", "--color", table)
+    assert r.exit_code == 0 and "WARNING: the --color mask looks like background" in r.stdout
+
+
+def test_map_exits_2_when_no_frame_could_be_mapped(scene_dirs, tmp_path):
+    folder = scene_dirs["wood-hat"]
+    out = tmp_path / "m"
+    r = run("map", folder / "recording.mcap", "-o", out, "-q", "--depth-range", "2,3")
+    assert r.exit_code == 2
+    assert (
+        f"none of the {SCENE_FRAMES} frames could be mapped ({SCENE_FRAMES} × no depth inside "
+        "--depth-range 2,3 m (the depth spans" in r.stderr
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"]["mapped"] == 0  # what was written stays
+    r = run(
+        "compare", folder / "recording.mcap", "-o", tmp_path / "c", "-q", "--depth-range", "2,3"
+    )
+    assert r.exit_code == 2 and f"none of the {SCENE_FRAMES} frames could be mapped" in r.stderr

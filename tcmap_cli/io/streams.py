@@ -126,6 +126,38 @@ def _check_override(path: str, topic: str, allowed: list[str], what: str, option
     return topic
 
 
+def _same_stream_message(
+    path: str,
+    topic: str,
+    images: list[ImageTopic],
+    color_topic: str | None,
+    depth_topic: str | None,
+) -> str:
+    """Colour and depth resolved to one topic: say which option caused it and what else exists."""
+    enc = next((t.encoding for t in images if t.topic == topic), "") or "?"
+
+    def others(role: str) -> str:
+        names = [t.topic for t in images if t.role == role and t.topic != topic]
+        return ", ".join(names) or "none"
+
+    if color_topic is not None and depth_topic is not None:
+        return f"{path}: --color-topic and --depth-topic are both {topic!r}; give two topics"
+    if depth_topic is not None:
+        return (
+            f"{path}: --depth-topic {topic!r} is the colour stream ({enc}); "
+            f"depth candidates: {others('depth')}"
+        )
+    if color_topic is not None:
+        return (
+            f"{path}: --color-topic {topic!r} is the depth stream ({enc}); "
+            f"colour candidates: {others('color')}"
+        )
+    return (
+        f"{path}: colour and depth would both be {topic!r}; choose them with --color-topic "
+        "and --depth-topic"
+    )
+
+
 def choose_streams(
     path: str,
     images: list[ImageTopic],
@@ -155,8 +187,7 @@ def choose_streams(
         depth = _pick(path, "depth", [t for t in images if t.role == "depth" and t.count],
                       _depth_score, "--depth-topic", all_images)  # fmt: skip
     if color == depth:
-        msg = f"{path}: colour and depth would both be {color!r}; choose with --depth-topic"
-        raise RecordingError(msg)
+        raise RecordingError(_same_stream_message(path, color, images, color_topic, depth_topic))
     info_names = [t.topic for t in infos if t.count]
     if info_topic is not None:
         info: str | None = _check_override(path, info_topic, [t.topic for t in infos],

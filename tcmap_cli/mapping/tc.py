@@ -65,7 +65,10 @@ class TargetModel:
         opts = options or MapperOptions()
         k = min(opts.target_k, mesh.n_vertices - 3)
         if k < opts.i_max:
-            msg = f"target mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max}"
+            msg = (
+                f"target mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max} "
+                f"(needs {opts.i_max + 3}; lower --i-max or give a finer target)"
+            )
             raise MappingError(msg)
         if mesh.n_components > 1:
             kept = mesh.largest_component()

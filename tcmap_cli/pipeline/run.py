@@ -16,6 +16,7 @@ import contextlib
 import logging
 import math
 import platform
+import re
 import signal
 import threading
 import time
@@ -40,7 +41,7 @@ from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import rate_stats
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
-from tcmap_cli.pipeline.target import TargetChoice
+from tcmap_cli.pipeline.target import TargetChoice, target_mapper
 
 __all__ = ["METHODS", "MethodOutput", "RunOptions", "RunResult", "ntc_result", "run_map"]
 
@@ -211,6 +212,16 @@ def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
     }
 
 
+def skip_kind(reason: str) -> str:
+    """The kind of a skip reason, for counting: its text before the first ':' or '('.
+
+    ``"no usable mesh: 12 vertices … (need 30; …)"`` → ``"no usable mesh"``, so reasons that
+    differ only by their figures are counted together.
+    """
+    kind = re.split(r"[:(]", reason, maxsplit=1)[0].strip()
+    return kind or reason.strip() or "unknown"
+
+
 def _summary(
     name: str,
     sink: _MethodSink,
@@ -224,10 +235,12 @@ def _summary(
 ) -> dict[str, Any]:
     rows = sink.export.rows
     reasons: dict[str, int] = {}
+    examples: dict[str, str] = {}
     for r in rows:
         if r.status == "skipped":
-            key = r.reason.split(":")[0] if r.reason.startswith("mapping") else r.reason
+            key = skip_kind(r.reason)
             reasons[key] = reasons.get(key, 0) + 1
+            examples.setdefault(key, f"frame {r.k}: {r.reason}")
     n_mapped = len(sink.export.frames)
     summary: dict[str, Any] = {
         "method": name,
@@ -246,6 +259,7 @@ def _summary(
             "mapped": n_mapped,
             "skipped": len(rows) - n_mapped,
             "skipped_reasons": reasons,
+            "skipped_examples": examples,
             "tracked_points": int(sink.export.frames[0].tracked_points.shape[0]) if n_mapped else 0,
         },
         "timing": {
@@ -356,8 +370,8 @@ def run_map(
     if bad or not outputs:
         msg = f"methods must be among {METHODS}, got {sorted(outputs)}"
         raise ValueError(msg)
-    mapper = TimeConsistentMapper(target.mesh, opts)
-    tmesh = mapper.target.mesh  # the largest component, if the target had several
+    mapper, target = target_mapper(target, opts)  # the largest component, if several
+    tmesh = mapper.target.mesh
     sinks = {
         m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s)
         for m in METHODS

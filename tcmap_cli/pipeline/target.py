@@ -5,15 +5,16 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from tcmap_cli.errors import InputError, PerceptionError
+from tcmap_cli.errors import InputError, MappingError, MeshError, PerceptionError, SpectralError
 from tcmap_cli.io.mesh_io import MESH_SUFFIXES, load_mesh
+from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.source import FrameSource
 
-__all__ = ["TargetChoice", "default_target_path", "resolve_target"]
+__all__ = ["TargetChoice", "default_target_path", "resolve_target", "target_mapper"]
 
 from tcmap_cli._log import NOTE
 
@@ -30,16 +31,21 @@ class TargetChoice:
     path : the file or recording it was read from.
     how : "file", "default file" (found beside the recording) or "recording frame K".
     frame : the recording frame used, or None for a file.
+    components : connected components of the mesh as read; when > 1, ``mesh`` is the largest
+        (what is mapped) and ``vertices_read`` the vertex count of the whole file.
+    vertices_read : vertices of the mesh as read (None: ``mesh`` is the mesh as read).
     """
 
     mesh: Mesh
     path: Path
     how: str
     frame: int | None = None
+    components: int = 1
+    vertices_read: int | None = None
 
     def describe(self) -> dict[str, object]:
-        """JSON-able description for the summary."""
-        return {
+        """JSON-able description for the summary (of the mesh actually mapped)."""
+        out: dict[str, object] = {
             "path": str(self.path),
             "how": self.how,
             "frame": self.frame,
@@ -47,6 +53,41 @@ class TargetChoice:
             "faces": self.mesh.n_faces,
             "area_m2": self.mesh.area,
         }
+        if self.components > 1:
+            out["components"] = self.components
+            out["vertices_read"] = self.vertices_read
+        return out
+
+
+def target_mapper(
+    target: TargetChoice, options: MapperOptions
+) -> tuple[TimeConsistentMapper, TargetChoice]:
+    """The mapper for ``target``, and the choice describing the mesh it actually maps.
+
+    A target of several connected components is mapped to its largest; the returned choice
+    then holds that component (so the summary matches ``maps.npz``).
+
+    Raises
+    ------
+    MappingError, MeshError, SpectralError
+        The target cannot be mapped (too few vertices for I_max, degenerate), naming the file.
+    """
+    try:
+        mapper = TimeConsistentMapper(target.mesh, options)
+    except (MappingError, MeshError, SpectralError) as err:
+        why = str(err)
+        if why.startswith("mesh "):
+            why = f"target {why}"
+        elif not why.startswith("target mesh"):
+            why = f"target mesh: {why}"
+        raise type(err)(f"{target.path}: {why}") from err
+    mapped = mapper.target.mesh
+    if mapped is not target.mesh:
+        target = replace(
+            target, mesh=mapped, components=target.mesh.n_components,
+            vertices_read=target.mesh.n_vertices,
+        )  # fmt: skip
+    return mapper, target
 
 
 def default_target_path(recording: Path) -> Path | None:

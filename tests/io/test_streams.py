@@ -86,5 +86,16 @@ def test_ties_list_the_candidates():
 
 def test_same_topic_for_both_is_refused():
     images = [img("/color", "rgb8"), img("/depth", "16UC1")]
-    with pytest.raises(RecordingError, match="colour and depth would both be '/color'"):
+    with pytest.raises(
+        RecordingError,
+        match=r"^r\.bag: --depth-topic '/color' is the colour stream \(rgb8\); depth candidates: /depth$",
+    ):
         choose_streams("r.bag", images, [], depth_topic="/color", need_info=False)
+    with pytest.raises(
+        RecordingError,
+        match=r"--color-topic '/depth' is the depth stream \(16UC1\); colour candidates: /color$",
+    ):
+        choose_streams("r.bag", images, [], color_topic="/depth", need_info=False)
+    with pytest.raises(RecordingError, match="--color-topic and --depth-topic are both '/depth'"):
+        choose_streams("r.bag", images, [], color_topic="/depth", depth_topic="/depth",
+                       need_info=False)  # fmt: skip

@@ -75,7 +75,11 @@ def test_both_methods_same_points(both):
         assert s["status"] == "complete"
         assert s["frames"] == {
             "total": N_FRAMES + 2, "mapped": N_FRAMES, "skipped": 2,
-            "skipped_reasons": {"empty mask: no pixel matched": 1, "mapping": 1},
+            "skipped_reasons": {"empty mask": 1, "mapping": 1},
+            "skipped_examples": {
+                "empty mask": f"frame 100: {sk['reason'].iloc[0]}",
+                "mapping": f"frame 101: {sk['reason'].iloc[1]}",
+            },
             "tracked_points": s["frames"]["tracked_points"],
         }  # fmt: skip
         assert s["timing"]["mapping"]["hz_median"] > 0
@@ -159,3 +163,21 @@ def test_unknown_method(seq, tmp_path):
     with pytest.raises(ValueError, match="methods must be among"):
         run_map(ListSource([]), TargetChoice(seq.target, tmp_path, "file"),
                 {"zoomin": MethodOutput(tmp_path)})  # fmt: skip
+
+
+def test_skip_reasons_are_counted_by_kind():
+    from tcmap_cli.pipeline.run import skip_kind
+
+    reasons = [
+        "no usable mesh: 12 vertices after dropping depth discontinuities (need 30; 150 masked "
+        "pixels with depth)",
+        "no usable mesh: 7 vertices after dropping depth discontinuities (need 30; 90 masked "
+        "pixels with depth)",
+        "no valid depth inside the mask (40 mask pixels, 2 with depth)",
+        "mapping: frame mesh has 3 vertices",
+        "empty mask: no pixel matched the object colour",
+    ]
+    assert [skip_kind(r) for r in reasons] == [
+        "no usable mesh", "no usable mesh", "no valid depth inside the mask", "mapping",
+        "empty mask",
+    ]  # fmt: skip

@@ -15,6 +15,8 @@ from tcmap_cli.cli.map import (
     is_quiet,
     mapping_options,
 )
+from tcmap_cli.cli.render import render_folder
+from tcmap_cli.render.plots import PLOT_FORMATS
 
 __all__ = ["compare"]
 
@@ -25,15 +27,21 @@ __all__ = ["compare"]
               help="Compare against plain ZoomOut per frame (the only baseline, so also without it).")  # fmt: skip
 @click.option("-o", "--output", "out", type=click.Path(path_type=Path),
               help="Output folder (default: a new folder named after RECORDING).")  # fmt: skip
+@click.option("--plot-format", type=click.Choice(PLOT_FORMATS), default="png", show_default=True,
+              help="Format of the plots: png (200 dpi), svg or pdf (vector).")  # fmt: skip
+@click.option("--video", is_flag=True,
+              help="Also render OUT/video.mp4: TC and NTC side by side (see `tcmap render`).")  # fmt: skip
 @click.pass_context
-def compare(ctx: click.Context, ntc: bool, out: Path | None, **kw: Any) -> None:
+def compare(ctx: click.Context, ntc: bool, out: Path | None, plot_format: str, video: bool,
+            **kw: Any) -> None:  # fmt: skip
     """Run the time-consistent mapper and plain ZoomOut (NTC) on RECORDING in one pass.
 
     Writes OUT/tc/ and OUT/ntc/ (the export of `tcmap map` for each), OUT/comparison.json
     (per method: frames, map jumps > 0.1·√area, total variation of ‖e‖, mapping Hz median/p5)
     and the plots OUT/error_norm.png (paper Fig. 8), OUT/rates.png (Fig. 9) and
-    OUT/point_error.png (Fig. 15). NTC maps the same tracked points with the same basis, so the
-    two are comparable point by point.
+    OUT/point_error.png (Fig. 15) (or .svg/.pdf). NTC maps the same tracked points with the same basis, so the
+    two are comparable point by point. ‖e‖ is the norm over all 3M stacked coordinates of
+    X(k) − Y[π], in metres.
     """
     from tcmap_cli.pipeline.commands import compare_recording
 
@@ -43,7 +51,7 @@ def compare(ctx: click.Context, ntc: bool, out: Path | None, **kw: Any) -> None:
     progress = TqdmProgress("compare", quiet)
     try:
         out_dir, comp = compare_recording(inputs, out, overwrite=overwrite, progress=progress,
-                                          command=command_line())  # fmt: skip
+                                          command=command_line(), plot_format=plot_format)  # fmt: skip
     finally:
         progress.close()
     click.echo(f"{out_dir}: comparison.json, {', '.join(comp.get('plots', []))}")
@@ -57,3 +65,5 @@ def compare(ctx: click.Context, ntc: bool, out: Path | None, **kw: Any) -> None:
         line = format_scores(m.get("groundtruth"))
         if line:
             click.echo(f"       {line}")
+    if video:
+        click.echo(render_folder(out_dir, None, quiet=quiet))

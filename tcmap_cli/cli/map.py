@@ -210,9 +210,11 @@ def format_scores(gt: dict[str, Any] | None) -> str:
 )
 @click.option("--mcap-out", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the results as a Foxglove MCAP (point clouds X(k), Y[π], error).")  # fmt: skip
+@click.option("--video", is_flag=True,
+              help="Also render OUT/video.mp4 of the maps (see `tcmap render`).")  # fmt: skip
 @click.pass_context
 def map_cmd(ctx: click.Context, out: Path | None, method: str, ply: bool, mcap_out: Path | None,
-            **kw: Any) -> None:  # fmt: skip
+            video: bool, **kw: Any) -> None:  # fmt: skip
     """Map every frame of RECORDING to the target and write maps.npz, frames.csv, summary.json.
 
     RECORDING is any recording `tcmap ingest` reads (.mcap, .bag, rosbag2 folder, .db3) or an
@@ -245,3 +247,7 @@ def map_cmd(ctx: click.Context, out: Path | None, method: str, ply: bool, mcap_o
     line = format_scores(s.get("groundtruth"))
     if line:
         click.echo(line)
+    if video:
+        from tcmap_cli.cli.render import render_folder
+
+        click.echo(render_folder(out_dir, None, quiet=quiet))

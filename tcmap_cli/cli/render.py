@@ -56,8 +56,8 @@ class RenderProgress:
 
 
 def render_folder(
-    folder: Path, out: Path | None, *, frame: int | None, fps: float, size: tuple[int, int],
-    overwrite: bool, quiet: bool,
+    folder: Path, out: Path | None, *, frame: int | None = None, fps: float = 10.0,
+    size: tuple[int, int] = (1280, 720), overwrite: bool = False, quiet: bool = False,
 ) -> str:  # fmt: skip
     """Render ``folder`` with a progress bar; return the line to print."""
     from tcmap_cli.render import render_output

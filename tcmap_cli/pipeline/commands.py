@@ -125,7 +125,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            *PLOTS)  # fmt: skip
+            "video.mp4", *PLOTS)  # fmt: skip
 
 
 def _clear_outputs(out: Path) -> None:
@@ -223,8 +223,15 @@ def compare_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    plot_format: str = "png",
 ) -> tuple[Path, dict[str, Any]]:
-    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
+    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``.
+
+    ``plot_format``: png (200 dpi), svg or pdf.
+    """
+    from tcmap_cli.render.plots import plot_names
+
+    plot_names(plot_format)  # a bad format fails before the run, not after it
     rec, out_dir, gt = _prepare(
         inputs, Path(out) if out is not None else None, overwrite, "compare"
     )
@@ -240,5 +247,6 @@ def compare_recording(
             run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
+            plot_format=plot_format,
         )
     return out_dir, comparison

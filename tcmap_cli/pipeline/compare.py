@@ -5,14 +5,14 @@ Output folder::
     OUT/tc/, OUT/ntc/      the export contract of each method (maps.npz, frames.csv, summary.json)
     OUT/comparison.json    per method: frames, map jumps, total variation of ‖e‖, Hz median/p5
                            (+ ground-truth scores with a ground truth)
-    OUT/error_norm.png     Fig. 8: ‖e‖ and ‖e_NTC‖ over k
+    OUT/error_norm.png     Fig. 8: ‖e‖ and ‖e_NTC‖ over k, one y-axis
     OUT/rates.png          Fig. 9: mapping-frequency box plots and the M_ret histogram
     OUT/point_error.png    Fig. 15: per-point error over k, as images
+                           (.svg or .pdf instead of .png with ``plot_format``)
 """
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -24,26 +24,21 @@ from tcmap_cli.io.export import FrameRow, write_json
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.groundtruth import GroundTruth
 from tcmap_cli.pipeline.metrics import method_metrics
-from tcmap_cli.pipeline.plots import plot_error_norms, plot_point_errors, plot_rates
 from tcmap_cli.pipeline.run import MethodOutput, RunOptions, run_map
 from tcmap_cli.pipeline.source import FrameSource
 from tcmap_cli.pipeline.target import TargetChoice
+from tcmap_cli.render.plots import PLOT_FORMATS, mapping_ms, plot_names, write_compare_plots
 
 __all__ = ["PLOTS", "compare_outputs", "run_compare"]
 
-PLOTS = ("error_norm.png", "rates.png", "point_error.png")
-
-
-def _mapping_ms(out_dir: Path) -> np.ndarray:
-    """(K,) ms of basis + icp + track + map of each mapped frame, from frames.csv."""
-    with (out_dir / "frames.csv").open(newline="") as fh:
-        rows = [r for r in csv.DictReader(fh) if r["status"] == "mapped"]
-    stages = ("basis_ms", "icp_ms", "track_ms", "map_ms")
-    return np.array([sum(float(r[s]) for s in stages if r.get(s)) for r in rows], dtype=np.float64)
+#: Every plot file a compare folder may hold (each format).
+PLOTS = tuple(name for fmt in PLOT_FORMATS for name in plot_names(fmt))
 
 
 def compare_outputs(
-    out_dir: str | os.PathLike[str], summaries: dict[str, dict[str, Any]]
+    out_dir: str | os.PathLike[str],
+    summaries: dict[str, dict[str, Any]],
+    plot_format: str = "png",
 ) -> dict[str, Any]:
     """Write comparison.json and the plots from ``OUT/tc`` and ``OUT/ntc``; return the comparison."""
     out = Path(out_dir)
@@ -56,7 +51,7 @@ def compare_outputs(
     from tcmap_cli.mesh import Mesh
 
     scale = float(np.sqrt(Mesh(y, faces).area)) if len(faces) else 1.0
-    ms = {m: _mapping_ms(out / m) for m in loaded}
+    ms = {m: mapping_ms(out / m) for m in loaded}
     comparison: dict[str, Any] = {
         "jump_threshold": "0.1 * sqrt(target area)",
         "sqrt_target_area_m": scale,
@@ -70,11 +65,9 @@ def compare_outputs(
         if gt:
             block["groundtruth"] = {k: v for k, v in gt.items() if k != "per_frame"}
         comparison["methods"][m] = block
-    if len(loaded["tc"]["stamp"]):
-        plot_error_norms(loaded["tc"], loaded["ntc"], out / PLOTS[0])
-        plot_rates(ms["tc"][1:], ms["ntc"][1:], loaded["tc"]["n_retrieved"], out / PLOTS[1])
-        plot_point_errors(loaded["tc"], loaded["ntc"], out / PLOTS[2])
-        comparison["plots"] = list(PLOTS)
+    plots = write_compare_plots(out, plot_format, arrays=loaded)
+    if plots:
+        comparison["plots"] = plots
     write_json(out / "comparison.json", comparison)
     return comparison
 
@@ -88,6 +81,7 @@ def run_compare(
     run_options: RunOptions | None = None,
     groundtruth: GroundTruth | None = None,
     on_frame: Callable[[FrameRow], None] | None = None,
+    plot_format: str = "png",
 ) -> dict[str, Any]:
     """Run TC and NTC in one pass into ``OUT/tc`` and ``OUT/ntc``, then compare and plot.
 
@@ -104,4 +98,4 @@ def run_compare(
         groundtruth=groundtruth,
         on_frame=on_frame,
     )
-    return compare_outputs(out, res.summaries)
+    return compare_outputs(out, res.summaries, plot_format)

@@ -41,6 +41,7 @@ from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import rate_stats
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
 from tcmap_cli.pipeline.target import TargetChoice
+from tcmap_cli.render.colors import target_palette
 
 __all__ = ["METHODS", "MethodOutput", "RunOptions", "RunResult", "ntc_result", "run_map"]
 
@@ -107,13 +108,6 @@ def ntc_result(
     return pi, fmap, 1e3 * (time.perf_counter() - t0)
 
 
-def _palette(y: NDArray[np.float64]) -> NDArray[np.uint8]:
-    """(N, 3) uint8: a smooth colour per target vertex (its position in the bounding box)."""
-    lo, hi = y.min(axis=0), y.max(axis=0)
-    rgb = (y - lo) / np.where(hi - lo > 0, hi - lo, 1.0)
-    return (40 + 215 * rgb).astype(np.uint8)
-
-
 class _MethodSink:
     """One method's writers: export, optional PLYs and results MCAP."""
 
@@ -122,7 +116,7 @@ class _MethodSink:
         self.out = out
         self.export = MapExport(out.out_dir, target, flush_every_s=flush_every_s)
         self.target = target
-        self.colors = _palette(target.vertices)
+        self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import InputError
 from tcmap_cli.render.colors import position_palette, target_palette
 
-__all__ = ["RenderInput", "Sequence", "load_output"]
+__all__ = ["RenderInput", "Sequence", "load_arrays", "load_output"]
 
 _MAP_ARRAYS = ("frame_index", "tracked_points", "target_index", "error_norm", "target_vertices")
 _SHAPE_ARRAYS = ("iteration", "tracked_points", "matched_target", "error_norm")
@@ -111,7 +111,9 @@ class RenderInput:
         raise InputError(msg)
 
 
-def _load_npz(path: Path, required: tuple[str, ...]) -> dict[str, NDArray[Any]]:
+def load_arrays(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, NDArray[Any]]:
+    """The arrays of a tcmap ``.npz`` (no pickles); :class:`InputError` when unreadable/incomplete."""
+    path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -164,7 +166,7 @@ def _visible(a: dict[str, NDArray[Any]], shape: tuple[int, int], path: Path) -> 
 
 def _map_sequence(folder: Path, name: str) -> tuple[Sequence, int, dict[int, str]]:
     path = folder / "maps.npz"
-    a = _load_npz(path, _MAP_ARRAYS)
+    a = load_arrays(path, _MAP_ARRAYS)
     x = np.asarray(a["tracked_points"], dtype=np.float64)
     pi = np.asarray(a["target_index"], dtype=np.int64)
     y = np.asarray(a["target_vertices"], dtype=np.float64)
@@ -214,7 +216,7 @@ def _load_compare(folder: Path) -> RenderInput:
 
 def _load_control(folder: Path) -> RenderInput:
     path = folder / "shapes.npz"
-    a = _load_npz(path, _SHAPE_ARRAYS)
+    a = load_arrays(path, _SHAPE_ARRAYS)
     x = np.asarray(a["tracked_points"], dtype=np.float64)
     y_pi = np.asarray(a["matched_target"], dtype=np.float64)
     if x.ndim != 3 or x.shape[2] != 3 or y_pi.shape != x.shape:

@@ -1,0 +1,86 @@
+"""`tcmap render` and the --video/--plot-format switches of map and compare."""
+
+from __future__ import annotations
+
+import cv2
+import pytest
+from click.testing import CliRunner
+
+from tcmap_cli.cli.main import cli
+from tests.cli.conftest import short_recording
+from tests.render.conftest import write_map_folder
+
+SHORT = 6
+
+
+def _n_frames(path) -> int:
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    cap.release()
+    return n
+
+
+def test_render_video_frames_and_one_frame(tmp_path):
+    folder = write_map_folder(tmp_path / "m")
+    r = CliRunner().invoke(cli, ["render", str(folder), "--size", "640x360", "--fps", "5"])
+    assert r.exit_code == 0, r.output
+    assert r.stdout.startswith(f"{folder / 'video.mp4'}: 5 frames, 640x360, 5 fps, rendered at")
+    assert _n_frames(folder / "video.mp4") == 5
+    r = CliRunner().invoke(
+        cli, ["render", str(folder), "--frame", "4", "-o", str(tmp_path / "a.png")]
+    )
+    assert r.exit_code == 0 and r.stdout == f"{tmp_path / 'a.png'}: frame 4, 1280x720\n"
+    assert cv2.imread(str(tmp_path / "a.png")).shape == (720, 1280, 3)
+    r = CliRunner().invoke(cli, ["-q", "render", str(folder), "-o", str(tmp_path / "fr")])
+    assert r.exit_code == 0 and r.stdout == f"{tmp_path / 'fr'}: 5 PNG frames, 1280x720\n"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["{tmp}"], "{tmp}: not a tcmap output folder"),
+        (["{tmp}/m", "--frame", "7", "-o", "{tmp}/x.png"], "--frame 7: out of range for {tmp}/m"),
+        (["{tmp}/m", "-o", "{tmp}/old.mp4"], "{tmp}/old.mp4: exists (use --overwrite"),
+        (["{tmp}/m", "-o", "{tmp}/m"], "{tmp}/m: is the input folder or holds it"),
+    ],
+)
+def test_render_errors_are_one_line_exit_2(tmp_path, args, message):
+    write_map_folder(tmp_path / "m")
+    (tmp_path / "old.mp4").write_bytes(b"old")
+    r = CliRunner().invoke(cli, ["render", *(a.format(tmp=tmp_path) for a in args)])
+    assert r.exit_code == 2, r.output
+    assert (
+        r.stderr
+        == f"tcmap: error: {message.format(tmp=tmp_path)}"
+        + r.stderr.split(message.format(tmp=tmp_path))[1]
+    )
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert (tmp_path / "old.mp4").read_bytes() == b"old"
+
+
+@pytest.mark.slow
+def test_map_and_compare_video_and_plot_format(sample, tmp_path):
+    rec = short_recording(sample, tmp_path, SHORT)
+    target = str(sample / "target.ply")
+    out = tmp_path / "map"
+    r = CliRunner().invoke(
+        cli, ["-q", "map", str(rec), "--target", target, "-o", str(out), "--video"]
+    )
+    assert r.exit_code == 0, r.output
+    assert _n_frames(out / "video.mp4") == SHORT
+    out = tmp_path / "cmp"
+    args = ["-q", "compare", str(rec), "--target", target, "-o", str(out), "--video",
+            "--plot-format", "svg"]  # fmt: skip
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.startswith(
+        f"{out}: comparison.json, error_norm.svg, rates.svg, point_error.svg"
+    )
+    assert _n_frames(out / "video.mp4") == SHORT
+    assert not list(out.glob("*.png"))
+    r = CliRunner().invoke(
+        cli, ["compare", str(rec), "-o", str(tmp_path / "x"), "--plot-format", "gif"]
+    )
+    assert r.exit_code == 2 and "'gif' is not one of" in r.stderr

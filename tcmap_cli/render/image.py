@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import InputError
-from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.output import atomic_path
 
 __all__ = ["draw_mask", "save_image"]
 
@@ -41,9 +41,6 @@ def save_image(path: str | os.PathLike[str], rgb: NDArray[np.uint8]) -> Path:
         if not ok:
             msg = f"{path}: cannot write an image with suffix {path.suffix!r}"
             raise InputError(msg)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
     return path
 
 

@@ -30,6 +30,7 @@ from tcmap_cli.render.colors import position_palette, target_palette
 __all__ = ["RenderInput", "Sequence", "load_arrays", "load_output"]
 
 _MAP_ARRAYS = ("frame_index", "tracked_points", "target_index", "error_norm", "target_vertices")
+_MAP_FILES = ("maps.npz", "summary.json", "frames.csv")
 _SHAPE_ARRAYS = ("iteration", "tracked_points", "matched_target", "error_norm")
 
 
@@ -80,6 +81,7 @@ class RenderInput:
     index_label : what ``index`` counts ("frame k" or "iteration k").
     n_total : frames in the recording (mapped + skipped), or iterations for control.
     skipped : frame k → reason, for frames that were not mapped (from frames.csv).
+    files : the files read (what a render must never overwrite).
     """
 
     kind: str
@@ -88,6 +90,7 @@ class RenderInput:
     index_label: str
     n_total: int
     skipped: dict[int, str]
+    files: tuple[Path, ...] = ()
 
     @property
     def index(self) -> NDArray[np.int64]:
@@ -211,7 +214,8 @@ def _load_compare(folder: Path) -> RenderInput:
     )
     common = np.intersect1d(tc.index, ntc.index)
     tc, ntc = _rows(tc, np.isin(tc.index, common)), _rows(ntc, np.isin(ntc.index, common))
-    return RenderInput("compare", folder, (tc, ntc), "frame k", n_total, skipped)
+    files = tuple(folder / m / f for m in ("tc", "ntc") for f in _MAP_FILES)
+    return RenderInput("compare", folder, (tc, ntc), "frame k", n_total, skipped, files)
 
 
 def _load_control(folder: Path) -> RenderInput:
@@ -237,7 +241,8 @@ def _load_control(folder: Path) -> RenderInput:
         target_colors=colors[-1] if len(colors) else np.zeros((0, 3), np.uint8),
         target_faces=np.zeros((0, 3), dtype=np.int64),
     )
-    return RenderInput("control", folder, (seq,), "iteration k", len(x), {})
+    files = (path, folder / "summary.json")
+    return RenderInput("control", folder, (seq,), "iteration k", len(x), {}, files)
 
 
 def load_output(folder: str | Path) -> RenderInput:
@@ -254,7 +259,8 @@ def load_output(folder: str | Path) -> RenderInput:
         raise InputError(msg)
     if (folder / "maps.npz").is_file():
         seq, n_total, skipped = _map_sequence(folder, _method_name(folder, "tc"))
-        return RenderInput("map", folder, (seq,), "frame k", n_total, skipped)
+        files = tuple(folder / f for f in _MAP_FILES)
+        return RenderInput("map", folder, (seq,), "frame k", n_total, skipped, files)
     if (folder / "tc" / "maps.npz").is_file() and (folder / "ntc" / "maps.npz").is_file():
         return _load_compare(folder)
     if (folder / "shapes.npz").is_file():

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import InputError
-from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.output import atomic_path
 
 __all__ = [
     "PLOT_FORMATS",
@@ -70,9 +70,6 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     style = {"svg.fonttype": "none", "pdf.fonttype": 42}
     with atomic_path(path) as tmp, matplotlib.rc_context(style):
         fig.savefig(tmp, dpi=PNG_DPI, format=fmt, metadata=_metadata(fmt))
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
     return path
 
 

@@ -1,10 +1,10 @@
 """``tcmap render``: an output folder to an MP4 video, a folder of PNG frames, or one PNG.
 
 The video is H.264 (yuv420p, plays in browsers and common players) through imageio-ffmpeg, which
-ships its own ffmpeg binary. Every result is written to a temporary name and renamed into place,
-so an interrupted render leaves nothing half-written and an existing result untouched; an
-existing destination is refused unless ``overwrite``, and a destination that is (or holds) the
-input is always refused.
+ships its own ffmpeg binary. Outputs follow the output policy of
+:mod:`tcmap_cli.io.output`: claimed, an existing destination refused unless ``overwrite``, never
+written onto (or over) the files read, written under a temporary name and renamed into place,
+so an interrupted render leaves nothing half-written and an earlier result untouched.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import InputError
-from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.output import atomic_path, claim_file, claim_folder, make_folder, publish_folder
 from tcmap_cli.render.frames import DEFAULT_SIZE, FrameRenderer
 from tcmap_cli.render.image import save_image
 from tcmap_cli.render.outputs import RenderInput, load_output
@@ -30,8 +30,6 @@ __all__ = ["DEFAULT_FPS", "RenderResult", "render_output", "write_mp4"]
 DEFAULT_FPS = 10.0
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-#: Names an output folder holds: a frames folder holding one of them would be an input.
-_INPUT_NAMES = ("maps.npz", "shapes.npz", "summary.json", "frames.csv", "tc", "ntc")
 
 
 @dataclass(frozen=True)
@@ -86,50 +84,20 @@ def write_mp4(
         gen.close()
 
 
-def _check_dest(dest: Path, src: Path, overwrite: bool, folder: bool) -> None:
-    src_r, dest_r = src.resolve(), dest.resolve()
-    if dest_r == src_r or dest_r in src_r.parents:
-        msg = f"{dest}: is the input folder or holds it; give another -o"
-        raise InputError(msg)
-    if folder and dest.is_dir() and any((dest / n).exists() for n in _INPUT_NAMES):
-        msg = f"{dest}: holds tcmap results (an input?); give another -o"
-        raise InputError(msg)
-    if dest.exists() and not overwrite and (not folder or dest.is_file() or any(dest.iterdir())):
-        msg = f"{dest}: exists (use --overwrite to replace it)"
-        raise InputError(msg)
-    if dest.exists() and folder != dest.is_dir():
-        what = "a file" if folder else "a folder"
-        msg = f"{dest}: exists and is {what}"
-        raise InputError(msg)
-
-
 def _write_folder(renderer: FrameRenderer, dest: Path, on_frame: Callable[[], None] | None) -> int:
-    """frame_NNNNNN.png per row into a temporary sibling folder, then renamed to ``dest``."""
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    """frame_NNNNNN.png per row into a temporary sibling folder, then published as ``dest``."""
+    make_folder(dest.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
     try:
-        os.chmod(tmp, 0o777 & ~_umask())
         for row, k in enumerate(renderer.data.index):
             save_image(tmp / f"frame_{int(k):06d}.png", renderer.render(row))
             if on_frame is not None:
                 on_frame()
-        if dest.exists():
-            old = dest.with_name(f".{dest.name}.old")
-            dest.rename(old)
-            tmp.rename(dest)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(dest)
+        publish_folder(tmp, dest)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return len(renderer.data.index)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _default_dest(data: RenderInput, frame: int | None) -> Path:
@@ -189,21 +157,24 @@ def render_output(
     if is_folder and suffix:
         msg = f"{dest}: unknown video format {suffix!r} (use .mp4, or a folder for PNG frames)"
         raise InputError(msg)
-    _check_dest(dest, data.folder, overwrite, is_folder)
-    t0 = time.perf_counter()
-    renderer = FrameRenderer(data, size)
-    if row is not None:
-        if on_start is not None:
-            on_start(1)
-        save_image(dest, renderer.render(row))
-        return RenderResult(dest, "image", 1, time.perf_counter() - t0)
-    n = len(data.index)
-    if on_start is not None:
-        on_start(n)
     if is_folder:
-        _write_folder(renderer, dest, on_frame)
-        return RenderResult(dest, "frames", n, time.perf_counter() - t0)
-    with atomic_path(dest) as tmp:
-        write_mp4(renderer.render_rgba, n, tmp, size, fps, on_frame)
-        os.chmod(tmp, 0o666 & ~_umask())
-    return RenderResult(dest, "video", n, time.perf_counter() - t0)
+        claim = claim_folder(dest, overwrite=overwrite, inputs=data.files, create=False)
+    else:
+        claim = claim_file(dest, overwrite=overwrite, inputs=data.files)
+    with claim:
+        t0 = time.perf_counter()
+        renderer = FrameRenderer(data, size)
+        if row is not None:
+            if on_start is not None:
+                on_start(1)
+            save_image(dest, renderer.render(row))
+            return RenderResult(dest, "image", 1, time.perf_counter() - t0)
+        n = len(data.index)
+        if on_start is not None:
+            on_start(n)
+        if is_folder:
+            _write_folder(renderer, dest, on_frame)
+            return RenderResult(dest, "frames", n, time.perf_counter() - t0)
+        with atomic_path(dest) as tmp:
+            write_mp4(renderer.render_rgba, n, tmp, size, fps, on_frame)
+        return RenderResult(dest, "video", n, time.perf_counter() - t0)

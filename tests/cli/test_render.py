@@ -42,8 +42,11 @@ def test_render_video_frames_and_one_frame(tmp_path):
     [
         (["{tmp}"], "{tmp}: not a tcmap output folder"),
         (["{tmp}/m", "--frame", "7", "-o", "{tmp}/x.png"], "--frame 7: out of range for {tmp}/m"),
-        (["{tmp}/m", "-o", "{tmp}/old.mp4"], "{tmp}/old.mp4: exists (use --overwrite"),
-        (["{tmp}/m", "-o", "{tmp}/m"], "{tmp}/m: is the input folder or holds it"),
+        (["{tmp}/m", "-o", "{tmp}/old.mp4"], "{tmp}/old.mp4: output file exists (use --overwrite"),
+        (
+            ["{tmp}/m", "-o", "{tmp}/m"],
+            "{tmp}/m: output folder would overwrite the input {tmp}/m/maps.npz",
+        ),
     ],
 )
 def test_render_errors_are_one_line_exit_2(tmp_path, args, message):

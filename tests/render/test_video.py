@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tcmap_cli.errors import InputError
+from tcmap_cli.errors import InputError, OutputError
 from tcmap_cli.render import FrameRenderer, load_output, render_output, target_palette
 from tests.render.conftest import K_MAPPED, PI_TC, points_at, tiny_target, write_control_folder
 
@@ -66,7 +66,7 @@ def test_frames_folder_and_single_frame(map_folder, tmp_path):
 def test_existing_output_needs_overwrite(map_folder, tmp_path):
     dest = tmp_path / "v.mp4"
     dest.write_bytes(b"keep me")
-    with pytest.raises(InputError, match=r"v.mp4: exists \(use --overwrite"):
+    with pytest.raises(InputError, match=r"v.mp4: output file exists \(use --overwrite"):
         render_output(map_folder, dest, size=SIZE)
     assert dest.read_bytes() == b"keep me"
     render_output(map_folder, dest, size=SIZE, overwrite=True)
@@ -74,16 +74,20 @@ def test_existing_output_needs_overwrite(map_folder, tmp_path):
     frames = tmp_path / "frames"
     frames.mkdir()
     (frames / "old.png").write_bytes(b"x")
-    with pytest.raises(InputError, match="frames: exists"):
+    with pytest.raises(
+        InputError, match=r"frames: output folder exists and is not empty \(use --overwrite\)"
+    ):
         render_output(map_folder, frames, size=SIZE)
     render_output(map_folder, frames, size=SIZE, overwrite=True)
     assert not (frames / "old.png").exists() and len(list(frames.iterdir())) == 5
 
 
 def test_never_writes_onto_the_input(compare_folder):
-    with pytest.raises(InputError, match="tc: holds tcmap results"):
+    with pytest.raises(
+        OutputError, match=r"tc: output folder would overwrite the input .*maps.npz"
+    ):
         render_output(compare_folder, compare_folder / "tc", size=SIZE, overwrite=True)
-    with pytest.raises(InputError, match="is the input folder"):
+    with pytest.raises(OutputError, match="cmp: output folder would overwrite the input"):
         render_output(compare_folder / "tc", compare_folder, size=SIZE, overwrite=True)
     assert (compare_folder / "tc" / "maps.npz").is_file()
 

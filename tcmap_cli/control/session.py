@@ -19,6 +19,7 @@ from typing import Any
 
 from tcmap_cli.control.config import ControlConfig
 from tcmap_cli.control.loop import PoseProvider, RunLog, RunResult, ShapeSource, run_control
+from tcmap_cli.control.shapes import ShapeRecorder
 from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
 from tcmap_cli.errors import ConfigError
 from tcmap_cli.robot.cell import RobotCell
@@ -192,6 +193,8 @@ def run_session(
             msg = f"unknown shape source {source.kind!r}"
             raise ConfigError(msg)
         stack.callback(shape.close)
+        recorder = ShapeRecorder(shape, out_dir)  # shapes.npz, for `tcmap render`
+        stack.callback(recorder.save)
         run_log = RunLog(out_dir)
         stack.callback(run_log.close)
         cell = stack.enter_context(
@@ -199,7 +202,7 @@ def run_session(
         )
         cell.connect()
         log.info("robots connected: %s", ", ".join(f"{r.name}@{r.port}" for r in config.robots))
-        return run_control(shape, cell, config.control, run_log, stop)
+        return run_control(recorder, cell, config.control, run_log, stop)
     raise AssertionError  # pragma: no cover  (ExitStack does not swallow exceptions)
 
 

@@ -77,9 +77,10 @@ class FrameRenderer:
         # a placeholder, so that the layout leaves room for the per-frame title
         self.title = self.fig.suptitle("frame k = 0", fontsize=self._font * 1.15)
         self.title.set_animated(True)
-        self.canvas.draw()  # layout, then the static background (animated artists excluded)
-        self._background = self.canvas.copy_from_bbox(self.fig.bbox)
+        self.canvas.draw()  # the layout, which fixes the data → pixel transforms
         self._set_marker_sizes()
+        self.canvas.draw()  # the static background (animated artists excluded)
+        self._background = self.canvas.copy_from_bbox(self.fig.bbox)
 
     # ------------------------------------------------------------------ set-up
     def _limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -109,10 +110,11 @@ class FrameRenderer:
         elif len(y):
             xy = _projected(y)
             rgb = "0.90" if ghost else seq.target_colors / 255.0
-            ax.scatter(xy[:, 0], xy[:, 1], s=8, c=rgb, linewidths=0)
+            self._target_points.append(ax.scatter(xy[:, 0], xy[:, 1], s=8, c=rgb, linewidths=0))
 
     def _setup_shapes(self) -> None:
         xlim, ylim = self._limits()
+        self._target_points: list[Any] = []  # targets drawn as points (no faces): sized later
         self._points: list[tuple[Any, Any]] = []
         for ax, seq in zip(self.shape_axes, self.data.sequences, strict=True):
             self._draw_target(ax, seq, ghost=True)
@@ -168,6 +170,8 @@ class FrameRenderer:
 
     def _set_marker_sizes(self) -> None:
         """Marker diameter from the pixels per point of the object (2–14 px)."""
+        s = 9.0
+        self.marker_px = 3.0 * _DPI / 72.0
         for ax, seq, (vis, hid) in zip(self.shape_axes, self.data.sequences, self._points,
                                        strict=True):  # fmt: skip
             if not len(seq.points):
@@ -180,6 +184,8 @@ class FrameRenderer:
             vis.set_sizes([s])
             hid.set_sizes([s])
             self.marker_px = d_px
+        for sc in self._target_points:  # before the background is captured
+            sc.set_sizes([0.5 * s])
 
     # ------------------------------------------------------------------ frames
     def _pixels(self, ax: Any, xy: NDArray[np.float64]) -> NDArray[np.float64]:

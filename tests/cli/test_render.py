@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -87,3 +90,21 @@ def test_map_and_compare_video_and_plot_format(sample, tmp_path):
         cli, ["compare", str(rec), "-o", str(tmp_path / "x"), "--plot-format", "gif"]
     )
     assert r.exit_code == 2 and "'gif' is not one of" in r.stderr
+
+
+@pytest.mark.slow
+def test_control_run_renders_its_iterations(tmp_path):
+    r = CliRunner().invoke(cli, ["control", "--print-example-config"])
+    (tmp_path / "robots.yaml").write_text(r.output)
+    out = tmp_path / "run"
+    args = ["-q", "control", "--robots", str(tmp_path / "robots.yaml"), "--sim", "linear",
+            "--max-iterations", "2", "-o", str(out)]  # fmt: skip
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    n_moves = len((out / "iterations.jsonl").read_text().splitlines())
+    r = CliRunner().invoke(cli, ["render", str(out), "--size", "640x360"])
+    assert r.exit_code == 0, r.output
+    assert _n_frames(out / "video.mp4") == n_moves + 1  # the start, then after every move
+    norms = [json.loads(line)["error_norm"] for line in (out / "iterations.jsonl").open()]
+    with np.load(out / "shapes.npz") as z:
+        np.testing.assert_allclose(z["error_norm"][1:], norms)

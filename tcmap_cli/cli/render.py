@@ -70,8 +70,8 @@ def render_folder(
         progress.close()
     w, h = size
     if res.kind == "video":
-        return (f"{res.path}: {res.n_frames} frames, {w}x{h}, {fps:g} fps, "
-                f"rendered at {res.frames_per_s:.1f} frames/s")  # fmt: skip
+        return (f"{res.path}: {res.n_frames} frames, {w}x{h}, {fps:g} fps, rendered at "
+                f"{res.frames_per_s:.1f} frames/s after a {res.setup_s:.1f} s set-up")  # fmt: skip
     if res.kind == "frames":
         return f"{res.path}: {res.n_frames} PNG frames, {w}x{h}"
     return f"{res.path}: frame {frame}, {w}x{h}"

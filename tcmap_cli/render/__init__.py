@@ -6,7 +6,7 @@
 
 from tcmap_cli.render.colors import position_palette, target_palette
 from tcmap_cli.render.frames import DEFAULT_SIZE, FrameRenderer, parse_size
-from tcmap_cli.render.image import draw_mask, save_image
+from tcmap_cli.render.image import save_image
 from tcmap_cli.render.outputs import RenderInput, Sequence, load_output
 from tcmap_cli.render.video import DEFAULT_FPS, RenderResult, render_output
 
@@ -17,7 +17,6 @@ __all__ = [
     "RenderInput",
     "RenderResult",
     "Sequence",
-    "draw_mask",
     "load_output",
     "parse_size",
     "position_palette",

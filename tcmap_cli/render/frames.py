@@ -77,7 +77,7 @@ class FrameRenderer:
         # a placeholder, so that the layout leaves room for the per-frame title
         self.title = self.fig.suptitle("frame k = 0", fontsize=self._font * 1.15)
         self.title.set_animated(True)
-        self.canvas.draw()  # the layout, which fixes the data → pixel transforms
+        self.fig.draw_without_rendering()  # the layout, which fixes the data → pixel transforms
         self._set_marker_sizes()
         self.canvas.draw()  # the static background (animated artists excluded)
         self._background = self.canvas.copy_from_bbox(self.fig.bbox)

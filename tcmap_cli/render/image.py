@@ -1,7 +1,7 @@
-"""Small raster helpers shared by the renderers and previews: save an image, outline a mask.
+"""Write a picture (RGB or RGBA array) the way every tcmap picture is written.
 
-They work on plain arrays (RGB (H, W, 3) uint8, masks (H, W) bool) with OpenCV, so a preview of
-a recording frame (``tcmap info --preview``) and a rendered map frame are written the same way.
+OpenCV encodes it in the format of the file's suffix; the output policy's atomic write renames
+it into place with the umask permissions. Rendered frames and previews both use it.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import InputError
 from tcmap_cli.io.output import atomic_path
 
-__all__ = ["draw_mask", "save_image"]
+__all__ = ["save_image"]
 
 
 def save_image(path: str | os.PathLike[str], rgb: NDArray[np.uint8]) -> Path:
@@ -42,44 +42,3 @@ def save_image(path: str | os.PathLike[str], rgb: NDArray[np.uint8]) -> Path:
             msg = f"{path}: cannot write an image with suffix {path.suffix!r}"
             raise InputError(msg)
     return path
-
-
-def draw_mask(
-    rgb: NDArray[np.uint8],
-    mask: NDArray[np.bool_],
-    color: tuple[int, int, int],
-    *,
-    fill: float = 0.0,
-    thickness: int = 2,
-    label: str = "",
-) -> NDArray[np.uint8]:
-    """A copy of ``rgb`` with ``mask`` outlined in ``color`` (RGB 0–255), optionally filled.
-
-    Parameters
-    ----------
-    rgb : (H, W, 3) uint8 image.
-    mask : (H, W) bool, the region.
-    color : outline (and fill) colour.
-    fill : opacity of the fill, 0 (outline only) to 1.
-    thickness : outline width, pixels.
-    label : text written at the region's top-left corner (nothing when empty).
-    """
-    import cv2
-
-    out = np.array(rgb, dtype=np.uint8, copy=True)
-    m = np.asarray(mask, dtype=bool)
-    if m.shape != out.shape[:2]:
-        msg = f"mask {m.shape} does not match the image {out.shape[:2]}"
-        raise ValueError(msg)
-    if fill > 0 and m.any():
-        col = np.asarray(color, dtype=np.float64)
-        out[m] = np.round((1 - fill) * out[m] + fill * col).astype(np.uint8)
-    contours, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    cv2.drawContours(out, contours, -1, tuple(int(c) for c in color), thickness, cv2.LINE_AA)
-    if label and m.any():
-        rows, cols = np.nonzero(m)
-        org = (int(cols.min()), max(int(rows.min()) - 6, 12))
-        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 3, cv2.LINE_AA)
-        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5, tuple(int(c) for c in color),
-                    1, cv2.LINE_AA)  # fmt: skip
-    return out

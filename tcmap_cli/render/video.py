@@ -41,17 +41,19 @@ class RenderResult:
     path : the video, frames folder or image.
     kind : "video", "frames" or "image".
     n_frames : pictures written.
-    seconds : wall time of drawing and writing, s.
+    seconds : wall time of drawing and writing the pictures, s (after the set-up).
+    setup_s : wall time of building the figure and its static background, s.
     """
 
     path: Path
     kind: str
     n_frames: int
     seconds: float
+    setup_s: float = 0.0
 
     @property
     def frames_per_s(self) -> float:
-        """Pictures per second, drawing + encoding."""
+        """Pictures per second, drawing + encoding (set-up excluded)."""
         return self.n_frames / self.seconds if self.seconds > 0 else 0.0
 
 
@@ -65,14 +67,16 @@ def write_mp4(
 ) -> None:
     """Encode ``frames(i)`` (RGBA (H, W, 4) uint8), i < n, as H.264 into ``path`` (written as is).
 
-    ffmpeg runs as a separate process, so it encodes while the next frame is drawn.
+    ffmpeg runs as a separate process, so it encodes while the next frame is drawn. Preset
+    ``superfast`` (measured at 1280×720: 1.5× the encoding rate of ``veryfast`` for 2× the
+    file size, ≈ 2.5 Mbit/s at 10 fps), CRF 20 (no visible loss on flat-coloured plots).
     """
     import imageio_ffmpeg
 
     gen = imageio_ffmpeg.write_frames(
         str(path), size, pix_fmt_in="rgba", pix_fmt_out="yuv420p", fps=fps, codec="libx264",
         quality=None, macro_block_size=2, ffmpeg_log_level="error",
-        output_params=["-crf", "20", "-preset", "veryfast", "-movflags", "+faststart"],
+        output_params=["-crf", "20", "-preset", "superfast", "-movflags", "+faststart"],
     )  # fmt: skip
     try:
         gen.send(None)
@@ -164,17 +168,18 @@ def render_output(
     with claim:
         t0 = time.perf_counter()
         renderer = FrameRenderer(data, size)
-        if row is not None:
-            if on_start is not None:
-                on_start(1)
-            save_image(dest, renderer.render(row))
-            return RenderResult(dest, "image", 1, time.perf_counter() - t0)
-        n = len(data.index)
+        t1 = time.perf_counter()
+        n = 1 if row is not None else len(data.index)
         if on_start is not None:
             on_start(n)
-        if is_folder:
+        if row is not None:
+            save_image(dest, renderer.render(row))
+            kind = "image"
+        elif is_folder:
             _write_folder(renderer, dest, on_frame)
-            return RenderResult(dest, "frames", n, time.perf_counter() - t0)
-        with atomic_path(dest) as tmp:
-            write_mp4(renderer.render_rgba, n, tmp, size, fps, on_frame)
-        return RenderResult(dest, "video", n, time.perf_counter() - t0)
+            kind = "frames"
+        else:
+            with atomic_path(dest) as tmp:
+                write_mp4(renderer.render_rgba, n, tmp, size, fps, on_frame)
+            kind = "video"
+        return RenderResult(dest, kind, n, time.perf_counter() - t1, t1 - t0)

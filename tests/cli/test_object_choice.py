@@ -101,8 +101,9 @@ def test_map_exits_2_when_no_frame_could_be_mapped(scene_dirs, tmp_path):
     assert r.exit_code == 2
     assert (
         f"none of the {SCENE_FRAMES} frames could be mapped ({SCENE_FRAMES} × no depth inside "
-        "--depth-range 2,3 m (the depth spans" in r.stderr
+        "--depth-range 2,3 m" in r.stderr
     )
+    assert (out / "frames.csv").name in r.stderr  # per-frame details (the depth span) are there
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"]["mapped"] == 0  # what was written stays
     r = run(

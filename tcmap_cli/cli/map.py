@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
+from tcmap_cli.cli.info import force_option, recording_options, seg_options, segment_options_from
 from tcmap_cli.cli.options import (
     TqdmProgress,
     is_quiet,
@@ -62,7 +62,7 @@ def mapping_options(fn: F) -> F:
     ]
     for opt in reversed(opts):
         fn = opt(fn)
-    return recording_options(seg_options(fn))
+    return recording_options(seg_options(force_option(fn)))
 
 
 def inputs_from(kw: dict[str, Any]) -> Any:
@@ -88,6 +88,7 @@ def inputs_from(kw: dict[str, Any]) -> Any:
         seg_opts=segment_options_from(kw),
         mesh_opts=MeshOptions(nodes=kw.pop("nodes")),
         mapper=kw.pop("mapper"),
+        force=kw.pop("force"),
     )
 
 
@@ -117,9 +118,11 @@ def format_scores(gt: dict[str, Any] | None) -> str:
 )
 @click.option("--mcap-out", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write the results as a Foxglove MCAP (point clouds X(k), Y[π], error).")  # fmt: skip
+@click.option("--video", is_flag=True,
+              help="Also render OUT/video.mp4 of the maps (see `tcmap render`).")  # fmt: skip
 @click.pass_context
 def map_cmd(ctx: click.Context, out: Path | None, method: str, ply: bool, mcap_out: Path | None,
-            **kw: Any) -> None:  # fmt: skip
+            video: bool, **kw: Any) -> None:  # fmt: skip
     """Map every frame of RECORDING to the target and write maps.npz, frames.csv, summary.json.
 
     RECORDING is any recording `tcmap ingest` reads (.mcap, .bag, rosbag2 folder, .db3) or an
@@ -152,3 +155,7 @@ def map_cmd(ctx: click.Context, out: Path | None, method: str, ply: bool, mcap_o
     line = format_scores(s.get("groundtruth"))
     if line:
         click.echo(line)
+    if video:
+        from tcmap_cli.cli.render import render_folder
+
+        click.echo(render_folder(out_dir, None, quiet=quiet))

@@ -135,8 +135,10 @@ def carry_points(
     surf = project_to_surface(mesh, moved, tree=tree)
     hidden = np.zeros(len(moved), dtype=bool)
     if hidden_edge > 0 or hidden_far > 0:
-        e = mesh.edges
-        h = float(np.median(np.linalg.norm(x_ret[e[:, 0]] - x_ret[e[:, 1]], axis=1)))
+        # Median edge length over the faces' edges (interior edges counted twice: same median
+        # for practical purposes, and no per-frame unique over the edges).
+        f = mesh.faces
+        h = float(np.median(np.linalg.norm(x_ret[f] - x_ret[np.roll(f, 1, axis=1)], axis=2)))
         off = moved - surf.points
         tri = x_ret[surf.vertex_ids]  # (M, 3, 3)
         normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])

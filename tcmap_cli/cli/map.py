@@ -66,9 +66,8 @@ def mapping_options(fn: F) -> F:
         click.option(
             "--i-update",
             type=click.IntRange(min=1),
-            default=5,
-            show_default=True,
-            help="Basis size later frames start at.",
+            default=None,
+            help="Basis size later frames' map refinement starts at [I_max − 10; paper 5].",
         ),
         click.option(
             "--i-max",
@@ -106,10 +105,12 @@ def inputs_from(kw: dict[str, Any]) -> Any:
 
     mapper_kw: dict[str, Any] = {
         "i_initial": kw.pop("i_initial"),
-        "i_update": kw.pop("i_update"),
         "i_max": kw.pop("i_max"),
         "slant": not kw.pop("no_slant"),
     }
+    i_update = kw.pop("i_update")
+    if i_update is not None:
+        mapper_kw["i_update"] = i_update
     step = kw.pop("step")
     if step is not None:
         mapper_kw["step"] = step

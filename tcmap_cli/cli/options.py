@@ -40,7 +40,9 @@ def mapper_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         help="Mapper variant: measured default, the paper as printed, or faster (step 4).",
     )
     @click.option("--i-initial", type=int, default=None, help="First-frame basis size [4].")
-    @click.option("--i-update", type=int, default=None, help="Later frames' start size [5].")
+    @click.option(
+        "--i-update", type=int, default=None, help="Later frames' start size [I_max − 10]."
+    )
     @click.option("--i-max", type=int, default=None, help="Final basis size [30].")
     @click.option("--step", type=int, default=None, help="ZoomOut increment of I [1].")
     @click.option("--no-slant", is_flag=True, help="Classic J = I instead of the slanted J.")

@@ -20,7 +20,11 @@ class MapperOptions:
     Attributes
     ----------
     i_initial : basis size at which the first frame's map starts (paper: 4).
-    i_update : basis size at which later frames start (paper: 5).
+    i_update : basis size at which later frames' map refinement (17)–(18) starts (paper: 5);
+        None = i_max − 10 (at least i_initial; see :attr:`map_start`). The pointwise warm
+        start already carries the previous map's low modes: measured on the synthetic sheets
+        (also at 3–5× their speed) and the rendered recordings, starting at 20 of 30 changes
+        neither map error nor drift and saves 15 of the 26 pointwise steps.
     i_max : final basis size (paper: 30).
     j_max : eigenvectors computed on the target; None = 2·i_max (room for the slanted J).
     step : increment of I per ZoomOut iteration (paper: 1).
@@ -47,9 +51,12 @@ class MapperOptions:
         bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
         flipping end to end (0.23 → 0.03 √area).
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
-    track_start : basis size at which the tracking refinement (11)–(12) starts; None =
-        i_update (the paper). Consecutive frames differ little, so starting higher (up to
-        i_max: a single pointwise step) trades little accuracy for speed.
+    track_start : basis size at which the tracking refinement (11)–(12) starts (the paper:
+        i_update); None = i_max // 3 (at least i_initial; see :attr:`track_from`). It sets
+        how far a frame may move from the last: measured at I_max = 30, the drift of sequences
+        at 3–5× the usual speed is the paper's at 10, +2 % at 15, +11 % at 20 and +43 % at 25.
+    track_step : increment of I in the tracking refinement. Measured: 2 keeps the map error
+        and drift of 1, also at 3–5× the usual speed, with half the pointwise steps.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
 
@@ -60,7 +67,7 @@ class MapperOptions:
     """
 
     i_initial: int = 4
-    i_update: int = 5
+    i_update: int | None = None
     i_max: int = 30
     j_max: int | None = None
     step: int = 1
@@ -75,25 +82,26 @@ class MapperOptions:
     first_extrinsic_weight: float = 1.0
     track_extrinsic_weight: float = 3.0
     track_start: int | None = None
+    track_step: int = 2
     eig_warm_start: bool = True
     icp_iterations: int = 30
     max_points: int = 600
 
     def __post_init__(self) -> None:
-        if not 0 < self.i_initial <= self.i_update < self.i_max:
+        if not 0 < self.i_initial <= self.map_start < self.i_max:
             msg = (
                 "need 0 < i_initial ≤ i_update < i_max, got "
-                f"{self.i_initial}, {self.i_update}, {self.i_max}"
+                f"{self.i_initial}, {self.map_start}, {self.i_max}"
             )
             raise InputError(msg)
         if self.j_max is not None and self.j_max < self.i_max:
             msg = f"j_max ({self.j_max}) must be ≥ i_max ({self.i_max})"
             raise InputError(msg)
-        if self.track_start is not None and not self.i_update <= self.track_start <= self.i_max:
-            msg = f"track_start must be in [i_update, i_max], got {self.track_start}"
+        if not 0 < self.track_from <= self.i_max:
+            msg = f"track_start must be in [1, i_max], got {self.track_from}"
             raise InputError(msg)
-        if self.step < 1:
-            msg = f"step must be ≥ 1, got {self.step}"
+        if min(self.step, self.track_step) < 1:
+            msg = f"step and track_step must be ≥ 1, got {self.step}, {self.track_step}"
             raise InputError(msg)
         if self.align not in ("sign", "procrustes"):
             msg = f"align must be 'sign' or 'procrustes', got {self.align!r}"
@@ -113,6 +121,20 @@ class MapperOptions:
             raise InputError(msg)
 
     @property
+    def map_start(self) -> int:
+        """Basis size at which later frames' map refinement starts (``i_update`` resolved)."""
+        if self.i_update is not None:
+            return self.i_update
+        return max(self.i_initial, self.i_max - 10)
+
+    @property
+    def track_from(self) -> int:
+        """Basis size at which the tracking refinement starts (``track_start`` resolved)."""
+        if self.track_start is not None:
+            return self.track_start
+        return max(self.i_initial, self.i_max // 3)
+
+    @property
     def target_k(self) -> int:
         """Number of target eigenvectors to compute."""
         return self.j_max if self.j_max is not None else 2 * self.i_max
@@ -120,7 +142,9 @@ class MapperOptions:
     @classmethod
     def literal(cls, **changes: object) -> MapperOptions:
         """The paper's Algorithm 1 as printed: sign alignment, block warm start, vertex tracking."""
-        base = {
+        base: dict[str, object] = {
+            "i_update": 5,
+            "track_step": 1,
             "align": "sign",
             "warm": "block",
             "tracking": "vertex",
@@ -129,6 +153,7 @@ class MapperOptions:
             "track_extrinsic_weight": 0.0,
         }
         base.update(changes)
+        base.setdefault("track_start", base["i_update"])  # the paper tracks from I_update too
         return cls(**base)  # type: ignore[arg-type]
 
     @classmethod
@@ -144,6 +169,6 @@ class MapperOptions:
         if name == "paper":
             return cls.literal(**changes)
         if name == "fast":
-            return cls(**{"step": 4, **changes})  # type: ignore[arg-type]
+            return cls(**{"step": 4, "track_step": 4, **changes})  # type: ignore[arg-type]
         msg = f"unknown preset {name!r} (choose from {', '.join(PRESETS)})"
         raise InputError(msg)

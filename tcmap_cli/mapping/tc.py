@@ -331,7 +331,7 @@ def map_next_frame(
     """
     t_all = time.perf_counter()
     _check_frame(mesh, opts)
-    i_max, i_up = opts.i_max, opts.i_update
+    i_max, i_up = opts.i_max, opts.map_start
     x_ret = mesh.vertices
 
     # --- basis of the retrieved mesh, warm-started from the previous retrieved subspace.
@@ -351,7 +351,7 @@ def map_next_frame(
     x_prev = prev.tracked_points
     tree_ret = mesh_tree(mesh)  # shared by the initialisation, the projection and frame k+1
     pim0 = nn_3d(x_prev, x_ret, tree_ret)
-    i_tr = opts.track_start or i_up
+    i_tr = opts.track_from
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
     if opts.track_extrinsic_weight > 0:
@@ -363,7 +363,7 @@ def map_next_frame(
         phi_ret,
         cm0,
         i_max,
-        step=opts.step,
+        step=opts.track_step,
         extra_src=extra_src,
         extra_dst=extra_dst,
         src_sample=_sample(len(x_prev), opts, prev.k + 1),

@@ -4,9 +4,12 @@ Two solvers give the same pairs (checked in the tests):
 
 * ``eigsh`` in shift-invert mode (ARPACK), the reference, ~10–15 ms for k = 30 at 500 vertices;
 * a warm-started block shift-invert subspace iteration with Rayleigh–Ritz, seeded with the
-  previous frame's subspace transferred to the new vertices. Consecutive frames differ little, so
-  2–3 iterations reach ARPACK's accuracy at a third of its cost. If it has not converged after
-  ``max_iter`` iterations it falls back to ``eigsh``. scipy has no warm-started generalized
+  previous frame's subspace transferred to the new vertices. Consecutive frames differ little:
+  3 iterations on the synthetic sheets, 2–8 (median 4–5) on meshes of 640×480 depth images,
+  whose vertices are re-sampled every frame; each costs about a millisecond at 500 vertices.
+  The top wanted pairs converge at the rate λ_k / λ_p of the block size p, about 0.6 per
+  iteration, so the iteration limit is generous (a miss costs an ARPACK solve, ≈ 15 ms, and in
+  steady state never happens on those recordings). scipy has no warm-started generalized
   solver with an exact factorised preconditioner (``lobpcg`` measured slower), hence this one.
 """
 
@@ -167,7 +170,7 @@ def laplacian_basis(
     warm_start: NDArray[np.float64] | None = None,
     tol: float = 1e-8,
     warm_tol: float = 1e-2,
-    max_iter: int = 6,
+    max_iter: int = 16,
 ) -> SpectralBasis:
     """Smallest ``k`` non-constant eigenpairs of ``W φ = λ A φ``.
 

@@ -69,10 +69,15 @@ def cotangent_laplacian(mesh: Mesh) -> LaplaceOperator:
     rows = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
     cols = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
     w = 0.5 * np.concatenate([cot0, cot1, cot2])
-    off = sp.coo_matrix((-w, (rows, cols)), shape=(n, n))
-    off = off + off.T
-    diag = -np.asarray(off.sum(axis=1)).ravel()
-    stiffness = (off + sp.diags(diag)).tocsr()
+    # One COO → CSR conversion (it sums the duplicates): both triangles of the off-diagonal
+    # part and the diagonal, which makes every row sum to zero.
+    diag = np.bincount(rows, weights=w, minlength=n) + np.bincount(cols, weights=w, minlength=n)
+    ids = np.arange(n)
+    stiffness = sp.csr_matrix(
+        (np.concatenate([-w, -w, diag]),
+         (np.concatenate([rows, cols, ids]), np.concatenate([cols, rows, ids]))),
+        shape=(n, n),
+    )  # fmt: skip
 
     mass = np.bincount(f.ravel(), weights=np.repeat(double_area / 6.0, 3), minlength=n)
     if not (mass > 0).all():

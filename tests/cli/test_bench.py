@@ -34,6 +34,6 @@ def test_bench_bad_nodes():
 
 
 def test_bench_bad_preset_combination():
-    res = CliRunner().invoke(cli, ["bench", "--i-initial", "9", "--quick"])
+    res = CliRunner().invoke(cli, ["bench", "--i-initial", "9", "--i-update", "5", "--quick"])
     assert res.exit_code == 2
     assert "i_initial ≤ i_update" in res.output

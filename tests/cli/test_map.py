@@ -142,7 +142,7 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         (["map", short, "--target", tmp_path / "nope.bag"], "no such target"),
         (["map", short, "--target", sample / "target.ply", "--target-frame", "3"],
          "--target-frame needs a recording"),
-        (["map", short, "--i-max", "5"], "i_initial ≤ i_update < i_max"),
+        (["map", short, "--i-max", "4"], "i_initial ≤ i_update < i_max"),
         (["map", short, "--groundtruth", garbage], "cannot read ground truth"),
         (["map", short, "-o", full], "not empty (use --overwrite)"),
         (["map", short, "--color", "nocolour"], "--color 'nocolour'"),

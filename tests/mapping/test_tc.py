@@ -157,7 +157,8 @@ def test_target_too_small():
     ("kwargs", "match"),
     [
         ({"i_initial": 6, "i_update": 5}, "i_initial ≤ i_update"),
-        ({"i_max": 5}, "i_update < i_max"),
+        ({"i_max": 4}, "i_update < i_max"),
+        ({"i_update": 30}, "i_update < i_max"),
         ({"j_max": 10}, "j_max"),
         ({"step": 0}, "step"),
         ({"align": "x"}, "align"),

@@ -18,6 +18,10 @@ class InputError(TcmapError):
     """Bad input given by the user (a value, a path, an option combination)."""
 
 
+class OutputError(InputError):
+    """An output cannot be claimed or written: in use, not empty, an input, not writable."""
+
+
 class MeshError(TcmapError):
     """A mesh is invalid (NaN vertices, out-of-range faces, empty) or cannot be read/written."""
 
@@ -28,6 +32,13 @@ class RecordingError(TcmapError):
 
 class PerceptionError(TcmapError):
     """Segmentation or meshing failed for a frame (the caller may skip the frame)."""
+
+
+class ObjectChoiceError(PerceptionError):
+    """The object colour (automatic or given) gives a background-like mask, or none is visible.
+
+    The message lists the candidate colours to try with ``--color``; ``--force`` goes on.
+    """
 
 
 class FrameSkipped(PerceptionError):  # noqa: N818  (it is a signal, not a failure)
@@ -71,6 +82,8 @@ __all__ = [
     "InputError",
     "MappingError",
     "MeshError",
+    "ObjectChoiceError",
+    "OutputError",
     "PerceptionError",
     "RecordingError",
     "RobotLinkError",

@@ -8,6 +8,7 @@ frames, run, and return the summaries.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 from collections.abc import Iterator
@@ -16,8 +17,9 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
-from tcmap_cli.errors import InputError
+from tcmap_cli.errors import InputError, OutputError, PerceptionError
 from tcmap_cli.io.export import FrameRow
+from tcmap_cli.io.output import OutputClaim, claim_file, claim_folder
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.compare import PLOTS, run_compare
 from tcmap_cli.pipeline.groundtruth import GroundTruth
@@ -64,6 +66,7 @@ class Inputs:
     groundtruth : ``groundtruth.npz`` of ``tcmap simulate``, to score the maps.
     rec_opts : stream choice. seg_opts, mesh_opts : perception (None = defaults).
     mapper : mapper options.
+    force : go on when the object mask looks like background (``--force``).
     """
 
     recording: Path | None = None
@@ -74,6 +77,7 @@ class Inputs:
     seg_opts: Any = None
     mesh_opts: Any = None
     mapper: MapperOptions = field(default_factory=MapperOptions)
+    force: bool = False
 
 
 def bundled_sample() -> Path:
@@ -114,34 +118,49 @@ def default_output_dir(recording: Path, suffix: str, base: Path | None = None) -
 
 
 def check_output_dir(out: Path, overwrite: bool) -> None:
-    """Refuse a file in the way, or an existing non-empty folder without ``overwrite``."""
+    """Refuse a file in the way, or an existing non-empty folder without ``overwrite``.
+
+    A quick check before any work; :func:`~tcmap_cli.io.output.claim_folder` checks again
+    under the claim.
+    """
     if out.exists() and not out.is_dir():
         msg = f"{out}: exists and is not a folder"
-        raise InputError(msg)
+        raise OutputError(msg)
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         msg = f"{out}: output folder exists and is not empty (use --overwrite)"
-        raise InputError(msg)
+        raise OutputError(msg)
 
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            *PLOTS)  # fmt: skip
+            "video.mp4", *PLOTS)  # fmt: skip
 
 
-def _clear_outputs(out: Path) -> None:
-    """Remove a previous run's outputs, so stale frames (e.g. PLYs) cannot mix with new ones."""
-    import shutil
-
-    for name in _OUTPUTS:
-        p = out / name
-        if p.is_dir():
-            shutil.rmtree(p)
-        elif p.exists():
-            p.unlink()
+def _claim_output(
+    out: Path | None, rec: Path, inputs: Inputs, overwrite: bool, suffix: str
+) -> OutputClaim:
+    """Claim ``out`` (or a new folder named after the recording) under the output policy."""
+    sources = [rec, inputs.target, inputs.groundtruth]
+    if out is not None:
+        claim = claim_folder(out, overwrite=overwrite, inputs=sources)
+        claim.remove_previous(_OUTPUTS)
+        return claim
+    for _ in range(100):  # another run may take the same default name meanwhile: take the next
+        cand = default_output_dir(rec, suffix)
+        try:
+            claim = claim_folder(cand, inputs=sources)
+        except OutputError:
+            if cand.exists():
+                continue
+            raise
+        log.log(NOTE, "output: %s", cand)
+        return claim
+    msg = f"{rec}: no free default output folder name; give -o"
+    raise OutputError(msg)
 
 
 def _prepare(
-    inputs: Inputs, out: Path | None, overwrite: bool, suffix: str
+    inputs: Inputs, out: Path | None, overwrite: bool, suffix: str, stack: contextlib.ExitStack
 ) -> tuple[Path, Path, GroundTruth | None]:
     rec = inputs.recording
     if rec is None:
@@ -150,14 +169,11 @@ def _prepare(
     if not Path(rec).exists():
         msg = f"{rec}: no such recording"
         raise InputError(msg)
+    if out is not None:
+        check_output_dir(out, overwrite)  # before loading anything
     gt = GroundTruth.load(inputs.groundtruth) if inputs.groundtruth is not None else None
-    if out is None:
-        out = default_output_dir(Path(rec), suffix)
-        log.log(NOTE, "output: %s", out)
-    check_output_dir(out, overwrite)
-    if overwrite:
-        _clear_outputs(out)
-    return Path(rec), out, gt
+    claim = stack.enter_context(_claim_output(out, Path(rec), inputs, overwrite, suffix))
+    return Path(rec), claim.path, gt
 
 
 @contextlib.contextmanager
@@ -172,7 +188,27 @@ def _io_errors() -> Iterator[None]:
 
 
 def _open(inputs: Inputs, rec: Path) -> FrameSource:
-    return open_frame_source(rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts)
+    return open_frame_source(
+        rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts, force=inputs.force
+    )
+
+
+def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
+    """Raise when no frame was mapped (the outputs stay, the reasons are named)."""
+    frames = summary.get("frames", {})
+    if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
+        return
+    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
+    for reason, n in frames.get("skipped_reasons", {}).items():
+        g = groups.setdefault(reason.split(" (")[0], [0, reason])
+        g[0] += n
+    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
+    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
+    msg = (
+        f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
+        f"details in {out_dir / 'frames.csv'}"
+    )
+    raise PerceptionError(msg)
 
 
 def _target(inputs: Inputs, rec: Path) -> TargetChoice:
@@ -202,9 +238,18 @@ def map_recording(
     if method not in ("tc", "ntc"):
         msg = f"--method {method!r}: expected tc or ntc"
         raise InputError(msg)
-    rec, out_dir, gt = _prepare(inputs, Path(out) if out is not None else None, overwrite, "map")
-    target = _target(inputs, rec)
-    with _io_errors(), _open(inputs, rec) as src:
+    with contextlib.ExitStack() as stack:
+        rec, out_dir, gt = _prepare(
+            inputs, Path(out) if out is not None else None, overwrite, "map", stack
+        )
+        if mcap_out is not None:
+            sources = [rec, inputs.target, inputs.groundtruth]
+            stack.enter_context(
+                claim_file(mcap_out, overwrite=overwrite, inputs=sources, option="--mcap-out")
+            )
+        target = _target(inputs, rec)
+        src = stack.enter_context(_open(inputs, rec))
+        stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
         res = run_map(
@@ -218,6 +263,7 @@ def map_recording(
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
         )
+    _require_mapped(rec, out_dir, res.summaries[method])
     return out_dir, res
 
 
@@ -228,13 +274,22 @@ def compare_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    plot_format: str = "png",
 ) -> tuple[Path, dict[str, Any]]:
-    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
-    rec, out_dir, gt = _prepare(
-        inputs, Path(out) if out is not None else None, overwrite, "compare"
-    )
-    target = _target(inputs, rec)
-    with _io_errors(), _open(inputs, rec) as src:
+    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``.
+
+    ``plot_format``: png (200 dpi), svg or pdf.
+    """
+    from tcmap_cli.render.plots import plot_names
+
+    plot_names(plot_format)  # a bad format fails before the run, not after it
+    with contextlib.ExitStack() as stack:
+        rec, out_dir, gt = _prepare(
+            inputs, Path(out) if out is not None else None, overwrite, "compare", stack
+        )
+        target = _target(inputs, rec)
+        src = stack.enter_context(_open(inputs, rec))
+        stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
         comparison = run_compare(
@@ -245,5 +300,8 @@ def compare_recording(
             run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
+            plot_format=plot_format,
         )
+    tc = json.loads((out_dir / "tc" / "summary.json").read_text())
+    _require_mapped(rec, out_dir / "tc", tc)
     return out_dir, comparison

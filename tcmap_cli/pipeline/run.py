@@ -16,6 +16,7 @@ import contextlib
 import logging
 import math
 import platform
+import re
 import signal
 import threading
 import time
@@ -41,7 +42,8 @@ from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import rate_stats
 from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
-from tcmap_cli.pipeline.target import TargetChoice
+from tcmap_cli.pipeline.target import TargetChoice, target_mapper
+from tcmap_cli.render.colors import target_palette
 
 __all__ = ["METHODS", "MethodOutput", "RunOptions", "RunResult", "ntc_result", "run_map"]
 
@@ -111,13 +113,6 @@ def ntc_result(
     return pi, fmap, 1e3 * (time.perf_counter() - t0)
 
 
-def _palette(y: NDArray[np.float64]) -> NDArray[np.uint8]:
-    """(N, 3) uint8: a smooth colour per target vertex (its position in the bounding box)."""
-    lo, hi = y.min(axis=0), y.max(axis=0)
-    rgb = (y - lo) / np.where(hi - lo > 0, hi - lo, 1.0)
-    return (40 + 215 * rgb).astype(np.uint8)
-
-
 class _MethodSink:
     """One method's writers: export, optional PLYs and results MCAP."""
 
@@ -126,7 +121,7 @@ class _MethodSink:
         self.out = out
         self.export = MapExport(out.out_dir, target, flush_every_s=flush_every_s)
         self.target = target
-        self.colors = _palette(target.vertices)
+        self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
@@ -215,6 +210,16 @@ def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
     }
 
 
+def skip_kind(reason: str) -> str:
+    """The kind of a skip reason, for counting: its text before the first ':' or '('.
+
+    ``"no usable mesh: 12 vertices … (need 30; …)"`` → ``"no usable mesh"``, so reasons that
+    differ only by their figures are counted together.
+    """
+    kind = re.split(r"[:(]", reason, maxsplit=1)[0].strip()
+    return kind or reason.strip() or "unknown"
+
+
 def _summary(
     name: str,
     sink: _MethodSink,
@@ -229,10 +234,12 @@ def _summary(
 ) -> dict[str, Any]:
     rows = sink.export.rows
     reasons: dict[str, int] = {}
+    examples: dict[str, str] = {}
     for r in rows:
         if r.status == "skipped":
-            key = r.reason.split(":")[0] if r.reason.startswith("mapping") else r.reason
+            key = skip_kind(r.reason)
             reasons[key] = reasons.get(key, 0) + 1
+            examples.setdefault(key, f"frame {r.k}: {r.reason}")
     n_mapped = len(sink.export.frames)
     summary: dict[str, Any] = {
         "method": name,
@@ -251,6 +258,7 @@ def _summary(
             "mapped": n_mapped,
             "skipped": len(rows) - n_mapped,
             "skipped_reasons": reasons,
+            "skipped_examples": examples,
             "tracked_points": int(sink.export.frames[0].tracked_points.shape[0]) if n_mapped else 0,
         },
         "timing": {
@@ -378,8 +386,8 @@ def run_map(
     if bad or not outputs:
         msg = f"methods must be among {METHODS}, got {sorted(outputs)}"
         raise ValueError(msg)
-    mapper = TimeConsistentMapper(target.mesh, opts)
-    tmesh = mapper.target.mesh  # the largest component, if the target had several
+    mapper, target = target_mapper(target, opts)  # the largest component, if several
+    tmesh = mapper.target.mesh
     sinks = {
         m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s)
         for m in METHODS

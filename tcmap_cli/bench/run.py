@@ -62,6 +62,9 @@ def bench_mapper(
         "tc_hz": 1e3 / tc_ms["total"],
         "ntc_ms": _median(ntc_ms[1:]),
         "warm_solves": int(sum(r.retrieved_basis.solver == "warm" for r in later)),
+        # Frames whose warm-started eigensolver did not converge and fell back to ARPACK.
+        "eig_fallbacks": int(sum(r.retrieved_basis.solver != "warm" for r in later)),
+        "eig_iterations_max": int(max((r.retrieved_basis.iterations for r in later), default=0)),
         "tc_map_error_mean": float(score["map_error"].mean()),
         "tc_map_error_max": float(score["map_error"].max()),
         "tc_drift_last": float(score["drift"][-1]),

@@ -14,10 +14,11 @@ __all__ = ["bench"]
 def _format(result: dict) -> str:
     lines = [
         "Time-consistent mapper on a bending synthetic sheet (one BLAS thread, medians, ms;",
-        "accuracy in units of √area of the target)",
+        "accuracy in units of √area of the target; ARPACK = frames whose warm eigensolver",
+        "fell back to ARPACK)",
         f"{'nodes':>6} {'basis':>7} {'track':>7} {'map':>7} {'TC step':>8} {'p95':>7} {'Hz':>6}"
         f" {'NTC':>7} {'1st frame':>9}  {'TC err':>6} {'drift':>6} {'jumps':>6}  {'NTC err':>7}"
-        f" {'jumps':>6}",
+        f" {'jumps':>6} {'ARPACK':>6}",
     ]
     for r in result["mapper"]:
         t = r["tc_ms"]
@@ -27,6 +28,7 @@ def _format(result: dict) -> str:
             f" {r['ntc_ms']:>7.2f} {r['first_frame_ms']:>9.1f}  {r['tc_map_error_mean']:>6.3f}"
             f" {r['tc_drift_last']:>6.3f} {r['tc_jump_frac_max']:>6.3f}"
             f"  {r['ntc_map_error_mean']:>7.3f} {r['ntc_jump_frac_max']:>6.3f}"
+            f" {r['eig_fallbacks']:>6d}"
         )
     if result["zoomout"]:
         lines += ["", "Plain ZoomOut k 10 → 50 from the same noisy initial map (ms, accuracy)"]

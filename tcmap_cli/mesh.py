@@ -159,14 +159,23 @@ class Mesh:
 
     @cached_property
     def _labels(self) -> NDArray[np.int64]:
-        _, labels = connected_components(self.adjacency(), directed=False)
+        # Two edges per face connect its three vertices, and ``directed=False`` adds the
+        # reverse edges itself: a third of adjacency()'s entries (it is checked every frame).
+        f = self.faces
+        n = self.n_vertices
+        graph = sp.csr_matrix(
+            (np.ones(2 * len(f), dtype=bool), (np.concatenate([f[:, 0], f[:, 1]]),
+                                               np.concatenate([f[:, 1], f[:, 2]]))),
+            shape=(n, n),
+        )  # fmt: skip
+        _, labels = connected_components(graph, directed=False)
         return labels.astype(np.int64)
 
     @cached_property
     def n_components(self) -> int:
         """Number of connected components among the vertices used by faces."""
-        labels = self.components()
-        return len(np.unique(labels[np.unique(self.faces)]))
+        used = np.bincount(self.faces.ravel(), minlength=self.n_vertices) > 0
+        return int(np.count_nonzero(np.bincount(self._labels[used])))
 
     def submesh(self, keep_faces: NDArray[np.bool_]) -> Mesh:
         """Mesh of the selected faces, with unused vertices removed (order kept)."""

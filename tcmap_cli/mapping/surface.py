@@ -3,10 +3,10 @@
 The tracked points are kept on the retrieved surface between its vertices (sub-vertex tracking),
 which needs, per frame, the closest point of ~500 query points on a ~1000-face mesh. Building a
 BVH (open3d's RaycastingScene) per frame costs more than the whole query here, and trimesh's
-proximity is slower still, so the search is done on the faces around the few nearest vertices:
-the triangle that contains the orthogonal projection is found exactly; outside the mesh the
-barycentric coordinates are clamped (a point at most a fraction of a face away from the
-boundary).
+proximity is slower still, so the search is done, in a compiled loop, on the faces around the
+few nearest vertices: the triangle that contains the orthogonal projection is found exactly;
+outside the mesh the barycentric coordinates are clamped (a point at most a fraction of a face
+away from the boundary).
 
 A mesh is queried in two consecutive frames (as the retrieved mesh, then as the previous one the
 next basis is transferred from), so its KD-tree, vertex-to-face table and per-face terms are
@@ -18,6 +18,7 @@ from __future__ import annotations
 import weakref
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -99,28 +100,66 @@ def project_to_surface(
     ``tree`` is an already built ``cKDTree(mesh.vertices)`` (default: :func:`mesh_tree`).
     """
     data = _query_data(mesh)
-    inc = data.incident
     _, near = knn_3d(queries, mesh.vertices, n_vertices, tree or data.tree)  # (P, k)
-    cand = inc[near].reshape(len(queries), -1)  # (P, k·v_max), -1 = padding
-    valid = cand >= 0
-    cand = np.where(valid, cand, 0)
-    # Per-face terms once (F,), then per candidate only the query-dependent ones.
     org, e0, e1, d00, d01, d11, inv_den = data.face_terms
-    d = queries[:, None, :] - org[cand]  # (P, C, 3)
-    f0, f1 = e0[cand], e1[cand]
-    d20 = np.einsum("pci,pci->pc", d, f0)
-    d21 = np.einsum("pci,pci->pc", d, f1)
-    c00, c01, c11, inv = d00[cand], d01[cand], d11[cand], inv_den[cand]
-    wv = (c11 * d20 - c01 * d21) * inv
-    ww = (c00 * d21 - c01 * d20) * inv
-    bary = np.clip(np.stack([1.0 - wv - ww, wv, ww], axis=-1), 0.0, None)
-    bary /= bary.sum(axis=-1, keepdims=True)
-    off = bary[..., 1:2] * f0 + bary[..., 2:3] * f1 - d  # closest point − query
-    dist2 = np.where(valid, np.einsum("pci,pci->pc", off, off), np.inf)
-    best = np.argmin(dist2, axis=1)
-    rows = np.arange(len(queries))
-    face = cand[rows, best]
-    return SurfacePoints(mesh.faces[face], bary[rows, best], queries + off[rows, best])
+    q = np.ascontiguousarray(queries, dtype=np.float64)
+    face, bary, points = _closest_on_candidates(
+        q, near, data.incident, org, e0, e1, d00, d01, d11, inv_den
+    )
+    return SurfacePoints(mesh.faces[face], bary, points)
+
+
+@numba.njit(cache=True, nogil=True)
+def _closest_on_candidates(
+    queries: NDArray[np.float64],
+    near: NDArray[np.int64],
+    incident: NDArray[np.int64],
+    org: NDArray[np.float64],
+    e0: NDArray[np.float64],
+    e1: NDArray[np.float64],
+    d00: NDArray[np.float64],
+    d01: NDArray[np.float64],
+    d11: NDArray[np.float64],
+    inv_den: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
+    """Per query, the closest point over the faces around its ``near`` vertices.
+
+    The barycentric coordinates of the orthogonal projection onto each candidate's plane are
+    clamped to ≥ 0 and renormalised; the candidate at the smallest distance wins (the first on
+    ties). A compiled loop (numba) because the vectorised form gathers (P, candidates, 3)
+    temporaries: 14 ms against 1 ms for 5000 queries.
+    """
+    n_q = queries.shape[0]
+    face = np.zeros(n_q, dtype=np.int64)
+    bary = np.zeros((n_q, 3))
+    points = np.zeros((n_q, 3))
+    for p in range(n_q):
+        qx, qy, qz = queries[p, 0], queries[p, 1], queries[p, 2]
+        best = np.inf
+        for a in range(near.shape[1]):
+            v = near[p, a]
+            for slot in range(incident.shape[1]):
+                c = incident[v, slot]
+                if c < 0:
+                    break
+                dx, dy, dz = qx - org[c, 0], qy - org[c, 1], qz - org[c, 2]
+                d20 = dx * e0[c, 0] + dy * e0[c, 1] + dz * e0[c, 2]
+                d21 = dx * e1[c, 0] + dy * e1[c, 1] + dz * e1[c, 2]
+                wv = (d11[c] * d20 - d01[c] * d21) * inv_den[c]
+                ww = (d00[c] * d21 - d01[c] * d20) * inv_den[c]
+                b0, b1, b2 = max(1.0 - wv - ww, 0.0), max(wv, 0.0), max(ww, 0.0)
+                total = b0 + b1 + b2
+                b0, b1, b2 = b0 / total, b1 / total, b2 / total
+                ox = b1 * e0[c, 0] + b2 * e1[c, 0] - dx
+                oy = b1 * e0[c, 1] + b2 * e1[c, 1] - dy
+                oz = b1 * e0[c, 2] + b2 * e1[c, 2] - dz
+                dist2 = ox * ox + oy * oy + oz * oz
+                if dist2 < best:
+                    best = dist2
+                    face[p] = c
+                    bary[p, 0], bary[p, 1], bary[p, 2] = b0, b1, b2
+                    points[p, 0], points[p, 1], points[p, 2] = qx + ox, qy + oy, qz + oz
+    return face, bary, points
 
 
 def _face_terms(mesh: Mesh) -> tuple[NDArray[np.float64], ...]:

@@ -114,7 +114,16 @@ def _factor(op: LaplaceOperator) -> sla.SuperLU:
     The matrix is symmetric positive definite, so SuperLU runs in its symmetric mode (minimum
     degree on Aᵀ + A, diagonal pivots): 25 % faster to factor and solve than the default.
     """
-    a = (op.stiffness + sp.diags(-_shift(op) * op.mass)).tocsc()
+    w = op.stiffness
+    # W is symmetric, so its CSR arrays are also the CSC arrays of W (no conversion), and the
+    # assembly stores every diagonal entry: shift those in place instead of adding a sparse A.
+    rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
+    data = w.data.copy()
+    on_diag = w.indices == rows
+    data[on_diag] -= _shift(op) * op.mass[w.indices[on_diag]]
+    a = sp.csc_matrix((data, w.indices, w.indptr), shape=w.shape)
+    if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal
+        a = (w + sp.diags(-_shift(op) * op.mass)).tocsc()
     return sla.splu(
         a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
     )
@@ -124,12 +133,15 @@ def _rayleigh_ritz(
     w: sp.csr_matrix, m: NDArray[np.float64], x: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Ritz pairs of ``W φ = λ A φ`` in span(x): θ (p,), A-orthonormal X (n, p), W X (n, p)."""
-    # Unit A-norm columns first: the solved block's columns differ in scale by λ_p / |σ|, which
-    # would otherwise make the projected mass matrix needlessly ill-conditioned.
-    x = x / np.sqrt(np.einsum("ij,ij,i->j", x, x, m))[None, :]
     wx = w @ x
+    gram_m = x.T @ (m[:, None] * x)
+    # Unit A-norm columns (a diagonal scaling of both projected matrices): the solved block's
+    # columns differ in scale by λ_p / |σ|, which would otherwise make the projected mass
+    # matrix needlessly ill-conditioned.
+    d = 1.0 / np.sqrt(np.diag(gram_m))
     try:
-        theta, y = la.eigh(x.T @ wx, x.T @ (m[:, None] * x), check_finite=False)
+        theta, y = la.eigh(d[:, None] * (x.T @ wx) * d, d[:, None] * gram_m * d, check_finite=False)
+        y = d[:, None] * y
     except la.LinAlgError:
         # Block too ill-conditioned for the projected Cholesky: orthonormalise by QR.
         sqrt_m = np.sqrt(m)

@@ -43,6 +43,53 @@ def test_projection_onto_wavy_surface():
     assert (sp.weights >= 0).all()
 
 
+def _closest_point_on_triangle(q, a, b, c):
+    """Exact closest point of q on triangle abc (Ericson, Real-Time Collision Detection 5.1.5)."""
+    ab, ac, ap = b - a, c - a, q - a
+    d1, d2 = ab @ ap, ac @ ap
+    if d1 <= 0 and d2 <= 0:
+        return a
+    bp = q - b
+    d3, d4 = ab @ bp, ac @ bp
+    if d3 >= 0 and d4 <= d3:
+        return b
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0 and d1 >= 0 and d3 <= 0:
+        return a + d1 / (d1 - d3) * ab
+    cp = q - c
+    d5, d6 = ab @ cp, ac @ cp
+    if d6 >= 0 and d5 <= d6:
+        return c
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0 and d2 >= 0 and d6 <= 0:
+        return a + d2 / (d2 - d6) * ac
+    va = d3 * d6 - d5 * d4
+    if va <= 0 and (d4 - d3) >= 0 and (d5 - d6) >= 0:
+        return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b)
+    denom = 1.0 / (va + vb + vc)
+    return a + ab * vb * denom + ac * vc * denom
+
+
+def test_projection_matches_exhaustive_closest_point():
+    v, f = make_grid(12, 9, 0.3, 0.2)
+    v[:, 2] = 0.03 * np.sin(12 * v[:, 0]) * np.cos(9 * v[:, 1])
+    mesh = Mesh(v, f)
+    rng = np.random.default_rng(4)
+    q = rng.uniform([0.02, 0.02, -0.01], [0.28, 0.18, 0.01], (150, 3))
+    sp = project_to_surface(mesh, q)
+    exact = np.array(
+        [min((_closest_point_on_triangle(p, *v[t]) for t in f), key=lambda c, p=p: ((c - p) ** 2).sum())
+         for p in q]
+    )  # fmt: skip
+    d_ours = np.linalg.norm(sp.points - q, axis=1)
+    d_exact = np.linalg.norm(exact - q, axis=1)
+    # Searched around the 2 nearest vertices only: never closer than the truth, and equal
+    # (to rounding) for almost every query on this gently curved surface.
+    assert (d_ours >= d_exact - 1e-12).all()
+    assert np.mean(np.abs(d_ours - d_exact) < 1e-9) > 0.95
+    np.testing.assert_allclose(sp.interpolate(v), sp.points, atol=1e-12)
+
+
 def test_vertex_faces_padding():
     mesh = Mesh(*make_grid(3, 3))
     inc = vertex_faces(mesh)

@@ -25,12 +25,20 @@ fmap           (K, I_max, J_max)    float64, C(I_max, k) zero-padded to the larg
 fmap_cols      (K,) int64           J of each frame's C (columns before the zero padding)
 ============== ==================== =========================================================
 
-Every file is written to a temporary sibling and renamed over the destination
-(:func:`~tcmap_cli.io.atomic.atomic_path`), and :class:`MapExport` rewrites ``maps.npz`` and
-``frames.csv`` every ``flush_every_s`` seconds (or ten times as long as the last rewrite took,
-whichever is longer), so an interrupted or crashed run leaves
-complete, loadable files holding the frames done up to the last flush (the caller flushes once
-more on the way out).
+Streaming: :class:`MapExport` keeps at most one chunk of frames in memory. Every
+``chunk_frames`` mapped frames, or every ``flush_every_s`` seconds, it appends the chunk to disk
+(``OUT/.maps.chunks.*/chunk_NNNNNN.npz``, each written whole) and the new rows to a hidden
+``frames.csv`` part, so every byte is written once while running and the memory does not grow
+with the recording. :meth:`MapExport.close` (called at the end, and on Ctrl-C or an error)
+assembles ``maps.npz`` from the chunks, streaming one chunk at a time into an uncompressed zip,
+renames the finished ``frames.csv`` into place and removes the chunks. Every final file is
+written to a temporary sibling and renamed over the destination
+(:func:`~tcmap_cli.io.atomic.atomic_path`): a reader sees the previous file or the new one,
+never half of one. Only a hard kill (power loss, SIGKILL) leaves the hidden parts instead of
+``maps.npz``; :func:`assemble_chunks` turns them into the files.
+
+``maps.npz`` is an uncompressed zip, so :func:`load_maps` can memory-map its arrays instead of
+reading them (``numpy.load`` reads it as well).
 """
 
 from __future__ import annotations
@@ -39,7 +47,11 @@ import csv
 import json
 import math
 import os
+import shutil
 import time
+import zipfile
+from collections import Counter
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,10 +66,13 @@ from tcmap_cli.mesh import Mesh
 __all__ = [
     "CSV_FIELDS",
     "MAPS_ARRAYS",
+    "PARTS_DIR",
     "TIMING_STAGES",
     "FrameRow",
     "MapExport",
     "MappedFrame",
+    "assemble_chunks",
+    "load_maps",
     "write_json",
 ]
 
@@ -190,19 +205,35 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+#: Hidden folder of a running export: the chunks, the frames.csv part and the target.
+PARTS_DIR = ".maps-parts"
+#: Per-frame arrays a chunk stores (error_norm and point_error are derived from ``error``).
+_CHUNK_ARRAYS = ("stamp", "frame_index", "tracked_points", "target_index", "error",
+                 "n_retrieved", "fmap", "fmap_cols")  # fmt: skip
+
+
 class MapExport:
-    """Accumulates frames and writes ``maps.npz`` + ``frames.csv`` (incrementally, atomically).
+    """Streams frames to disk in chunks; writes ``maps.npz`` + ``frames.csv`` on :meth:`close`.
+
+    Memory holds at most ``chunk_frames`` mapped frames and a few numbers per recording frame
+    (status and stage timings, for the summary), whatever the recording's length.
 
     Parameters
     ----------
     out_dir : the output folder (created).
     target : the target mesh the indices refer to (Y, its faces).
-    flush_every_s : rewrite the files when this many seconds passed since the last write
-        (0 = after every frame), or 10× the last rewrite's duration if longer.
+    flush_every_s : also write the pending chunk when this many seconds passed since the last
+        write (0 = after every frame), so a hard kill loses at most that much.
+    chunk_frames : mapped frames per chunk (a 500-point frame is ≈ 40 kB).
     """
 
     def __init__(
-        self, out_dir: str | os.PathLike[str], target: Mesh, *, flush_every_s: float = 2.0
+        self,
+        out_dir: str | os.PathLike[str],
+        target: Mesh,
+        *,
+        flush_every_s: float = 2.0,
+        chunk_frames: int = 256,
     ) -> None:
         self.out_dir = Path(out_dir)
         if self.out_dir.exists() and not self.out_dir.is_dir():
@@ -211,14 +242,30 @@ class MapExport:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.target = target
         self.flush_every_s = flush_every_s
-        self.rows: list[FrameRow] = []
-        self.frames: list[MappedFrame] = []
+        self.chunk_frames = max(1, int(chunk_frames))
+        self.parts = self.out_dir / PARTS_DIR
+        if self.parts.exists():  # the leftovers of a killed run in this folder: start anew
+            shutil.rmtree(self.parts)
+        self.parts.mkdir()
+        np.savez(self.parts / "target.npz", vertices=np.asarray(target.vertices, np.float64),
+                 faces=np.asarray(target.faces, np.int64))  # fmt: skip
+        self._csv = (self.parts / "frames.csv").open("w", newline="")
+        csv.writer(self._csv).writerow(CSV_FIELDS)
+        self._pending_rows: list[FrameRow] = []
+        self._pending: list[MappedFrame] = []
+        self._n_chunks = 0
+        self._closed = False
         self._last_flush = time.monotonic()
-        self._dirty = False
-        #: total wall time spent rewriting the files, s (not part of any frame's ``export_ms``)
+        #: recording frames seen, mapped frames, tracked points per frame (M, 0 before any)
+        self.n_rows = 0
+        self.n_mapped = 0
+        self.n_points = 0
+        #: reason -> count of skipped frames
+        self.skipped_reasons: Counter[str] = Counter()
+        self._timings: list[NDArray[np.float32]] = []  # (c, S) ms of the mapped rows, per flush
+        #: total wall time spent writing chunks and assembling, s (not in any ``export_ms``)
         self.flush_s = 0.0
         self.n_flushes = 0
-        self._last_flush_s = 0.0
 
     @property
     def maps_path(self) -> Path:
@@ -231,69 +278,214 @@ class MapExport:
         return self.out_dir / "frames.csv"
 
     def add(self, row: FrameRow, frame: MappedFrame | None = None) -> None:
-        """Record one recording frame (``frame`` given when it was mapped); flush when due."""
+        """Record one recording frame (``frame`` given when it was mapped); write when due."""
         if frame is not None:
-            if self.frames and frame.tracked_points.shape != self.frames[0].tracked_points.shape:
+            m = frame.tracked_points.shape[0]
+            if self.n_mapped and m != self.n_points:
                 msg = (
                     f"tracked points changed shape: {frame.tracked_points.shape} after "
-                    f"{self.frames[0].tracked_points.shape} (M is fixed after frame 1)"
+                    f"({self.n_points}, 3) (M is fixed after frame 1)"
                 )
                 raise ValueError(msg)
-            self.frames.append(frame)
-        self.rows.append(row)
-        self._dirty = True
-        # Rewriting grows with K: keep it under ~10 % of the run by spacing flushes out.
-        due = max(self.flush_every_s, 10.0 * self._last_flush_s) if self.flush_every_s else 0.0
-        if time.monotonic() - self._last_flush >= due:
+            self.n_points = m
+            self.n_mapped += 1
+            self._pending.append(frame)
+        elif row.status != "mapped":
+            self.skipped_reasons[row.reason] += 1
+        self.n_rows += 1
+        self._pending_rows.append(row)
+        full = len(self._pending) >= self.chunk_frames
+        if full or time.monotonic() - self._last_flush >= self.flush_every_s:
             self.flush()
 
-    def arrays(self) -> dict[str, NDArray[Any]]:
-        """The maps.npz arrays of the frames so far (K = 0 gives empty arrays)."""
-        fr = self.frames
-        m = fr[0].tracked_points.shape[0] if fr else 0
-        i_max = fr[0].fmap.shape[0] if fr else 0
-        cols = np.array([f.fmap.shape[1] for f in fr], dtype=np.int64)
-        j_max = int(cols.max()) if fr else 0
-        fmap = np.zeros((len(fr), i_max, j_max))
-        for i, f in enumerate(fr):  # K small copies; the padding differs per frame
-            fmap[i, :, : f.fmap.shape[1]] = f.fmap
-        err = np.array([f.error for f in fr], dtype=np.float64).reshape(len(fr), m, 3)
-        return {
-            "stamp": np.array([f.stamp for f in fr], dtype=np.float64),
-            "frame_index": np.array([f.k for f in fr], dtype=np.int64),
-            "tracked_points": np.array([f.tracked_points for f in fr], dtype=np.float64).reshape(
-                len(fr), m, 3
-            ),
-            "target_index": np.array([f.target_index for f in fr], dtype=np.int64).reshape(
-                len(fr), m
-            ),
-            "error": err,
-            "error_norm": np.sqrt(np.einsum("kmd,kmd->k", err, err)),
-            "point_error": np.linalg.norm(err, axis=2),
-            "n_retrieved": np.array([f.n_retrieved for f in fr], dtype=np.int64),
-            "target_vertices": np.asarray(self.target.vertices, dtype=np.float64),
-            "target_faces": np.asarray(self.target.faces, dtype=np.int64),
-            "fmap": fmap,
-            "fmap_cols": cols,
-        }
+    def timings_ms(self) -> NDArray[np.float32]:
+        """(K, S) float32 ms: the :data:`TIMING_STAGES` of every mapped frame written so far.
+
+        NaN where a stage was not timed; after :meth:`close`, every mapped frame.
+        """
+        if not self._timings:
+            return np.zeros((0, len(TIMING_STAGES)), dtype=np.float32)
+        return np.concatenate(self._timings)
 
     def flush(self) -> None:
-        """Rewrite maps.npz and frames.csv with every frame so far (each atomically)."""
+        """Append the pending frames as one chunk and the pending rows to the CSV part."""
+        if self._closed:
+            return
         t0 = time.perf_counter()
-        arrays = self.arrays()
-        with atomic_path(self.maps_path) as tmp, tmp.open("wb") as fh:
-            np.savez(fh, **arrays)
-        with atomic_path(self.csv_path) as tmp, tmp.open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(CSV_FIELDS)
-            writer.writerows(r.cells() for r in self.rows)
+        if self._pending:
+            name = self.parts / f"chunk_{self._n_chunks:06d}.npz"
+            with atomic_path(name) as tmp, tmp.open("wb") as fh:
+                np.savez(fh, **_chunk_arrays(self._pending))
+            self._n_chunks += 1
+            self._pending = []
+        rows, self._pending_rows = self._pending_rows, []
+        mapped = [r for r in rows if r.status == "mapped"]
+        if mapped:
+            t = [[r.timings_ms.get(s, math.nan) for s in TIMING_STAGES] for r in mapped]
+            self._timings.append(np.array(t, dtype=np.float32))
+        csv.writer(self._csv).writerows(r.cells() for r in rows)
+        self._csv.flush()
         self._last_flush = time.monotonic()
-        self._dirty = False
-        self._last_flush_s = time.perf_counter() - t0
-        self.flush_s += self._last_flush_s
+        self.flush_s += time.perf_counter() - t0
         self.n_flushes += 1
 
     def close(self) -> None:
-        """Final flush (if anything is new since the last one)."""
-        if self._dirty or not self.maps_path.exists():
-            self.flush()
+        """Write the last chunk, assemble ``maps.npz``, move ``frames.csv`` in place (once)."""
+        if self._closed:
+            return
+        self.flush()
+        self._csv.close()
+        self._closed = True
+        t0 = time.perf_counter()
+        assemble_chunks(self.out_dir)
+        self.flush_s += time.perf_counter() - t0
+
+
+def _chunk_arrays(frames: Sequence[MappedFrame]) -> dict[str, NDArray[Any]]:
+    """The per-frame arrays of a chunk (fmap zero-padded to the chunk's largest J)."""
+    c = len(frames)
+    m = frames[0].tracked_points.shape[0]
+    cols = np.array([f.fmap.shape[1] for f in frames], dtype=np.int64)
+    fmap = np.zeros((c, frames[0].fmap.shape[0], int(cols.max())))
+    for i, f in enumerate(frames):  # c small copies; the padding differs per frame
+        fmap[i, :, : f.fmap.shape[1]] = f.fmap
+    return {
+        "stamp": np.array([f.stamp for f in frames], dtype=np.float64),
+        "frame_index": np.array([f.k for f in frames], dtype=np.int64),
+        "tracked_points": np.array([f.tracked_points for f in frames], np.float64).reshape(c, m, 3),
+        "target_index": np.array([f.target_index for f in frames], np.int64).reshape(c, m),
+        "error": np.array([f.error for f in frames], np.float64).reshape(c, m, 3),
+        "n_retrieved": np.array([f.n_retrieved for f in frames], dtype=np.int64),
+        "fmap": fmap,
+        "fmap_cols": cols,
+    }
+
+
+def _chunk_member(chunk: Path, name: str, j_max: int) -> NDArray[Any]:
+    """One maps.npz array's rows from one chunk (derived arrays computed, fmap padded)."""
+    with np.load(chunk) as z:
+        if name in ("error_norm", "point_error"):
+            err = z["error"]
+            if name == "error_norm":
+                return np.sqrt(np.einsum("kmd,kmd->k", err, err))
+            return np.linalg.norm(err, axis=2)
+        a = z[name]
+    if name == "fmap" and a.shape[2] < j_max:
+        a = np.pad(a, ((0, 0), (0, 0), (0, j_max - a.shape[2])))
+    return a
+
+
+def _write_npz_streamed(
+    dest: Path, shapes: dict[str, tuple[tuple[int, ...], np.dtype]], pieces: Any
+) -> None:
+    """Write an uncompressed ``.npz`` whose arrays come in pieces along the first axis.
+
+    ``pieces(name)`` yields the row blocks of array ``name``; only one is in memory at a time.
+    Hand-written because ``numpy.savez`` needs each whole array in memory.
+    """
+    with (
+        atomic_path(dest) as tmp,
+        zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf,
+    ):
+        for name, (shape, dtype) in shapes.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                header = {"descr": np.lib.format.dtype_to_descr(dtype),
+                          "fortran_order": False, "shape": shape}  # fmt: skip
+                np.lib.format.write_array_header_1_0(fh, header)
+                for block in pieces(name):
+                    fh.write(np.ascontiguousarray(block, dtype=dtype).tobytes())
+
+
+def assemble_chunks(out_dir: str | os.PathLike[str]) -> Path:
+    """Write ``OUT/maps.npz`` and ``OUT/frames.csv`` from the parts of an export; remove them.
+
+    :meth:`MapExport.close` calls it; after a hard kill it recovers the frames whose chunks
+    were written. Memory: one chunk at a time.
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` has no export parts.
+    """
+    out = Path(out_dir)
+    parts = out / PARTS_DIR
+    if not (parts / "target.npz").is_file():
+        msg = f"{out}: no export parts ({PARTS_DIR}/) to assemble"
+        raise InputError(msg)
+    chunks = sorted(parts.glob("chunk_*.npz"))
+    with np.load(parts / "target.npz") as z:
+        y, faces = z["vertices"], z["faces"]
+    k, m, i_max, j_max = 0, 0, 0, 0
+    for c in chunks:  # shapes first: K and the largest J of the whole run
+        with np.load(c) as z:
+            fs = z["fmap"].shape
+            k, m, i_max, j_max = k + fs[0], z["target_index"].shape[1], fs[1], max(j_max, fs[2])
+    f64, i64 = np.dtype(np.float64), np.dtype(np.int64)
+    shapes = {
+        "stamp": ((k,), f64), "frame_index": ((k,), i64), "tracked_points": ((k, m, 3), f64),
+        "target_index": ((k, m), i64), "error": ((k, m, 3), f64), "error_norm": ((k,), f64),
+        "point_error": ((k, m), f64), "n_retrieved": ((k,), i64),
+        "target_vertices": (y.shape, f64), "target_faces": (faces.shape, i64),
+        "fmap": ((k, i_max, j_max), f64), "fmap_cols": ((k,), i64),
+    }  # fmt: skip
+
+    def pieces(name: str) -> Iterator[NDArray[Any]]:
+        if name in ("target_vertices", "target_faces"):
+            yield y if name == "target_vertices" else faces
+            return
+        for c in chunks:
+            yield _chunk_member(c, name, j_max)
+
+    _write_npz_streamed(out / "maps.npz", shapes, pieces)
+    if (parts / "frames.csv").is_file():
+        os.replace(parts / "frames.csv", out / "frames.csv")
+    shutil.rmtree(parts)
+    return out / "maps.npz"
+
+
+def _no_header(fh: Any) -> Any:
+    msg = "unsupported .npy format version"
+    raise ValueError(msg)
+
+
+def load_maps(path: str | os.PathLike[str]) -> dict[str, NDArray[Any]]:
+    """The arrays of a ``maps.npz``, memory-mapped read-only (nothing is read until used).
+
+    ``numpy.load`` reads the whole of each array it is asked for; this maps the uncompressed
+    members in place instead, for recordings whose maps do not fit in memory. Falls back to
+    reading for compressed members.
+
+    Raises
+    ------
+    InputError
+        Not a readable ``.npz`` file.
+    """
+    path = Path(path)
+    out: dict[str, NDArray[Any]] = {}
+    try:
+        with zipfile.ZipFile(path) as zf, path.open("rb") as raw:
+            for info in zf.infolist():
+                name = info.filename.removesuffix(".npy")
+                if info.compress_type != zipfile.ZIP_STORED:
+                    with zf.open(info) as fh:
+                        out[name] = np.lib.format.read_array(fh)
+                    continue
+                raw.seek(info.header_offset)
+                local = raw.read(30)  # the local header: its name and extra lengths at 26..30
+                n_name = int.from_bytes(local[26:28], "little")
+                n_extra = int.from_bytes(local[28:30], "little")
+                raw.seek(info.header_offset + 30 + n_name + n_extra)
+                version = np.lib.format.read_magic(raw)
+                readers = {(1, 0): np.lib.format.read_array_header_1_0,
+                           (2, 0): np.lib.format.read_array_header_2_0}  # fmt: skip
+                shape, fortran, dtype = readers.get(version, _no_header)(raw)
+                if math.prod(shape) == 0 or dtype.hasobject:
+                    with zf.open(info) as fh:
+                        out[name] = np.lib.format.read_array(fh)
+                    continue
+                out[name] = np.memmap(path, dtype=dtype, mode="r", offset=raw.tell(),
+                                      shape=shape, order="F" if fortran else "C")  # fmt: skip
+    except (OSError, ValueError, zipfile.BadZipFile) as err:
+        msg = f"{path}: cannot read maps: {err}"
+        raise InputError(msg) from err
+    return out

@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
 from tcmap_cli.errors import InputError
-from tcmap_cli.io.export import FrameRow
+from tcmap_cli.io.export import PARTS_DIR, FrameRow
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.compare import PLOTS, run_compare
 from tcmap_cli.pipeline.groundtruth import GroundTruth
@@ -125,7 +125,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            *PLOTS)  # fmt: skip
+            PARTS_DIR, *PLOTS)  # fmt: skip
 
 
 def _clear_outputs(out: Path) -> None:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import platform
 import signal
 import threading
@@ -31,7 +30,14 @@ from numpy.typing import NDArray
 from tcmap_cli import __version__
 from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.errors import MappingError, SpectralError
-from tcmap_cli.io.export import TIMING_STAGES, FrameRow, MapExport, MappedFrame, write_json
+from tcmap_cli.io.export import (
+    TIMING_STAGES,
+    FrameRow,
+    MapExport,
+    MappedFrame,
+    load_maps,
+    write_json,
+)
 from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.results_mcap import ResultsMcap
 from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
@@ -193,16 +199,17 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
-    mapped = [r for r in rows if r.status == "mapped"]
+def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
+    """Per-stage median/p95 and the rates, from the (K, S) stage ms of the mapped frames."""
     stages: dict[str, Any] = {}
-    for s in TIMING_STAGES:
-        v = np.array([r.timings_ms.get(s, math.nan) for r in mapped], dtype=np.float64)
+    for i, s in enumerate(TIMING_STAGES):
+        v = times_ms[:, i].astype(np.float64)
         v = v[np.isfinite(v)]
         if len(v):
             stages[s] = {"median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95))}
-    mapping = np.array([sum(r.timings_ms.get(s, 0.0) for s in _MAPPING_STAGES) for r in mapped])
-    total = np.array([r.timings_ms.get("total", math.nan) for r in mapped])
+    cols = [TIMING_STAGES.index(s) for s in _MAPPING_STAGES]
+    mapping = np.nansum(times_ms[:, cols].astype(np.float64), axis=1)
+    total = times_ms[:, TIMING_STAGES.index("total")].astype(np.float64)
     # The first mapped frame (ICP + full ZoomOut) is an outlier; rates exclude it.
     return {
         "stages": stages,
@@ -222,13 +229,12 @@ def _summary(
     status: str,
     wall_s: float,
 ) -> dict[str, Any]:
-    rows = sink.export.rows
+    exp = sink.export
     reasons: dict[str, int] = {}
-    for r in rows:
-        if r.status == "skipped":
-            key = r.reason.split(":")[0] if r.reason.startswith("mapping") else r.reason
-            reasons[key] = reasons.get(key, 0) + 1
-    n_mapped = len(sink.export.frames)
+    for reason, n in exp.skipped_reasons.items():
+        key = reason.split(":")[0] if reason.startswith("mapping") else reason
+        reasons[key] = reasons.get(key, 0) + n
+    n_mapped = exp.n_mapped
     summary: dict[str, Any] = {
         "method": name,
         "status": status,
@@ -242,18 +248,18 @@ def _summary(
         "versions": _versions(),
         "streams": source.describe().get("streams"),
         "frames": {
-            "total": len(rows),
+            "total": exp.n_rows,
             "mapped": n_mapped,
-            "skipped": len(rows) - n_mapped,
+            "skipped": exp.n_rows - n_mapped,
             "skipped_reasons": reasons,
-            "tracked_points": int(sink.export.frames[0].tracked_points.shape[0]) if n_mapped else 0,
+            "tracked_points": exp.n_points,
         },
         "timing": {
-            **_timing_summary(rows),
+            **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
-            "flush_s": sink.export.flush_s,
-            "flushes": sink.export.n_flushes,
-            "frames_per_s": len(rows) / wall_s if wall_s > 0 else None,
+            "flush_s": exp.flush_s,
+            "flushes": exp.n_flushes,
+            "frames_per_s": exp.n_rows / wall_s if wall_s > 0 else None,
         },
         "outputs": {
             "maps": str(sink.export.maps_path),
@@ -263,7 +269,7 @@ def _summary(
         },
     }
     if gt is not None and n_mapped:
-        a = sink.export.arrays()
+        a = load_maps(exp.maps_path)  # memory-mapped: scored frame by frame
         scores = score_maps(gt, a["stamp"], a["tracked_points"], a["target_index"],
                             a["target_vertices"])  # fmt: skip
         summary["groundtruth"] = {

@@ -9,12 +9,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tcmap_cli.errors import InputError
 from tcmap_cli.io.export import (
     CSV_FIELDS,
     MAPS_ARRAYS,
+    PARTS_DIR,
+    TIMING_STAGES,
     FrameRow,
     MapExport,
     MappedFrame,
+    assemble_chunks,
+    load_maps,
     write_json,
 )
 from tcmap_cli.io.results_mcap import (
@@ -92,14 +97,87 @@ def test_maps_contract_shapes_dtypes_padding(tmp_path, target):
     assert [p.name for p in exp.out_dir.iterdir() if p.name.startswith(".")] == []
 
 
-def test_flush_is_incremental(tmp_path, target):
+def test_chunks_are_written_as_produced_and_assembled_at_close(tmp_path, target):
     rng = np.random.default_rng(1)
+    exp = MapExport(tmp_path, target, flush_every_s=1e9, chunk_frames=2)
+    frames = [_frame(rng, k, target, 6 + k % 3) for k in range(5)]
+    for k, f in enumerate(frames):
+        exp.add(FrameRow(k, f.stamp, "mapped"), f)
+        assert len(exp._pending) <= 2  # memory: one chunk at most
+    chunks = sorted((tmp_path / PARTS_DIR).glob("chunk_*.npz"))
+    assert len(chunks) == 2  # 4 frames written in 2 chunks, the 5th pending
+    assert not exp.maps_path.exists()
+    exp.close()
+    assert not (tmp_path / PARTS_DIR).exists()
+    with np.load(exp.maps_path) as z:
+        assert z["fmap"].shape == (5, 6, 8)  # padded to the run's largest J, across chunks
+        assert z["fmap_cols"].tolist() == [6, 7, 8, 6, 7]
+        for k, f in enumerate(frames):
+            np.testing.assert_array_equal(z["tracked_points"][k], f.tracked_points)
+            np.testing.assert_array_equal(z["fmap"][k, :, : f.fmap.shape[1]], f.fmap)
+            np.testing.assert_allclose(z["error_norm"][k], f.error_norm)
+    assert pd.read_csv(exp.csv_path)["k"].tolist() == [0, 1, 2, 3, 4]
+    assert exp.timings_ms().shape == (5, len(TIMING_STAGES))
+
+
+def test_writes_grow_linearly_with_frames(tmp_path, target):
+    """Each frame is written once while running (chunks), plus once in the final maps.npz."""
+    rng = np.random.default_rng(4)
+    written = []
+    for n in (40, 80):
+        exp = MapExport(tmp_path / str(n), target, flush_every_s=0, chunk_frames=8)
+        for k in range(n):
+            exp.add(FrameRow(k, float(k), "mapped"), _frame(rng, k, target, 6))
+        total = sum(p.stat().st_size for p in (tmp_path / str(n) / PARTS_DIR).glob("chunk_*"))
+        exp.close()
+        written.append(total + exp.maps_path.stat().st_size)
+    assert written[1] / written[0] == pytest.approx(2.0, rel=0.15)
+
+
+def test_load_maps_memory_maps_the_same_arrays(tmp_path, target):
+    rng = np.random.default_rng(5)
+    exp = MapExport(tmp_path, target, chunk_frames=3)
+    for k in range(7):
+        exp.add(FrameRow(k, float(k), "mapped"), _frame(rng, k, target, 6))
+    exp.close()
+    mm = load_maps(exp.maps_path)
+    assert isinstance(mm["tracked_points"], np.memmap)
+    with np.load(exp.maps_path) as z:
+        assert set(z.files) == set(mm)
+        for name in z.files:
+            np.testing.assert_array_equal(mm[name], z[name])
+
+
+def test_load_maps_reads_compressed_npz_and_refuses_junk(tmp_path):
+    np.savez_compressed(tmp_path / "c.npz", a=np.arange(4))
+    assert load_maps(tmp_path / "c.npz")["a"].tolist() == [0, 1, 2, 3]
+    (tmp_path / "j.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match=r"j\.npz: cannot read maps"):
+        load_maps(tmp_path / "j.npz")
+
+
+def test_parts_of_a_killed_run_are_recovered(tmp_path, target):
+    rng = np.random.default_rng(6)
     exp = MapExport(tmp_path, target, flush_every_s=0)
     for k in range(3):
         exp.add(FrameRow(k, float(k), "mapped"), _frame(rng, k, target, 6))
-        with np.load(exp.maps_path) as z:
-            assert z["stamp"].shape == (k + 1,)
-        assert len(pd.read_csv(exp.csv_path)) == k + 1
+    exp._csv.flush()  # a hard kill here: no close()
+    assemble_chunks(tmp_path)
+    with np.load(tmp_path / "maps.npz") as z:
+        assert z["frame_index"].tolist() == [0, 1, 2]
+    assert len(pd.read_csv(tmp_path / "frames.csv")) == 3
+    with pytest.raises(InputError, match="no export parts"):
+        assemble_chunks(tmp_path)
+
+
+def test_a_new_export_clears_leftover_parts(tmp_path, target):
+    (tmp_path / PARTS_DIR).mkdir()
+    (tmp_path / PARTS_DIR / "chunk_000000.npz").write_bytes(b"stale")
+    exp = MapExport(tmp_path, target)
+    exp.add(FrameRow(0, 0.0, "skipped", "no valid depth"))
+    exp.close()
+    with np.load(exp.maps_path) as z:
+        assert z["stamp"].shape == (0,)
 
 
 def test_empty_export_loads(tmp_path, target):

@@ -1,0 +1,122 @@
+"""Soak benchmark of ``tcmap map``'s export: peak RSS and frames/s on long recordings.
+
+A short 640×480 recording (sheet-bend simulated, 20 frames) is played back and forth
+(0, 1, …, 19, 18, …, 1, 0, 1, …) with increasing stamps into a long MCAP recording (zstd, about
+0.65 MB per frame: 13 GB at 20 000 frames), which ``tcmap map`` then maps as a user would run it,
+in a child process whose peak RSS (``ru_maxrss`` from ``wait4``) and wall time are reported with
+the frames/s of its ``summary.json``.
+
+Run from the repository root::
+
+    OMP_NUM_THREADS=1 python tests/bench/soak_export.py --data /tmp/soak   # 3000 and 20000 frames
+    OMP_NUM_THREADS=1 python tests/bench/soak_export.py --frames 3000 --tree ../other-checkout
+
+``--tree`` runs ``tcmap_cli`` from another checkout (to compare with an older version);
+``--data`` keeps the recordings there for the next run (they are large: delete them after).
+Not collected by pytest (the file name does not start with ``test_``).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import dataclasses
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parents[2]
+SHORT_FRAMES = 20
+
+
+def ping_pong(short: Path, n_frames: int, fps: float = 30.0) -> Iterator:
+    """The frames of ``short`` played back and forth, ``n_frames`` in all, stamps at ``fps``."""
+    from tcmap_cli.io import open_recording
+
+    with open_recording(short) as rec:
+        cached = list(rec.frames())
+    period = 2 * (len(cached) - 1)
+    t0 = cached[0].stamp
+    for k in range(n_frames):
+        i = k % period
+        src = cached[i if i < len(cached) else period - i]
+        yield dataclasses.replace(src, index=k, stamp=t0 + k / fps)
+
+
+def make_long(data: Path, n_frames: int) -> Path:
+    """``data/pingpong-N/recording.mcap`` (+ the short one's target.ply), made once."""
+    import shutil
+
+    from tcmap_cli.io.ros2_mcap_writer import write_rgbd_mcap
+    from tcmap_cli.sim import RenderOptions, d415_camera, load_scenario, write_simulation
+
+    short = data / "short"
+    if not (short / "recording.mcap").is_file():
+        scen = load_scenario("sheet-bend")
+        write_simulation(short, scen, d415_camera(640, 480), RenderOptions(), frames=SHORT_FRAMES)
+    long = data / f"pingpong-{n_frames}"
+    if not (long / "recording.mcap").is_file():
+        long.mkdir(parents=True, exist_ok=True)
+        shutil.copy(short / "target.ply", long / "target.ply")
+        write_rgbd_mcap(long / "recording.mcap", ping_pong(short / "recording.mcap", n_frames))
+    return long / "recording.mcap"
+
+
+def run(tree: Path, rec: Path, out: Path) -> dict:
+    """``tcmap map REC -o OUT`` from ``tree`` in a child process: its peak RSS and wall time."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    cmd = [sys.executable, "-m", "tcmap_cli", "-q", "map", str(rec), "-o", str(out)]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    if status != 0:
+        raise SystemExit(f"tcmap map failed ({status}): {err}")
+    s = json.loads((out / "summary.json").read_text())
+    return {
+        "frames": s["frames"]["total"],
+        "mapped": s["frames"]["mapped"],
+        "wall_s": wall,
+        "frames_per_s": s["timing"]["frames_per_s"],
+        "end_to_end_hz_median": s["timing"]["end_to_end"]["hz_median"],
+        "peak_rss_mb": usage.ru_maxrss / 1024,
+        "maps_npz_mb": (out / "maps.npz").stat().st_size / 2**20,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", default="3000,20000", help="comma-separated frame counts")
+    ap.add_argument("--tree", type=Path, default=HERE, help="checkout to run tcmap_cli from")
+    ap.add_argument("--data", type=Path, help="folder for the recordings (kept for next time)")
+    ap.add_argument("--json", action="store_true", help="print one JSON line per run")
+    args = ap.parse_args()
+    sys.path.insert(0, str(HERE))
+    with tempfile.TemporaryDirectory() as tmp:
+        data = args.data or Path(tmp)
+        for n in (int(v) for v in args.frames.split(",")):
+            rec = make_long(data, n)
+            r = run(args.tree.resolve(), rec, Path(tmp) / f"out-{n}")
+            if args.json:
+                print(json.dumps({"tree": str(args.tree), **r}), flush=True)
+                continue
+            print(
+                f"{n:6d} frames ({r['mapped']} mapped): peak RSS {r['peak_rss_mb']:.0f} MB, "
+                f"wall {r['wall_s']:.0f} s, {r['frames_per_s']:.1f} frames/s (median "
+                f"end-to-end {r['end_to_end_hz_median']:.1f} Hz), maps.npz "
+                f"{r['maps_npz_mb']:.0f} MB",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

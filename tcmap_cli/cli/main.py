@@ -36,6 +36,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "ingest": ("ingest", "ingest", "Segment and mesh every frame of a recording."),
     "map": ("map", "map_cmd", "Time-consistent maps of a recording to a target, exported."),
     "compare": ("compare", "compare", "Time-consistent maps against plain ZoomOut, with plots."),
+    "batch": ("batch", "batch", "Map many recordings at once on Dask distributed."),
     "control": ("control", "control", "Drive robots to deform the object into the target shape."),
     "stub": ("stub", "stub", "Fake open_abb robot servers on localhost (stub robots)."),
 }

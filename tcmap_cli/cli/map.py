@@ -16,15 +16,28 @@ import click
 from tcmap_cli.cli.info import recording_options, seg_options, segment_options_from
 from tcmap_cli.mapping.options import PRESETS
 
-__all__ = ["TqdmProgress", "inputs_from", "is_quiet", "map_cmd", "mapping_options"]
+__all__ = [
+    "TqdmProgress",
+    "inputs_from",
+    "is_quiet",
+    "map_cmd",
+    "map_settings_options",
+    "mapping_options",
+]
 
 F = Callable[..., Any]
 
 
 def mapping_options(fn: F) -> F:
-    """Target, ground truth, meshing and mapper options (shared by map and compare)."""
+    """RECORDING and the target, ground truth, meshing and mapper options (map and compare)."""
+    return click.argument("recording", required=False, type=click.Path(path_type=Path))(
+        map_settings_options(fn)
+    )
+
+
+def map_settings_options(fn: F) -> F:
+    """The options of :func:`mapping_options` without RECORDING (also used by batch)."""
     opts = [
-        click.argument("recording", required=False, type=click.Path(path_type=Path)),
         click.option(
             "-t",
             "--target",
@@ -125,7 +138,7 @@ def inputs_from(kw: dict[str, Any]) -> Any:
         pair_tolerance=kw.pop("pair_tolerance"),
     )
     return Inputs(
-        recording=kw.pop("recording"),
+        recording=kw.pop("recording", None),
         target=kw.pop("target"),
         target_frame=kw.pop("target_frame"),
         groundtruth=kw.pop("groundtruth"),

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -189,29 +189,46 @@ def map_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    extra_inputs: dict[str, Any] | None = None,
+    on_frame: Callable[[FrameRow], None] | None = None,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
+
+    ``method`` "both" maps TC and NTC in one pass into ``out/tc`` and ``out/ntc``.
+    ``extra_inputs`` are added to summary.json's ``inputs``; ``on_frame`` is called after each
+    recording frame (after ``progress``; raising KeyboardInterrupt there stops the run cleanly).
 
     Returns
     -------
     (the output folder, the run result with the summary).
     """
-    if method not in ("tc", "ntc"):
-        msg = f"--method {method!r}: expected tc or ntc"
+    if method not in ("tc", "ntc", "both"):
+        msg = f"--method {method!r}: expected tc, ntc or both"
+        raise InputError(msg)
+    if method == "both" and mcap_out is not None:
+        msg = "--mcap-out: one results MCAP per method; not with --method both"
         raise InputError(msg)
     rec, out_dir, gt = _prepare(inputs, Path(out) if out is not None else None, overwrite, "map")
     target = _target(inputs, rec)
+    mcap = Path(mcap_out) if mcap_out else None
+    if method == "both":
+        outputs = {m: MethodOutput(out_dir / m, ply) for m in ("tc", "ntc")}
+    else:
+        outputs = {method: MethodOutput(out_dir, ply, mcap)}
+    callbacks = [f for f in (progress.update if progress else None, on_frame) if f is not None]
     with _io_errors(), _open(inputs, rec) as src:
         if progress is not None:
             progress.start(src.n_frames)
         res = run_map(
             src,
             target,
-            {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
+            outputs,
             inputs.mapper,
-            run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
+            run_options=RunOptions(
+                inputs={"command": command, "recording": str(rec), **(extra_inputs or {})}
+            ),
             groundtruth=gt,
-            on_frame=progress.update if progress is not None else None,
+            on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
         )
     return out_dir, res
 

@@ -1,0 +1,74 @@
+"""The Dask cluster a batch runs on: a local one of worker processes, or an existing one."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from tcmap_cli.errors import InputError
+
+__all__ = ["BLAS_ENV", "open_client"]
+
+#: Set in every local worker process before numpy loads: one BLAS/OpenMP thread each (the
+#: per-frame linear algebra is small; more threads only cost, and the workers share the cores).
+BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def open_client(
+    workers: int | None = None, scheduler: str | None = None, *, timeout_s: float = 30.0
+) -> Iterator[Any]:
+    """A :class:`distributed.Client`: on ``scheduler`` if given, else on a new local cluster.
+
+    Parameters
+    ----------
+    workers : local worker processes, one thread each (default: the machine's cores).
+    scheduler : an existing scheduler's address (``tcp://host:8786``) or scheduler file.
+    timeout_s : how long to wait for the scheduler and for a first worker.
+
+    Raises
+    ------
+    InputError
+        Both given, or the scheduler cannot be reached or has no worker.
+    """
+    from distributed import Client, LocalCluster
+
+    if workers is not None and scheduler is not None:
+        msg = "--workers starts a local cluster; with --scheduler the cluster has its workers"
+        raise InputError(msg)
+    for name in ("distributed", "distributed.worker", "distributed.nanny", "distributed.core"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    if scheduler is None:
+        n = workers or os.cpu_count() or 1
+        with (
+            LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                env=BLAS_ENV,
+                silence_logs=logging.ERROR,
+            ) as cluster,  # fmt: skip
+            Client(cluster) as client,
+        ):
+            yield client
+        return
+    kw: dict[str, Any] = (
+        {"scheduler_file": scheduler} if Path(scheduler).is_file() else {"address": scheduler}
+    )
+    try:
+        client = Client(timeout=timeout_s, **kw)
+    except (OSError, TimeoutError, ValueError) as err:
+        msg = f"{scheduler}: cannot reach the Dask scheduler: {err}"
+        raise InputError(msg) from err
+    with client:
+        try:
+            client.wait_for_workers(1, timeout=timeout_s)
+        except TimeoutError as err:
+            msg = f"{scheduler}: no Dask worker connected within {timeout_s:.0f} s"
+            raise InputError(msg) from err
+        yield client

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import socket
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,27 @@ __all__ = ["BLAS_ENV", "open_client"]
 #: Set in every local worker process before numpy loads: one BLAS/OpenMP thread each (the
 #: per-frame linear algebra is small; more threads only cost, and the workers share the cores).
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _probe(address: str, timeout_s: float) -> None:
+    """Fail fast on a TCP address nothing listens on (the client would retry until timeout).
+
+    Raises
+    ------
+    OSError
+        Connection refused or timed out.
+    ValueError
+        Not ``tcp://host:port`` (other protocols are left to the client).
+    """
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return
+    host, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit():
+        msg = f"expected tcp://host:port or a scheduler file, got {address!r}"
+        raise ValueError(msg)
+    with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+        pass
 
 
 @contextlib.contextmanager
@@ -61,6 +83,8 @@ def open_client(
         {"scheduler_file": scheduler} if Path(scheduler).is_file() else {"address": scheduler}
     )
     try:
+        if "address" in kw:
+            _probe(scheduler, timeout_s)
         client = Client(timeout=timeout_s, **kw)
     except (OSError, TimeoutError, ValueError) as err:
         msg = f"{scheduler}: cannot reach the Dask scheduler: {err}"

@@ -49,6 +49,7 @@ class Job:
         ``groundtruth.npz`` beside the recording is used when there is one).
     ply : also write the coloured PLY meshes.
     command : the batch's command line, for the summaries.
+    redo : map even if complete outputs with the same options exist (``--overwrite``).
     """
 
     recording: Path
@@ -58,6 +59,7 @@ class Job:
     inputs: Inputs
     ply: bool = False
     command: str = ""
+    redo: bool = False
 
 
 def method_dirs(job: Job) -> dict[str, Path]:
@@ -141,6 +143,7 @@ def make_jobs(
     ply: bool = False,
     command: str = "",
     known_names: dict[Path, str] | None = None,
+    redo: bool = False,
 ) -> list[Job]:
     """One job per distinct recording (given twice = once), in the order given.
 
@@ -181,7 +184,7 @@ def make_jobs(
             taken.add(name)
         names.append(name)
     return [
-        Job(p, n, out / n, method, replace(inputs, recording=p), ply, command)
+        Job(p, n, out / n, method, replace(inputs, recording=p), ply, command, redo)
         for p, n in zip(paths, names, strict=True)
     ]
 

@@ -20,6 +20,7 @@ from tcmap_cli.batch.jobs import Job
 from tcmap_cli.batch.tasks import BATCH_FIELDS, failed_rows, run_job
 from tcmap_cli.io.atomic import atomic_path
 from tcmap_cli.io.export import write_json
+from tcmap_cli.io.output import make_folder
 
 __all__ = ["BatchProgress", "previous_rows", "run_batch", "write_table"]
 
@@ -95,7 +96,7 @@ def run_batch(
     from distributed import Event, as_completed, wait
 
     meta = {**(meta or {}), "jobs": len(jobs)}
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     rows: dict[str, list[dict[str, Any]]] = {j.name: failed_rows(j, "pending", "") for j in jobs}
 
     mine = {str(j.recording) for j in jobs}

@@ -101,13 +101,17 @@ def _done_before(job: Job, key: str) -> list[dict[str, Any]] | None:
 
 def _check_writable(job: Job, host: str) -> str:
     """'' if this worker can create files in ``OUT/<name>``, else why not."""
+    from tcmap_cli.io.output import make_folder
+
+    hint = "every worker must reach OUT, e.g. on a shared file system"
     try:
-        job.out_dir.mkdir(parents=True, exist_ok=True)
+        make_folder(job.out_dir)
         with tempfile.TemporaryFile(dir=job.out_dir):
             pass
+    except TcmapError as err:
+        return f"worker {host} cannot write {job.out_dir}: {err} ({hint})"
     except OSError as err:
-        return (f"worker {host} cannot write {job.out_dir}: {err.strerror or err} (every worker "
-                "must reach OUT, e.g. on a shared file system)")  # fmt: skip
+        return f"worker {host} cannot write {job.out_dir}: {err.strerror or err} ({hint})"
     return ""
 
 
@@ -160,7 +164,7 @@ def run_job(job: Job, cancel_event: str | None = None) -> list[dict[str, Any]]:
         return failed_rows(job, "cancelled", "not run: the batch was interrupted", worker=host)
     try:
         key = job_key(job)
-        done = _done_before(job, key)
+        done = None if job.redo else _done_before(job, key)
         if done is not None:
             return [{**r, "worker": host} for r in done]
         why = _check_writable(job, host)

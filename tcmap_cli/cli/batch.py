@@ -9,7 +9,6 @@ from typing import Any
 import click
 
 from tcmap_cli.cli.map import command_line, inputs_from, is_quiet, map_settings_options
-from tcmap_cli.errors import InputError
 
 __all__ = ["batch"]
 
@@ -34,15 +33,12 @@ class _Bar:
         self.bar.close()
 
 
-def _check_out(out: Path, overwrite: bool) -> None:
-    """OUT must be new, empty, a batch folder (resumed) or replaced with ``--overwrite``."""
-    if out.exists() and not out.is_dir():
-        msg = f"{out}: exists and is not a folder"
-        raise InputError(msg)
-    batch_folder = (out / "batch.json").is_file()
-    if out.is_dir() and any(out.iterdir()) and not batch_folder and not overwrite:
-        msg = f"{out}: folder exists, is not empty and is not a tcmap batch (use --overwrite)"
-        raise InputError(msg)
+def _claim_out(out: Path, overwrite: bool, recordings: list[Path]) -> Any:
+    """Claim OUT: new, empty, an earlier batch's folder (resumed), or any with ``--overwrite``."""
+    from tcmap_cli.io.output import claim_folder
+
+    resume = (out / "batch.json").is_file()
+    return claim_folder(out, overwrite=overwrite or resume, inputs=recordings)
 
 
 @click.command("batch")
@@ -84,19 +80,15 @@ def batch(ctx: click.Context, recordings: tuple[Path, ...], from_list: Path | No
         raise click.UsageError(msg)
     recs = list(recordings) + (read_list(from_list) if from_list is not None else [])
     inputs = inputs_from(kw)
-    _check_out(out, overwrite)
     earlier = [] if overwrite else previous_rows(out)
     known = {Path(r["path"]): r["name"] for r in earlier}
     jobs = make_jobs(recs, out, method, inputs, ply=ply, command=command_line(),
-                     known_names=known)  # fmt: skip
-    if overwrite:
-        import shutil
-
-        for j in jobs:
-            if j.out_dir.exists():
-                shutil.rmtree(j.out_dir)
+                     known_names=known, redo=overwrite)  # fmt: skip
     meta = {"command": command_line(), "method": method, "out": str(out.resolve())}
-    with open_client(workers, scheduler) as client:
+    with (
+        _claim_out(out, overwrite, [j.recording for j in jobs]),
+        open_client(workers, scheduler) as client,
+    ):
         bar = _Bar(len(jobs), quiet)
         try:
             rows = run_batch(client, jobs, out, meta=meta, progress=bar, earlier=earlier)

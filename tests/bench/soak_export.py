@@ -3,8 +3,9 @@
 A short 640×480 recording (sheet-bend simulated, 20 frames) is played back and forth
 (0, 1, …, 19, 18, …, 1, 0, 1, …) with increasing stamps into a long MCAP recording (zstd, about
 0.65 MB per frame: 13 GB at 20 000 frames), which ``tcmap map`` then maps as a user would run it,
-in a child process whose peak RSS (``ru_maxrss`` from ``wait4``) and wall time are reported with
-the frames/s of its ``summary.json``.
+in a child process whose peak RSS (``VmHWM`` of ``/proc/self/status``, read as it exits: unlike
+``ru_maxrss`` it does not count the parent's pages the child held before ``exec``) and wall time
+are reported with the frames/s of its ``summary.json``. Linux only.
 
 Run from the repository root::
 
@@ -70,17 +71,29 @@ def make_long(data: Path, n_frames: int) -> Path:
     return long / "recording.mcap"
 
 
+#: Runs ``tcmap ARGS`` and prints the process's peak RSS (kB) on stderr as it exits.
+_CHILD = """
+import atexit, runpy, sys
+def hwm():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM"):
+            sys.stderr.write("VMHWM " + line.split()[1] + "\\n")
+atexit.register(hwm)
+sys.argv = ["tcmap", *sys.argv[1:]]
+runpy.run_module("tcmap_cli", run_name="__main__")
+"""
+
+
 def run(tree: Path, rec: Path, out: Path) -> dict:
     """``tcmap map REC -o OUT`` from ``tree`` in a child process: its peak RSS and wall time."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    cmd = [sys.executable, "-m", "tcmap_cli", "-q", "map", str(rec), "-o", str(out)]
+    cmd = [sys.executable, "-c", _CHILD, "-q", "map", str(rec), "-o", str(out)]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    err = proc.stderr.read().decode() if proc.stderr else ""
-    if status != 0:
-        raise SystemExit(f"tcmap map failed ({status}): {err}")
+    if proc.returncode != 0:
+        raise SystemExit(f"tcmap map failed ({proc.returncode}): {proc.stderr}")
+    hwm = [ln.split()[1] for ln in proc.stderr.splitlines() if ln.startswith("VMHWM ")]
     s = json.loads((out / "summary.json").read_text())
     return {
         "frames": s["frames"]["total"],
@@ -88,7 +101,7 @@ def run(tree: Path, rec: Path, out: Path) -> dict:
         "wall_s": wall,
         "frames_per_s": s["timing"]["frames_per_s"],
         "end_to_end_hz_median": s["timing"]["end_to_end"]["hz_median"],
-        "peak_rss_mb": usage.ru_maxrss / 1024,
+        "peak_rss_mb": int(hwm[-1]) / 1024,
         "maps_npz_mb": (out / "maps.npz").stat().st_size / 2**20,
     }
 

@@ -60,7 +60,7 @@ def test_ingest_refuses_to_overwrite(rec, tmp_path):
     r = run("ingest", rec, "-o", out, "--nodes", "100")
     assert r.exit_code == 2
     assert r.stderr.strip() == (
-        f"tcmap: error: {out}: output directory exists and is not empty (use --overwrite)"
+        f"tcmap: error: {out}: output folder exists and is not empty (use --overwrite)"
     )
     assert (out / "frames.csv").read_bytes() == before
     r = run("ingest", rec, "-o", out, "--nodes", "100", "--overwrite")
@@ -109,9 +109,7 @@ def test_ingest_unknown_encoding_exit_2_and_debug_traceback(tmp_path):
 
 
 def test_ingest_real_compressed(realdata_dir, tmp_path):
-    r = run(
-        "ingest", realdata_dir / "derived" / "slambook2_ch5_compressed.mcap", "-o", tmp_path / "out"
-    )
+    r = run("ingest", realdata_dir / "slambook2_ch5_compressed.mcap", "-o", tmp_path / "out")
     assert r.exit_code == 0, r.output
     rows = list(csv.DictReader((tmp_path / "out" / "frames.csv").open()))
     assert len(rows) == 5

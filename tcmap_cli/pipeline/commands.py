@@ -35,6 +35,7 @@ __all__ = [
     "compare_recording",
     "default_output_dir",
     "map_recording",
+    "sample_candidates",
 ]
 
 log = logging.getLogger(__name__)
@@ -77,22 +78,37 @@ class Inputs:
     mapper: MapperOptions = field(default_factory=MapperOptions)
 
 
-def bundled_sample() -> Path:
-    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap`` of the repo).
+def sample_candidates() -> list[Path]:
+    """Where the bundled sample may be, in order.
+
+    Installed package data first (a wheel's ``tcmap_cli/sample_data/``), then the source
+    checkout's ``sample_data/`` (editable installs and running from the repository).
+    """
+    import tcmap_cli
+
+    pkg = Path(tcmap_cli.__file__).resolve().parent
+    return [pkg / SAMPLE_RECORDING, pkg.parent / SAMPLE_RECORDING]
+
+
+def bundled_sample(candidates: list[Path] | None = None) -> Path:
+    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap``).
+
+    Parameters
+    ----------
+    candidates : where to look (default :func:`sample_candidates`); the first file found wins.
 
     Raises
     ------
     InputError
-        When the package is installed without the repository (no sample beside it).
+        None of the candidates exists.
     """
-    import tcmap_cli
-
-    root = Path(tcmap_cli.__file__).resolve().parents[1]
-    path = root / SAMPLE_RECORDING
-    if not path.is_file():
-        msg = f"{path}: bundled sample not found (installed without the repository?); give a RECORDING"
-        raise InputError(msg)
-    return path
+    cands = sample_candidates() if candidates is None else candidates
+    for path in cands:
+        if path.is_file():
+            return path
+    msg = (f"bundled sample not found (looked for {', '.join(map(str, cands))}); "
+           "give a RECORDING")  # fmt: skip
+    raise InputError(msg)
 
 
 def default_output_dir(recording: Path, suffix: str, base: Path | None = None) -> Path:

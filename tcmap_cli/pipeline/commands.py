@@ -11,14 +11,14 @@ import contextlib
 import json
 import logging
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
 from tcmap_cli.errors import InputError, OutputError, PerceptionError
-from tcmap_cli.io.export import FrameRow
+from tcmap_cli.io.export import PARTS_DIR, FrameRow
 from tcmap_cli.io.output import OutputClaim, claim_file, claim_folder
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.compare import PLOTS, run_compare
@@ -36,6 +36,7 @@ __all__ = [
     "compare_recording",
     "default_output_dir",
     "map_recording",
+    "sample_candidates",
 ]
 
 log = logging.getLogger(__name__)
@@ -80,22 +81,37 @@ class Inputs:
     force: bool = False
 
 
-def bundled_sample() -> Path:
-    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap`` of the repo).
+def sample_candidates() -> list[Path]:
+    """Where the bundled sample may be, in order.
+
+    Installed package data first (a wheel's ``tcmap_cli/sample_data/``), then the source
+    checkout's ``sample_data/`` (editable installs and running from the repository).
+    """
+    import tcmap_cli
+
+    pkg = Path(tcmap_cli.__file__).resolve().parent
+    return [pkg / SAMPLE_RECORDING, pkg.parent / SAMPLE_RECORDING]
+
+
+def bundled_sample(candidates: list[Path] | None = None) -> Path:
+    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap``).
+
+    Parameters
+    ----------
+    candidates : where to look (default :func:`sample_candidates`); the first file found wins.
 
     Raises
     ------
     InputError
-        When the package is installed without the repository (no sample beside it).
+        None of the candidates exists.
     """
-    import tcmap_cli
-
-    root = Path(tcmap_cli.__file__).resolve().parents[1]
-    path = root / SAMPLE_RECORDING
-    if not path.is_file():
-        msg = f"{path}: bundled sample not found (installed without the repository?); give a RECORDING"
-        raise InputError(msg)
-    return path
+    cands = sample_candidates() if candidates is None else candidates
+    for path in cands:
+        if path.is_file():
+            return path
+    msg = (f"bundled sample not found (looked for {', '.join(map(str, cands))}); "
+           "give a RECORDING")  # fmt: skip
+    raise InputError(msg)
 
 
 def default_output_dir(recording: Path, suffix: str, base: Path | None = None) -> Path:
@@ -133,7 +149,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            "video.mp4", *PLOTS)  # fmt: skip
+            "video.mp4", PARTS_DIR, *PLOTS)  # fmt: skip
 
 
 def _claim_output(
@@ -226,18 +242,27 @@ def map_recording(
     progress: Progress | None = None,
     command: str = "",
     prefetch: int = RunOptions.prefetch,
+    extra_inputs: dict[str, Any] | None = None,
+    on_frame: Callable[[FrameRow], None] | None = None,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
 
+    ``method`` "both" maps TC and NTC in one pass into ``out/tc`` and ``out/ntc``.
     ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
+    ``extra_inputs`` are added to summary.json's ``inputs``; ``on_frame`` is called after each
+    recording frame (after ``progress``; raising KeyboardInterrupt there stops the run cleanly).
 
     Returns
     -------
     (the output folder, the run result with the summary).
     """
-    if method not in ("tc", "ntc"):
-        msg = f"--method {method!r}: expected tc or ntc"
+    if method not in ("tc", "ntc", "both"):
+        msg = f"--method {method!r}: expected tc, ntc or both"
         raise InputError(msg)
+    if method == "both" and mcap_out is not None:
+        msg = "--mcap-out: one results MCAP per method; not with --method both"
+        raise InputError(msg)
+    callbacks = [f for f in (progress.update if progress else None, on_frame) if f is not None]
     with contextlib.ExitStack() as stack:
         rec, out_dir, gt = _prepare(
             inputs, Path(out) if out is not None else None, overwrite, "map", stack
@@ -252,16 +277,21 @@ def map_recording(
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
+        if method == "both":
+            outputs = {m: MethodOutput(out_dir / m, ply) for m in ("tc", "ntc")}
+        else:
+            outputs = {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)}
         res = run_map(
             src,
             target,
-            {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
+            outputs,
             inputs.mapper,
             run_options=RunOptions(
-                inputs={"command": command, "recording": str(rec)}, prefetch=prefetch
+                inputs={"command": command, "recording": str(rec), **(extra_inputs or {})},
+                prefetch=prefetch,
             ),
             groundtruth=gt,
-            on_frame=progress.update if progress is not None else None,
+            on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
         )
     _require_mapped(rec, out_dir, res.summaries[method])
     return out_dir, res

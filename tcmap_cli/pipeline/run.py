@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import platform
-import re
 import signal
 import threading
 import time
@@ -32,7 +30,14 @@ from numpy.typing import NDArray
 from tcmap_cli import __version__
 from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.errors import MappingError, SpectralError
-from tcmap_cli.io.export import TIMING_STAGES, FrameRow, MapExport, MappedFrame, write_json
+from tcmap_cli.io.export import (
+    TIMING_STAGES,
+    FrameRow,
+    MapExport,
+    MappedFrame,
+    load_maps,
+    write_json,
+)
 from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.results_mcap import ResultsMcap
 from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
@@ -123,6 +128,7 @@ class _MethodSink:
         self.target = target
         self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
+        self.hidden = [0, 0]  # hidden point-frames, point-frames
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -139,6 +145,8 @@ class _MethodSink:
         x = res.tracked_points
         frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
                             res.visible_mask)  # fmt: skip
+        self.hidden[0] += int((~res.visible_mask).sum())
+        self.hidden[1] += len(pi)
         if self.out.ply:
             from scipy.spatial import cKDTree
 
@@ -193,16 +201,17 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
-    mapped = [r for r in rows if r.status == "mapped"]
+def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
+    """Per-stage median/p95 and the rates, from the (K, S) stage ms of the mapped frames."""
     stages: dict[str, Any] = {}
-    for s in TIMING_STAGES:
-        v = np.array([r.timings_ms.get(s, math.nan) for r in mapped], dtype=np.float64)
+    for i, s in enumerate(TIMING_STAGES):
+        v = times_ms[:, i].astype(np.float64)
         v = v[np.isfinite(v)]
         if len(v):
             stages[s] = {"median_ms": float(np.median(v)), "p95_ms": float(np.percentile(v, 95))}
-    mapping = np.array([sum(r.timings_ms.get(s, 0.0) for s in _MAPPING_STAGES) for r in mapped])
-    total = np.array([r.timings_ms.get("total", math.nan) for r in mapped])
+    cols = [TIMING_STAGES.index(s) for s in _MAPPING_STAGES]
+    mapping = np.nansum(times_ms[:, cols].astype(np.float64), axis=1)
+    total = times_ms[:, TIMING_STAGES.index("total")].astype(np.float64)
     # The first mapped frame (ICP + full ZoomOut) is an outlier; rates exclude it.
     return {
         "stages": stages,
@@ -213,18 +222,8 @@ def _timing_summary(rows: list[FrameRow]) -> dict[str, Any]:
 
 def _hidden_fraction(sink: _MethodSink) -> float:
     """Share of the tracked point-frames flagged hidden (carried, not measured)."""
-    vis = [f.visible for f in sink.export.frames if f.visible is not None]
-    return float(1.0 - np.mean(np.concatenate(vis))) if vis else 0.0
-
-
-def skip_kind(reason: str) -> str:
-    """The kind of a skip reason, for counting: its text before the first ':' or '('.
-
-    ``"no usable mesh: 12 vertices … (need 30; …)"`` → ``"no usable mesh"``, so reasons that
-    differ only by their figures are counted together.
-    """
-    kind = re.split(r"[:(]", reason, maxsplit=1)[0].strip()
-    return kind or reason.strip() or "unknown"
+    hidden, total = sink.hidden
+    return hidden / total if total else 0.0
 
 
 def _summary(
@@ -239,15 +238,8 @@ def _summary(
     wall_s: float,
     done_s: list[float],
 ) -> dict[str, Any]:
-    rows = sink.export.rows
-    reasons: dict[str, int] = {}
-    examples: dict[str, str] = {}
-    for r in rows:
-        if r.status == "skipped":
-            key = skip_kind(r.reason)
-            reasons[key] = reasons.get(key, 0) + 1
-            examples.setdefault(key, f"frame {r.k}: {r.reason}")
-    n_mapped = len(sink.export.frames)
+    exp = sink.export
+    n_mapped = exp.n_mapped
     summary: dict[str, Any] = {
         "method": name,
         "status": status,
@@ -261,20 +253,20 @@ def _summary(
         "versions": _versions(),
         "streams": source.describe().get("streams"),
         "frames": {
-            "total": len(rows),
+            "total": exp.n_rows,
             "mapped": n_mapped,
-            "skipped": len(rows) - n_mapped,
-            "skipped_reasons": reasons,
-            "skipped_examples": examples,
-            "tracked_points": int(sink.export.frames[0].tracked_points.shape[0]) if n_mapped else 0,
+            "skipped": exp.n_rows - n_mapped,
+            "skipped_reasons": dict(exp.skipped_reasons),
+            "skipped_examples": dict(exp.skipped_examples),
+            "tracked_points": exp.n_points,
         },
         "hidden_fraction": _hidden_fraction(sink),
         "timing": {
-            **_timing_summary(rows),
+            **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
-            "flush_s": sink.export.flush_s,
-            "flushes": sink.export.n_flushes,
-            "frames_per_s": len(rows) / wall_s if wall_s > 0 else None,
+            "flush_s": exp.flush_s,
+            "flushes": exp.n_flushes,
+            "frames_per_s": exp.n_rows / wall_s if wall_s > 0 else None,
             "throughput": _throughput(done_s, run_opts.prefetch),
         },
         "outputs": {
@@ -285,7 +277,7 @@ def _summary(
         },
     }
     if gt is not None and n_mapped:
-        a = sink.export.arrays()
+        a = load_maps(exp.maps_path)  # memory-mapped: scored frame by frame
         scores = score_maps(gt, a["stamp"], a["tracked_points"], a["target_index"],
                             a["target_vertices"])  # fmt: skip
         summary["groundtruth"] = {

@@ -47,6 +47,7 @@ import csv
 import json
 import math
 import os
+import re
 import shutil
 import time
 import zipfile
@@ -103,6 +104,16 @@ MAPS_ARRAYS = (
     "fmap",
     "fmap_cols",
 )
+
+
+def skip_kind(reason: str) -> str:
+    """The kind of a skip reason, for counting: its text before the first ':' or '('.
+
+    ``"no usable mesh: 12 vertices … (need 30; …)"`` → ``"no usable mesh"``, so reasons that
+    differ only by their figures are counted together.
+    """
+    kind = re.split(r"[:(]", reason, maxsplit=1)[0].strip()
+    return kind or reason.strip() or "unknown"
 
 
 @dataclass(frozen=True)
@@ -260,8 +271,10 @@ class MapExport:
         self.n_rows = 0
         self.n_mapped = 0
         self.n_points = 0
-        #: reason -> count of skipped frames
+        #: kind of skip reason (:func:`skip_kind`) -> count of skipped frames, and its first
+        #: example as "frame k: reason" (bounded by the kinds, not by the recording)
         self.skipped_reasons: Counter[str] = Counter()
+        self.skipped_examples: dict[str, str] = {}
         self._timings: list[NDArray[np.float32]] = []  # (c, S) ms of the mapped rows, per flush
         #: total wall time spent writing chunks and assembling, s (not in any ``export_ms``)
         self.flush_s = 0.0
@@ -291,7 +304,9 @@ class MapExport:
             self.n_mapped += 1
             self._pending.append(frame)
         elif row.status != "mapped":
-            self.skipped_reasons[row.reason] += 1
+            kind = skip_kind(row.reason)
+            self.skipped_reasons[kind] += 1
+            self.skipped_examples.setdefault(kind, f"frame {row.k}: {row.reason}")
         self.n_rows += 1
         self._pending_rows.append(row)
         full = len(self._pending) >= self.chunk_frames

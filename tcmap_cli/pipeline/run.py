@@ -15,7 +15,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import platform
-import re
 import signal
 import threading
 import time
@@ -217,16 +216,6 @@ def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
     }
 
 
-def skip_kind(reason: str) -> str:
-    """The kind of a skip reason, for counting: its text before the first ':' or '('.
-
-    ``"no usable mesh: 12 vertices … (need 30; …)"`` → ``"no usable mesh"``, so reasons that
-    differ only by their figures are counted together.
-    """
-    kind = re.split(r"[:(]", reason, maxsplit=1)[0].strip()
-    return kind or reason.strip() or "unknown"
-
-
 def _summary(
     name: str,
     sink: _MethodSink,
@@ -240,12 +229,6 @@ def _summary(
     done_s: list[float],
 ) -> dict[str, Any]:
     exp = sink.export
-    reasons: dict[str, int] = {}
-    examples: dict[str, str] = {}
-    for reason, n in exp.skipped_reasons.items():
-        key = skip_kind(reason)
-        reasons[key] = reasons.get(key, 0) + n
-        examples.setdefault(key, reason)
     n_mapped = exp.n_mapped
     summary: dict[str, Any] = {
         "method": name,
@@ -263,8 +246,8 @@ def _summary(
             "total": exp.n_rows,
             "mapped": n_mapped,
             "skipped": exp.n_rows - n_mapped,
-            "skipped_reasons": reasons,
-            "skipped_examples": examples,
+            "skipped_reasons": dict(exp.skipped_reasons),
+            "skipped_examples": dict(exp.skipped_examples),
             "tracked_points": exp.n_points,
         },
         "timing": {

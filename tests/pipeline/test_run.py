@@ -166,7 +166,7 @@ def test_unknown_method(seq, tmp_path):
 
 
 def test_skip_reasons_are_counted_by_kind():
-    from tcmap_cli.pipeline.run import skip_kind
+    from tcmap_cli.io.export import skip_kind
 
     reasons = [
         "no usable mesh: 12 vertices after dropping depth discontinuities (need 30; 150 masked "

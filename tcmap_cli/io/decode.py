@@ -125,6 +125,17 @@ def _raw_pixels(msg: Any, where: str, bytes_per_px: int) -> tuple[NDArray[np.uin
     return data[: step * height].reshape(height, step)[:, :row], height, width
 
 
+#: JPEG flags: camera frames carry no EXIF orientation, and looking for one is most of
+#: OpenCV's decode time (640×480 JPEG, interleaved medians on this machine: 5.7 ms with
+#: IMREAD_COLOR, 1.5 ms with IMREAD_IGNORE_ORIENTATION; simplejpeg 1.3 ms, not worth a
+#: dependency). OpenCV ≥ 4.11 also decodes straight to RGB.
+_IMREAD_RGB: int | None = (
+    cv2.IMREAD_COLOR_RGB | cv2.IMREAD_IGNORE_ORIENTATION
+    if hasattr(cv2, "IMREAD_COLOR_RGB")
+    else None
+)
+
+
 def _imdecode(buf: bytes | NDArray[np.uint8], flags: int, where: str, fmt: str) -> NDArray[Any]:
     arr = np.frombuffer(buf, dtype=np.uint8)
     img = cv2.imdecode(arr, flags) if arr.size else None
@@ -150,7 +161,10 @@ def decode_color(msg: Any, where: str) -> NDArray[np.uint8]:
     """
     if is_compressed(msg):
         fmt = str(msg.format)
-        img = _imdecode(_buffer(msg), cv2.IMREAD_COLOR, where, fmt)
+        if _IMREAD_RGB is not None:
+            return _imdecode(_buffer(msg), _IMREAD_RGB, where, fmt)
+        flags = cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION
+        img = _imdecode(_buffer(msg), flags, where, fmt)
         # OpenCV decodes to BGR whatever the ROS format string says about the source.
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     enc = image_encoding(msg)

@@ -1,11 +1,16 @@
-"""The RGB-D frame value types every reader yields and every later stage consumes."""
+"""The RGB-D frame value types every reader yields and every later stage consumes.
+
+These are the only camera-intrinsics and RGB-D frame types of the package: the readers, the
+MCAP writer, the simulator (whose frames extend :class:`RgbdFrame` with ground truth) and the
+control sources all use them.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from tcmap_cli.errors import InputError
 
@@ -46,6 +51,12 @@ class CameraIntrinsics:
         return np.array(
             [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
         )
+
+    def project(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Pixel coordinates (M, 2) float64 (u right, v down) of camera-frame points (M, 3) m."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        z = p[:, 2]
+        return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
 
     def with_size(self, width: int, height: int) -> CameraIntrinsics:
         """Return the same intrinsics declared for another image size (no rescaling)."""

@@ -6,8 +6,7 @@ colour, ``sensor_msgs/msg/Image`` depth aligned to colour (16UC1 millimetres, 0 
 Header stamps are the frame stamps; the MCAP log time is the same instant in nanoseconds. The file
 is written to a temporary path and renamed when complete (:func:`tcmap_cli.io.atomic.atomic_path`).
 
-Frames are duck-typed (:class:`RgbdFrameLike`), so ``tcmap_cli.io.frames.RgbdFrame`` and the
-simulator's frames are both accepted.
+Frames are :class:`tcmap_cli.io.frames.RgbdFrame` values (the simulator's frames extend it).
 """
 
 from __future__ import annotations
@@ -15,20 +14,18 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import RecordingError
 from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.frames import RgbdFrame
 
 __all__ = [
     "DEFAULT_COLOR_TOPIC",
     "DEFAULT_DEPTH_TOPIC",
     "DEFAULT_INFO_TOPIC",
-    "CameraIntrinsicsLike",
-    "RgbdFrameLike",
     "write_rgbd_mcap",
 ]
 
@@ -84,32 +81,6 @@ bool do_rectify
 )
 
 
-class CameraIntrinsicsLike(Protocol):
-    """Pinhole intrinsics: focal lengths and principal point in pixels, image size."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-
-class RgbdFrameLike(Protocol):
-    """What the writer reads from a frame (``tcmap_cli.io.frames.RgbdFrame`` has all of it).
-
-    ``stamp`` float seconds; ``color`` (H, W, 3) uint8 RGB; ``depth`` (H, W) float metres, NaN
-    (or ≤ 0) = invalid, aligned to colour; ``frame_id`` the optical frame's name.
-    """
-
-    index: int
-    stamp: float
-    color: NDArray[np.uint8]
-    depth: NDArray[np.floating]
-    intrinsics: CameraIntrinsicsLike
-    frame_id: str
-
-
 def _stamp(stamp: float) -> tuple[dict[str, int], int]:
     # Split first: stamp * 1e9 would lose ~100 ns at today's epoch (2^53 ns ≈ 104 days).
     sec = int(np.floor(stamp))
@@ -128,7 +99,7 @@ def _depth_payload(depth: NDArray[np.floating], encoding: str) -> tuple[bytes, i
     return f32.tobytes(), 4 * d.shape[1]
 
 
-def _check_frame(path: Path, k: int, frame: RgbdFrameLike, last_stamp: float | None) -> None:
+def _check_frame(path: Path, k: int, frame: RgbdFrame, last_stamp: float | None) -> None:
     try:
         color, depth, intr = frame.color, frame.depth, frame.intrinsics
         w, h, stamp = int(intr.width), int(intr.height), float(frame.stamp)
@@ -153,7 +124,7 @@ def _check_frame(path: Path, k: int, frame: RgbdFrameLike, last_stamp: float | N
 
 def write_rgbd_mcap(
     path: str | os.PathLike[str],
-    frames: Iterable[RgbdFrameLike],
+    frames: Iterable[RgbdFrame],
     *,
     color_topic: str = DEFAULT_COLOR_TOPIC,
     depth_topic: str = DEFAULT_DEPTH_TOPIC,
@@ -167,7 +138,7 @@ def write_rgbd_mcap(
     Parameters
     ----------
     path : output ``.mcap`` path (written atomically).
-    frames : iterable of RgbdFrameLike
+    frames : iterable of RgbdFrame
         Frames with strictly increasing stamps, all of the same size.
     color_topic, depth_topic, info_topic : str
         Topic names; RealSense ROS 2 wrapper defaults.

@@ -1,19 +1,17 @@
 """Pinhole camera model and placement for the simulator.
 
 The simulator's intrinsics mimic an Intel RealSense D415 colour stream (to which the depth is
-aligned). :class:`PinholeCamera` has the same attribute names as
-``tcmap_cli.io.frames.CameraIntrinsics`` (``fx, fy, cx, cy, width, height``) so that frames built
-from it can be written by :mod:`tcmap_cli.io.ros2_mcap_writer` and read back unchanged.
+aligned). They are a :class:`tcmap_cli.io.frames.CameraIntrinsics` (``PinholeCamera`` is the same
+class), so simulated frames are written and read back with the package's one intrinsics type.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tcmap_cli.errors import SimulationError
+from tcmap_cli.io.frames import CameraIntrinsics
 
 __all__ = ["D415_MODES", "PinholeCamera", "d415_camera", "look_at"]
 
@@ -30,51 +28,23 @@ D415_MODES: dict[tuple[int, int], float] = {
 }
 
 
-@dataclass(frozen=True)
-class PinholeCamera:
-    """Pinhole intrinsics without distortion.
+#: The simulator's camera model is the package's one intrinsics type (pinhole, no distortion).
+PinholeCamera = CameraIntrinsics
 
-    Attributes
-    ----------
-    fx, fy : float, pixels
-        Focal lengths.
-    cx, cy : float, pixels
-        Principal point (pixel centres at integer coordinates, origin top-left).
-    width, height : int, pixels
-        Image size.
+
+def d415_camera(width: int = 640, height: int = 480) -> CameraIntrinsics:
+    """D415-like colour intrinsics for an image size (a known mode, else scaled from 640×480).
+
+    Raises
+    ------
+    SimulationError
+        If the image is smaller than 8×8 pixels.
     """
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    def __post_init__(self) -> None:
-        if not (self.fx > 0 and self.fy > 0):
-            msg = f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}"
-            raise SimulationError(msg)
-        if self.width < 8 or self.height < 8:
-            msg = f"image size {self.width}x{self.height} is too small (at least 8x8)"
-            raise SimulationError(msg)
-
-    @property
-    def matrix(self) -> NDArray[np.float64]:
-        """(3, 3) float64: the intrinsic matrix K."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    def project(self, points: ArrayLike) -> NDArray[np.float64]:
-        """Pixel coordinates (M, 2) float64 (u right, v down) of camera-frame points (M, 3) m."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        z = p[:, 2]
-        return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
-
-
-def d415_camera(width: int = 640, height: int = 480) -> PinholeCamera:
-    """D415-like colour intrinsics for an image size (a known mode, else scaled from 640×480)."""
+    if width < 8 or height < 8:
+        msg = f"image size {width}x{height} is too small (at least 8x8)"
+        raise SimulationError(msg)
     f = D415_MODES.get((width, height), 615.0 * width / 640.0)
-    return PinholeCamera(f, f, (width - 1) / 2.0, (height - 1) / 2.0, int(width), int(height))
+    return CameraIntrinsics(f, f, (width - 1) / 2.0, (height - 1) / 2.0, int(width), int(height))
 
 
 def look_at(

@@ -23,8 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import SimulationError
+from tcmap_cli.io.frames import CameraIntrinsics
 from tcmap_cli.mesh import Mesh
-from tcmap_cli.sim.camera import PinholeCamera
 
 __all__ = ["RenderOptions", "Renderer", "Rendering", "corner_normals"]
 
@@ -149,14 +149,14 @@ class Renderer:
 
     Parameters
     ----------
-    camera : PinholeCamera
+    camera : CameraIntrinsics
     camera_pose : (4, 4) float64, camera-to-world (optical frame: x right, y down, z forward)
     options : RenderOptions
     """
 
     def __init__(
         self,
-        camera: PinholeCamera,
+        camera: CameraIntrinsics,
         camera_pose: NDArray[np.float64],
         options: RenderOptions | None = None,
     ) -> None:

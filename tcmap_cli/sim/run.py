@@ -17,9 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import SimulationError
+from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.sim.arap import ArapModel
-from tcmap_cli.sim.camera import PinholeCamera, d415_camera
+from tcmap_cli.sim.camera import d415_camera
 from tcmap_cli.sim.render import Renderer, RenderOptions
 from tcmap_cli.sim.scenario import Scenario
 
@@ -69,32 +70,22 @@ GROUNDTRUTH_ARRAYS: dict[str, str] = {
 }
 
 
-@dataclass(frozen=True)
-class SimFrame:
-    """One simulated RGB-D frame with its ground truth (has the ``RgbdFrame`` attributes).
+@dataclass(frozen=True, eq=False)
+class SimFrame(RgbdFrame):
+    """One simulated RGB-D frame: an :class:`~tcmap_cli.io.frames.RgbdFrame` plus ground truth.
 
     Attributes
     ----------
-    index : int
-    stamp : float, seconds
-    color : (H, W, 3) uint8 RGB
-    depth : (H, W) float32 metres, NaN = invalid, aligned to colour
-    intrinsics : PinholeCamera
-    frame_id : str
+    index, stamp, color, depth, intrinsics, frame_id : as :class:`RgbdFrame` (depth float32
+        metres, NaN = invalid, aligned to colour; stamp seconds).
     mask : (H, W) bool, object pixels
     vertices : (n, 3) float64 metres, camera optical frame: the true object shape
     transforms : (G, 4, 4) float64, world frame: gripper motions from rest
     """
 
-    index: int
-    stamp: float
-    color: NDArray[np.uint8]
-    depth: NDArray[np.float32]
-    intrinsics: PinholeCamera
-    frame_id: str
-    mask: NDArray[np.bool_] = field(repr=False)
-    vertices: NDArray[np.float64] = field(repr=False)
-    transforms: NDArray[np.float64] = field(repr=False)
+    mask: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), bool), repr=False)
+    vertices: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
+    transforms: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4, 4)), repr=False)
 
 
 @dataclass(frozen=True)
@@ -169,7 +160,7 @@ def scenario_target(scenario: Scenario, *, max_iter: int = 10) -> NDArray[np.flo
 
 def simulate(
     scenario: Scenario,
-    camera: PinholeCamera | None = None,
+    camera: CameraIntrinsics | None = None,
     options: RenderOptions | None = None,
     *,
     seed: int = 0,
@@ -210,7 +201,7 @@ def simulate(
 def write_simulation(
     out_dir: str | os.PathLike[str],
     scenario: Scenario,
-    camera: PinholeCamera | None = None,
+    camera: CameraIntrinsics | None = None,
     options: RenderOptions | None = None,
     *,
     seed: int = 0,

@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from tcmap_cli.errors import SimulationError
+from tcmap_cli.errors import InputError, SimulationError
+from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.sim import (
     PinholeCamera,
@@ -140,10 +141,11 @@ def test_corner_normals_smooth_on_a_sheet_sharp_on_a_box():
 
 
 def test_bad_camera_and_options():
-    with pytest.raises(SimulationError, match="focal lengths"):
+    with pytest.raises(InputError, match="invalid intrinsics fx=0"):
         PinholeCamera(0, 1, 0, 0, 10, 10)
     with pytest.raises(SimulationError, match="too small"):
-        PinholeCamera(1, 1, 0, 0, 4, 4)
+        d415_camera(4, 4)
+    assert PinholeCamera is CameraIntrinsics  # one intrinsics type for the whole package
     with pytest.raises(SimulationError, match="noise must be"):
         RenderOptions(noise=-1)
     with pytest.raises(SimulationError, match="camera_pose"):
@@ -178,3 +180,11 @@ def test_props_have_their_own_colour_and_light_intensity_scales_the_diffuse_term
         RenderOptions(ambient=1.5)
     with pytest.raises(SimulationError, match="light_dir"):
         RenderOptions(light_dir=(0, 0, 0))
+
+
+def test_simulated_frames_are_rgbd_frames():
+    from tcmap_cli.sim import simulate
+
+    f = next(simulate(load_scenario("hat-lift"), CAM, RenderOptions(noise=0.0), frames=2))
+    assert isinstance(f, RgbdFrame) and isinstance(f.intrinsics, CameraIntrinsics)
+    assert f.mask.shape == (CAM.height, CAM.width) and f.width == CAM.width

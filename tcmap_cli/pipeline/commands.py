@@ -133,7 +133,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            *PLOTS)  # fmt: skip
+            "video.mp4", *PLOTS)  # fmt: skip
 
 
 def _claim_output(
@@ -225,8 +225,11 @@ def map_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    prefetch: int = RunOptions.prefetch,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
+
+    ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
 
     Returns
     -------
@@ -254,7 +257,9 @@ def map_recording(
             target,
             {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
             inputs.mapper,
-            run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
+            run_options=RunOptions(
+                inputs={"command": command, "recording": str(rec)}, prefetch=prefetch
+            ),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
         )
@@ -269,8 +274,15 @@ def compare_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    plot_format: str = "png",
 ) -> tuple[Path, dict[str, Any]]:
-    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
+    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``.
+
+    ``plot_format``: png (200 dpi), svg or pdf.
+    """
+    from tcmap_cli.render.plots import plot_names
+
+    plot_names(plot_format)  # a bad format fails before the run, not after it
     with contextlib.ExitStack() as stack:
         rec, out_dir, gt = _prepare(
             inputs, Path(out) if out is not None else None, overwrite, "compare", stack
@@ -288,6 +300,7 @@ def compare_recording(
             run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
+            plot_format=plot_format,
         )
     tc = json.loads((out_dir / "tc" / "summary.json").read_text())
     _require_mapped(rec, out_dir / "tc", tc)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import click
 
+from tcmap_cli.cli.info import seg_options, segment_options_from
 from tcmap_cli.cli.options import output_option, overwrite_option
 
 __all__ = ["control"]
@@ -44,10 +46,11 @@ __all__ = ["control"]
     "--print-example-config", is_flag=True,
     help="Print a documented example irb120.yaml and exit.",
 )  # fmt: skip
+@seg_options
 def control(
     robots_yaml: Path | None, target: Path | None, sim: str | None, camera: str | None,
     replay: Path | None, out_dir: Path, overwrite: bool, max_iterations: int | None,
-    motion_time_scale: float, print_example_config: bool,
+    motion_time_scale: float, print_example_config: bool, **seg_kw: Any,
 ) -> None:  # fmt: skip
     """Deform the object into the target shape with the robots, closed loop.
 
@@ -57,6 +60,8 @@ def control(
     refusal or divergence stopped the run (the robots get no further motion), 130 on Ctrl-C.
 
     `tcmap control --robots irb120.yaml` alone runs what the yaml names (camera:, scenario:).
+    The object colour is chosen on the first frame and kept (or --color; --tolerance and
+    --depth-range as in `tcmap ingest`); the options given here override the yaml's perception:.
     """
     from tcmap_cli.control.config import example_config_text, load_config
     from tcmap_cli.control.law import StopReason
@@ -72,11 +77,13 @@ def control(
         raise InputError(msg)
     config = with_max_iterations(load_config(robots_yaml), max_iterations)
     source = resolve_source(config, sim=sim, camera=camera, replay=replay)
+    seg = _segment_options(config.perception, seg_kw)
     inputs = [robots_yaml, target, replay, config.target]
     with claim_folder(out_dir, overwrite=overwrite, inputs=inputs):
         result = run_session(
-            config, source, out_dir, target=target, motion_time_scale=motion_time_scale
-        )
+            config, source, out_dir, target=target, motion_time_scale=motion_time_scale,
+            segment_options=seg,
+        )  # fmt: skip
     click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
     if result.reason is StopReason.INTERRUPTED:
         click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)
@@ -84,3 +91,23 @@ def control(
     if result.reason in (StopReason.FAULT, StopReason.REFUSED, StopReason.DIVERGED):
         msg = f"control stopped ({result.reason.value}): {result.message or 'see ' + str(out_dir)}"
         raise ControlError(msg)
+
+
+def _segment_options(from_yaml: Any, kw: dict[str, Any]) -> Any:
+    """The yaml's ``perception:`` with the options given on the command line in its place."""
+    import dataclasses
+
+    ctx = click.get_current_context()
+    given = {
+        name: ctx.get_parameter_source(name) is not click.core.ParameterSource.DEFAULT
+        for name in ("color", "tolerance", "depth_range")
+    }
+    cli = segment_options_from(dict(kw))
+    changes: dict[str, Any] = {}
+    if given["color"]:
+        changes["color_lab"] = cli.color_lab
+    if given["tolerance"]:
+        changes["tolerance"] = cli.tolerance
+    if given["depth_range"]:
+        changes["depth_range"] = cli.depth_range
+    return dataclasses.replace(from_yaml, **changes)

@@ -1,7 +1,8 @@
 """``irb120.yaml``: the robots, their safety limits and the control options, validated.
 
 The robot side (``robots``, ``safety``) is :mod:`tcmap_cli.robot.config`; this module adds the
-control options (``control``) and the shape source (``camera``, ``scenario``, ``target``).
+control options (``control``), the shape source (``camera``, ``scenario``, ``target``) and the
+perception options (``perception``: ``color``, ``tolerance``, ``depth_range``).
 Every value is checked when the file is loaded, with an error that names the file and the key;
 unknown keys are errors too. The schema is documented in ``example_irb120.yaml``
 (``tcmap control --print-example-config``).
@@ -16,7 +17,8 @@ from typing import Any
 
 import yaml
 
-from tcmap_cli.errors import ConfigError
+from tcmap_cli.errors import ConfigError, InputError
+from tcmap_cli.perception.segmentation import SegmentOptions, parse_color
 from tcmap_cli.robot.config import CellConfig, ConfigNode, is_loopback, parse_cell
 from tcmap_cli.robot.pose import IncrementFrame
 
@@ -64,6 +66,32 @@ class ControlConfig(CellConfig):
     target: Path | None = None
     camera: CameraConfig | None = None
     scenario: str | None = None
+    perception: SegmentOptions = field(default_factory=SegmentOptions)
+
+
+def _perception(cn: ConfigNode) -> SegmentOptions:
+    """``perception: {color: '#RRGGBB' | 'L,a,b', tolerance: ΔE, depth_range: [near, far]}``."""
+    color = _color(cn) if cn.has("color") else None
+    tolerance = cn.num("tolerance", 30.0, gt=0)
+    depth_range = None
+    if cn.has("depth_range"):
+        near, far = cn.vec("depth_range", 2)
+        if not 0 <= near < far:
+            raise cn.err("depth_range", f"need 0 <= near < far (metres), got [{near:g}, {far:g}]")
+        depth_range = (float(near), float(far))
+    cn.done()
+    return SegmentOptions(color_lab=color, tolerance=tolerance, depth_range=depth_range)
+
+
+def _color(cn: ConfigNode) -> tuple[float, float, float]:
+    """The ``color`` key as CIELAB (``'#RRGGBB'`` or ``'L,a,b'``), with the file in errors."""
+    text = cn.string("color")
+    try:
+        return parse_color(text)
+    except InputError as err:
+        raise cn.err(
+            "color", f"expected '#RRGGBB' or 'L,a,b' with 0 <= L <= 100, got {text!r}"
+        ) from err
 
 
 def _options(cn: ConfigNode) -> ControlOptions:
@@ -95,6 +123,7 @@ def parse_config(data: Any, path: str | Path = "<config>") -> ControlConfig:
     top = ConfigNode(path, "", data)
     robots, safety = parse_cell(top)
     opts = _options(top.child("control", {}))
+    perception = _perception(top.child("perception", {}))
     base = path.parent
     target = Path(top.string("target")) if top.has("target") else None
     camera = None
@@ -120,6 +149,7 @@ def parse_config(data: Any, path: str | Path = "<config>") -> ControlConfig:
     return ControlConfig(
         path=path, robots=robots, safety=safety, control=opts,
         target=(base / target) if target is not None else None, camera=camera, scenario=scenario,
+        perception=perception,
     )  # fmt: skip
 
 

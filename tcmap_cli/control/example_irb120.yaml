@@ -70,3 +70,7 @@ control:                         # paper section IV-A
 camera: sim                      # sim | realsense | {replay: recording.mcap}
 scenario: linear                 # simulation scenario (`linear`: built-in synthetic object)
 # target: target.ply             # target shape (mesh); relative to this file
+# perception:                    # object segmentation (command line: --color, --tolerance, ...)
+#   color: "#eb5014"             # object colour '#RRGGBB' or 'L,a,b'; default: chosen on frame 0
+#   tolerance: 30                # largest CIELAB distance ΔE from the object colour
+#   depth_range: [0.2, 1.5]      # metres; pixels outside are not the object

@@ -109,23 +109,28 @@ def open_sim_source(
 
 
 def _pipeline_source(
-    frames: Callable[[], Iterator[object]], target: Path | None, what: str
+    frames: Callable[[], Iterator[object]],
+    target: Path | None,
+    what: str,
+    segment_options: Any = None,
 ) -> ShapeSource:
     """Perception + time-consistent mapper over frames.
 
-    ``frames`` is only called once the target is known to be there.
+    One :class:`~tcmap_cli.perception.Perceiver` perceives every frame, so the object colour
+    chosen (or checked) on the first frame is kept for the whole run. ``frames`` is only
+    called once the target is known to be there.
     """
     from tcmap_cli.io import load_mesh
     from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
-    from tcmap_cli.perception import MeshOptions, SegmentOptions, perceive
+    from tcmap_cli.perception import MeshOptions, Perceiver
 
     if target is None:
         msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
         raise ConfigError(msg)
     opts = MapperOptions()
     mapper = TimeConsistentMapper(TargetModel.from_mesh(load_mesh(target), opts), opts)
-    seg, mesh_opts = SegmentOptions(), MeshOptions()
-    return PipelineShapeSource(frames(), lambda f: perceive(f, seg, mesh_opts).mesh, mapper)
+    perceiver = Perceiver(segment_options, MeshOptions(), where=what)
+    return PipelineShapeSource(frames(), lambda f: perceiver.perceive(f).mesh, mapper)
 
 
 def _recording_frames(path: Path) -> Iterator[object]:
@@ -143,8 +148,12 @@ def run_session(
     motion_time_scale: float = 0.0,
     stop: threading.Event | None = None,
     faults: Mapping[str, Sequence[Fault]] | None = None,
+    segment_options: Any = None,
 ) -> RunResult:
     """Run ``tcmap control`` once; logs and plots go to ``out_dir``.
+
+    ``segment_options``: the perception's ``SegmentOptions`` (``--color``, ``--tolerance``,
+    ``--depth-range``); default the yaml's ``perception:`` section.
 
     ``target``: the target mesh; default the yaml's ``target:``, except for a ``--sim``
     scenario other than the yaml's ``scenario:``, which uses its own target.
@@ -155,6 +164,7 @@ def run_session(
     raises only for set-up problems (ConfigError, or RobotLinkError/ControlError while
     connecting, before any motion).
     """
+    seg = segment_options if segment_options is not None else config.perception
     if target is None and config.target is not None:
         if source.kind == "sim" and source.scenario != config.scenario:
             # the yaml's target belongs to the yaml's scenario (or camera), not to this one
@@ -177,18 +187,22 @@ def run_session(
                 return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
 
             assert source.scenario is not None
-            kwargs: dict[str, object] = {"seed": config.control.seed, "log_dir": out_dir}
+            kwargs: dict[str, object] = {
+                "seed": config.control.seed,
+                "log_dir": out_dir,
+                "segment_options": seg,
+            }
             if target is not None:
                 kwargs["target"] = target
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)
             config = bound
         elif source.kind == "realsense":
             frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
-            shape = _pipeline_source(lambda: frames, target, "--camera realsense")
+            shape = _pipeline_source(lambda: frames, target, "--camera realsense", seg)
         elif source.kind == "replay":
             recording = source.recording
             assert recording is not None
-            shape = _pipeline_source(lambda: _recording_frames(recording), target, "--replay")
+            shape = _pipeline_source(lambda: _recording_frames(recording), target, "--replay", seg)
         else:
             msg = f"unknown shape source {source.kind!r}"
             raise ConfigError(msg)

@@ -6,8 +6,8 @@ Each :meth:`SimShapeSource.observe`:
    scenario's gripper handles rigidly by each TCP's motion since home (:mod:`.handles`);
 2. solves ARAP, warm-started from the previous state (``tcmap_cli.sim.arap``);
 3. renders an RGB-D frame with the simulator's camera and sensor noise (``tcmap_cli.sim.render``);
-4. segments and meshes it (``tcmap_cli.perception.perceive``; the object colour is the one
-   chosen automatically on the first frame, then fixed);
+4. segments and meshes it with one ``tcmap_cli.perception.Perceiver`` (the object colour is
+   chosen, or checked, on the first frame, then fixed);
 5. maps the mesh to the target with the time-consistent mapper (``tcmap_cli.mapping``) and
    returns its tracked points X(k) and shape error e(k) (camera optical frame, metres).
 
@@ -24,7 +24,6 @@ vertices (the oracle's measure; only when the target is the simulated mesh), is 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import time
@@ -87,8 +86,8 @@ class SimShapeSource:
         log_dir: str | Path | None = None,
     ) -> None:
         from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
-        from tcmap_cli.perception import MeshOptions, SegmentOptions
-        from tcmap_cli.sim import ArapModel, Renderer, d415_camera
+        from tcmap_cli.perception import MeshOptions, Perceiver, SegmentOptions
+        from tcmap_cli.sim import ArapModel, Renderer, RenderOptions, d415_camera
 
         if retries < 0:
             msg = f"retries must be ≥ 0, got {retries}"
@@ -98,7 +97,11 @@ class SimShapeSource:
         self._poses = poses
         self.camera = d415_camera(*resolution)
         self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
-        self.renderer = Renderer(self.camera, self.camera_pose, render_options)
+        # the scenario's table/object colours and light, and its static distractors, as in
+        # `tcmap simulate`
+        look = scenario.look.apply(render_options or RenderOptions())
+        self.renderer = Renderer(self.camera, self.camera_pose, look)
+        self._props = [(d.mesh(), d.rgb) for d in scenario.distractors]
         # the model keeps the scenario's gripper order (as tcmap simulate), so that the default
         # target is exactly the simulator's target.ply
         self.model = ArapModel(
@@ -118,6 +121,7 @@ class SimShapeSource:
         )
         self.segment_options = segment_options or SegmentOptions()
         self.mesh_options = mesh_options or MeshOptions()
+        self.perceiver = Perceiver(self.segment_options, self.mesh_options, where="--sim")
         self.seed = int(seed)
         self.retries = int(retries)
         g = len(scenario.grippers)
@@ -144,7 +148,8 @@ class SimShapeSource:
             o.mesh(self._prev_t[names.index(o.attach)] if o.attach else None)
             for o in self.scenario.occluders
         ]
-        img = self.renderer.render(mesh, occ, np.random.default_rng([self.seed, self._k, attempt]))
+        rng = np.random.default_rng([self.seed, self._k, attempt])
+        img = self.renderer.render(mesh, occ, rng, self._props)
         c = self.camera
         return RgbdFrame(
             index=self._k, stamp=time.time(), color=img.color, depth=img.depth,
@@ -162,8 +167,6 @@ class SimShapeSource:
         SimulationError
             When ARAP fails.
         """
-        from tcmap_cli.perception import perceive
-
         t0 = time.perf_counter()
         t = self.handles.to_scenario_order(self.handles.transforms(self._poses()))
         self._current = self.model.solve(t, self._current, self._prev_t)
@@ -176,7 +179,7 @@ class SimShapeSource:
             t2 = time.perf_counter()
             timings["render"] += 1000 * (t2 - t1)
             try:
-                seen = perceive(frame, self.segment_options, self.mesh_options)
+                seen = self.perceiver.perceive(frame)
             except FrameSkipped as err:
                 timings["perceive"] += 1000 * (time.perf_counter() - t2)
                 last = err
@@ -184,10 +187,6 @@ class SimShapeSource:
                 continue
             t3 = time.perf_counter()
             timings["perceive"] += 1000 * (t3 - t2)
-            if self.segment_options.color_lab is None:  # fix the colour after the first frame
-                self.segment_options = dataclasses.replace(
-                    self.segment_options, color_lab=seen.color_lab
-                )
             try:
                 result = self.mapper.step(seen.mesh)
             except (MappingError, SpectralError) as err:  # mapper state unchanged

@@ -96,29 +96,29 @@ def test_given_target_mesh_and_gripper_count_check(config, scenario, tmp_path):
 
 
 def test_unusable_frames_are_rendered_again_then_reported(config, scenario, monkeypatch):
-    import tcmap_cli.perception as perception
+    from tcmap_cli.perception import Perceiver
 
-    real = perception.perceive
+    real = Perceiver.perceive
     calls = {"n": 0}
 
-    def flaky(frame, seg, mesh_opts):
+    def flaky(self, frame):
         calls["n"] += 1
         if calls["n"] == 1:
             raise FrameSkipped("empty mask")
-        return real(frame, seg, mesh_opts)
+        return real(self, frame)
 
-    monkeypatch.setattr(perception, "perceive", flaky)
+    monkeypatch.setattr(Perceiver, "perceive", flaky)
     src = SimShapeSource(scenario, config.robots, at_home(config)[1], retries=2)
     obs = src.observe()  # the first render is skipped, the second one is mapped
     assert src.n_retried == 1 and obs.points.shape[1] == 3
 
-    def never(frame, seg, mesh_opts):
+    def never(self, frame):
         raise FrameSkipped("too few points")
 
-    monkeypatch.setattr(perception, "perceive", never)
+    monkeypatch.setattr(Perceiver, "perceive", never)
     with pytest.raises(FrameSkipped, match=r"frame 1: 3 renders failed \(last: too few points\)"):
         src.observe()
-    monkeypatch.setattr(perception, "perceive", real)
+    monkeypatch.setattr(Perceiver, "perceive", real)
 
     def unmappable(mesh):
         raise MappingError("frame too small for I_max")
@@ -243,18 +243,18 @@ def test_link_failure_mid_run_stops_all_motion(config, tmp_path):
 
 
 def test_perception_failure_mid_run_stops_all_motion(config, tmp_path, monkeypatch):
-    import tcmap_cli.perception as perception
+    from tcmap_cli.perception import Perceiver
 
-    real = perception.perceive
+    real = Perceiver.perceive
     calls = {"n": 0}
 
-    def dies(frame, seg, mesh_opts):  # the camera goes blind after 8 frames
+    def dies(self, frame):  # the camera goes blind after 8 frames
         calls["n"] += 1
         if calls["n"] > 8:
             raise FrameSkipped("no object-coloured pixels")
-        return real(frame, seg, mesh_opts)
+        return real(self, frame)
 
-    monkeypatch.setattr(perception, "perceive", dies)
+    monkeypatch.setattr(Perceiver, "perceive", dies)
     cfg = dataclasses.replace(config, control=dataclasses.replace(config.control, seed=1))
     out = tmp_path / "run"
     result = run_session(cfg, resolve_source(cfg), out)

@@ -1,0 +1,111 @@
+"""Perception in the control loop: one Perceiver per source, options from the yaml or the CLI."""
+
+from __future__ import annotations
+
+import types
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from tcmap_cli.cli.main import cli
+from tcmap_cli.control.config import example_config_text, load_config, parse_config
+from tcmap_cli.control.law import StopReason
+from tcmap_cli.errors import ConfigError
+from tcmap_cli.perception import SegmentOptions, parse_color
+from tests.perception.scenes import SCENES, first_frame, simulated_scene
+
+
+def test_replay_source_keeps_the_colour_of_its_first_frame(tmp_path_factory):
+    from tcmap_cli.control.session import _pipeline_source
+
+    folder = simulated_scene("green-sheet", tmp_path_factory.getbasetemp())
+    f0, truth = first_frame(folder)
+    # Frame 1: the orange sheet turned blue, the only saturated object in view. A source that
+    # chose the colour again would now take the blue sheet; the replay keeps orange and skips.
+    blue = f0.color.copy()
+    blue[truth] = (40, 90, 200)
+    frames = [f0, replace(f0, index=1, stamp=f0.stamp + 0.1, color=blue),
+              replace(f0, index=2, stamp=f0.stamp + 0.2)]  # fmt: skip
+    shape = _pipeline_source(lambda: iter(frames), folder / "target.ply", "--replay test")
+    first = shape.observe()
+    second = shape.observe()  # frame 1 skipped (no orange pixel), frame 2 mapped
+    assert first.stamp == pytest.approx(f0.stamp)
+    assert second.stamp == pytest.approx(frames[2].stamp)
+    assert first.points.shape == second.points.shape
+
+
+def _yaml(tmp_path, **top):
+    data = yaml.safe_load(example_config_text())
+    data.update(top)
+    path = tmp_path / "irb120.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_perception_section_of_the_yaml(tmp_path):
+    cfg = load_config(_yaml(tmp_path))
+    assert cfg.perception == SegmentOptions()  # absent: choose the colour automatically
+    section = {"color": "#eb5014", "tolerance": 25, "depth_range": [0.2, 1.5]}
+    cfg = load_config(_yaml(tmp_path, perception=section))
+    assert cfg.perception.color_lab == parse_color("#eb5014")
+    assert (cfg.perception.tolerance, cfg.perception.depth_range) == (25.0, (0.2, 1.5))
+    base = yaml.safe_load(example_config_text())
+    for bad, match in [
+        ({"color": "orange"}, r"perception\.color: expected '#RRGGBB' or 'L,a,b'"),
+        ({"tolerance": 0}, r"perception\.tolerance: must be > 0"),
+        ({"depth_range": [1.0, 0.5]}, r"perception\.depth_range: need 0 <= near < far"),
+        ({"colour": "#eb5014"}, r"perception.*colour"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            parse_config({**base, "perception": bad}, tmp_path / "x.yaml")
+
+
+def test_control_options_override_the_yaml(tmp_path, monkeypatch):
+    import tcmap_cli.control.session as session
+
+    seen = {}
+
+    def fake_run(config, source, out_dir, **kw):
+        seen.update(kw)
+        return types.SimpleNamespace(summary=dict, reason=StopReason.MAX_ITERATIONS, message="")
+
+    monkeypatch.setattr(session, "run_session", fake_run)
+    path = _yaml(tmp_path, perception={"color": "#eb5014", "tolerance": 25})
+    run = CliRunner().invoke
+    r = run(cli, ["control", "--robots", str(path), "-o", str(tmp_path / "a")])
+    assert r.exit_code == 0, r.output
+    assert seen["segment_options"].color_lab == parse_color("#eb5014")
+    assert seen["segment_options"].tolerance == 25.0
+    r = run(cli, ["control", "--robots", str(path), "-o", str(tmp_path / "b"),
+                  "--color", "#2050c0", "--depth-range", "0.3,1.2"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    opts = seen["segment_options"]
+    assert opts.color_lab == parse_color("#2050c0") and opts.depth_range == (0.3, 1.2)
+    assert opts.tolerance == 25.0  # not given: the yaml's
+    r = run(cli, ["control", "--robots", str(path), "-o", str(tmp_path / "c"), "--color", "red"])
+    assert r.exit_code == 2 and "--color 'red': expected '#RRGGBB'" in r.stderr
+
+
+def test_sim_source_renders_the_scenario_look_and_keeps_its_colour(tmp_path):
+    from tcmap_cli.control.sim_source import SimShapeSource
+    from tcmap_cli.sim import parse_scenario
+
+    spec = {**SCENES["green-beam-distractor"], "name": "beam"}
+    cfg = load_config(_yaml(tmp_path))
+    home = {r.name: r.home for r in cfg.robots}
+    src = SimShapeSource(
+        parse_scenario(spec), cfg.robots, lambda: dict(home), resolution=(320, 240)
+    )
+    frame = src._frame(0)
+    lab = src.perceiver.segment(frame)  # chooses on this frame
+    assert lab.any()
+    # Green felt and the blue box are rendered (the look of the scenario, as tcmap simulate).
+    green = np.median(frame.color[0:20, 0:20].reshape(-1, 3), axis=0)
+    assert green[1] > green[0] + 20 and green[1] > green[2] + 10
+    assert src.perceiver.choice.chosen.color_hex == src.perceiver.describe()["color_hex"]
+    chosen = src.perceiver.color_lab
+    src.perceiver.segment(src._frame(1))
+    assert src.perceiver.color_lab == chosen

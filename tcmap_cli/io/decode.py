@@ -125,10 +125,11 @@ def _raw_pixels(msg: Any, where: str, bytes_per_px: int) -> tuple[NDArray[np.uin
     return data[: step * height].reshape(height, step)[:, :row], height, width
 
 
-#: JPEG flags: camera frames carry no EXIF orientation, and looking for one is most of
-#: OpenCV's decode time (640×480 JPEG, interleaved medians on this machine: 5.7 ms with
-#: IMREAD_COLOR, 1.5 ms with IMREAD_IGNORE_ORIENTATION; simplejpeg 1.3 ms, not worth a
-#: dependency). OpenCV ≥ 4.11 also decodes straight to RGB.
+#: JPEG flags: decode straight to RGB where OpenCV can (≥ 4.11); camera frames carry no EXIF
+#: orientation, so none is looked for. Decoding is codec-bound either way (≈ 1.3 ms for a
+#: 640×480 JPEG, ≈ 4 ms for a 16-bit depth PNG, CPU time on this machine; simplejpeg was
+#: ≈ 0.2 ms faster on the JPEG, pyspng, imagecodecs and Pillow within 5 % on the PNG: no extra
+#: dependency is worth it).
 _IMREAD_RGB: int | None = (
     cv2.IMREAD_COLOR_RGB | cv2.IMREAD_IGNORE_ORIENTATION
     if hasattr(cv2, "IMREAD_COLOR_RGB")

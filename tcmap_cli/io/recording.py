@@ -7,8 +7,6 @@ memory stays flat in the recording length.
 
 from __future__ import annotations
 
-import concurrent.futures
-import functools
 import logging
 import os
 from collections.abc import Iterator, Sequence
@@ -22,7 +20,6 @@ from tcmap_cli.io.decode import (
     frame_id_of,
     image_encoding,
     intrinsics_from_msg,
-    is_compressed,
     stamp_ns,
 )
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
@@ -194,7 +191,8 @@ class Recording:
 
         def build(pair: tuple[int, Any, int, Any]) -> RgbdFrame:
             c_stamp, c_msg, _d_stamp, d_msg = pair
-            color, depth = decode_pair(c_msg, d_msg, where_c, where_d, self.depth_scale)
+            color = decode_color(c_msg, where_c)
+            depth = decode_depth(d_msg, where_d, self.depth_scale)
             h, w = color.shape[:2]
             if depth.shape != (h, w):
                 msg = (
@@ -223,30 +221,6 @@ class Recording:
                 "%.3f s", self.path, stats.pairs, stats.dropped_color, stats.dropped_depth,
                 self.pair_tolerance,
             )  # fmt: skip
-
-
-@functools.cache
-def _decoder_pool() -> concurrent.futures.ThreadPoolExecutor:
-    """One worker thread that decodes compressed depth beside the colour decode.
-
-    OpenCV's decoders release the GIL, so with a free core a JPEG + compressedDepth pair takes
-    the time of the slower of the two instead of their sum.
-    """
-    return concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="tcmap-decode")
-
-
-def decode_pair(
-    c_msg: Any, d_msg: Any, where_c: str, where_d: str, depth_scale: float | None
-) -> tuple[Any, Any]:
-    """Decode a colour and a depth message: (H, W, 3) uint8 RGB, (H, W) float32 metres.
-
-    Compressed depth is decoded on :func:`_decoder_pool`'s thread while the colour decodes.
-    """
-    if is_compressed(d_msg):  # codec-bound: the PNG inflates while the JPEG decodes
-        pending = _decoder_pool().submit(decode_depth, d_msg, where_d, depth_scale)
-        color = decode_color(c_msg, where_c)
-        return color, pending.result()
-    return decode_color(c_msg, where_c), decode_depth(d_msg, where_d, depth_scale)
 
 
 def open_recording(

@@ -11,6 +11,7 @@ import time
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -19,7 +20,7 @@ from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.choice import ObjectChoice, choose_object
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
-from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, segment
+from tcmap_cli.perception.segmentation import Roi, SegmentOptions, lab_to_hex, segment
 
 __all__ = ["Perceived", "Perceiver", "perceive"]
 
@@ -75,6 +76,7 @@ class Perceiver:
         self.where = where
         self.choice: ObjectChoice | None = None
         self.choose_ms = 0.0
+        self._box: tuple[int, int, int, int] | None = None  # last mask's x, y, w, h (pixels)
 
     @property
     def color_lab(self) -> tuple[float, float, float] | None:
@@ -139,7 +141,28 @@ class Perceiver:
             except PerceptionError as err:  # a depth problem: skip, choose on a later frame
                 reason = str(err).removeprefix(f"frame {frame.index}: ")
                 raise FrameSkipped(reason) from err
-        return segment(frame, self.seg_opts)
+        roi = self._roi(frame.height, frame.width)
+        mask = segment(frame, self.seg_opts, roi) if roi is not None else None
+        if mask is None or not _inside(mask, roi):  # lost or left the window: whole image
+            mask = segment(frame, self.seg_opts)
+        x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+        self._box = (x, y, w, h) if w and h else None
+        return mask
+
+    def _roi(self, height: int, width: int) -> Roi | None:
+        """A window around the last mask, ``ROI_MARGIN`` of its size (≥ 24 px) on every side.
+
+        The object moves a little between frames; looking only near where it was saves most of
+        the colour conversion and matching (the mask is the same while the object stays inside
+        the window, which :func:`_inside` checks).
+        """
+        if self._box is None:
+            return None
+        x, y, w, h = self._box
+        m = max(24, int(ROI_MARGIN * max(w, h)))
+        return slice(max(0, y - m), min(height, y + h + m)), slice(
+            max(0, x - m), min(width, x + w + m)
+        )
 
     def perceive(self, frame: RgbdFrame) -> Perceived:
         """Segment and mesh ``frame`` (metres, camera optical frame).
@@ -176,6 +199,28 @@ class Perceiver:
             seg["choice"] = self.choice.as_dict()
             seg["forced"] = bool(self.force and self.choice.problem)
         return seg
+
+
+#: Margin of the segmentation window around the last mask, as a fraction of its larger side.
+ROI_MARGIN = 0.25
+
+
+def _inside(mask: NDArray[np.bool_], roi: Roi | None) -> bool:
+    """True when ``mask`` is non-empty and keeps off the window's edges inside the image."""
+    if roi is None or not mask.any():
+        return False
+    rows, cols = roi
+    h, w = mask.shape
+    edges = []
+    if rows.start > 0:
+        edges.append(mask[rows.start, cols])
+    if rows.stop < h:
+        edges.append(mask[rows.stop - 1, cols])
+    if cols.start > 0:
+        edges.append(mask[rows, cols.start])
+    if cols.stop < w:
+        edges.append(mask[rows, cols.stop - 1])
+    return not any(e.any() for e in edges)
 
 
 def perceive(frame: RgbdFrame, seg_opts: SegmentOptions, mesh_opts: MeshOptions) -> Perceived:

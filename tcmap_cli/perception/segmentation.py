@@ -32,6 +32,7 @@ from tcmap_cli.errors import InputError
 from tcmap_cli.io.frames import RgbdFrame
 
 __all__ = [
+    "Roi",
     "SegmentOptions",
     "color_match",
     "lab_to_hex",
@@ -155,13 +156,18 @@ def _kernel(d: int) -> NDArray[np.uint8]:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
 
 
-def segment(frame: RgbdFrame, opts: SegmentOptions) -> NDArray[np.bool_]:
+#: A region of interest: (row slice, column slice) of the image.
+Roi = tuple[slice, slice]
+
+
+def segment(frame: RgbdFrame, opts: SegmentOptions, roi: Roi | None = None) -> NDArray[np.bool_]:
     """Mask of the object in a frame.
 
     Parameters
     ----------
     frame : RgbdFrame.
     opts : SegmentOptions with ``color_lab`` set (the Perceiver chooses it when not given).
+    roi : (rows, cols) slices, optional; look only there (the mask is all False outside).
 
     Returns
     -------
@@ -176,7 +182,15 @@ def segment(frame: RgbdFrame, opts: SegmentOptions) -> NDArray[np.bool_]:
     if opts.color_lab is None:
         msg = "segment() needs an object colour; Perceiver chooses one automatically"
         raise InputError(msg)
-    return mask_from_match(frame, _lab8(frame.color), opts.color_lab, opts)
+    if roi is None:
+        return mask_from_match(frame, _lab8(frame.color), opts.color_lab, opts)
+    rows, cols = roi
+    out = np.zeros(frame.depth.shape, dtype=bool)
+    out[rows, cols] = _match_mask(
+        _lab8(np.ascontiguousarray(frame.color[rows, cols])), frame.depth[rows, cols],
+        opts.color_lab, opts,
+    )  # fmt: skip
+    return out
 
 
 def mask_from_match(
@@ -190,11 +204,20 @@ def mask_from_match(
     ``lab8`` (H, W, 3) uint8 is OpenCV's Lab conversion of ``frame.color`` (computed once by
     callers that try several colours).
     """
+    return _match_mask(lab8, frame.depth, color_lab, opts)
+
+
+def _match_mask(
+    lab8: NDArray[np.uint8],
+    depth: NDArray[np.float32],
+    color_lab: tuple[float, float, float],
+    opts: SegmentOptions,
+) -> NDArray[np.bool_]:
     raw = color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance)
     if opts.depth_range is not None:
         near, far = opts.depth_range
         with np.errstate(invalid="ignore"):
-            raw &= (frame.depth >= near) & (frame.depth <= far)
+            raw &= (depth >= near) & (depth <= far)
     m = raw.view(np.uint8)
     if opts.open_px > 1:
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _kernel(opts.open_px))

@@ -35,7 +35,6 @@ cv2.setNumThreads(1)
 
 from tcmap_cli.io import open_recording  # noqa: E402
 from tcmap_cli.io.decode import decode_color, decode_depth  # noqa: E402
-from tcmap_cli.io.recording import decode_pair  # noqa: E402
 from tcmap_cli.perception import MeshOptions, Perceiver, SegmentOptions  # noqa: E402
 from tests.io import recwriters as rw  # noqa: E402
 from tests.io.scene import make_frame  # noqa: E402
@@ -76,10 +75,10 @@ def bench_frame(path: Path, repeat: int, label: str) -> None:
         t2 = time.perf_counter()
         t_col.append(t1 - t0)
         t_dep.append(t2 - t1)
-        # ... and the path frames take (Recording.frames): the pair decode (compressed depth on
-        # a worker thread beside the colour), then segment + mesh.
+        # ... and the whole per-frame path: decode, then segment + mesh.
         t0 = time.perf_counter()
-        color, depth = decode_pair(msgs[s.color], msgs[s.depth], "bench", "bench", None)
+        color = decode_color(msgs[s.color], "bench")
+        depth = decode_depth(msgs[s.depth], "bench")
         t1 = time.perf_counter()
         f = type(frame)(0, frame.stamp, color, depth, frame.intrinsics, frame.frame_id)
         p = perceiver.perceive(f)
@@ -92,7 +91,7 @@ def bench_frame(path: Path, repeat: int, label: str) -> None:
     h, w = frame.depth.shape
     print(
         f"{label:<34} {w}x{h}  decode {_median_ms(t_pair):5.2f} (colour "
-        f"{_median_ms(t_col):5.2f}, depth {_median_ms(t_dep):5.2f} one after the other)  "
+        f"{_median_ms(t_col):5.2f}, depth {_median_ms(t_dep):5.2f})  "
         f"segment {_median_ms(t_seg):5.2f}  mesh {_median_ms(t_mesh):5.2f}  total "
         f"{_median_ms(t_all):5.2f} ms (median of {repeat}; {n_vertices} vertices); "
         f"object choice once: {_median_ms(t_choose):5.1f} ms"

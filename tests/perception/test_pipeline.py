@@ -34,3 +34,25 @@ def test_perceive_skips_frames_without_depth():
     with pytest.raises(FrameSkipped, match=r"no valid depth \(every depth pixel is zero") as info:
         perceive(dry, SegmentOptions(color_lab=(50.0, 60.0, 40.0)), MeshOptions())
     assert info.value.reason.startswith("no valid depth")
+
+
+def test_perceiver_looks_near_the_last_mask_and_falls_back_to_the_whole_image():
+    from tcmap_cli.perception import Perceiver, segment
+
+    frames = [make_frame(k, 320, 240) for k in range(3)]
+    perceiver = Perceiver()
+    perceiver.segment(frames[0])
+    opts = perceiver.seg_opts
+    for f in frames[1:]:  # the sheet bends in place: the window gives the full-image mask
+        np.testing.assert_array_equal(perceiver.segment(f), segment(f, opts))
+    assert perceiver._roi(240, 320) is not None
+    # The object jumps 60 px right and shrinks: it leaves the window, the whole image is searched.
+    f = frames[2]
+    moved = replace(f, color=np.roll(f.color, 60, axis=1), depth=np.roll(f.depth, 60, axis=1))
+    full = segment(moved, opts)
+    np.testing.assert_array_equal(perceiver.segment(moved), full)
+    small = moved.color.copy()
+    small[:, :200] = 128  # only the right part of the sheet is left, far from the old window
+    gone = replace(moved, color=small)
+    perceiver._box = (0, 0, 40, 40)  # a window in the top-left corner, away from the object
+    np.testing.assert_array_equal(perceiver.segment(gone), segment(gone, opts))

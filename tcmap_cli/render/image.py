@@ -18,11 +18,16 @@ from tcmap_cli.io.output import atomic_path
 __all__ = ["save_image"]
 
 
+#: Suffixes written in their own format; any other name gets PNG bytes.
+IMAGE_FORMATS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+
+
 def save_image(path: str | os.PathLike[str], rgb: NDArray[np.uint8]) -> Path:
     """Write an RGB (H, W, 3) or RGBA (H, W, 4) uint8 image; the format from the suffix.
 
-    Written to a temporary name and renamed (an existing file is replaced: the caller decides
-    whether that is allowed). PNG, JPEG (quality 95) and the other formats OpenCV writes.
+    PNG, JPEG (quality 95), BMP, TIFF or WebP by suffix, PNG for any other name. Written to a
+    temporary name and renamed (an existing file is replaced: the caller decides, through the
+    output policy, whether that is allowed).
     """
     import cv2
 
@@ -32,13 +37,12 @@ def save_image(path: str | os.PathLike[str], rgb: NDArray[np.uint8]) -> Path:
         msg = f"{path}: expected an (H, W, 3|4) uint8 image, got {img.shape} {img.dtype}"
         raise ValueError(msg)
     code = cv2.COLOR_RGBA2BGR if img.shape[2] == 4 else cv2.COLOR_RGB2BGR
-    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if path.suffix.lower() in (".jpg", ".jpeg") else []
+    ext = path.suffix.lower() if path.suffix.lower() in IMAGE_FORMATS else ".png"
+    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext in (".jpg", ".jpeg") else []
+    ok, buf = cv2.imencode(ext, cv2.cvtColor(img, code), params)
+    if not ok:  # pragma: no cover - OpenCV encodes uint8 images in these formats
+        msg = f"{path}: cannot encode the image as {ext}"
+        raise InputError(msg)
     with atomic_path(path) as tmp:
-        try:
-            ok = cv2.imwrite(str(tmp), cv2.cvtColor(img, code), params)
-        except cv2.error:
-            ok = False
-        if not ok:
-            msg = f"{path}: cannot write an image with suffix {path.suffix!r}"
-            raise InputError(msg)
+        tmp.write_bytes(buf.tobytes())
     return path

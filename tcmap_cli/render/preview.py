@@ -65,15 +65,7 @@ def draw_candidates(
 
 
 def write_preview(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> Path:
-    """Write an RGB image as PNG atomically (a temporary sibling renamed into place)."""
-    from tcmap_cli.errors import InputError
-    from tcmap_cli.io.atomic import atomic_path
+    """Write an RGB image atomically (PNG, or the format of a .jpg/.tif/… suffix)."""
+    from tcmap_cli.render.image import save_image
 
-    path = Path(path)
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image[..., ::-1]))
-    if not ok:  # pragma: no cover - OpenCV always encodes uint8 RGB
-        msg = f"{path}: cannot encode the preview"
-        raise InputError(msg)
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(buf.tobytes())
-    return path
+    return save_image(path, image)

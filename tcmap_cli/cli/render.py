@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from tcmap_cli.errors import InputError
+from tcmap_cli.render.plots import PLOT_FORMATS
 
 __all__ = ["render", "size_option"]
 
@@ -85,19 +86,37 @@ def render_folder(
 @click.option("--frame", type=int, default=None,
               help="Render only frame k (the k of frames.csv; a control run's iteration).")  # fmt: skip
 @size_option
+@click.option("--plots", is_flag=True,
+              help="Instead of pictures, (re)draw a compare folder's three plots into -o "
+              "(a folder, default FOLDER).")  # fmt: skip
+@click.option("--plot-format", type=click.Choice(PLOT_FORMATS), default="png", show_default=True,
+              help="With --plots: png (200 dpi), svg or pdf.")  # fmt: skip
+@click.option("--normalised", is_flag=True,
+              help="With --plots: ‖e(k)‖ divided by its first-frame value, per method.")  # fmt: skip
 @click.option("--overwrite", is_flag=True, help="Replace an existing -o.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (as `tcmap -q`).")
 @click.pass_context
 def render(ctx: click.Context, folder: Path, out: Path | None, frame: int | None, fps: float,
-           size: tuple[int, int], overwrite: bool, quiet: bool) -> None:  # fmt: skip
+           size: tuple[int, int], plots: bool, plot_format: str, normalised: bool,
+           overwrite: bool, quiet: bool) -> None:  # fmt: skip
     """Draw the maps of FOLDER: a `tcmap map`, `compare` or `control` output folder.
 
     Each picture shows the tracked points X(k) seen from the camera, each coloured by the
     target position it maps to (normalised target coordinates as RGB), the target in the same
     colours, and ‖e(k)‖ up to k; a compare folder shows TC and NTC side by side. Points flagged
     not visible in maps.npz are drawn as grey rings. Reads only maps.npz, summary.json and
-    frames.csv (shapes.npz for a control run).
+    frames.csv (shapes.npz for a control run). With --plots, a compare folder's plots instead.
     """
+    if plots:
+        from tcmap_cli.render.plots import render_plots
+
+        if frame is not None:
+            msg = "give --plots or --frame, not both"
+            raise click.UsageError(msg)
+        paths = render_plots(folder, out, fmt=plot_format, normalised=normalised,
+                             overwrite=overwrite)  # fmt: skip
+        click.echo(f"{paths[0].parent}: {', '.join(p.name for p in paths)}")
+        return
     quiet = quiet or bool((ctx.obj or {}).get("quiet"))
     line = render_folder(folder, out, frame=frame, fps=fps, size=size, overwrite=overwrite,
                          quiet=quiet)  # fmt: skip

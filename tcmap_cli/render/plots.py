@@ -34,6 +34,7 @@ __all__ = [
     "plot_point_errors",
     "plot_rates",
     "point_error_figure",
+    "render_plots",
     "write_compare_plots",
 ]
 
@@ -254,13 +255,16 @@ def write_compare_plots(
     *,
     arrays: Mapping[str, Mapping[str, NDArray[Any]]] | None = None,
     normalised: bool = False,
+    out_dir: str | os.PathLike[str] | None = None,
 ) -> list[str]:
-    """Write the three plots of a compare folder (``tc/``, ``ntc/``) into it; return their names.
+    """Write the three plots of a compare folder (``tc/``, ``ntc/``); return their names.
 
     ``arrays``: the two methods' maps.npz arrays when already loaded (else read from the folder).
-    Nothing is written for a run without mapped frames.
+    ``out_dir``: where to write them (default: the compare folder). Nothing is written for a
+    run without mapped frames.
     """
     out = Path(folder)
+    dest = Path(out_dir) if out_dir is not None else out
     names = plot_names(fmt)
     if arrays is None:
         from tcmap_cli.render.outputs import load_arrays
@@ -270,7 +274,48 @@ def write_compare_plots(
     if not len(tc["frame_index"]):
         return []
     ms = {m: mapping_ms(out / m) for m in ("tc", "ntc")}
-    plot_error_norms(tc, ntc, out / names[0], normalised=normalised)
-    plot_rates(ms["tc"][1:], ms["ntc"][1:], tc["n_retrieved"], out / names[1])
-    plot_point_errors(tc, ntc, out / names[2])
+    plot_error_norms(tc, ntc, dest / names[0], normalised=normalised)
+    plot_rates(ms["tc"][1:], ms["ntc"][1:], tc["n_retrieved"], dest / names[1])
+    plot_point_errors(tc, ntc, dest / names[2])
     return list(names)
+
+
+def render_plots(
+    folder: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str] | None = None,
+    *,
+    fmt: str = "png",
+    normalised: bool = False,
+    overwrite: bool = False,
+) -> list[Path]:
+    """``tcmap render --plots``: (re)draw a compare folder's plots, e.g. as SVG or normalised.
+
+    The three files are claimed under the output policy (an existing one is refused without
+    ``overwrite``; the files read are never written). Returns the paths written.
+
+    Raises
+    ------
+    InputError
+        ``folder`` is not a compare output, or has no mapped frames; OutputError for a refused
+        destination.
+    """
+    import contextlib
+
+    from tcmap_cli.io.output import claim_file, make_folder
+    from tcmap_cli.render.outputs import load_output
+
+    data = load_output(folder)
+    if data.kind != "compare":
+        msg = f"{data.folder}: --plots compares TC and NTC: give a `tcmap compare` output folder"
+        raise InputError(msg)
+    if not len(data.index):
+        msg = f"{data.folder}: no mapped frames to plot"
+        raise InputError(msg)
+    dest = Path(out_dir) if out_dir is not None else data.folder
+    paths = [dest / name for name in plot_names(fmt)]
+    with contextlib.ExitStack() as stack:
+        for path in paths:
+            stack.enter_context(claim_file(path, overwrite=overwrite, inputs=data.files))
+        make_folder(dest)
+        write_compare_plots(data.folder, fmt, normalised=normalised, out_dir=dest)
+    return paths

@@ -108,3 +108,27 @@ def test_control_run_renders_its_iterations(tmp_path):
     norms = [json.loads(line)["error_norm"] for line in (out / "iterations.jsonl").open()]
     with np.load(out / "shapes.npz") as z:
         np.testing.assert_allclose(z["error_norm"][1:], norms)
+
+
+def test_render_plots_of_a_compare_folder(tmp_path):
+    from tests.render.conftest import PI_NTC, PI_TC
+
+    cmp = tmp_path / "cmp"
+    write_map_folder(cmp / "tc", PI_TC, "tc")
+    write_map_folder(cmp / "ntc", PI_NTC, "ntc")
+    args = ["render", str(cmp), "--plots", "--plot-format", "pdf", "--normalised"]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    assert r.stdout == f"{cmp}: error_norm.pdf, rates.pdf, point_error.pdf\n"
+    assert all((cmp / n).read_bytes().startswith(b"%PDF") for n in ("rates.pdf", "error_norm.pdf"))
+    r = CliRunner().invoke(cli, args)  # again: refused, nothing replaced
+    assert r.exit_code == 2 and r.stderr.startswith(
+        f"tcmap: error: {cmp / 'error_norm.pdf'}: output"
+    )
+    r = CliRunner().invoke(cli, ["render", str(cmp / "tc"), "--plots"])
+    assert r.exit_code == 2 and "--plots compares TC and NTC" in r.stderr
+    r = CliRunner().invoke(cli, ["render", str(cmp), "--plots", "-o", str(cmp / "tc")])
+    assert r.exit_code == 0  # a folder that holds inputs is fine: the plot names are new
+    assert sorted(p.name for p in (cmp / "tc").iterdir()) == sorted(
+        ["maps.npz", "frames.csv", "summary.json", "error_norm.png", "rates.png", "point_error.png"]
+    )

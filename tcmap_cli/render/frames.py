@@ -102,10 +102,12 @@ class FrameRenderer:
             tri = _projected(y)[faces]
             order = np.argsort(-y[faces, 2].mean(axis=1))  # far first: painter's order
             if ghost:
-                coll = PolyCollection(tri[order], facecolors="0.90", edgecolors="0.90", lw=0.3)
+                coll = PolyCollection(
+                    list(tri[order]), facecolors="0.90", edgecolors="0.90", lw=0.3
+                )
             else:
                 rgb = seq.target_colors[faces].mean(axis=1)[order] / 255.0
-                coll = PolyCollection(tri[order], facecolors=rgb, edgecolors=rgb, lw=0.3)
+                coll = PolyCollection(list(tri[order]), facecolors=rgb, edgecolors=rgb, lw=0.3)
             ax.add_collection(coll)
         elif len(y):
             xy = _projected(y)
@@ -204,7 +206,7 @@ class FrameRenderer:
         """(H, W, 3) uint8 RGB image of row ``row`` (0 ≤ row < K)."""
         import cv2
 
-        return cv2.cvtColor(self.render_rgba(row), cv2.COLOR_RGBA2RGB)
+        return np.asarray(cv2.cvtColor(self.render_rgba(row), cv2.COLOR_RGBA2RGB), dtype=np.uint8)
 
     def render_rgba(self, row: int) -> NDArray[np.uint8]:
         """(H, W, 4) uint8 RGBA image of row ``row`` (a copy; what the video writer takes)."""

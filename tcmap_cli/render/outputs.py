@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -114,7 +115,9 @@ class RenderInput:
         raise InputError(msg)
 
 
-def load_arrays(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, NDArray[Any]]:
+def load_arrays(
+    path: str | os.PathLike[str], required: tuple[str, ...] = ()
+) -> dict[str, NDArray[Any]]:
     """The arrays of a tcmap ``.npz`` (no pickles); :class:`InputError` when unreadable/incomplete."""
     path = Path(path)
     try:
@@ -245,7 +248,7 @@ def _load_control(folder: Path) -> RenderInput:
     return RenderInput("control", folder, (seq,), "iteration k", len(x), {}, files)
 
 
-def load_output(folder: str | Path) -> RenderInput:
+def load_output(folder: str | os.PathLike[str]) -> RenderInput:
     """Read a ``tcmap map``, ``compare`` or ``control`` output folder.
 
     Raises

@@ -68,8 +68,10 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
     import matplotlib
 
     # SVG/PDF text stays text (editable, searchable), fonts embedded as TrueType in PDF
-    style = {"svg.fonttype": "none", "pdf.fonttype": 42}
-    with atomic_path(path) as tmp, matplotlib.rc_context(style):
+    with (
+        atomic_path(path) as tmp,
+        matplotlib.rc_context({"svg.fonttype": "none", "pdf.fonttype": 42}),
+    ):
         fig.savefig(tmp, dpi=PNG_DPI, format=fmt, metadata=_metadata(fmt))
     return path
 

@@ -41,6 +41,21 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _with_gaps(
+    index: NDArray[np.int64], values: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """The trace with a NaN wherever frames are missing (skipped), so the line breaks there.
+
+    Returns (x, y, end): row r's trace up to and including it is ``x[: end[r]], y[: end[r]]``.
+    """
+    gap = np.diff(index) > 1
+    n = len(index) + int(gap.sum())
+    end = np.arange(1, len(index) + 1) + np.concatenate([[0], np.cumsum(gap)])
+    x, y = np.full(n, np.nan), np.full(n, np.nan)
+    x[end - 1], y[end - 1] = index, values
+    return x, y, end.astype(np.int64)
+
+
 def _projected(p: NDArray[np.float64]) -> NDArray[np.float64]:
     """(n, 2): the camera view of camera-frame points (x right, y down; the y axis is inverted)."""
     return p[..., :2]
@@ -146,11 +161,12 @@ class FrameRenderer:
     def _setup_trace(self) -> None:
         ax = self.trace_ax
         self._lines = []
+        self.traces = [_with_gaps(s.index, s.error_norm) for s in self.data.sequences]
         top = 0.0
-        for seq in self.data.sequences:
+        for seq, (x, y, _) in zip(self.data.sequences, self.traces, strict=True):
             color = METHOD_COLORS.get(seq.name.upper(), "k")
             ls = "--" if seq.name.upper() == "NTC" else "-"
-            ax.plot(seq.index, seq.error_norm, color=color, ls=ls, lw=1.0, alpha=0.2)
+            ax.plot(x, y, color=color, ls=ls, lw=1.0, alpha=0.2)
             (line,) = ax.plot([], [], color=color, ls=ls, lw=1.8, animated=True,
                               label=f"‖e(k)‖ {seq.name}")  # fmt: skip
             self._lines.append(line)
@@ -213,8 +229,8 @@ class FrameRenderer:
         data = self.data
         k = int(data.index[row])
         self.canvas.restore_region(self._background)
-        for ax, seq, (vis_sc, hid_sc), line in zip(
-            self.shape_axes, data.sequences, self._points, self._lines, strict=True
+        for ax, seq, (vis_sc, hid_sc), line, (x, y, end) in zip(
+            self.shape_axes, data.sequences, self._points, self._lines, self.traces, strict=True
         ):
             p = seq.points[row]
             order = np.argsort(-p[:, 2], kind="stable")  # far first
@@ -226,7 +242,7 @@ class FrameRenderer:
             if not vis.all():
                 ax.draw_artist(hid_sc)
             ax.draw_artist(vis_sc)
-            line.set_data(seq.index[: row + 1], seq.error_norm[: row + 1])
+            line.set_data(x[: end[row]], y[: end[row]])
             self.trace_ax.draw_artist(line)
         self._cursor.set_xdata([k, k])
         self.trace_ax.draw_artist(self._cursor)

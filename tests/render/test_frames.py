@@ -122,3 +122,11 @@ def test_parse_size_errors(text, match):
 def test_parse_size():
     assert parse_size("1280x720") == (1280, 720)
     assert parse_size("640X480") == (640, 480)
+
+
+def test_trace_breaks_at_skipped_frames(map_folder):
+    r = FrameRenderer(load_output(map_folder), SIZE)  # frames 0, 1, 3, 4, 5 (2 skipped)
+    x, y, end = r.traces[0]
+    assert np.isnan(x[2]) and np.isnan(y[2])
+    np.testing.assert_array_equal(x[~np.isnan(x)], [0, 1, 3, 4, 5])
+    assert end.tolist() == [1, 2, 4, 5, 6]  # row 2 (k = 3) draws up to and including k = 3

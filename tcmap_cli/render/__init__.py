@@ -7,16 +7,16 @@
 from tcmap_cli.render.colors import position_palette, target_palette
 from tcmap_cli.render.frames import DEFAULT_SIZE, FrameRenderer, parse_size
 from tcmap_cli.render.image import save_image
-from tcmap_cli.render.outputs import RenderInput, Sequence, load_output
+from tcmap_cli.render.outputs import MethodFrames, RenderInput, load_output
 from tcmap_cli.render.video import DEFAULT_FPS, RenderResult, render_output
 
 __all__ = [
     "DEFAULT_FPS",
     "DEFAULT_SIZE",
     "FrameRenderer",
+    "MethodFrames",
     "RenderInput",
     "RenderResult",
-    "Sequence",
     "load_output",
     "parse_size",
     "position_palette",

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import InputError
 from tcmap_cli.render.colors import HIDDEN_RGB
-from tcmap_cli.render.outputs import RenderInput, Sequence
+from tcmap_cli.render.outputs import MethodFrames, RenderInput
 
 __all__ = ["DEFAULT_SIZE", "METHOD_COLORS", "FrameRenderer", "parse_size"]
 
@@ -109,7 +109,7 @@ class FrameRenderer:
         pad = 0.06 * max(float((hi - lo).max()), 1e-6)
         return (lo[0] - pad, hi[0] + pad), (hi[1] + pad, lo[1] - pad)  # y inverted: y down
 
-    def _draw_target(self, ax: Any, seq: Sequence, *, ghost: bool) -> None:
+    def _draw_target(self, ax: Any, seq: MethodFrames, *, ghost: bool) -> None:
         from matplotlib.collections import PolyCollection
 
         y, faces = seq.target, seq.target_faces

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import InputError
 from tcmap_cli.render.colors import position_palette, target_palette
 
-__all__ = ["RenderInput", "Sequence", "load_arrays", "load_output"]
+__all__ = ["MethodFrames", "RenderInput", "load_arrays", "load_output"]
 
 _MAP_ARRAYS = ("frame_index", "tracked_points", "target_index", "error_norm", "target_vertices")
 _MAP_FILES = ("maps.npz", "summary.json", "frames.csv")
@@ -36,7 +36,7 @@ _SHAPE_ARRAYS = ("iteration", "tracked_points", "matched_target", "error_norm")
 
 
 @dataclass(frozen=True, eq=False)
-class Sequence:
+class MethodFrames:
     """One method's frames, ready to draw.
 
     Attributes
@@ -87,7 +87,7 @@ class RenderInput:
 
     kind: str
     folder: Path
-    sequences: tuple[Sequence, ...]
+    sequences: tuple[MethodFrames, ...]
     index_label: str
     n_total: int
     skipped: dict[int, str]
@@ -170,7 +170,7 @@ def _visible(a: dict[str, NDArray[Any]], shape: tuple[int, int], path: Path) -> 
     return vis.astype(bool)
 
 
-def _map_sequence(folder: Path, name: str) -> tuple[Sequence, int, dict[int, str]]:
+def _map_sequence(folder: Path, name: str) -> tuple[MethodFrames, int, dict[int, str]]:
     path = folder / "maps.npz"
     a = load_arrays(path, _MAP_ARRAYS)
     x = np.asarray(a["tracked_points"], dtype=np.float64)
@@ -186,7 +186,7 @@ def _map_sequence(folder: Path, name: str) -> tuple[Sequence, int, dict[int, str
     faces = np.asarray(a.get("target_faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     palette = target_palette(y)
     n_total, skipped = _skipped(folder / "frames.csv")
-    seq = Sequence(
+    seq = MethodFrames(
         name=name,
         index=np.asarray(a["frame_index"], dtype=np.int64),
         points=x,
@@ -205,8 +205,8 @@ def _method_name(folder: Path, default: str) -> str:
     return str(method).upper()
 
 
-def _rows(seq: Sequence, keep: NDArray[np.bool_]) -> Sequence:
-    return Sequence(seq.name, seq.index[keep], seq.points[keep], seq.colors[keep],
+def _rows(seq: MethodFrames, keep: NDArray[np.bool_]) -> MethodFrames:
+    return MethodFrames(seq.name, seq.index[keep], seq.points[keep], seq.colors[keep],
                     seq.visible[keep], seq.error_norm[keep], seq.target, seq.target_colors,
                     seq.target_faces)  # fmt: skip
 
@@ -233,7 +233,7 @@ def _load_control(folder: Path) -> RenderInput:
     lo, hi = (flat.min(axis=0), flat.max(axis=0)) if len(flat) else (np.zeros(3), np.ones(3))
     colors = position_palette(flat, lo, hi).reshape(x.shape)
     last = y_pi[-1] if len(y_pi) else np.zeros((0, 3))
-    seq = Sequence(
+    seq = MethodFrames(
         name="control",
         index=np.asarray(a["iteration"], dtype=np.int64),
         points=x,

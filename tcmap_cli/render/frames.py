@@ -172,6 +172,9 @@ class FrameRenderer:
             self._lines.append(line)
             if len(seq.error_norm) and np.isfinite(seq.error_norm).any():
                 top = max(top, float(np.nanmax(seq.error_norm)))
+        if self.data.explore is not None:
+            lo, hi = self.data.explore
+            ax.axvspan(lo, hi, color="0.92", zorder=0, label="exploration")
         self._cursor = ax.axvline(0, color="0.3", lw=0.8, animated=True)
         idx = self.data.index
         if len(idx):
@@ -184,7 +187,8 @@ class FrameRenderer:
                      f"X(k) − Y[π] (M = {m} points), metres", fontsize=self._font * 0.85)  # fmt: skip
         ax.tick_params(labelsize=self._font * 0.7)
         ax.grid(alpha=0.3)
-        ax.legend(handles=self._lines, loc="upper right", fontsize=self._font * 0.75)
+        handles = self._lines + [p for p in ax.patches if p.get_label() == "exploration"]
+        ax.legend(handles=handles, loc="upper right", fontsize=self._font * 0.75)
 
     def _set_marker_sizes(self) -> None:
         """Marker diameter from the pixels per point of the object (2–14 px)."""

@@ -83,6 +83,8 @@ class RenderInput:
     n_total : frames in the recording (mapped + skipped), or iterations for control.
     skipped : frame k → reason, for frames that were not mapped (from frames.csv).
     files : the files read (what a render must never overwrite).
+    explore : (first, last) index of a control run's exploratory moves (from iterations.jsonl),
+        shaded in the trace; None otherwise.
     """
 
     kind: str
@@ -92,6 +94,7 @@ class RenderInput:
     n_total: int
     skipped: dict[int, str]
     files: tuple[Path, ...] = ()
+    explore: tuple[int, int] | None = None
 
     @property
     def index(self) -> NDArray[np.int64]:
@@ -244,8 +247,29 @@ def _load_control(folder: Path) -> RenderInput:
         target_colors=colors[-1] if len(colors) else np.zeros((0, 3), np.uint8),
         target_faces=np.zeros((0, 3), dtype=np.int64),
     )
-    files = (path, folder / "summary.json")
-    return RenderInput("control", folder, (seq,), "iteration k", len(x), {}, files)
+    files = (path, folder / "summary.json", folder / "iterations.jsonl")
+    explore = _explore_span(folder / "iterations.jsonl")
+    return RenderInput("control", folder, (seq,), "iteration k", len(x), {}, files, explore)
+
+
+def _explore_span(path: Path) -> tuple[int, int] | None:
+    """(0, last observation after an exploratory move) from iterations.jsonl; None if absent.
+
+    Observation i of shapes.npz follows move ``k = i − 1``. A line that is not JSON (a run cut
+    mid-write) ends the reading: the span is only a shading.
+    """
+    if not path.is_file():
+        return None
+    last = None
+    try:
+        with path.open(encoding="utf-8") as fh:
+            for line in fh:
+                rec = json.loads(line)
+                if rec.get("phase") == "explore":
+                    last = int(rec["k"]) + 1
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError):
+        pass
+    return (0, last) if last is not None else None
 
 
 def load_output(folder: str | os.PathLike[str]) -> RenderInput:

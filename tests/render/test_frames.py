@@ -130,3 +130,32 @@ def test_trace_breaks_at_skipped_frames(map_folder):
     assert np.isnan(x[2]) and np.isnan(y[2])
     np.testing.assert_array_equal(x[~np.isnan(x)], [0, 1, 3, 4, 5])
     assert end.tolist() == [1, 2, 4, 5, 6]  # row 2 (k = 3) draws up to and including k = 3
+
+
+def test_control_exploration_span_from_iterations_jsonl(tmp_path):
+    import json
+
+    from tests.render.conftest import write_control_folder
+
+    run = write_control_folder(tmp_path / "run")
+    assert load_output(run).explore is None  # no iterations.jsonl: nothing shaded
+    phases = ["explore", "explore", "control", "control"]
+    lines = [json.dumps({"k": k, "phase": p, "error_norm": 0.1}) for k, p in enumerate(phases)]
+    (run / "iterations.jsonl").write_text("\n".join(lines) + "\n{cut mid-wri")
+    data = load_output(run)
+    assert data.explore == (0, 2)  # observations 0..2 precede the first control move
+    r = FrameRenderer(data, SIZE)
+    (span,) = [p for p in r.trace_ax.patches if p.get_label() == "exploration"]
+    assert span.get_x() == 0 and span.get_width() == 2
+
+
+def test_no_mapped_frames(tmp_path):
+    from tcmap_cli.io.export import FrameRow, MapExport, write_json
+    from tcmap_cli.render import render_output
+
+    exp = MapExport(tmp_path / "m", tiny_target(), flush_every_s=1e9)
+    exp.add(FrameRow(0, 1.0, "skipped", "empty mask"))
+    exp.close()
+    write_json(tmp_path / "m" / "summary.json", {"method": "tc"})
+    with pytest.raises(InputError, match="m: no mapped frames to render"):
+        render_output(tmp_path / "m")

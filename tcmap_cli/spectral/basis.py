@@ -5,10 +5,10 @@ Two solvers give the same pairs (checked in the tests):
 * ``eigsh`` in shift-invert mode (ARPACK), the reference, ~10–15 ms for k = 30 at 500 vertices;
 * a warm-started block shift-invert subspace iteration with Rayleigh–Ritz, seeded with the
   previous frame's subspace transferred to the new vertices. Consecutive frames differ little:
-  3 iterations on the synthetic sheets, 2–8 (median 4–5) on meshes of 640×480 depth images,
+  2 iterations on the synthetic sheets, 2–7 (median 3) on meshes of 640×480 depth images,
   whose vertices are re-sampled every frame; each costs about a millisecond at 500 vertices.
-  The top wanted pairs converge at the rate λ_k / λ_p of the block size p, about 0.6 per
-  iteration, so the iteration limit is generous (a miss costs an ARPACK solve, ≈ 15 ms, and in
+  Shifted to the middle of the wanted spectrum, the worst pairs converge at ≈ 0.6 per
+  iteration; the iteration limit is generous (a miss costs an ARPACK solve, ≈ 15 ms, and in
   steady state never happens on those recordings). scipy has no warm-started generalized
   solver with an exact factorised preconditioner (``lobpcg`` measured slower), hence this one.
 """
@@ -108,11 +108,13 @@ def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]
     return evals[order], evecs[:, order]
 
 
-def _factor(op: LaplaceOperator) -> sla.SuperLU:
-    """Sparse factorisation of the SPD matrix ``W − σA`` (σ < 0).
+def _factor(op: LaplaceOperator, sigma: float) -> sla.SuperLU:
+    """Sparse factorisation of the symmetric matrix ``W − σA``.
 
-    The matrix is symmetric positive definite, so SuperLU runs in its symmetric mode (minimum
-    degree on Aᵀ + A, diagonal pivots): 25 % faster to factor and solve than the default.
+    SuperLU runs in its symmetric mode (minimum degree on Aᵀ + A, diagonal pivots preferred):
+    25 % faster to factor and solve than the default. With σ inside the spectrum the matrix is
+    indefinite, so a small threshold still allows off-diagonal pivots where a diagonal one is
+    tiny.
     """
     w = op.stiffness
     # W is symmetric, so its CSR arrays are also the CSC arrays of W (no conversion), and the
@@ -120,12 +122,12 @@ def _factor(op: LaplaceOperator) -> sla.SuperLU:
     rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
     data = w.data.copy()
     on_diag = w.indices == rows
-    data[on_diag] -= _shift(op) * op.mass[w.indices[on_diag]]
+    data[on_diag] -= sigma * op.mass[w.indices[on_diag]]
     a = sp.csc_matrix((data, w.indices, w.indptr), shape=w.shape)
     if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal
-        a = (w + sp.diags(-_shift(op) * op.mass)).tocsc()
+        a = (w + sp.diags(-sigma * op.mass)).tocsc()
     return sla.splu(
-        a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+        a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True}
     )
 
 
@@ -159,9 +161,15 @@ def _warm(
     w = op.stiffness
     m = op.mass
     sqrt_m = np.sqrt(m)
+    # Shift to the middle of the wanted spectrum [0, λ_k]: pair i then converges at the rate
+    # |λ_i − σ| / |λ_p − σ|, at worst ≈ 0.6 per iteration at both ends instead of λ_k / λ_p ≈
+    # 0.75 for the top pairs with σ ≈ 0 (measured on depth-image meshes: median 5 → 3
+    # iterations). λ_k comes from the start's column k, the previous frame's k-th Ritz vector.
+    xk = start[:, k]
+    sigma = 0.5 * float(xk @ (w @ xk)) / max(float(xk @ (m * xk)), 1e-300)
     try:
-        lu = _factor(op)
-    except RuntimeError:
+        lu = _factor(op, sigma)
+    except RuntimeError:  # σ on an eigenvalue (singular): the caller falls back to ARPACK
         return None
     x = start
     for it in range(1, max_iter + 1):

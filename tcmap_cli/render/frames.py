@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import InputError
 from tcmap_cli.render.colors import HIDDEN_RGB
-from tcmap_cli.render.outputs import RenderInput, Sequence
+from tcmap_cli.render.outputs import MethodFrames, RenderInput
 
 __all__ = ["DEFAULT_SIZE", "METHOD_COLORS", "FrameRenderer", "parse_size"]
 
@@ -39,6 +39,21 @@ def parse_size(text: str) -> tuple[int, int]:
         msg = f"--size {text!r}: width 320–7680 and height 240–4320, both even"
         raise InputError(msg)
     return w, h
+
+
+def _with_gaps(
+    index: NDArray[np.int64], values: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """The trace with a NaN wherever frames are missing (skipped), so the line breaks there.
+
+    Returns (x, y, end): row r's trace up to and including it is ``x[: end[r]], y[: end[r]]``.
+    """
+    gap = np.diff(index) > 1
+    n = len(index) + int(gap.sum())
+    end = np.arange(1, len(index) + 1) + np.concatenate([[0], np.cumsum(gap)])
+    x, y = np.full(n, np.nan), np.full(n, np.nan)
+    x[end - 1], y[end - 1] = index, values
+    return x, y, end.astype(np.int64)
 
 
 def _projected(p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -94,7 +109,7 @@ class FrameRenderer:
         pad = 0.06 * max(float((hi - lo).max()), 1e-6)
         return (lo[0] - pad, hi[0] + pad), (hi[1] + pad, lo[1] - pad)  # y inverted: y down
 
-    def _draw_target(self, ax: Any, seq: Sequence, *, ghost: bool) -> None:
+    def _draw_target(self, ax: Any, seq: MethodFrames, *, ghost: bool) -> None:
         from matplotlib.collections import PolyCollection
 
         y, faces = seq.target, seq.target_faces
@@ -102,10 +117,12 @@ class FrameRenderer:
             tri = _projected(y)[faces]
             order = np.argsort(-y[faces, 2].mean(axis=1))  # far first: painter's order
             if ghost:
-                coll = PolyCollection(tri[order], facecolors="0.90", edgecolors="0.90", lw=0.3)
+                coll = PolyCollection(
+                    list(tri[order]), facecolors="0.90", edgecolors="0.90", lw=0.3
+                )
             else:
                 rgb = seq.target_colors[faces].mean(axis=1)[order] / 255.0
-                coll = PolyCollection(tri[order], facecolors=rgb, edgecolors=rgb, lw=0.3)
+                coll = PolyCollection(list(tri[order]), facecolors=rgb, edgecolors=rgb, lw=0.3)
             ax.add_collection(coll)
         elif len(y):
             xy = _projected(y)
@@ -144,16 +161,20 @@ class FrameRenderer:
     def _setup_trace(self) -> None:
         ax = self.trace_ax
         self._lines = []
+        self.traces = [_with_gaps(s.index, s.error_norm) for s in self.data.sequences]
         top = 0.0
-        for seq in self.data.sequences:
+        for seq, (x, y, _) in zip(self.data.sequences, self.traces, strict=True):
             color = METHOD_COLORS.get(seq.name.upper(), "k")
             ls = "--" if seq.name.upper() == "NTC" else "-"
-            ax.plot(seq.index, seq.error_norm, color=color, ls=ls, lw=1.0, alpha=0.2)
+            ax.plot(x, y, color=color, ls=ls, lw=1.0, alpha=0.2)
             (line,) = ax.plot([], [], color=color, ls=ls, lw=1.8, animated=True,
                               label=f"‖e(k)‖ {seq.name}")  # fmt: skip
             self._lines.append(line)
             if len(seq.error_norm) and np.isfinite(seq.error_norm).any():
                 top = max(top, float(np.nanmax(seq.error_norm)))
+        if self.data.explore is not None:
+            lo, hi = self.data.explore
+            ax.axvspan(lo, hi, color="0.92", zorder=0, label="exploration")
         self._cursor = ax.axvline(0, color="0.3", lw=0.8, animated=True)
         idx = self.data.index
         if len(idx):
@@ -166,7 +187,8 @@ class FrameRenderer:
                      f"X(k) − Y[π] (M = {m} points), metres", fontsize=self._font * 0.85)  # fmt: skip
         ax.tick_params(labelsize=self._font * 0.7)
         ax.grid(alpha=0.3)
-        ax.legend(handles=self._lines, loc="upper right", fontsize=self._font * 0.75)
+        handles = self._lines + [p for p in ax.patches if p.get_label() == "exploration"]
+        ax.legend(handles=handles, loc="upper right", fontsize=self._font * 0.75)
 
     def _set_marker_sizes(self) -> None:
         """Marker diameter from the pixels per point of the object (2–14 px)."""
@@ -204,15 +226,15 @@ class FrameRenderer:
         """(H, W, 3) uint8 RGB image of row ``row`` (0 ≤ row < K)."""
         import cv2
 
-        return cv2.cvtColor(self.render_rgba(row), cv2.COLOR_RGBA2RGB)
+        return np.asarray(cv2.cvtColor(self.render_rgba(row), cv2.COLOR_RGBA2RGB), dtype=np.uint8)
 
     def render_rgba(self, row: int) -> NDArray[np.uint8]:
         """(H, W, 4) uint8 RGBA image of row ``row`` (a copy; what the video writer takes)."""
         data = self.data
         k = int(data.index[row])
         self.canvas.restore_region(self._background)
-        for ax, seq, (vis_sc, hid_sc), line in zip(
-            self.shape_axes, data.sequences, self._points, self._lines, strict=True
+        for ax, seq, (vis_sc, hid_sc), line, (x, y, end) in zip(
+            self.shape_axes, data.sequences, self._points, self._lines, self.traces, strict=True
         ):
             p = seq.points[row]
             order = np.argsort(-p[:, 2], kind="stable")  # far first
@@ -224,7 +246,7 @@ class FrameRenderer:
             if not vis.all():
                 ax.draw_artist(hid_sc)
             ax.draw_artist(vis_sc)
-            line.set_data(seq.index[: row + 1], seq.error_norm[: row + 1])
+            line.set_data(x[: end[row]], y[: end[row]])
             self.trace_ax.draw_artist(line)
         self._cursor.set_xdata([k, k])
         self.trace_ax.draw_artist(self._cursor)

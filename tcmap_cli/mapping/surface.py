@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
+from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from tcmap_cli.mapping.nn import knn_3d
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["SurfacePoints", "mesh_tree", "project_to_surface", "vertex_faces"]
+__all__ = ["SurfacePoints", "load_compiled", "mesh_tree", "project_to_surface", "vertex_faces"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,13 +103,33 @@ def project_to_surface(
     _, near = knn_3d(queries, mesh.vertices, n_vertices, tree or data.tree)  # (P, k)
     org, e0, e1, d00, d01, d11, inv_den = data.face_terms
     q = np.ascontiguousarray(queries, dtype=np.float64)
-    face, bary, points = _closest_on_candidates(
+    face, bary, points = load_compiled()(
         q, near, data.incident, org, e0, e1, d00, d01, d11, inv_den
     )
     return SurfacePoints(mesh.faces[face], bary, points)
 
 
-@numba.njit(cache=True, nogil=True)
+_COMPILED: list[Any] = []
+
+
+def load_compiled() -> Any:
+    """The compiled closest-point loop, loaded on first use.
+
+    numba is imported here, not with this module, and the machine code comes from numba's cache
+    after the first run: about 0.5 s once per process, which the mapper spends when it is
+    created rather than on its second frame.
+    """
+    if not _COMPILED:
+        import numba
+
+        _COMPILED.append(numba.njit(cache=True, nogil=True)(_closest_on_candidates))
+        q = np.zeros((1, 3))
+        one = np.zeros((1, 3))
+        _COMPILED[0](q, np.zeros((1, 1), np.int64), np.zeros((1, 1), np.int64), one, one,
+                     one, *(np.ones(1) for _ in range(4)))  # fmt: skip
+    return _COMPILED[0]
+
+
 def _closest_on_candidates(
     queries: NDArray[np.float64],
     near: NDArray[np.int64],

@@ -28,7 +28,7 @@ from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
-from tcmap_cli.mapping.surface import mesh_tree, project_to_surface
+from tcmap_cli.mapping.surface import load_compiled, mesh_tree, project_to_surface
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -478,6 +478,7 @@ class TimeConsistentMapper:
             else TargetModel.from_mesh(target, self.options)
         )
         self.last: FrameResult | None = None
+        load_compiled()  # once per process, before the first frame rather than in the second
 
     def step(self, mesh: Mesh) -> FrameResult:
         """Map one frame's retrieved mesh; returns (and keeps) its result."""

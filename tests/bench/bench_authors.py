@@ -64,19 +64,22 @@ def run(folder: Path, target_path: Path, port: ModuleType | None) -> dict[str, l
     if port is not None:
         pmesh = importlib.import_module("tcmap.mesh")
         theirs = port.TimeConsistentMapper(pmesh.Mesh(target.vertices, target.faces))
-    times: dict[str, list[float]] = {"tcmap": [], "port": [], "fallbacks": [0.0], "nodes": []}
+    times: dict[str, list[float]] = {
+        "tcmap": [], "port": [], "tcmap_cpu": [], "port_cpu": [], "fallbacks": [0.0], "nodes": []
+    }  # fmt: skip
     for k, mesh in enumerate(meshes):
         times["nodes"].append(float(mesh.n_vertices))
         order = ("tcmap", "port") if k % 2 == 0 else ("port", "tcmap")
         for who in order:
             if who == "port" and theirs is None:
                 continue
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             if who == "tcmap":
                 res = ours.step(mesh)
             else:
                 theirs.step(pmesh.Mesh(mesh.vertices, mesh.faces))
             times[who].append((time.perf_counter() - t0) * 1e3)
+            times[f"{who}_cpu"].append((time.process_time() - c0) * 1e3)
             if who == "tcmap" and k > 0 and res.retrieved_basis.solver != "warm":
                 times["fallbacks"][0] += 1
     return times
@@ -103,6 +106,9 @@ def main() -> None:
                 theirs = float(np.median(t["port"][1:]))
                 line += f"; port {theirs:.1f} ms/step (first {t['port'][0]:.0f} ms); "
                 line += f"ratio {theirs / ours:.2f}×"
+                # Process CPU time too: on a shared, loaded machine it is the steadier figure.
+                cpu = [float(np.median(t[k][1:])) for k in ("tcmap_cpu", "port_cpu")]
+                line += f" (CPU time {cpu[0]:.1f} vs {cpu[1]:.1f} ms: {cpu[1] / cpu[0]:.2f}×)"
             print(line)
 
 

@@ -214,12 +214,9 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
     frames = summary.get("frames", {})
     if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
         return
-    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
-    for reason, n in frames.get("skipped_reasons", {}).items():
-        g = groups.setdefault(reason.split(" (")[0], [0, reason])
-        g[0] += n
-    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
-    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
+    kinds = frames.get("skipped_reasons", {})  # kind of reason -> count
+    top = sorted(kinds.items(), key=lambda kv: -kv[1])[:2]
+    why = "; ".join(f"{n} × {kind}" for kind, n in top) or "the recording has no frame"
     msg = (
         f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
         f"details in {out_dir / 'frames.csv'}"
@@ -293,7 +290,8 @@ def map_recording(
             groundtruth=gt,
             on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
         )
-    _require_mapped(rec, out_dir, res.summaries[method])
+    main_method = "tc" if method == "both" else method
+    _require_mapped(rec, outputs[main_method].out_dir, res.summaries[main_method])
     return out_dir, res
 
 

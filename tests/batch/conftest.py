@@ -1,4 +1,4 @@
-"""Tiny simulated recordings (6 frames, 212×120) for the batch tests, made once per session."""
+"""Tiny simulated recordings (6 frames, 240×180) for the batch tests, made once per session."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def recordings(tmp_path_factory) -> list[Path]:
     for seed, (scenario, folder) in enumerate([("sheet-bend", "a"), ("hat-lift", "b"),
                                                ("sheet-bend", "c")]):  # fmt: skip
         d = base / folder
-        write_simulation(d, load_scenario(scenario), d415_camera(212, 120), RenderOptions(),
+        write_simulation(d, load_scenario(scenario), d415_camera(240, 180), RenderOptions(),
                          frames=N_FRAMES, seed=seed)  # fmt: skip
         (d / "recording.mcap").rename(d / "rec.mcap")
         out.append(d / "rec.mcap")

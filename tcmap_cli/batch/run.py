@@ -16,10 +16,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
-from tcmap_cli.batch.jobs import Job
+from tcmap_cli.batch.jobs import Job, method_dirs
 from tcmap_cli.batch.tasks import BATCH_FIELDS, failed_rows, run_job
 from tcmap_cli.io.atomic import atomic_path
-from tcmap_cli.io.export import write_json
+from tcmap_cli.io.export import PARTS_DIR, write_json
 from tcmap_cli.io.output import make_folder
 
 __all__ = ["BatchProgress", "previous_rows", "run_batch", "write_table"]
@@ -61,6 +61,15 @@ def previous_rows(out: Path) -> list[dict[str, Any]]:
     except (OSError, ValueError, AttributeError):
         return []
     return [r for r in rows if isinstance(r, dict) and r.get("path") and r.get("name")]
+
+
+def _unfinished_rows(job: Job) -> list[dict[str, Any]]:
+    """Rows of a job that did not report back after Ctrl-C: started or not, by its files."""
+    started = any((d / "summary.json").is_file() or (d / PARTS_DIR).is_dir()
+                  for d in method_dirs(job).values())  # fmt: skip
+    why = ("stopped while running (the frames done are kept)" if started
+           else "not run: the batch was interrupted")  # fmt: skip
+    return failed_rows(job, "cancelled", why)
 
 
 def _rows_of(fut: Any, job: Job) -> list[dict[str, Any]]:
@@ -131,7 +140,7 @@ def run_batch(
                 rows[job.name] = _rows_of(fut, job)
             else:
                 fut.cancel()
-                rows[job.name] = failed_rows(job, "cancelled", "not run: the batch was interrupted")
+                rows[job.name] = _unfinished_rows(job)
         write_table(out, table(), {**meta, "status": "interrupted"})
         raise
     write_table(out, table(), {**meta, "status": "complete"})

@@ -136,7 +136,11 @@ def _cancel_check(event_name: str | None) -> Callable[[Any], None] | None:
         now = time.monotonic()
         if now - last[0] >= CANCEL_POLL_S:
             last[0] = now
-            if event.is_set():
+            try:
+                stop = event.is_set()
+            except Exception:  # the scheduler is gone: nobody will collect the result
+                stop = True
+            if stop:
                 raise KeyboardInterrupt
 
     return check

@@ -17,11 +17,8 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from tcmap_cli.batch import make_jobs, open_client, run_batch
 from tcmap_cli.batch.tasks import BATCH_FIELDS
 from tcmap_cli.cli.main import cli
-from tcmap_cli.perception import MeshOptions
-from tcmap_cli.pipeline.commands import Inputs
 from tests.batch.conftest import MAP_ARGS, N_FRAMES, copy_recordings
 
 pytestmark = pytest.mark.slow
@@ -81,29 +78,41 @@ def test_batch_maps_as_tcmap_map_resumes_and_fails_alone(recordings, corrupt, tm
 
 
 def test_ctrl_c_keeps_the_finished_and_marks_the_rest(recordings, tmp_path):
+    """A terminal's Ctrl-C: SIGINT to the whole process group (client and local workers)."""
     recs = copy_recordings(recordings, tmp_path / "recs", 4)
-    jobs = make_jobs(recs, tmp_path / "out", "tc", Inputs(mesh_opts=MeshOptions(nodes=200)))
-
-    class Interrupt:
-        def update(self, rows):
-            raise KeyboardInterrupt  # Ctrl-C as the first recording finishes
-
-    with open_client(workers=2) as client:
-        with pytest.raises(KeyboardInterrupt):
-            run_batch(client, jobs, tmp_path / "out", progress=Interrupt())
-        batch = json.loads((tmp_path / "out" / "batch.json").read_text())
-        assert batch["status"] == "interrupted"
-        status = [r["status"] for r in batch["rows"]]
-        assert "pending" not in status and status.count("ok") >= 1 and "cancelled" in status
-        for r, j in zip(batch["rows"], jobs, strict=True):
-            summary = j.out_dir / "summary.json"
-            if r["status"] == "ok":  # finished ones are kept, complete
-                assert json.loads(summary.read_text())["status"] == "complete"
-            elif summary.exists():  # stopped while running: its frames done, marked
-                assert json.loads(summary.read_text())["status"] == "interrupted"
-        # running again resumes: the finished are skipped, the rest mapped
-        rows = run_batch(client, jobs, tmp_path / "out")
-    again = {r["name"]: r["status"] for r in rows}
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "tcmap_cli", "batch", *map(str, recs), "-o", str(out),
+           "--workers", "2", *MAP_ARGS]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+            with contextlib.suppress(OSError, ValueError):
+                if '"ok"' in (out / "batch.json").read_text():
+                    break
+        os.killpg(proc.pid, signal.SIGINT)
+        log = proc.communicate(timeout=120)[0]
+    finally:
+        _stop([proc])
+    assert proc.returncode == 130, log
+    batch = json.loads((out / "batch.json").read_text())
+    assert batch["status"] == "interrupted"
+    status = [r["status"] for r in batch["rows"]]
+    assert "pending" not in status and status.count("ok") >= 1 and "cancelled" in status, status
+    for r in batch["rows"]:
+        summary = Path(r["output"]) / "summary.json"
+        if r["status"] == "ok":  # finished ones are kept, complete
+            assert json.loads(summary.read_text())["status"] == "complete"
+        elif summary.exists():  # stopped while running: its frames done, marked
+            assert json.loads(summary.read_text())["status"] == "interrupted"
+            assert r["reason"].startswith("cancelled while running")
+    # running the same command again resumes: the finished are skipped, the rest mapped
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    again = {r["name"]: r["status"] for r in json.loads((out / "batch.json").read_text())["rows"]}
     for r in batch["rows"]:
         assert again[r["name"]] == ("skipped" if r["status"] == "ok" else "ok")
 

@@ -23,13 +23,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
-from tcmap_cli.mapping.surface import project_to_surface
+from tcmap_cli.mapping.surface import mesh_tree, project_to_surface
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -65,7 +64,10 @@ class TargetModel:
         opts = options or MapperOptions()
         k = min(opts.target_k, mesh.n_vertices - 3)
         if k < opts.i_max:
-            msg = f"target mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max}"
+            msg = (
+                f"target mesh has {mesh.n_vertices} vertices, too few for I_max = {opts.i_max} "
+                f"(needs {opts.i_max + 3}; lower --i-max or give a finer target)"
+            )
             raise MappingError(msg)
         if mesh.n_components > 1:
             kept = mesh.largest_component()
@@ -332,7 +334,7 @@ def map_next_frame(
     """
     t_all = time.perf_counter()
     _check_frame(mesh, opts)
-    i_max, i_up = opts.i_max, opts.i_update
+    i_max, i_up = opts.i_max, opts.map_start
     x_ret = mesh.vertices
 
     # --- basis of the retrieved mesh, warm-started from the previous retrieved subspace.
@@ -350,9 +352,9 @@ def map_next_frame(
     # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
     t0 = time.perf_counter()
     x_prev = prev.tracked_points
-    tree_ret = cKDTree(x_ret)  # shared by the initialisation and the projection below
+    tree_ret = mesh_tree(mesh)  # shared by the initialisation, the projection and frame k+1
     pim0 = nn_3d(x_prev, x_ret, tree_ret)
-    i_tr = opts.track_start or i_up
+    i_tr = opts.track_from
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
     if opts.track_extrinsic_weight > 0:
@@ -364,7 +366,7 @@ def map_next_frame(
         phi_ret,
         cm0,
         i_max,
-        step=opts.step,
+        step=opts.track_step,
         extra_src=extra_src,
         extra_dst=extra_dst,
         src_sample=_sample(len(x_prev), opts, prev.k + 1),

@@ -8,6 +8,7 @@ frames, run, and return the summaries.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 from collections.abc import Callable, Iterator
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
-from tcmap_cli.errors import InputError, OutputError
+from tcmap_cli.errors import InputError, OutputError, PerceptionError
 from tcmap_cli.io.export import PARTS_DIR, FrameRow
 from tcmap_cli.io.output import OutputClaim, claim_file, claim_folder
 from tcmap_cli.mapping import MapperOptions
@@ -66,6 +67,7 @@ class Inputs:
     groundtruth : ``groundtruth.npz`` of ``tcmap simulate``, to score the maps.
     rec_opts : stream choice. seg_opts, mesh_opts : perception (None = defaults).
     mapper : mapper options.
+    force : go on when the object mask looks like background (``--force``).
     """
 
     recording: Path | None = None
@@ -76,6 +78,7 @@ class Inputs:
     seg_opts: Any = None
     mesh_opts: Any = None
     mapper: MapperOptions = field(default_factory=MapperOptions)
+    force: bool = False
 
 
 def sample_candidates() -> list[Path]:
@@ -146,7 +149,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            PARTS_DIR, *PLOTS)  # fmt: skip
+            "video.mp4", PARTS_DIR, *PLOTS)  # fmt: skip
 
 
 def _claim_output(
@@ -201,7 +204,27 @@ def _io_errors() -> Iterator[None]:
 
 
 def _open(inputs: Inputs, rec: Path) -> FrameSource:
-    return open_frame_source(rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts)
+    return open_frame_source(
+        rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts, force=inputs.force
+    )
+
+
+def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
+    """Raise when no frame was mapped (the outputs stay, the reasons are named)."""
+    frames = summary.get("frames", {})
+    if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
+        return
+    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
+    for reason, n in frames.get("skipped_reasons", {}).items():
+        g = groups.setdefault(reason.split(" (")[0], [0, reason])
+        g[0] += n
+    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
+    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
+    msg = (
+        f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
+        f"details in {out_dir / 'frames.csv'}"
+    )
+    raise PerceptionError(msg)
 
 
 def _target(inputs: Inputs, rec: Path) -> TargetChoice:
@@ -218,12 +241,14 @@ def map_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    prefetch: int = RunOptions.prefetch,
     extra_inputs: dict[str, Any] | None = None,
     on_frame: Callable[[FrameRow], None] | None = None,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
 
     ``method`` "both" maps TC and NTC in one pass into ``out/tc`` and ``out/ntc``.
+    ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
     ``extra_inputs`` are added to summary.json's ``inputs``; ``on_frame`` is called after each
     recording frame (after ``progress``; raising KeyboardInterrupt there stops the run cleanly).
 
@@ -262,11 +287,13 @@ def map_recording(
             outputs,
             inputs.mapper,
             run_options=RunOptions(
-                inputs={"command": command, "recording": str(rec), **(extra_inputs or {})}
+                inputs={"command": command, "recording": str(rec), **(extra_inputs or {})},
+                prefetch=prefetch,
             ),
             groundtruth=gt,
             on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
         )
+    _require_mapped(rec, out_dir, res.summaries[method])
     return out_dir, res
 
 
@@ -277,8 +304,15 @@ def compare_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    plot_format: str = "png",
 ) -> tuple[Path, dict[str, Any]]:
-    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
+    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``.
+
+    ``plot_format``: png (200 dpi), svg or pdf.
+    """
+    from tcmap_cli.render.plots import plot_names
+
+    plot_names(plot_format)  # a bad format fails before the run, not after it
     with contextlib.ExitStack() as stack:
         rec, out_dir, gt = _prepare(
             inputs, Path(out) if out is not None else None, overwrite, "compare", stack
@@ -296,5 +330,8 @@ def compare_recording(
             run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
+            plot_format=plot_format,
         )
+    tc = json.loads((out_dir / "tc" / "summary.json").read_text())
+    _require_mapped(rec, out_dir / "tc", tc)
     return out_dir, comparison

@@ -4,9 +4,12 @@ Two solvers give the same pairs (checked in the tests):
 
 * ``eigsh`` in shift-invert mode (ARPACK), the reference, ~10–15 ms for k = 30 at 500 vertices;
 * a warm-started block shift-invert subspace iteration with Rayleigh–Ritz, seeded with the
-  previous frame's subspace transferred to the new vertices. Consecutive frames differ little, so
-  2–3 iterations reach ARPACK's accuracy at a third of its cost. If it has not converged after
-  ``max_iter`` iterations it falls back to ``eigsh``. scipy has no warm-started generalized
+  previous frame's subspace transferred to the new vertices. Consecutive frames differ little:
+  3 iterations on the synthetic sheets, 2–8 (median 4–5) on meshes of 640×480 depth images,
+  whose vertices are re-sampled every frame; each costs about a millisecond at 500 vertices.
+  The top wanted pairs converge at the rate λ_k / λ_p of the block size p, about 0.6 per
+  iteration, so the iteration limit is generous (a miss costs an ARPACK solve, ≈ 15 ms, and in
+  steady state never happens on those recordings). scipy has no warm-started generalized
   solver with an exact factorised preconditioner (``lobpcg`` measured slower), hence this one.
 """
 
@@ -105,6 +108,50 @@ def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]
     return evals[order], evecs[:, order]
 
 
+def _factor(op: LaplaceOperator) -> sla.SuperLU:
+    """Sparse factorisation of the SPD matrix ``W − σA`` (σ < 0).
+
+    The matrix is symmetric positive definite, so SuperLU runs in its symmetric mode (minimum
+    degree on Aᵀ + A, diagonal pivots): 25 % faster to factor and solve than the default.
+    """
+    w = op.stiffness
+    # W is symmetric, so its CSR arrays are also the CSC arrays of W (no conversion), and the
+    # assembly stores every diagonal entry: shift those in place instead of adding a sparse A.
+    rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
+    data = w.data.copy()
+    on_diag = w.indices == rows
+    data[on_diag] -= _shift(op) * op.mass[w.indices[on_diag]]
+    a = sp.csc_matrix((data, w.indices, w.indptr), shape=w.shape)
+    if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal
+        a = (w + sp.diags(-_shift(op) * op.mass)).tocsc()
+    return sla.splu(
+        a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+    )
+
+
+def _rayleigh_ritz(
+    w: sp.csr_matrix, m: NDArray[np.float64], x: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Ritz pairs of ``W φ = λ A φ`` in span(x): θ (p,), A-orthonormal X (n, p), W X (n, p)."""
+    wx = w @ x
+    gram_m = x.T @ (m[:, None] * x)
+    # Unit A-norm columns (a diagonal scaling of both projected matrices): the solved block's
+    # columns differ in scale by λ_p / |σ|, which would otherwise make the projected mass
+    # matrix needlessly ill-conditioned.
+    d = 1.0 / np.sqrt(np.diag(gram_m))
+    try:
+        theta, y = la.eigh(d[:, None] * (x.T @ wx) * d, d[:, None] * gram_m * d, check_finite=False)
+        y = d[:, None] * y
+    except la.LinAlgError:
+        # Block too ill-conditioned for the projected Cholesky: orthonormalise by QR.
+        sqrt_m = np.sqrt(m)
+        q, _ = la.qr(sqrt_m[:, None] * x, mode="economic", check_finite=False)
+        x = q / sqrt_m[:, None]
+        wx = w @ x
+        theta, y = la.eigh(x.T @ wx, check_finite=False)
+    return theta, x @ y, wx @ y
+
+
 def _warm(
     op: LaplaceOperator, start: NDArray[np.float64], k: int, tol: float, max_iter: int
 ) -> tuple[NDArray, NDArray, NDArray, int] | None:
@@ -112,28 +159,16 @@ def _warm(
     w = op.stiffness
     m = op.mass
     sqrt_m = np.sqrt(m)
-    a = sp.diags(m)
     try:
-        lu = sla.splu((w - _shift(op) * a).tocsc())
+        lu = _factor(op)
     except RuntimeError:
         return None
     x = start
     for it in range(1, max_iter + 1):
-        x = lu.solve(m[:, None] * x)
-        # A-orthonormalise (Cholesky-QR: X R⁻¹ with RᵀR = XᵀAX; QR as the fallback when the
-        # block is too ill-conditioned), then Rayleigh–Ritz on the small projected problem.
-        try:
-            r = la.cholesky(x.T @ (m[:, None] * x), lower=False, check_finite=False)
-            x = la.solve_triangular(r, x.T, trans="T", lower=False, check_finite=False).T
-        except la.LinAlgError:
-            q, _ = la.qr(sqrt_m[:, None] * x, mode="economic", check_finite=False)
-            x = q / sqrt_m[:, None]
-        theta, y = la.eigh(x.T @ (w @ x), check_finite=False)
-        x = x @ y
+        theta, x, wx = _rayleigh_ritz(w, m, lu.solve(m[:, None] * x))
         # Residual of each wanted pair in the A⁻¹-norm, relative to the largest wanted λ (the
         # null pair has λ≈0, so a per-pair relative residual would be noise over noise).
-        xk = x[:, : k + 1]
-        r = (w @ xk - (m[:, None] * xk) * theta[: k + 1]) / sqrt_m[:, None]
+        r = (wx[:, : k + 1] - (m[:, None] * x[:, : k + 1]) * theta[: k + 1]) / sqrt_m[:, None]
         rel = np.linalg.norm(r, axis=0) / max(float(theta[k]), 1e-300)
         if rel.max() <= tol:
             return theta, x, x, it
@@ -147,7 +182,7 @@ def laplacian_basis(
     warm_start: NDArray[np.float64] | None = None,
     tol: float = 1e-8,
     warm_tol: float = 1e-2,
-    max_iter: int = 6,
+    max_iter: int = 16,
 ) -> SpectralBasis:
     """Smallest ``k`` non-constant eigenpairs of ``W φ = λ A φ``.
 

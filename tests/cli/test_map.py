@@ -142,7 +142,7 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         (["map", short, "--target", tmp_path / "nope.bag"], "no such target"),
         (["map", short, "--target", sample / "target.ply", "--target-frame", "3"],
          "--target-frame needs a recording"),
-        (["map", short, "--i-max", "5"], "i_initial ≤ i_update < i_max"),
+        (["map", short, "--i-max", "4"], "i_initial ≤ i_update < i_max"),
         (["map", short, "--groundtruth", garbage], "cannot read ground truth"),
         (["map", short, "-o", full], "not empty (use --overwrite)"),
         (["map", short, "--color", "nocolour"], "--color 'nocolour'"),
@@ -230,9 +230,16 @@ def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
 
 @pytest.mark.parametrize("name", ["tum_fr1_slambook2_ch7.bag", "slambook2_ch5_compressed.mcap"])
 def test_map_real_recordings(realdata_dir, tmp_path, name):
-    """Real sensor frames (a static scene, a moving camera): the containers map end to end."""
+    """Real sensor frames (a static scene, a moving camera): the containers map end to end.
+
+    The scenes show furniture and floors but no manipulated object, so the run stops and says
+    so (listing the candidates) unless --force.
+    """
     out = tmp_path / "out"
     r = run("map", realdata_dir / name, "-o", out, "-q")
+    assert r.exit_code == 2
+    assert "frame 0: nothing object-like is visible; candidates for --color: #" in r.stderr
+    r = run("map", realdata_dir / name, "-o", out, "-q", "--force", "--overwrite")
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
     k = s["frames"]["mapped"]

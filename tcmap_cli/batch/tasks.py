@@ -92,7 +92,8 @@ def _done_before(job: Job, key: str) -> list[dict[str, Any]] | None:
             return None
         same = (s.get("inputs") or {}).get("batch", {}).get("key") == key
         files = (d / "maps.npz").is_file() and (d / "frames.csv").is_file()
-        if s.get("status") != "complete" or not same or not files:
+        mapped = (s.get("frames") or {}).get("mapped", 0)  # none mapped: that run failed
+        if s.get("status") != "complete" or not same or not files or not mapped:
             return None
         rows.append(_row(job, m, "skipped", "complete from an earlier run with the same options",
                          **_figures(s, d)))  # fmt: skip

@@ -293,7 +293,8 @@ def map_recording(
             groundtruth=gt,
             on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
         )
-    _require_mapped(rec, out_dir, res.summaries[method])
+    for m, o in outputs.items():
+        _require_mapped(rec, o.out_dir, res.summaries[m])
     return out_dir, res
 
 

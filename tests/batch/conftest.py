@@ -19,7 +19,7 @@ def recordings(tmp_path_factory) -> list[Path]:
 
     base = tmp_path_factory.mktemp("recs")
     out = []
-    for seed, (scenario, folder) in enumerate([("sheet-bend", "a"), ("hat-lift", "b"),
+    for seed, (scenario, folder) in enumerate([("sheet-bend", "a"), ("beam-stretch", "b"),
                                                ("sheet-bend", "c")]):  # fmt: skip
         d = base / folder
         write_simulation(d, load_scenario(scenario), d415_camera(212, 120), RenderOptions(),

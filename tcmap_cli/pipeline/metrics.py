@@ -31,8 +31,13 @@ def jump_mask(
     pi = np.asarray(target_index)
     if len(pi) < 2:
         return np.zeros((0, pi.shape[1] if pi.ndim == 2 else 0), dtype=bool)
-    step = np.linalg.norm(y[pi[1:]] - y[pi[:-1]], axis=2)
-    return step > threshold * scale
+    out = np.empty((len(pi) - 1, pi.shape[1]), dtype=bool)
+    for a in range(1, len(pi), 512):  # in blocks: memory bounded by a block, not by K
+        blk = np.asarray(pi[a - 1 : a + 512])
+        out[a - 1 : a - 1 + len(blk) - 1] = (
+            np.linalg.norm(y[blk[1:]] - y[blk[:-1]], axis=2) > threshold * scale
+        )
+    return out
 
 
 def total_variation(values: NDArray[np.float64]) -> float:

@@ -46,9 +46,14 @@ def one_by_one(recs: list[Path], out: Path) -> float:
     )
     env = {**os.environ, "PYTHONPATH": str(HERE)}
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code, str(out), *map(str, recs)], env=env, check=True,
-                   capture_output=True)  # fmt: skip
+    _run([sys.executable, "-c", code, str(out), *map(str, recs)], env)
     return time.perf_counter() - t0
+
+
+def _run(cmd: list[str], env: dict[str, str]) -> None:
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SystemExit(f"{cmd[:4]}... failed ({res.returncode}):\n{res.stderr}")
 
 
 def batch(recs: list[Path], out: Path, workers: int) -> float:
@@ -57,7 +62,7 @@ def batch(recs: list[Path], out: Path, workers: int) -> float:
     cmd = [sys.executable, "-m", "tcmap_cli", "-q", "batch", *map(str, recs), "-o", str(out),
            "--workers", str(workers)]  # fmt: skip
     t0 = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True, capture_output=True)
+    _run(cmd, env)
     return time.perf_counter() - t0
 
 

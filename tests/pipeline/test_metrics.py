@@ -35,10 +35,8 @@ def test_method_metrics_block():
 
 
 def test_jump_mask_in_blocks_equals_the_direct_formula():
-    from tcmap_cli.pipeline.metrics import jump_mask as jm
-
     rng = np.random.default_rng(0)
     y = rng.normal(size=(50, 3))
     pi = rng.integers(0, 50, (1300, 40))  # K crosses two block boundaries
     direct = np.linalg.norm(y[pi[1:]] - y[pi[:-1]], axis=2) > 0.1 * 1.5
-    np.testing.assert_array_equal(jm(y, pi, 1.5), direct)
+    np.testing.assert_array_equal(jump_mask(y, pi, 1.5), direct)

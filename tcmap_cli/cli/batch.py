@@ -75,6 +75,9 @@ def batch(ctx: click.Context, recordings: tuple[Path, ...], from_list: Path | No
 
     overwrite = kw.pop("overwrite")
     quiet = is_quiet(ctx, kw)
+    if workers is not None and scheduler is not None:
+        msg = "--workers starts a local cluster; with --scheduler the cluster has its workers"
+        raise click.UsageError(msg)
     if kw.get("groundtruth") is not None:
         msg = "--groundtruth: batch scores the groundtruth.npz beside each recording"
         raise click.UsageError(msg)

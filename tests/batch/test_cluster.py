@@ -79,7 +79,7 @@ def test_batch_maps_as_tcmap_map_resumes_and_fails_alone(recordings, corrupt, tm
 
 def test_ctrl_c_keeps_the_finished_and_marks_the_rest(recordings, tmp_path):
     """A terminal's Ctrl-C: SIGINT to the whole process group (client and local workers)."""
-    recs = copy_recordings(recordings, tmp_path / "recs", 4)
+    recs = copy_recordings(recordings, tmp_path / "recs", 6)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "tcmap_cli", "batch", *map(str, recs), "-o", str(out),
            "--workers", "2", *MAP_ARGS]  # fmt: skip
@@ -109,12 +109,7 @@ def test_ctrl_c_keeps_the_finished_and_marks_the_rest(recordings, tmp_path):
         elif summary.exists():  # stopped while running: its frames done, marked
             assert json.loads(summary.read_text())["status"] == "interrupted"
             assert r["reason"].startswith("cancelled while running")
-    # running the same command again resumes: the finished are skipped, the rest mapped
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    again = {r["name"]: r["status"] for r in json.loads((out / "batch.json").read_text())["rows"]}
-    for r in batch["rows"]:
-        assert again[r["name"]] == ("skipped" if r["status"] == "ok" else "ok")
+    # (the rerun that resumes, partial outputs included, is tested above)
 
 
 def _start(cmd, log):

@@ -209,8 +209,9 @@ def _write_preview(recording: Any, seg: Any, path: Path) -> None:
     masks, labels, chosen = [], [], None
     if choice is not None:
         for k, c in enumerate(choice.candidates):
-            masks.append(c.mask)
-            labels.append(f"{k + 1} {c.color_hex} {100 * c.share:.0f}%")
+            if c.mask is not None:
+                masks.append(c.mask)
+                labels.append(f"{k + 1} {c.color_hex} {100 * c.share:.0f}%")
         chosen = choice.chosen.mask if choice.chosen is not None else None
     try:
         write_preview(path, draw_candidates(frame.color, masks, labels, chosen))

@@ -366,8 +366,8 @@ def _peel_colors(
     colors: list[tuple[float, float, float]] = []
     radius2 = (0.5 * opts.tolerance) ** 2
     while len(colors) < MAX_CANDIDATES and int(left.sum()) >= n_min:
-        hist = np.bincount(flat[left], weights=chroma[left], minlength=side * side)
-        hist = cv2.GaussianBlur(hist.reshape(side, side).astype(np.float32), (5, 5), 1.0)
+        counts = np.bincount(flat[left], weights=chroma[left], minlength=side * side)
+        hist = cv2.GaussianBlur(counts.reshape(side, side).astype(np.float32), (5, 5), 1.0)
         pa, pb = np.unravel_index(int(np.argmax(hist)), hist.shape)
         ca, cb = (pa + 0.5) * _AB_BIN - 128.0, (pb + 0.5) * _AB_BIN - 128.0
         near = left & ((a - ca) ** 2 + (b - cb) ** 2 <= radius2)
@@ -426,7 +426,7 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
     valid_depth(frame, opts.depth_range)  # depth problems first, named as such
     frame, opts, scale = _thumbnail(frame, opts)
     valid = valid_depth(frame, opts.depth_range)
-    lab8 = cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab)
+    lab8 = np.asarray(cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8)
     a = lab8[..., 1].astype(np.int16) - 128
     b = lab8[..., 2].astype(np.int16) - 128
     sat = valid & (a * a + b * b >= opts.min_chroma**2)

@@ -251,7 +251,7 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
             seg["warning"] = f"{choice.problem}; {choice.suggestions()}"
         if choice.chosen is not None:
             lab = choice.chosen.color_lab
-            lab8 = cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab)
+            lab8 = np.asarray(cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8)
             seg.update(
                 color_lab=[round(x, 2) for x in lab],
                 color_hex=lab_to_hex(lab),

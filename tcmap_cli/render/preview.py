@@ -44,7 +44,7 @@ def draw_candidates(
 
     def full(m: NDArray[np.bool_]) -> NDArray[np.uint8]:
         m8 = m.view(np.uint8) if m.dtype == bool else m.astype(np.uint8)
-        return cv2.resize(m8, (w, h), interpolation=cv2.INTER_NEAREST)
+        return np.asarray(cv2.resize(m8, (w, h), interpolation=cv2.INTER_NEAREST), dtype=np.uint8)
 
     if chosen is not None and chosen.any():
         fill = full(chosen).astype(bool)

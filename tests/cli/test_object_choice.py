@@ -110,3 +110,12 @@ def test_map_exits_2_when_no_frame_could_be_mapped(scene_dirs, tmp_path):
         "compare", folder / "recording.mcap", "-o", tmp_path / "c", "-q", "--depth-range", "2,3"
     )
     assert r.exit_code == 2 and f"none of the {SCENE_FRAMES} frames could be mapped" in r.stderr
+
+
+def test_info_preview_that_cannot_be_written_exits_2(scene_dirs, tmp_path):
+    (tmp_path / "file").write_text("not a folder")
+    bad = tmp_path / "file" / "p.png"
+    r = run("info", scene_dirs["wood-hat"] / "recording.mcap", "--preview", bad)
+    assert r.exit_code == 2 and "file: exists and is not a folder" in r.stderr
+    assert "Traceback" not in r.output and not r.stdout
+    assert len(r.stderr.strip().splitlines()) == 1

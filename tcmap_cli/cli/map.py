@@ -24,7 +24,14 @@ from tcmap_cli.cli.options import (
     quiet_option,
 )
 
-__all__ = ["TqdmProgress", "inputs_from", "is_quiet", "map_cmd", "mapping_options"]
+__all__ = [
+    "TqdmProgress",
+    "inputs_from",
+    "is_quiet",
+    "map_cmd",
+    "map_settings_options",
+    "mapping_options",
+]
 
 F = Callable[..., Any]
 
@@ -35,8 +42,14 @@ def mapping_options(fn: F) -> F:
     Also the output policy's ``--overwrite`` and the command's ``-q``; each command adds its
     own ``-o``.
     """
+    return click.argument("recording", required=False, type=click.Path(path_type=Path))(
+        map_settings_options(fn)
+    )
+
+
+def map_settings_options(fn: F) -> F:
+    """The options of :func:`mapping_options` without RECORDING (also used by batch)."""
     opts = [
-        click.argument("recording", required=False, type=click.Path(path_type=Path)),
         click.option(
             "-t",
             "--target",
@@ -80,7 +93,7 @@ def inputs_from(kw: dict[str, Any]) -> Any:
         pair_tolerance=kw.pop("pair_tolerance"),
     )
     return Inputs(
-        recording=kw.pop("recording"),
+        recording=kw.pop("recording", None),
         target=kw.pop("target"),
         target_frame=kw.pop("target_frame"),
         groundtruth=kw.pop("groundtruth"),

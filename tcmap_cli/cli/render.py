@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
 import click
 
+from tcmap_cli.cli.options import (
+    TqdmProgress,
+    is_quiet,
+    output_option,
+    overwrite_option,
+    quiet_option,
+)
 from tcmap_cli.errors import InputError
 from tcmap_cli.render.plots import PLOT_FORMATS
 
@@ -31,31 +37,6 @@ def size_option(fn: Any) -> Any:
                         show_default=True, help="Video frames per second.")(fn)  # fmt: skip
 
 
-class RenderProgress:
-    """A tqdm bar on stderr (pictures/s), only on terminals; silenced by ``-q``."""
-
-    def __init__(self, quiet: bool) -> None:
-        self.quiet = quiet
-        self.bar: Any = None
-
-    def start(self, total: int) -> None:
-        """Open the bar for ``total`` pictures."""
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=total, unit="frame", file=sys.stderr, desc="render", leave=False,
-                        disable=True if self.quiet else None, dynamic_ncols=True)  # fmt: skip
-
-    def update(self) -> None:
-        """One picture done."""
-        if self.bar is not None:
-            self.bar.update(1)
-
-    def close(self) -> None:
-        """Close the bar."""
-        if self.bar is not None:
-            self.bar.close()
-
-
 def render_folder(
     folder: Path, out: Path | None, *, frame: int | None = None, fps: float = 10.0,
     size: tuple[int, int] = (1280, 720), overwrite: bool = False, quiet: bool = False,
@@ -63,7 +44,7 @@ def render_folder(
     """Render ``folder`` with a progress bar; return the line to print."""
     from tcmap_cli.render import render_output
 
-    progress = RenderProgress(quiet)
+    progress = TqdmProgress("render", quiet)
     try:
         res = render_output(folder, out, frame=frame, fps=fps, size=size, overwrite=overwrite,
                             on_start=progress.start, on_frame=progress.update)  # fmt: skip
@@ -80,9 +61,8 @@ def render_folder(
 
 @click.command("render")
 @click.argument("folder", type=click.Path(path_type=Path))
-@click.option("-o", "--output", "out", type=click.Path(path_type=Path),
-              help="A .mp4 video (default FOLDER/video.mp4), a folder for one PNG per frame, "
-              "or with --frame a .png/.jpg (default FOLDER/frame_KKKKKK.png).")  # fmt: skip
+@output_option("A .mp4 video (default FOLDER/video.mp4), a folder for one PNG per frame, or "
+               "with --frame a .png/.jpg (default FOLDER/frame_KKKKKK.png).")  # fmt: skip
 @click.option("--frame", type=int, default=None,
               help="Render only frame k (the k of frames.csv; a control run's iteration).")  # fmt: skip
 @size_option
@@ -93,12 +73,12 @@ def render_folder(
               help="With --plots: png (200 dpi), svg or pdf.")  # fmt: skip
 @click.option("--normalised", is_flag=True,
               help="With --plots: ‖e(k)‖ divided by its first-frame value, per method.")  # fmt: skip
-@click.option("--overwrite", is_flag=True, help="Replace an existing -o.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar (as `tcmap -q`).")
+@overwrite_option
+@quiet_option
 @click.pass_context
 def render(ctx: click.Context, folder: Path, out: Path | None, frame: int | None, fps: float,
            size: tuple[int, int], plots: bool, plot_format: str, normalised: bool,
-           overwrite: bool, quiet: bool) -> None:  # fmt: skip
+           overwrite: bool, **kw: Any) -> None:  # fmt: skip
     """Draw the maps of FOLDER: a `tcmap map`, `compare` or `control` output folder.
 
     Each picture shows the tracked points X(k) seen from the camera, each coloured by the
@@ -117,7 +97,7 @@ def render(ctx: click.Context, folder: Path, out: Path | None, frame: int | None
                              overwrite=overwrite)  # fmt: skip
         click.echo(f"{paths[0].parent}: {', '.join(p.name for p in paths)}")
         return
-    quiet = quiet or bool((ctx.obj or {}).get("quiet"))
+    quiet = is_quiet(ctx, kw)
     line = render_folder(folder, out, frame=frame, fps=fps, size=size, overwrite=overwrite,
                          quiet=quiet)  # fmt: skip
     click.echo(line)

@@ -14,10 +14,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from tcmap_cli.errors import ConfigError
-from tcmap_cli.robot.config import CellConfig, ConfigNode, is_loopback, parse_cell
+from tcmap_cli.io.config import ConfigNode, load_yaml
+from tcmap_cli.robot.config import CellConfig, is_loopback, parse_cell
 from tcmap_cli.robot.pose import IncrementFrame
 
 __all__ = [
@@ -67,17 +66,21 @@ class ControlConfig(CellConfig):
 
 
 def _options(cn: ConfigNode) -> ControlOptions:
-    b = cn.integer("buffer_size", 6, ge=6)
+    d = ControlOptions()  # the defaults are the dataclass's
     opts = ControlOptions(
-        alpha=cn.num("alpha", 0.3, gt=0), gamma=cn.num("gamma", 1e-9, gt=0), buffer_size=b,
-        explore_translation_mm=cn.num("explore_translation_mm", 2.0, gt=0),
-        explore_rotation_deg=cn.num("explore_rotation_deg", 0.5, ge=0),
-        dither=cn.num("dither", 0.0, ge=0),
-        max_iterations=cn.integer("max_iterations", 60, ge=1),
-        stop_error_m=cn.num("stop_error_m", 0.0, ge=0), stop_ratio=cn.num("stop_ratio", 0.0, ge=0),
-        divergence_iterations=cn.integer("divergence_iterations", 5, ge=1),
-        increment_frame=IncrementFrame(cn.choice("increment_frame", ["wobj", "tool"], "wobj")),
-        seed=cn.integer("seed", 0),
+        alpha=cn.num("alpha", d.alpha, gt=0), gamma=cn.num("gamma", d.gamma, gt=0),
+        buffer_size=cn.integer("buffer_size", d.buffer_size, ge=6),
+        explore_translation_mm=cn.num("explore_translation_mm", d.explore_translation_mm, gt=0),
+        explore_rotation_deg=cn.num("explore_rotation_deg", d.explore_rotation_deg, ge=0),
+        dither=cn.num("dither", d.dither, ge=0),
+        max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
+        stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
+        stop_ratio=cn.num("stop_ratio", d.stop_ratio, ge=0),
+        divergence_iterations=cn.integer("divergence_iterations", d.divergence_iterations, ge=1),
+        increment_frame=IncrementFrame(
+            cn.choice("increment_frame", [f.value for f in IncrementFrame], d.increment_frame.value)
+        ),
+        seed=cn.integer("seed", d.seed),
     )  # fmt: skip
     if opts.alpha > 1:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
@@ -133,17 +136,7 @@ def load_config(path: str | Path) -> ControlConfig:
         the message names the file and the key.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        msg = f"{path}: cannot read robots config: {err.strerror or err}"
-        raise ConfigError(msg) from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        msg = f"{path}: not valid yaml: {str(err).splitlines()[0]}"
-        raise ConfigError(msg) from err
-    return parse_config(data, path)
+    return parse_config(load_yaml(path, "robots config"), path)
 
 
 def example_config_text() -> str:

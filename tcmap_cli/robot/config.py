@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import enum
 import ipaddress
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import ConfigError, ControlError
+from tcmap_cli.io.config import ConfigNode
 from tcmap_cli.robot.link import LinkTimeouts
 from tcmap_cli.robot.pose import Pose
 
@@ -157,105 +157,18 @@ class CellConfig:
 # ---------------------------------------------------------------------------------------------
 
 
-class ConfigNode:
-    """A mapping being read: knows its file and key path, and which keys were used."""
-
-    def __init__(self, file: Path, key: str, data: Any) -> None:
-        if not isinstance(data, dict):
-            raise ConfigError(f"{file}: {key or 'top level'}: must be a mapping, got {data!r}")
-        self.file, self.key, self.data = file, key, data
-        self.used: set[str] = set()
-
-    def err(self, name: str, why: str) -> ConfigError:
-        """Return the error for key ``name`` (file and key path in the message)."""
-        return ConfigError(f"{self.file}: {self._k(name)}: {why}")
-
-    def _k(self, name: str) -> str:
-        return f"{self.key}.{name}" if self.key else name
-
-    def has(self, name: str) -> bool:
-        """Whether key ``name`` is present and not null."""
-        return name in self.data and self.data[name] is not None
-
-    def get(self, name: str, default: Any = ...) -> Any:
-        """The raw value of ``name`` (``default`` if absent; required if no default)."""
-        self.used.add(name)
-        if name not in self.data or self.data[name] is None:
-            if default is ...:
-                raise self.err(name, "is required")
-            return default
-        return self.data[name]
-
-    def child(self, name: str, default: Any = ...) -> ConfigNode:
-        """The mapping under ``name``, as a node."""
-        return ConfigNode(self.file, self._k(name), self.get(name, default))
-
-    def num(
-        self, name: str, default: Any = ..., *, gt: float | None = None, ge: float | None = None
-    ) -> float:
-        """A finite number, optionally bounded (``gt`` / ``ge``)."""
-        v = self.get(name, default)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.err(name, f"must be a finite number, got {v!r}")
-        if gt is not None and not v > gt:
-            raise self.err(name, f"must be > {gt:g}, got {v!r}")
-        if ge is not None and not v >= ge:
-            raise self.err(name, f"must be >= {ge:g}, got {v!r}")
-        return float(v)
-
-    def integer(self, name: str, default: Any = ..., *, ge: int | None = None) -> int:
-        """An integer, optionally ``>= ge``."""
-        v = self.get(name, default)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.err(name, f"must be an integer, got {v!r}")
-        if ge is not None and v < ge:
-            raise self.err(name, f"must be >= {ge}, got {v!r}")
-        return int(v)
-
-    def string(self, name: str, default: Any = ...) -> str:
-        """A non-empty string."""
-        v = self.get(name, default)
-        if not isinstance(v, str) or not v.strip():
-            raise self.err(name, f"must be a non-empty string, got {v!r}")
-        return v
-
-    def vec(self, name: str, n: int, default: Any = ...) -> NDArray[np.float64]:
-        """A list of ``n`` finite numbers, as a (n,) float64 array."""
-        v = self.get(name, default)
-        ok = isinstance(v, list | tuple) and len(v) == n
-        ok = ok and all(not isinstance(x, bool) and isinstance(x, int | float) for x in v)
-        if not ok or not np.isfinite(np.asarray(v, dtype=float)).all():
-            raise self.err(name, f"must be a list of {n} finite numbers, got {v!r}")
-        return np.asarray(v, dtype=np.float64)
-
-    def pose(self, name: str, default: Any = ...) -> Pose:
-        """A pose ``{position_mm, quaternion_wxyz}``."""
-        if not self.has(name) and default is not ...:
-            self.used.add(name)
-            return default
-        node = self.child(name)
-        p = node.vec("position_mm", 3)
-        q = node.vec("quaternion_wxyz", 4)
-        node.done()
-        try:
-            return Pose(p, q)
-        except ControlError as err:
-            raise self.err(name, str(err)) from err
-
-    def choice(self, name: str, options: list[str], default: Any = ...) -> str:
-        """One of ``options``."""
-        v = self.get(name, default)
-        if v not in options:
-            raise self.err(name, f"must be one of {', '.join(options)}, got {v!r}")
-        return str(v)
-
-    def done(self) -> None:
-        """Refuse keys that were never read (typos must not fall back to defaults)."""
-        extra = sorted(set(self.data) - self.used)
-        if extra:
-            where = f"{self.key}: " if self.key else ""
-            msg = f"{self.file}: {where}unknown key(s) {', '.join(map(str, extra))}"
-            raise ConfigError(msg)
+def _pose(node: ConfigNode, name: str, default: Any = ...) -> Pose:
+    """A pose ``{position_mm, quaternion_wxyz}`` under ``name``."""
+    if not node.has(name) and default is not ...:
+        return default
+    child = node.child(name)
+    p = child.vec("position_mm", 3)
+    q = child.vec("quaternion_wxyz", 4)
+    child.done()
+    try:
+        return Pose(p, q)
+    except ControlError as err:
+        raise node.err(name, str(err)) from err
 
 
 def _robot(node: ConfigNode, safety: SafetyConfig) -> RobotConfig:
@@ -300,20 +213,21 @@ def _robot(node: ConfigNode, safety: SafetyConfig) -> RobotConfig:
         raise sl.err("hard_rotation_deg", "must be >= rotation_deg")
     sl.done()
     to = node.child("timeouts_s", {})
+    d = LinkTimeouts()  # the defaults are the dataclass's
     timeouts = LinkTimeouts(
-        to.num("connect", 3.0, gt=0), to.num("reply", 2.0, gt=0), to.num("motion", 30.0, gt=0),
-        to.num("settle", 0.1, gt=0),
+        to.num("connect", d.connect_s, gt=0), to.num("reply", d.reply_s, gt=0),
+        to.num("motion", d.motion_s, gt=0), to.num("settle", d.settle_s, gt=0),
     )  # fmt: skip
     to.done()
-    home = node.pose("home")
+    home = _pose(node, "home")
     workspace = Workspace(lo, hi)
     if not workspace.contains(home.position_mm):
         raise node.err("home", f"{home.position_mm.tolist()} mm is outside workspace_mm")
     cfg = RobotConfig(
         name=name, host=host, port=port, robot_type=node.string("robot_type"),
-        tool=node.pose("tool", Pose.identity()),
-        work_object=node.pose("work_object", Pose.identity()),
-        wobj_in_world=node.pose("wobj_in_world", Pose.identity()), home=home, speed=speed,
+        tool=_pose(node, "tool", Pose.identity()),
+        work_object=_pose(node, "work_object", Pose.identity()),
+        wobj_in_world=_pose(node, "wobj_in_world", Pose.identity()), home=home, speed=speed,
         zone=zone, workspace=workspace, step_limits=limits, timeouts=timeouts,
     )  # fmt: skip
     node.done()
@@ -335,8 +249,8 @@ def parse_cell(top: ConfigNode) -> tuple[tuple[RobotConfig, ...], SafetyConfig]:
         min_tool_distance_mm=sn.num("min_tool_distance_mm", ge=0),
         max_tcp_speed_mm_s=sn.num("max_tcp_speed_mm_s", gt=0),
         max_ori_speed_deg_s=sn.num("max_ori_speed_deg_s", gt=0),
-        pose_tolerance_mm=sn.num("pose_tolerance_mm", 0.5, gt=0),
-        pose_tolerance_deg=sn.num("pose_tolerance_deg", 0.5, gt=0),
+        pose_tolerance_mm=sn.num("pose_tolerance_mm", SafetyConfig.pose_tolerance_mm, gt=0),
+        pose_tolerance_deg=sn.num("pose_tolerance_deg", SafetyConfig.pose_tolerance_deg, gt=0),
     )
     if safety.max_tcp_speed_mm_s > HARD_SPEED_CAP_MM_S:
         raise sn.err("max_tcp_speed_mm_s", f"must be <= {HARD_SPEED_CAP_MM_S:g} (tcmap's ceiling)")

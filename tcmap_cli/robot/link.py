@@ -45,6 +45,22 @@ _PING_REPLY = b"0 1 "
 _HANDSHAKE_PINGS = 3
 
 
+#: a ping reply longer than this is not open_abb's "0 1 " (plus a stale reply or two)
+_MAX_PING_REPLY = 4096
+
+
+def _ping_failed(buf: bytes, reply_s: float) -> Exception:
+    """Tell silence from garbage: "no answer" only when nothing at all came back."""
+    if not buf:
+        return TimeoutError(f"no answer to the connection ping within {reply_s:g} s")
+    shown = buf[:40].decode("ascii", "replace")
+    more = "…" if len(buf) > 40 else ""
+    return RobotLinkError(
+        f"the server answered the ping with {shown!r}{more} ({len(buf)} bytes), not open_abb's "
+        "'0 1 ': is this port an open_abb server?"
+    )
+
+
 @dataclass(frozen=True)
 class LinkTimeouts:
     """Time-outs of a robot link, seconds.
@@ -200,15 +216,13 @@ class RobotLink:
                 end = time.monotonic() + t.reply_s
                 while not buf.endswith((_PING_REPLY, b"0 0 ")):
                     remaining = end - time.monotonic()
-                    if remaining <= 0:
-                        msg = f"no answer to the connection ping within {t.reply_s:g} s"
-                        raise TimeoutError(msg)
+                    if remaining <= 0 or len(buf) > _MAX_PING_REPLY:
+                        raise _ping_failed(buf, t.reply_s)
                     self._sock.settimeout(remaining)
                     try:
                         chunk = self._sock.recv(4096)
                     except TimeoutError as err:
-                        msg = f"no answer to the connection ping within {t.reply_s:g} s"
-                        raise TimeoutError(msg) from err
+                        raise _ping_failed(buf, t.reply_s) from err
                     if not chunk:
                         msg = "connection closed by the server during the ping"
                         raise RobotLinkError(msg)

@@ -34,6 +34,7 @@ from typing import TypeVar
 import numpy as np
 
 from tcmap_cli.errors import ConfigError
+from tcmap_cli.io.config import read_text_utf8
 from tcmap_cli.robot.config import CellConfig, is_loopback
 from tcmap_cli.robot.pose import Pose, pose_difference
 from tcmap_cli.robot.protocol import (
@@ -113,21 +114,27 @@ def load_replay(path: str | Path, robot: str) -> list[tuple[str, str | None]]:
     """Read the ``(request, reply)`` exchanges of one robot from a JSONL trace of tcmap."""
     path = Path(path)
     out: list[tuple[str, str | None]] = []
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as err:
-        msg = f"{path}: cannot read trace: {err.strerror or err}"
-        raise ConfigError(msg) from err
+    lines = read_text_utf8(path, "trace").splitlines()
     for n, line in enumerate(lines, 1):
         if not line.strip():
             continue
         try:
             rec = json.loads(line)
-        except json.JSONDecodeError as err:
-            msg = f"{path}:{n}: not a JSON line: {err.msg}"
-            raise ConfigError(msg) from err
+        except (json.JSONDecodeError, RecursionError) as err:
+            why = err.msg if isinstance(err, json.JSONDecodeError) else "nested too deeply"
+            msg = f"{path}:{n}: not a JSON line: {why}"
+            raise ConfigError(msg) from None
+        if not isinstance(rec, dict):
+            msg = f"{path}:{n}: expected a JSON object per line, got {type(rec).__name__}"
+            raise ConfigError(msg)
         if rec.get("robot") == robot and rec.get("kind") == "exchange" and "error" not in rec:
-            out.append((rec["request"], rec.get("reply")))
+            request, reply = rec.get("request"), rec.get("reply")
+            if not isinstance(request, str) or not (reply is None or isinstance(reply, str)):
+                msg = (
+                    f"{path}:{n}: an exchange needs a string 'request' and a string or null 'reply'"
+                )
+                raise ConfigError(msg)
+            out.append((request, reply))
     if not out:
         msg = f"{path}: no exchanges of robot {robot!r} in the trace"
         raise ConfigError(msg)

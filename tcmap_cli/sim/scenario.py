@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import ConfigError, SimulationError, TcmapError
+from tcmap_cli.io.config import ConfigNode, load_yaml
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.sim import shapes
 from tcmap_cli.sim.arap import rigid_transform
@@ -224,34 +225,8 @@ class Scenario:
         return np.stack([g.transform(s, v[g.vertex_ids].mean(axis=0)) for g in self.grippers])
 
 
-def _vec(value: Any, where: str, n: int = 3) -> NDArray[np.float64]:
-    try:
-        arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as err:
-        msg = f"{where}: expected {n} numbers, got {value!r}"
-        raise SimulationError(msg) from err
-    if arr.shape != (n,) or not np.isfinite(arr).all():
-        msg = f"{where}: expected {n} finite numbers, got {value!r}"
-        raise SimulationError(msg)
-    return arr
-
-
-def _number(spec: Mapping[str, Any], key: str, default: float, where: str) -> float:
-    value = spec.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-        msg = f"{where}.{key}: expected a number, got {value!r}"
-        raise SimulationError(msg)
-    return float(value)
-
-
-def _mapping(value: Any, where: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        msg = f"{where}: expected a mapping, got {type(value).__name__}"
-        raise SimulationError(msg)
-    return value
-
-
-def _color(value: Any, where: str) -> tuple[int, int, int]:
+def _color(node: ConfigNode, name: str) -> tuple[int, int, int]:
+    value = node.get(name)
     if isinstance(value, str):
         text = value.strip().lstrip("#")
         if len(text) == 6 and all(c in "0123456789abcdefABCDEF" for c in text):
@@ -262,214 +237,189 @@ def _color(value: Any, where: str) -> tuple[int, int, int]:
         and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in value)
     ):
         return (int(value[0]), int(value[1]), int(value[2]))
-    msg = f'{where}: expected a colour "#rrggbb" or [r, g, b] in 0..255, got {value!r}'
-    raise SimulationError(msg)
+    raise node.err(name, f'expected a colour "#rrggbb" or [r, g, b] in 0..255, got {value!r}')
 
 
-def _keys(spec: Mapping[str, Any], known: set[str], where: str) -> None:
-    unknown = set(spec) - known
-    if unknown:
-        msg = f"{where}: unknown keys {', '.join(sorted(unknown))} (known: {', '.join(sorted(known))})"
-        raise SimulationError(msg)
-
-
-def _look(spec: Mapping[str, Any]) -> SceneLook:
-    obj = _mapping(spec.get("object", {}) or {}, "object")
-    table = _mapping(spec.get("table", {}) or {}, "table")
-    light = _mapping(spec.get("light", {}) or {}, "light")
-    _keys(obj, {"color"}, "object")
-    _keys(table, {"color"}, "table")
-    _keys(light, {"direction", "intensity", "ambient"}, "light")
-    direction = None
-    if "direction" in light:
-        d = _vec(light["direction"], "light.direction")
+def _look(top: ConfigNode) -> SceneLook:
+    obj, table, light = top.child("object", {}), top.child("table", {}), top.child("light", {})
+    object_rgb = _color(obj, "color") if obj.has("color") else None
+    table_rgb = _color(table, "color") if table.has("color") else None
+    direction = intensity = ambient = None
+    if light.has("direction"):
+        d = light.vec("direction", 3)
         if np.linalg.norm(d) < 1e-9:
-            msg = f"light.direction: must not be zero, got {d.tolist()}"
-            raise SimulationError(msg)
+            raise light.err("direction", f"must not be zero, got {d.tolist()}")
         direction = (float(d[0]), float(d[1]), float(d[2]))
-    intensity = ambient = None
-    if "intensity" in light:
-        intensity = _number(light, "intensity", 1.0, "light")
+    if light.has("intensity"):
+        intensity = light.num("intensity")
         if intensity < 0:
-            msg = f"light.intensity: must be ≥ 0, got {intensity}"
-            raise SimulationError(msg)
-    if "ambient" in light:
-        ambient = _number(light, "ambient", 0.35, "light")
+            raise light.err("intensity", f"must be ≥ 0, got {intensity}")
+    if light.has("ambient"):
+        ambient = light.num("ambient")
         if not 0 <= ambient <= 1:
-            msg = f"light.ambient: must be in [0, 1], got {ambient}"
-            raise SimulationError(msg)
-    return SceneLook(
-        object_rgb=_color(obj["color"], "object.color") if "color" in obj else None,
-        table_rgb=_color(table["color"], "table.color") if "color" in table else None,
-        light_dir=direction,
-        light_intensity=intensity,
-        ambient=ambient,
-    )
+            raise light.err("ambient", f"must be in [0, 1], got {ambient}")
+    for node in (obj, table, light):
+        node.done()
+    return SceneLook(object_rgb, table_rgb, direction, intensity, ambient)
 
 
-def _distractor(spec: Any, k: int) -> Distractor:
-    where = f"distractors[{k}]"
-    d = _mapping(spec, where)
-    kind = d.get("type")
+def _distractor(d: ConfigNode) -> Distractor:
+    kind = d.get("type", None)
     if kind == "box":
-        _keys(d, {"type", "center", "size", "color"}, where)
-        size = _vec(d.get("size"), f"{where}.size")
+        size = d.vec("size", 3)
     elif kind == "cylinder":
-        _keys(d, {"type", "center", "radius", "height", "color"}, where)
-        r, h = _number(d, "radius", 0.0, where), _number(d, "height", 0.0, where)
+        r, h = d.num("radius"), d.num("height")
         size = np.array([2 * r, 2 * r, h])
     else:
-        msg = f"{where}.type: expected box or cylinder, got {kind!r}"
-        raise SimulationError(msg)
+        raise d.err("type", f"expected box or cylinder, got {kind!r}")
     if np.any(size <= 0):
-        msg = f"{where}: sizes must be positive, got {size.tolist()}"
-        raise SimulationError(msg)
-    if "color" not in d:
-        msg = f"{where}: needs a 'color'"
-        raise SimulationError(msg)
-    return Distractor(
-        str(kind),
-        _vec(d.get("center"), f"{where}.center"),
-        size,
-        _color(d["color"], f"{where}.color"),
-    )
+        raise d.fail(f"sizes must be positive, got {size.tolist()}")
+    if not d.has("color"):
+        raise d.fail("needs a 'color'")
+    out = Distractor(str(kind), d.vec("center", 3), size, _color(d, "color"))
+    d.done()
+    return out
 
 
 _SHAPES = {"sheet": shapes.sheet, "beam": shapes.beam, "hat": shapes.hat}
+#: Bounds that keep a scenario's mesh to a size the simulator handles (≈ 10⁵ vertices at most).
+_MIN_SPACING_M = 0.002
+_MAX_RESOLUTION = 400
 
 
-def _shape(spec: Mapping[str, Any], base_dir: Path | None) -> Mesh:
-    params = dict(_mapping(spec, "shape"))
-    kind = params.pop("type", None)
+def _shape(node: ConfigNode, base_dir: Path | None) -> Mesh:
+    import inspect
+
+    kind = node.get("type", None)
     if kind == "mesh":
-        if "path" not in params:
-            msg = "shape: type mesh needs a 'path'"
-            raise SimulationError(msg)
-        p = Path(str(params.pop("path")))
+        p = Path(node.string("path"))
         p = p if p.is_absolute() or base_dir is None else base_dir / p
-        scale = params.pop("scale", 1.0)
-        if params:
-            msg = f"shape: unknown keys for type mesh: {', '.join(sorted(params))}"
-            raise SimulationError(msg)
-        return shapes.mesh_file(p, scale=float(scale))
+        scale = node.num("scale", 1.0, gt=0)
+        node.done()
+        return shapes.mesh_file(p, scale=scale)
     if kind not in _SHAPES:
-        msg = f"shape.type: expected one of sheet, beam, hat, mesh, got {kind!r}"
-        raise SimulationError(msg)
-    if "resolution" in params:
-        params["resolution"] = tuple(int(x) for x in params["resolution"])
+        raise node.err("type", f"expected one of sheet, beam, hat, mesh, got {kind!r}")
+    params: dict[str, Any] = {}
+    for name, param in inspect.signature(_SHAPES[kind]).parameters.items():
+        if not node.has(name):
+            continue
+        if name == "resolution":
+            res = node.get(name)
+            ok = isinstance(res, list) and len(res) == 2
+            if not ok or not all(
+                isinstance(x, int) and not isinstance(x, bool) and 2 <= x <= _MAX_RESOLUTION
+                for x in res
+            ):
+                raise node.err(name, f"must be two integers in 2..{_MAX_RESOLUTION}, got {res!r}")
+            params[name] = (res[0], res[1])
+        elif name == "spacing":
+            params[name] = node.num(name, param.default, ge=_MIN_SPACING_M)
+        else:
+            params[name] = node.num(name, param.default)
     try:
-        return _SHAPES[kind](**params)
-    except TypeError as err:
-        msg = f"shape: bad parameters for {kind}: {err}"
-        raise SimulationError(msg) from err
+        node.done()
+    except SimulationError as err:
+        raise SimulationError(f"{err} (bad parameters for {kind})") from None
+    return _SHAPES[kind](**params)
 
 
-def _gripper(spec: Any, k: int, rest_obj: Mesh) -> GripperSpec:
-    where = f"grippers[{k}]"
-    g = _mapping(spec, where)
-    name = str(g.get("name", f"gripper{k}"))
-    if "vertices" in g:
-        ids = shapes.grip_by_ids(rest_obj, g["vertices"])
-    elif "point" in g:
-        ids = shapes.grip_by_point(
-            rest_obj, _vec(g["point"], f"{where}.point"), _number(g, "radius", 0.03, where)
-        )
-    else:
-        msg = f"{where}: give either 'point' (+ 'radius') or 'vertices'"
-        raise SimulationError(msg)
+def _gripper(g: ConfigNode, k: int, rest_obj: Mesh) -> GripperSpec:
+    name = g.string("name", f"gripper{k}")
+    try:
+        if g.has("vertices"):
+            ids = shapes.grip_by_ids(rest_obj, g.get("vertices"))
+        elif g.has("point"):
+            ids = shapes.grip_by_point(rest_obj, g.vec("point", 3), g.num("radius", 0.03))
+        else:
+            raise g.fail("give either 'point' (+ 'radius') or 'vertices'")
+    except SimulationError as err:
+        if str(err).startswith(g.key):
+            raise
+        raise g.fail(str(err)) from None
     wps = []
-    raw = g.get("waypoints", [])
-    if not isinstance(raw, list) or not raw:
-        msg = f"{where}.waypoints: expected a non-empty list"
-        raise SimulationError(msg)
-    for j, w in enumerate(raw):
-        ww = _mapping(w, f"{where}.waypoints[{j}]")
-        t = _number(ww, "t", 1.0, f"{where}.waypoints[{j}]")
-        tr = _vec(ww.get("translate", [0, 0, 0]), f"{where}.waypoints[{j}].translate")
-        rot = np.deg2rad(
-            _vec(ww.get("rotate_deg", [0, 0, 0]), f"{where}.waypoints[{j}].rotate_deg")
-        )
+    for w in g.children("waypoints", nonempty=True):
+        t = w.num("t", 1.0)
+        tr = w.vec("translate", 3, [0, 0, 0])
+        rot = np.deg2rad(w.vec("rotate_deg", 3, [0, 0, 0]))
+        w.done()
         wps.append(Waypoint(t, tr, rot))
     times = [w.t for w in wps]
     if times[0] <= 0 or times[-1] > 1 or np.any(np.diff(times) <= 0):
-        msg = f"{where}.waypoints: times t must increase within (0, 1], got {times}"
-        raise SimulationError(msg)
+        raise g.err("waypoints", f"times t must increase within (0, 1], got {times}")
+    g.done()
     return GripperSpec(name, ids, tuple(wps))
 
 
-def parse_scenario(spec: Mapping[str, Any], base_dir: Path | None = None) -> Scenario:
+def _camera_pose(cam: ConfigNode) -> NDArray[np.float64]:
+    dist = cam.num("distance", 0.55)
+    elev = np.deg2rad(cam.num("elevation_deg", 55.0))
+    azim = np.deg2rad(cam.num("azimuth_deg", 0.0))
+    target = cam.vec("target", 3, [0.0, 0.0, 0.02])
+    cam.done()
+    if dist <= 0.1 or not 0 < elev < np.pi / 2:
+        raise cam.fail(
+            f"distance must be > 0.1 m and elevation in (0, 90) degrees, got {dist}, {elev}"
+        )
+    eye = target + dist * np.array(
+        [np.sin(azim) * np.cos(elev), -np.cos(azim) * np.cos(elev), np.sin(elev)]
+    )
+    return look_at(eye, target)
+
+
+def parse_scenario(
+    spec: Mapping[str, Any], base_dir: Path | None = None, *, file: Path | None = None
+) -> Scenario:
     """Build a :class:`Scenario` from its mapping description (see the module docstring).
+
+    Every mapping is read strictly (:class:`~tcmap_cli.io.config.ConfigNode`): an unknown key
+    at any level is an error, with a suggestion for a near-miss (``radus`` → ``radius``).
 
     Raises
     ------
     SimulationError
-        Naming the offending key, on any malformed or inconsistent entry.
+        Naming the offending key (and ``file``, when given), on any malformed, unknown or
+        inconsistent entry.
     """
-    spec = _mapping(spec, "scenario")
-    known = {"name", "frames", "fps", "shape", "lift", "camera", "grippers", "occluders"}
-    known |= {"object", "table", "light", "distractors"}
-    unknown = set(spec) - known
-    if unknown:
-        msg = f"unknown scenario keys: {', '.join(sorted(unknown))}"
-        raise SimulationError(msg)
-    if "shape" not in spec or "grippers" not in spec:
-        msg = "a scenario needs 'shape' and 'grippers'"
-        raise SimulationError(msg)
-    obj = _shape(spec["shape"], base_dir)
-    lift = _number(spec, "lift", 0.003, "scenario")
+    top = ConfigNode(file, "", dict(spec) if isinstance(spec, Mapping) else spec, SimulationError)
+    if not top.has("shape") or not top.has("grippers"):
+        raise top.fail("a scenario needs 'shape' and 'grippers'")
+    obj = _shape(top.child("shape"), base_dir)
+    lift = top.num("lift", 0.003)
     rest = obj.transformed(np.eye(3), (0.0, 0.0, lift))
-    if not isinstance(spec["grippers"], list) or not spec["grippers"]:
-        msg = "grippers: expected a non-empty list"
-        raise SimulationError(msg)
-    grippers = tuple(_gripper(g, k, obj) for k, g in enumerate(spec["grippers"]))
+    grippers = tuple(
+        _gripper(g, k, obj) for k, g in enumerate(top.children("grippers", nonempty=True))
+    )
     names = [g.name for g in grippers]
     if len(set(names)) != len(names):
-        msg = f"grippers: names must be unique, got {names}"
-        raise SimulationError(msg)
-    cam = _mapping(spec.get("camera", {}), "camera")
-    dist = _number(cam, "distance", 0.55, "camera")
-    elev = np.deg2rad(_number(cam, "elevation_deg", 55.0, "camera"))
-    azim = np.deg2rad(_number(cam, "azimuth_deg", 0.0, "camera"))
-    target = _vec(cam.get("target", [0.0, 0.0, 0.02]), "camera.target")
-    if dist <= 0.1 or not 0 < elev < np.pi / 2:
-        msg = (
-            f"camera: distance must be > 0.1 m and elevation in (0, 90) degrees, got {dist}, {elev}"
-        )
-        raise SimulationError(msg)
-    eye = target + dist * np.array(
-        [np.sin(azim) * np.cos(elev), -np.cos(azim) * np.cos(elev), np.sin(elev)]
-    )
+        raise top.err("grippers", f"names must be unique, got {names}")
+    camera_pose = _camera_pose(top.child("camera", {}))
     occluders = []
-    for k, o in enumerate(spec.get("occluders", []) or []):
-        oo = _mapping(o, f"occluders[{k}]")
-        attach = oo.get("attach")
+    for o in top.children("occluders", []):
+        attach = o.get("attach", None)
         if attach is not None and attach not in names:
-            msg = f"occluders[{k}].attach: no gripper named {attach!r} (have {names})"
-            raise SimulationError(msg)
-        size = _vec(oo.get("size"), f"occluders[{k}].size")
+            raise o.err("attach", f"no gripper named {attach!r} (have {names})")
+        size = o.vec("size", 3)
         if np.any(size <= 0):
-            msg = f"occluders[{k}].size: must be positive, got {size.tolist()}"
-            raise SimulationError(msg)
-        occluders.append(Occluder(_vec(oo.get("center"), f"occluders[{k}].center"), size, attach))
-    raw_distractors = spec.get("distractors", []) or []
-    if not isinstance(raw_distractors, list):
-        msg = "distractors: expected a list"
-        raise SimulationError(msg)
-    distractors = tuple(_distractor(d, k) for k, d in enumerate(raw_distractors))
-    frames = int(_number(spec, "frames", 40, "scenario"))
-    fps = _number(spec, "fps", 30.0, "scenario")
-    if frames < 2 or fps <= 0:
-        msg = f"frames must be ≥ 2 and fps > 0, got {frames}, {fps}"
-        raise SimulationError(msg)
+            raise o.err("size", f"must be positive, got {size.tolist()}")
+        occluders.append(Occluder(o.vec("center", 3), size, attach))
+        o.done()
+    distractors = tuple(_distractor(d) for d in top.children("distractors", []))
+    frames = top.integer("frames", 40)
+    fps = top.num("fps", 30.0)
+    if not 2 <= frames <= 100_000 or fps <= 0:
+        raise top.fail(f"frames must be ≥ 2 (at most 100000) and fps > 0, got {frames}, {fps}")
+    look = _look(top)
+    name = top.string("name", "custom")
+    top.done()
     return Scenario(
-        name=str(spec.get("name", "custom")),
+        name=name,
         rest=rest,
         grippers=grippers,
-        camera_pose=look_at(eye, target),
+        camera_pose=camera_pose,
         occluders=tuple(occluders),
         frames=frames,
         fps=fps,
-        look=_look(spec),
+        look=look,
         distractors=distractors,
     )
 
@@ -480,11 +430,9 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
     Raises
     ------
     ConfigError
-        If the name is unknown, the file is missing or not YAML, or its content is invalid;
-        the message names the file (and the key).
+        If the name is unknown, the file is missing, not UTF-8 or not YAML (with the line and
+        column), or its content is invalid; the message names the file and the key.
     """
-    import yaml
-
     key = str(name_or_path)
     if key in SCENARIOS:
         return parse_scenario({"name": key, **SCENARIOS[key]})
@@ -495,18 +443,12 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
     if not path.is_file():
         msg = f"{path}: no such scenario file"
         raise ConfigError(msg)
+    spec = load_yaml(path, "scenario")
     try:
-        spec = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
-        msg = f"{path}: cannot read scenario YAML: {str(err).splitlines()[0]}"
-        raise ConfigError(msg) from err
-    try:
-        if not isinstance(spec, Mapping):
-            msg = "expected a mapping at the top level"
-            raise SimulationError(msg)
-        return parse_scenario({"name": path.stem, **spec}, base_dir=path.parent)
+        return parse_scenario({"name": path.stem, **spec}, base_dir=path.parent, file=path)
     except TcmapError as err:
-        msg = f"{path}: {err}"
+        text = str(err)
+        msg = text if text.startswith(f"{path}: ") else f"{path}: {text}"
         raise ConfigError(msg) from err
 
 

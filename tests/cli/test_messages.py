@@ -80,3 +80,26 @@ def test_nodes_out_of_range_is_refused_up_front(short, tmp_path, nodes, cmd):
     assert r.exit_code == 2
     assert f"Invalid value for '--nodes': {nodes} is not in the range 30<=x<=20000" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_non_utf8_configs_and_binary_traces_are_one_line(repo_root, tmp_path):
+    latin = tmp_path / "irb120.yaml"
+    latin.write_bytes("# Gerät\nrobots: []\n".encode("latin-1"))
+    for args in (["control", "--robots", latin], ["stub", "robots", "--robots", latin]):
+        one_line_error(run(*args), f"{latin}: robots config is not UTF-8 text (byte 0xe4")
+    trace = tmp_path / "trace.jsonl"
+    trace.write_bytes(bytes(range(256)) * 4)
+    r = run("stub", "robots", "--robots", repo_root / "sample_data" / "irb120.yaml",
+            "--replay", trace, "--duration", "0")  # fmt: skip
+    one_line_error(r, f"{trace}: trace is not UTF-8 text (byte 0x80 at offset 128)")
+    trace.write_text('{"robot": "left", "kind": "exchange"}\n[1]\n')
+    r = run("stub", "robots", "--robots", repo_root / "sample_data" / "irb120.yaml",
+            "--replay", trace, "--duration", "0")  # fmt: skip
+    one_line_error(r, f"{trace}:1: an exchange needs a string 'request'")
+
+
+def test_yaml_syntax_errors_give_line_and_column(tmp_path):
+    spec = tmp_path / "s.yaml"
+    spec.write_text("shape: {type: sheet}\ngrippers:\n  - name: a\n   point: [0, 0, 0]\n")
+    r = run("simulate", spec, "-o", tmp_path / "o")
+    one_line_error(r, f"{spec}: scenario is not valid YAML: line 4, column 4:")

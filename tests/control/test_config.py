@@ -102,12 +102,24 @@ def test_file_errors(tmp_path):
         load_config(tmp_path / "missing.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("robots: [\n")
-    with pytest.raises(ConfigError, match=r"bad.yaml: not valid yaml"):
+    with pytest.raises(
+        ConfigError, match=r"bad.yaml: robots config is not valid YAML: line 2, column 1: expected"
+    ):
         load_config(bad)
     top = tmp_path / "list.yaml"
     top.write_text("- 1\n")
-    with pytest.raises(ConfigError, match=r"list.yaml: top level: must be a mapping"):
+    with pytest.raises(
+        ConfigError,
+        match=r"list.yaml: robots config must be a mapping at the top level, got a list",
+    ):
         load_config(top)
+    latin = tmp_path / "latin1.yaml"
+    latin.write_bytes("# Gerät\nrobots: []\n".encode("latin-1"))
+    with pytest.raises(
+        ConfigError,
+        match=r"latin1.yaml: robots config is not UTF-8 text \(byte 0xe4 at offset 5\)",
+    ):
+        load_config(latin)
 
 
 def test_relative_paths_resolve_beside_the_yaml(example, tmp_path):

@@ -128,6 +128,15 @@ def test_connect_refused_and_timeouts(scripted):
     link2 = RobotLink("r2", "127.0.0.1", silent.port, FAST)
     with pytest.raises(RobotLinkError, match="no answer to the connection ping"):
         link2.connect()
+    # a server that answers, but not open_abb (an HTTP server, say): not reported as silence
+    http = scripted(lambda req: [(b"HTTP/1.1 400 Bad Request\r\n\r\n", 0.0)])
+    link3 = RobotLink("r3", "127.0.0.1", http.port, FAST)
+    with pytest.raises(
+        RobotLinkError,
+        match=r"r3 .*answered the ping with 'HTTP/1\.1 400 Bad Request\\r\\n\\r\\n' \(28 bytes\), "
+        r"not open_abb's '0 1 '",
+    ):
+        link3.connect()
 
 
 def test_one_request_in_flight(scripted):

@@ -84,7 +84,7 @@ occluders:
         ("shape: {type: cube}\ngrippers: [{point: [0,0,0]}]\n", "shape.type: expected one of"),
         (
             "shape: {type: sheet}\ngrippers: [{point: [0,0,0], waypoints: [{t: 1}]}]\nfoo: 1\n",
-            "unknown scenario keys: foo",
+            r"unknown key\(s\) foo; known: camera,",
         ),
         (
             "shape: {type: sheet}\ngrippers: [{waypoints: [{t: 1}]}]\n",
@@ -104,8 +104,32 @@ occluders:
             "grippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n",
             "bad parameters for sheet",
         ),
-        ("- a\n- b\n", "expected a mapping"),
-        ("shape: [\n", "cannot read scenario YAML"),
+        ("- a\n- b\n", "scenario must be a mapping at the top level, got a list"),
+        ("shape: [\n", "scenario is not valid YAML: line 2, column 1: expected the node content"),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [-0.15,0,0], radus: 0.03, "
+            "waypoints: [{t: 1}]}]\n",
+            r"grippers\[0\]: unknown key\(s\) radus \(did you mean radius\?\)",
+        ),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n"
+            "camera: {elevaton_deg: 30}\n",
+            r"camera: unknown key\(s\) elevaton_deg \(did you mean elevation_deg\?\)",
+        ),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [-0.15,0,0], waypoints: [{t: 1, "
+            "translat: [0, 0, 1]}]}]\n",
+            r"grippers\[0\]\.waypoints\[0\]: unknown key\(s\) translat \(did you mean translate\?\)",
+        ),
+        (
+            "shape: {type: sheet}\ngrippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n"
+            "occluders: [{center: [0, 0, 0], size: [1, 1, 1], atach: a}]\n",
+            r"occluders\[0\]: unknown key\(s\) atach",
+        ),
+        (
+            "shape: {type: sheet, spacing: 0.0001}\ngrippers: []\n",
+            r"shape\.spacing: must be >= 0\.002",
+        ),
     ],
 )
 def test_bad_yaml_scenarios_name_the_file_and_key(tmp_path, text, match):
@@ -114,6 +138,13 @@ def test_bad_yaml_scenarios_name_the_file_and_key(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match) as info:
         load_scenario(path)
     assert str(path) in str(info.value)
+
+
+def test_non_utf8_scenario_is_one_line(tmp_path):
+    path = tmp_path / "latin.yaml"
+    path.write_bytes("name: Gerät\n".encode("latin-1"))
+    with pytest.raises(ConfigError, match=r"latin.yaml: scenario is not UTF-8 text \(byte 0xe4"):
+        load_scenario(path)
 
 
 def test_unknown_scenario_and_missing_file(tmp_path):
@@ -182,11 +213,11 @@ def test_yaml_scene_colours_light_and_distractors(tmp_path):
     [
         ("table: {color: '#12345'}\n", r"table\.color: expected a colour"),
         ("object: {color: [300, 0, 0]}\n", r"object\.color: expected a colour"),
-        ("table: {colour: red}\n", r"table: unknown keys colour"),
+        ("table: {colour: red}\n", r"table: unknown key\(s\) colour \(did you mean color\?\)"),
         ("light: {direction: [0, 0, 0]}\n", r"light\.direction: must not be zero"),
         ("light: {intensity: -1}\n", r"light\.intensity: must be ≥ 0"),
         ("light: {ambient: 2}\n", r"light\.ambient: must be in \[0, 1\]"),
-        ("distractors: {a: 1}\n", "distractors: expected a list"),
+        ("distractors: {a: 1}\n", "distractors: must be a list"),
         ("distractors: [{type: cone, color: red}]\n", r"distractors\[0\]\.type: expected box"),
         (
             "distractors: [{type: box, center: [0, 0, 0], size: [0.1, 0.1, 0.1]}]\n",

@@ -8,6 +8,7 @@ frames, run, and return the summaries.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import os
 from collections.abc import Iterator
@@ -16,7 +17,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
-from tcmap_cli.errors import InputError, OutputError
+from tcmap_cli.errors import InputError, OutputError, PerceptionError
 from tcmap_cli.io.export import FrameRow
 from tcmap_cli.io.output import OutputClaim, claim_file, claim_folder
 from tcmap_cli.mapping import MapperOptions
@@ -65,6 +66,7 @@ class Inputs:
     groundtruth : ``groundtruth.npz`` of ``tcmap simulate``, to score the maps.
     rec_opts : stream choice. seg_opts, mesh_opts : perception (None = defaults).
     mapper : mapper options.
+    force : go on when the object mask looks like background (``--force``).
     """
 
     recording: Path | None = None
@@ -75,6 +77,7 @@ class Inputs:
     seg_opts: Any = None
     mesh_opts: Any = None
     mapper: MapperOptions = field(default_factory=MapperOptions)
+    force: bool = False
 
 
 def bundled_sample() -> Path:
@@ -130,7 +133,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            *PLOTS)  # fmt: skip
+            "video.mp4", *PLOTS)  # fmt: skip
 
 
 def _claim_output(
@@ -185,7 +188,27 @@ def _io_errors() -> Iterator[None]:
 
 
 def _open(inputs: Inputs, rec: Path) -> FrameSource:
-    return open_frame_source(rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts)
+    return open_frame_source(
+        rec, inputs.rec_opts, inputs.seg_opts, inputs.mesh_opts, force=inputs.force
+    )
+
+
+def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
+    """Raise when no frame was mapped (the outputs stay, the reasons are named)."""
+    frames = summary.get("frames", {})
+    if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
+        return
+    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
+    for reason, n in frames.get("skipped_reasons", {}).items():
+        g = groups.setdefault(reason.split(" (")[0], [0, reason])
+        g[0] += n
+    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
+    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
+    msg = (
+        f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
+        f"details in {out_dir / 'frames.csv'}"
+    )
+    raise PerceptionError(msg)
 
 
 def _target(inputs: Inputs, rec: Path) -> TargetChoice:
@@ -202,8 +225,11 @@ def map_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    prefetch: int = RunOptions.prefetch,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
+
+    ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
 
     Returns
     -------
@@ -231,10 +257,13 @@ def map_recording(
             target,
             {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
             inputs.mapper,
-            run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
+            run_options=RunOptions(
+                inputs={"command": command, "recording": str(rec)}, prefetch=prefetch
+            ),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
         )
+    _require_mapped(rec, out_dir, res.summaries[method])
     return out_dir, res
 
 
@@ -245,8 +274,15 @@ def compare_recording(
     overwrite: bool = False,
     progress: Progress | None = None,
     command: str = "",
+    plot_format: str = "png",
 ) -> tuple[Path, dict[str, Any]]:
-    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``."""
+    """``tcmap compare --ntc``: TC and NTC in one pass, comparison.json and plots in ``out``.
+
+    ``plot_format``: png (200 dpi), svg or pdf.
+    """
+    from tcmap_cli.render.plots import plot_names
+
+    plot_names(plot_format)  # a bad format fails before the run, not after it
     with contextlib.ExitStack() as stack:
         rec, out_dir, gt = _prepare(
             inputs, Path(out) if out is not None else None, overwrite, "compare", stack
@@ -264,5 +300,8 @@ def compare_recording(
             run_options=RunOptions(inputs={"command": command, "recording": str(rec)}),
             groundtruth=gt,
             on_frame=progress.update if progress is not None else None,
+            plot_format=plot_format,
         )
+    tc = json.loads((out_dir / "tc" / "summary.json").read_text())
+    _require_mapped(rec, out_dir / "tc", tc)
     return out_dir, comparison

@@ -249,6 +249,8 @@ def map_recording(
             )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
@@ -289,6 +291,8 @@ def compare_recording(
         )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)

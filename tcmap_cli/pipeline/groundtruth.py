@@ -29,6 +29,38 @@ from tcmap_cli.pipeline.metrics import jump_mask
 
 __all__ = ["GroundTruth", "Scores", "score_maps"]
 
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def _read_npz(path: Path, names: tuple[str, ...]) -> dict[str, NDArray[Any]]:
+    """The named arrays of an ``.npz`` (no pickles), with one-line errors naming ``path``."""
+    import zipfile
+
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(4)
+    except OSError as err:
+        msg = f"{path}: cannot read ground truth: {err.strerror or err}"
+        raise InputError(msg) from err
+    if head != _ZIP_MAGIC:
+        msg = f"{path}: not a ground-truth .npz (groundtruth.npz of `tcmap simulate`)"
+        raise InputError(msg)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [n for n in names if n not in z.files]
+            if missing:
+                msg = f"{path}: not a tcmap ground truth: missing array(s) {', '.join(missing)}"
+                raise InputError(msg)
+            return {n: np.asarray(z[n]) for n in names}
+    except InputError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as err:
+        why = str(err).splitlines()[0] if str(err) else type(err).__name__
+        if "pickle" in why:
+            why = "an array holds Python objects"
+        msg = f"{path}: cannot read ground truth: corrupt or not tcmap's .npz ({why})"
+        raise InputError(msg) from None
+
 
 @dataclass(frozen=True, eq=False)
 class GroundTruth:
@@ -62,34 +94,77 @@ class GroundTruth:
         if not path.is_file():
             msg = f"{path}: no such ground-truth file"
             raise InputError(msg)
-        try:
-            with np.load(path) as z:
-                arrays = {k: z[k] for k in ("stamps", "vertices", "faces", "target_vertices")}
-        except KeyError as err:
-            msg = f"{path}: not a tcmap ground truth: missing array {err}"
-            raise InputError(msg) from err
-        except Exception as err:  # np.load raises several types for a non-npz file
-            msg = f"{path}: cannot read ground truth: {err}"
-            raise InputError(msg) from err
-        v, f, t = arrays["vertices"], arrays["faces"], arrays["target_vertices"]
+        arrays = _read_npz(path, ("stamps", "vertices", "faces", "target_vertices"))
+        stamps, v = arrays["stamps"], arrays["vertices"]
+        f, t = arrays["faces"], arrays["target_vertices"]
         if (
-            v.ndim != 3
+            stamps.ndim != 1
+            or v.ndim != 3
             or v.shape[2] != 3
             or t.shape != v.shape[1:]
-            or len(arrays["stamps"]) != len(v)
+            or len(stamps) != len(v)
+            or len(v) == 0
+            or f.ndim != 2
+            or f.shape[1] != 3
         ):
             msg = (
                 f"{path}: inconsistent ground truth: vertices {v.shape}, target_vertices "
-                f"{t.shape}, stamps {arrays['stamps'].shape}"
+                f"{t.shape}, faces {f.shape}, stamps {stamps.shape}"
             )
+            raise InputError(msg)
+        for name in ("stamps", "vertices", "target_vertices"):
+            if (
+                not np.issubdtype(arrays[name].dtype, np.number)
+                or not np.isfinite(arrays[name]).all()
+            ):
+                msg = f"{path}: ground-truth {name} must be finite numbers"
+                raise InputError(msg)
+        if not np.issubdtype(f.dtype, np.integer) or (
+            f.size and (f.min() < 0 or f.max() >= v.shape[1])
+        ):
+            msg = f"{path}: ground-truth faces must be vertex indices in 0..{v.shape[1] - 1}"
             raise InputError(msg)
         return cls(
             path,
-            arrays["stamps"].astype(np.float64),
+            stamps.astype(np.float64),
             v.astype(np.float64),
             f.astype(np.int64),
             t.astype(np.float64),
         )
+
+    def check_run(self, target: Mesh, target_path: Path, n_frames: int | None) -> None:
+        """Refuse a ground truth that cannot belong to this recording and target.
+
+        Checked before mapping: the recording has no more frames than the ground truth, and the
+        target lies on the true target (median distance of its vertices to the nearest true
+        target vertex within 5 % of √area, which a perceived last frame meets and another
+        scenario's target does not). The stamps are checked frame by frame when scoring.
+
+        Raises
+        ------
+        InputError
+            Naming the ground-truth file and the mismatch.
+        """
+        from scipy.spatial import cKDTree
+
+        k = len(self.stamps)
+        if n_frames is not None and n_frames > k:
+            msg = (
+                f"{self.path}: {k} ground-truth frames for a recording of {n_frames}; "
+                "is it the ground truth of this recording?"
+            )
+            raise InputError(msg)
+        scale = float(np.sqrt(self.target_mesh.area)) or 1.0
+        d, _ = cKDTree(self.target_vertices).query(np.asarray(target.vertices))
+        off = float(np.median(d)) / scale
+        if off > 0.05:
+            n, m = len(self.target_vertices), target.n_vertices
+            msg = (
+                f"{self.path}: the target {target_path} ({m} vertices) lies {off:.2f} √area off "
+                f"the ground truth's target ({n} vertices); is it the ground truth of this "
+                "recording?"
+            )
+            raise InputError(msg)
 
     @property
     def target_mesh(self) -> Mesh:

@@ -135,7 +135,10 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         np.savez(wrong_gt, **{k: z[k] for k in z.files if k != "stamps"}, stamps=z["stamps"] + 9)
     cases = [
         (["map", tmp_path / "missing.mcap"], "missing.mcap: no such recording"),
-        (["map", short, "--groundtruth", wrong_gt], "no ground-truth frame within 0.001 s"),
+        (["map", short, "--groundtruth", wrong_gt, "--target", sample / "target.ply"],
+         "no ground-truth frame within 0.001 s"),
+        (["map", short, "--groundtruth", sample / "groundtruth.npz"],  # target: frame 7, not 39
+         "is it the ground truth of this recording?"),
         (["map", short, "--groundtruth", tmp_path / "gt.npz"], "no such ground-truth file"),
         (["map", short, "--target", garbage], "bad.ply"),
         (["map", short, "--target", tmp_path / "nope.ply"], "nope.ply: no such file"),
@@ -143,7 +146,7 @@ def test_bad_inputs_exit_2(short, sample, tmp_path, monkeypatch):
         (["map", short, "--target", sample / "target.ply", "--target-frame", "3"],
          "--target-frame needs a recording"),
         (["map", short, "--i-max", "5"], "i_initial ≤ i_update < i_max"),
-        (["map", short, "--groundtruth", garbage], "cannot read ground truth"),
+        (["map", short, "--groundtruth", garbage], "bad.ply: not a ground-truth .npz"),
         (["map", short, "-o", full], "not empty (use --overwrite)"),
         (["map", short, "--color", "nocolour"], "--color 'nocolour'"),
         (["compare", short, "--target", garbage], "bad.ply"),

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from tcmap_cli.errors import InputError
+from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tests.conftest import make_grid
 
@@ -62,11 +63,20 @@ def test_load_errors(tmp_path, gt_file):
         GroundTruth.load(tmp_path / "nope.npz")
     bad = tmp_path / "bad.npz"
     bad.write_text("not a zip")
-    with pytest.raises(InputError, match="cannot read ground truth"):
+    with pytest.raises(InputError, match=r"bad.npz: not a ground-truth \.npz"):
         GroundTruth.load(bad)
+    bad.write_bytes(b"PK\x03\x04" + bytes(range(256)) * 8)  # a zip header, then noise
+    with pytest.raises(InputError, match=r"bad.npz: cannot read ground truth: corrupt") as info:
+        GroundTruth.load(bad)
+    assert "pickle" not in str(info.value)
+    pickled = tmp_path / "pickled.npz"
+    np.savez(pickled, stamps=np.array([{"a": 1}], dtype=object), vertices=np.zeros((1, 3, 3)),
+             faces=np.zeros((1, 3), int), target_vertices=np.zeros((3, 3)))  # fmt: skip
+    with pytest.raises(InputError, match="an array holds Python objects"):
+        GroundTruth.load(pickled)
     partial = tmp_path / "partial.npz"
     np.savez(partial, stamps=np.zeros(2))
-    with pytest.raises(InputError, match="missing array"):
+    with pytest.raises(InputError, match=r"missing array\(s\) vertices, faces, target_vertices"):
         GroundTruth.load(partial)
     _, frames, y = gt_file
     wrong = tmp_path / "wrong.npz"
@@ -74,3 +84,15 @@ def test_load_errors(tmp_path, gt_file):
              target_vertices=y)  # fmt: skip
     with pytest.raises(InputError, match="inconsistent ground truth"):
         GroundTruth.load(wrong)
+
+
+def test_ground_truth_of_another_run_is_refused(tmp_path, gt_file):
+    path, frames, _ = gt_file
+    gt = GroundTruth.load(path)
+    target = gt.target_mesh
+    gt.check_run(target, tmp_path / "target.ply", len(frames))  # its own target: fine
+    with pytest.raises(InputError, match=rf"{len(frames)} ground-truth frames for a recording of"):
+        gt.check_run(target, tmp_path / "target.ply", len(frames) + 5)
+    moved = Mesh(target.vertices + [0.0, 0.0, 0.2], target.faces)
+    with pytest.raises(InputError, match=r"the target .*target.ply .* √area off the ground truth"):
+        gt.check_run(moved, tmp_path / "target.ply", None)

@@ -112,11 +112,12 @@ class Mesh:
     @cached_property
     def vertex_areas(self) -> NDArray[np.float64]:
         """(n,) float64, m²: lumped (barycentric) area, a third of each incident face's area."""
-        return np.bincount(
+        areas: NDArray[np.float64] = np.bincount(
             self.faces.ravel(),
             weights=np.repeat(self.face_areas / 3.0, 3),
             minlength=self.n_vertices,
-        )
+        ).astype(np.float64, copy=False)
+        return areas
 
     @cached_property
     def edges(self) -> NDArray[np.int64]:

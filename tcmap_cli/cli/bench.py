@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
 import click
 
 from tcmap_cli.cli.options import mapper_options, parse_int_list
+
+if TYPE_CHECKING:
+    from tcmap_cli.mapping.options import MapperOptions
 
 __all__ = ["bench"]
 
@@ -75,7 +79,7 @@ def bench(
     zoomout_nodes: list[int],
     quick: bool,
     as_json: bool,
-    mapper: object,
+    mapper: MapperOptions,
 ) -> None:
     """Benchmark the mapper stage by stage, and ZoomOut against pyFM.
 

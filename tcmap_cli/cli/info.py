@@ -209,6 +209,8 @@ def _write_preview(recording: Any, seg: Any, path: Path) -> None:
     masks, labels, chosen = [], [], None
     if choice is not None:
         for k, c in enumerate(choice.candidates):
+            if c.mask is None:
+                continue
             masks.append(c.mask)
             labels.append(f"{k + 1} {c.color_hex} {100 * c.share:.0f}%")
         chosen = choice.chosen.mask if choice.chosen is not None else None

@@ -119,7 +119,7 @@ def estimate_interaction(buffer: GripperBuffer, gamma: float) -> NDArray[np.floa
     u, dx = buffer.actions, buffer.deltas
     gram = u @ u.T + gamma * np.eye(6)  # (6, 6), symmetric positive definite
     # L̂ᵀ = gram⁻¹ U ΔXᵀ (gram is symmetric): one 6×6 solve, no explicit inverse.
-    return np.linalg.solve(gram, u @ dx.T).T
+    return np.asarray(np.linalg.solve(gram, u @ dx.T).T, dtype=np.float64)
 
 
 def excited_directions(
@@ -174,7 +174,7 @@ def control_action(
         raise ControlError(msg)
     if directions is None:
         sol, *_ = np.linalg.lstsq(interaction, e, rcond=None)
-        return -alpha * sol
+        return np.asarray(-alpha * sol, dtype=np.float64)
     if directions.shape[1] == 0:
         return np.zeros(6)
     sol, *_ = np.linalg.lstsq(interaction @ directions, e, rcond=None)

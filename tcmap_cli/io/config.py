@@ -213,7 +213,8 @@ class ConfigNode:
         hints = []
         for k in extra:
             close = difflib.get_close_matches(str(k), sorted(self.used), n=1, cutoff=0.6)
-            hints.append(f"{k} (did you mean {close[0]}?)" if close else str(k))
+            name = k if isinstance(k, str) and k.isprintable() and k.strip() == k and k else repr(k)
+            hints.append(f"{name} (did you mean {close[0]}?)" if close else name)
         known = f"; known: {', '.join(sorted(self.used))}" if self.used else ""
         raise self.fail(f"unknown key(s) {', '.join(hints)}{known}")
 

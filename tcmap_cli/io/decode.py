@@ -89,15 +89,19 @@ def image_encoding(msg: Any) -> str:
     return str(_get(msg, "encoding", "format", default=""))
 
 
-def _buffer(msg: Any) -> bytes | NDArray[np.uint8]:
+def _buffer(msg: Any, where: str = "message") -> bytes | NDArray[np.uint8]:
     data = _get(msg, "data", default=b"")
-    if isinstance(data, str):  # JSON carries bytes as base64
-        return base64.b64decode(data)
-    if isinstance(data, np.ndarray):
-        return data
-    if isinstance(data, list | tuple):
-        return bytes(data)
-    return bytes(data) if not isinstance(data, bytes) else data
+    try:
+        if isinstance(data, str):  # JSON carries bytes as base64
+            return base64.b64decode(data)
+        if isinstance(data, np.ndarray):
+            return data
+        if isinstance(data, list | tuple):
+            return bytes(data)
+        return bytes(data) if not isinstance(data, bytes) else data
+    except (ValueError, TypeError) as err:  # binascii.Error is a ValueError
+        msg_ = f"{where}: image data is neither bytes nor base64 text ({err})"
+        raise RecordingError(msg_) from None
 
 
 def _raw_pixels(msg: Any, where: str, bytes_per_px: int) -> tuple[NDArray[np.uint8], int, int]:
@@ -106,7 +110,7 @@ def _raw_pixels(msg: Any, where: str, bytes_per_px: int) -> tuple[NDArray[np.uin
     enc = image_encoding(msg)
     row = width * bytes_per_px
     step = int(_get(msg, "step", default=0)) or row
-    data = np.frombuffer(_buffer(msg), dtype=np.uint8)
+    data = np.frombuffer(_buffer(msg, where), dtype=np.uint8)
     if height <= 0 or width <= 0:
         msg_ = f"{where}: image has size {width}x{height} (encoding {enc!r})"
         raise RecordingError(msg_)
@@ -163,9 +167,9 @@ def decode_color(msg: Any, where: str) -> NDArray[np.uint8]:
     if is_compressed(msg):
         fmt = str(msg.format)
         if _IMREAD_RGB is not None:
-            return _imdecode(_buffer(msg), _IMREAD_RGB, where, fmt)
+            return _imdecode(_buffer(msg, where), _IMREAD_RGB, where, fmt)
         flags = cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION
-        img = _imdecode(_buffer(msg), flags, where, fmt)
+        img = _imdecode(_buffer(msg, where), flags, where, fmt)
         # OpenCV decodes to BGR whatever the ROS format string says about the source.
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     enc = image_encoding(msg)
@@ -187,7 +191,8 @@ def decode_color(msg: Any, where: str) -> NDArray[np.uint8]:
 def _compressed_depth(msg: Any, where: str, depth_scale: float) -> NDArray[np.float32]:
     """compressed_depth_image_transport: optional 12-byte ConfigHeader + 16-bit PNG."""
     fmt = str(msg.format)
-    buf = bytes(_buffer(msg)) if isinstance(_buffer(msg), np.ndarray) else _buffer(msg)
+    raw = _buffer(msg, where)
+    buf = bytes(raw) if isinstance(raw, np.ndarray) else raw
     header = b""
     if buf[:8] != _PNG_MAGIC:
         if buf[12:20] != _PNG_MAGIC:
@@ -238,7 +243,7 @@ def decode_depth(msg: Any, where: str, depth_scale: float | None = None) -> NDAr
         fmt = str(msg.format)
         if "compresseddepth" in fmt.lower().replace(" ", ""):
             return _compressed_depth(msg, where, scale)
-        img = _imdecode(_buffer(msg), cv2.IMREAD_UNCHANGED, where, fmt)
+        img = _imdecode(_buffer(msg, where), cv2.IMREAD_UNCHANGED, where, fmt)
         if img.ndim != 2 or img.dtype != np.uint16:
             msg_ = f"{where}: compressed depth (format {fmt!r}) decodes to {img.dtype} {img.shape}"
             raise RecordingError(msg_)

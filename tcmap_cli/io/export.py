@@ -329,8 +329,9 @@ class MapExport:
         t0 = time.perf_counter()
         if self._pending:
             name = self.parts / f"chunk_{self._n_chunks:06d}.npz"
+            chunk: dict[str, Any] = _chunk_arrays(self._pending)  # numpy's stub: **kwds as bool
             with atomic_path(name) as tmp, tmp.open("wb") as fh:
-                np.savez(fh, **_chunk_arrays(self._pending))
+                np.savez(fh, **chunk)
             self._n_chunks += 1
             self._pending = []
         rows, self._pending_rows = self._pending_rows, []

@@ -45,6 +45,10 @@ def load_mesh(path: str | os.PathLike[str]) -> Mesh:
     except Exception as err:
         msg = f"{path}: cannot read {file_type.upper()} mesh: {err}"
         raise MeshError(msg) from err
+    if file_type == "stl" and hasattr(loaded, "merge_vertices"):
+        # STL stores each triangle's corners separately: without merging, every face would be
+        # its own connected component (and a target its largest triangle).
+        loaded.merge_vertices()
     vertices = np.asarray(getattr(loaded, "vertices", np.empty((0, 3))))
     faces = np.asarray(getattr(loaded, "faces", np.empty((0, 3))))
     if faces.size == 0:

@@ -15,6 +15,7 @@ A tie at the top or no candidate is an error listing the candidates and the over
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from tcmap_cli.errors import RecordingError
@@ -102,15 +103,20 @@ def _color_score(t: ImageTopic) -> tuple[int, int]:
 
 
 def _pick(
-    path: str, role: str, cands: list[ImageTopic], score: object, option: str, all_images: list[str]
+    path: str,
+    role: str,
+    cands: list[ImageTopic],
+    score: Callable[[ImageTopic], tuple[int, int]],
+    option: str,
+    all_images: list[str],
 ) -> str:
     if not cands:
         listing = ", ".join(all_images) or "none"
         msg = f"{path}: no {role} stream found (image topics: {listing}); choose one with {option}"
         raise RecordingError(msg)
-    ranked = sorted(cands, key=score, reverse=True)  # type: ignore[arg-type]
-    if len(ranked) > 1 and score(ranked[0]) == score(ranked[1]):  # type: ignore[operator]
-        tied = [t.topic for t in ranked if score(t) == score(ranked[0])]  # type: ignore[operator]
+    ranked = sorted(cands, key=score, reverse=True)
+    if len(ranked) > 1 and score(ranked[0]) == score(ranked[1]):
+        tied = [t.topic for t in ranked if score(t) == score(ranked[0])]
         msg = f"{path}: several {role} streams: {', '.join(tied)}; choose one with {option}"
         raise RecordingError(msg)
     return ranked[0].topic

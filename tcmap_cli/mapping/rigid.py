@@ -78,4 +78,5 @@ def affine_fit(src: NDArray[np.float64], dst: NDArray[np.float64]) -> RigidFit:
     a = sol[:3].T
     b = sol[3]
     res = src @ a.T + b - dst
-    return RigidFit(a, b, float(np.sqrt(np.mean(np.einsum("ij,ij->i", res, res)))))
+    rms = float(np.sqrt(np.mean(np.einsum("ij,ij->i", res, res))))
+    return RigidFit(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64), rms)

@@ -231,6 +231,16 @@ def _target(inputs: Inputs, rec: Path) -> TargetChoice:
     return resolve_target(rec, inputs.target, inputs.target_frame, lambda p: _open(inputs, p))
 
 
+def _fan_out(callbacks: list[Callable[[FrameRow], None]]) -> Callable[[FrameRow], None]:
+    """One per-frame callback that calls each of ``callbacks``."""
+
+    def call(row: FrameRow) -> None:
+        for f in callbacks:
+            f(row)
+
+    return call
+
+
 def map_recording(
     inputs: Inputs,
     out: str | os.PathLike[str] | None = None,
@@ -293,7 +303,7 @@ def map_recording(
                 prefetch=prefetch,
             ),
             groundtruth=gt,
-            on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
+            on_frame=_fan_out(callbacks) if callbacks else None,
         )
     _require_mapped(rec, out_dir, res.summaries[method])
     return out_dir, res

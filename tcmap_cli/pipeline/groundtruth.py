@@ -206,10 +206,10 @@ class GroundTruth:
 
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(
-            o3d.core.Tensor(self.vertices[frame].astype(np.float32)),
-            o3d.core.Tensor(self.faces.astype(np.uint32)),
+            o3d.core.Tensor(self.vertices[frame].astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+            o3d.core.Tensor(self.faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
         )
-        out = scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))
+        out = scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))  # type: ignore[call-overload]  # open3d stub: no default dtype
         face = out["primitive_ids"].numpy().astype(np.int64)
         uv = out["primitive_uvs"].numpy().astype(np.float64)
         w = np.column_stack([1.0 - uv.sum(axis=1), uv])  # open3d: p = (1-u-v)·a + u·b + v·c

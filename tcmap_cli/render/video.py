@@ -144,7 +144,7 @@ def render_output(
     if not 0.1 <= fps <= 240:
         msg = f"--fps {fps}: expected 0.1 to 240 frames per second"
         raise InputError(msg)
-    data = load_output(folder)
+    data = load_output(Path(folder))
     if not len(data.index):
         msg = f"{data.folder}: no mapped frames to render"
         raise InputError(msg)

@@ -177,7 +177,7 @@ class StubRobot:
         self._plan = _FaultPlan(faults)
         self._replay = collections.deque(replay) if replay is not None else None
         self._lock = threading.Lock()
-        self._flange = flange or Pose([374.0, 0.0, 630.0], [0.0, 0.0, 1.0, 0.0])
+        self._flange = flange or Pose(np.array([374.0, 0.0, 630.0]), np.array([0.0, 0.0, 1.0, 0.0]))
         self._tool = Pose.identity()
         self._wobj = Pose.identity()
         self.speed = (100.0, 50.0, 0.0, 0.0)

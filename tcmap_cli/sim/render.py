@@ -209,8 +209,8 @@ class Renderer:
         def add(mesh: Mesh) -> int:
             return int(
                 scene.add_triangles(
-                    o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                    o3d.core.Tensor(mesh.faces.astype(np.uint32)),
+                    o3d.core.Tensor(mesh.vertices.astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+                    o3d.core.Tensor(mesh.faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
                 )
             )
 
@@ -219,7 +219,7 @@ class Renderer:
         for occ in occluders:
             add(occ)
         prop_ids = [add(mesh) for mesh, _ in props]
-        hit = scene.cast_rays(o3d.core.Tensor(self._rays))
+        hit = scene.cast_rays(o3d.core.Tensor(self._rays))  # type: ignore[call-overload]  # open3d stub: no default dtype
         # float32 throughout the per-pixel work (it dominates the frame time at 640×480).
         t = hit["t_hit"].numpy()
         gid = hit["geometry_ids"].numpy()

@@ -12,6 +12,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -221,7 +222,7 @@ def write_simulation(
     options = options or RenderOptions()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    kept: dict[str, list[NDArray]] = {"stamps": [], "vertices": [], "masks": [], "transforms": []}
+    kept: dict[str, list[Any]] = {"stamps": [], "vertices": [], "masks": [], "transforms": []}
 
     def frames_kept() -> Iterator[SimFrame]:
         for f in simulate(scenario, camera, options, seed=seed, frames=frames):

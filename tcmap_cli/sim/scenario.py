@@ -34,7 +34,7 @@ A colour is ``"#rrggbb"`` or ``[r, g, b]`` with 8-bit integers.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -281,7 +281,11 @@ def _distractor(d: ConfigNode) -> Distractor:
     return out
 
 
-_SHAPES = {"sheet": shapes.sheet, "beam": shapes.beam, "hat": shapes.hat}
+_SHAPES: dict[str, Callable[..., Mesh]] = {
+    "sheet": shapes.sheet,
+    "beam": shapes.beam,
+    "hat": shapes.hat,
+}
 #: Bounds that keep a scenario's mesh to a size the simulator handles (≈ 10⁵ vertices at most).
 _MIN_SPACING_M = 0.002
 _MAX_RESOLUTION = 400
@@ -291,6 +295,8 @@ def _shape(node: ConfigNode, base_dir: Path | None) -> Mesh:
     import inspect
 
     kind = node.get("type", None)
+    if not isinstance(kind, str):
+        raise node.err("type", f"expected one of sheet, beam, hat, mesh, got {kind!r}")
     if kind == "mesh":
         p = Path(node.string("path"))
         p = p if p.is_absolute() or base_dir is None else base_dir / p

@@ -79,7 +79,9 @@ def cotangent_laplacian(mesh: Mesh) -> LaplaceOperator:
         shape=(n, n),
     )  # fmt: skip
 
-    mass = np.bincount(f.ravel(), weights=np.repeat(double_area / 6.0, 3), minlength=n)
+    mass = np.bincount(f.ravel(), weights=np.repeat(double_area / 6.0, 3), minlength=n).astype(
+        np.float64, copy=False
+    )
     if not (mass > 0).all():
         bad = int((mass <= 0).sum())
         msg = f"{bad} of {n} vertices have no non-degenerate face (zero area)"

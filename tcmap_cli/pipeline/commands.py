@@ -214,12 +214,9 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
     frames = summary.get("frames", {})
     if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
         return
-    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
-    for reason, n in frames.get("skipped_reasons", {}).items():
-        g = groups.setdefault(reason.split(" (")[0], [0, reason])
-        g[0] += n
-    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
-    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
+    kinds = frames.get("skipped_reasons", {})  # kind of reason -> count
+    top = sorted(kinds.items(), key=lambda kv: -kv[1])[:2]
+    why = "; ".join(f"{n} × {kind}" for kind, n in top) or "the recording has no frame"
     msg = (
         f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
         f"details in {out_dir / 'frames.csv'}"
@@ -229,6 +226,16 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
 
 def _target(inputs: Inputs, rec: Path) -> TargetChoice:
     return resolve_target(rec, inputs.target, inputs.target_frame, lambda p: _open(inputs, p))
+
+
+def _fan_out(callbacks: list[Callable[[FrameRow], None]]) -> Callable[[FrameRow], None]:
+    """One per-frame callback that calls each of ``callbacks``."""
+
+    def call(row: FrameRow) -> None:
+        for f in callbacks:
+            f(row)
+
+    return call
 
 
 def map_recording(
@@ -274,6 +281,8 @@ def map_recording(
             )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
@@ -291,9 +300,10 @@ def map_recording(
                 prefetch=prefetch,
             ),
             groundtruth=gt,
-            on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
+            on_frame=_fan_out(callbacks) if callbacks else None,
         )
-    _require_mapped(rec, out_dir, res.summaries[method])
+    main_method = "tc" if method == "both" else method
+    _require_mapped(rec, outputs[main_method].out_dir, res.summaries[main_method])
     return out_dir, res
 
 
@@ -319,6 +329,8 @@ def compare_recording(
         )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)

@@ -69,9 +69,10 @@ class MapperOptions:
         and drift of 1, also at 3–5× the usual speed, with half the pointwise steps.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     icp_iterations : ICP iterations of the first-frame initialisation.
-    icp_normals : in that ICP and the first nearest-neighbour map, match only points whose
-        normals agree (within 60°), so that a partial view of a closed target cannot slide
-        onto its far side.
+    icp_normals : for a closed target (no boundary), match in that ICP and the first
+        nearest-neighbour map only points whose normals agree (within 60°), so that a partial
+        view cannot slide onto the target's far side (open targets: plain ICP; there the test
+        rejected good pairs on the bent sample sheet, first map 0.032 → 0.111 √area).
 
     max_points : above this many rows, the intermediate ZoomOut steps work on a random subset
         of this size (areas rescaled) and only the final pointwise step uses every point.

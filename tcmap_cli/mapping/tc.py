@@ -254,7 +254,9 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
     t0 = time.perf_counter()
     x = mesh.vertices
     y = target.vertices
-    if opts.icp_normals:
+    # Only a closed target has a far side for a partial view to slide onto; on an open one
+    # the normal test only rejects good pairs where the shapes still differ (steep parts).
+    if opts.icp_normals and not target.mesh.boundary_vertices.any():
         n_x = oriented_normals(x, mesh.faces)
         n_y = oriented_normals(y, target.mesh.faces)
         fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))

@@ -3,11 +3,45 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
+if TYPE_CHECKING:
+    from tcmap_cli.control.loop import Progress
+
 __all__ = ["control"]
+
+
+class ProgressLine:
+    """Live progress on stderr: one line rewritten on a terminal, a line every 10 moves else."""
+
+    def __init__(self, every: int = 10) -> None:
+        self.tty = sys.stderr.isatty()
+        self.every = every
+        self.shown = False
+
+    def __call__(self, p: Progress) -> None:
+        """Show where the loop is after a move."""
+        what = (
+            f"control {p.n_control}/{p.max_iterations}" if p.phase == "control"
+            else f"explore {p.k}"
+        )  # fmt: skip
+        text = f"{what}  ‖e‖ {p.error_norm:.4g} m  {-100 * p.reduction:+.1f} %  {p.rate_hz:.1f} Hz"
+        if self.tty:
+            sys.stderr.write("\r\033[K" + text)
+            sys.stderr.flush()
+            self.shown = True
+        elif p.k % self.every == 0:
+            click.echo(text, err=True)
+
+    def close(self) -> None:
+        """End the rewritten line."""
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
 
 
 @click.command("control")
@@ -23,7 +57,14 @@ __all__ = ["control"]
 @click.option("--camera", type=click.Choice(["realsense"]), help="Live camera.")
 @click.option(
     "--replay", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="Replay a recording as the camera.",
+    help=(
+        "Replay a recording as the camera. The robots of the yaml must be listening (real "
+        "controllers, or `tcmap stub robots`), or give --stub."
+    ),
+)  # fmt: skip
+@click.option(
+    "--stub", is_flag=True,
+    help="With --camera/--replay: start stub robots here instead of the yaml's (a dry run).",
 )  # fmt: skip
 @click.option(
     "-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
@@ -45,24 +86,31 @@ __all__ = ["control"]
     "--print-example-config", is_flag=True,
     help="Print a documented example irb120.yaml and exit.",
 )  # fmt: skip
+@click.option("-q", "--quiet", is_flag=True, help="No live progress or notes (as `tcmap -q`).")
+@click.pass_context
 def control(
-    robots_yaml: Path | None, target: Path | None, sim: str | None, camera: str | None,
-    replay: Path | None, out_dir: Path, overwrite: bool, max_iterations: int | None,
-    motion_time_scale: float, print_example_config: bool,
+    ctx: click.Context, robots_yaml: Path | None, target: Path | None, sim: str | None,
+    camera: str | None, replay: Path | None, stub: bool, out_dir: Path, overwrite: bool,
+    max_iterations: int | None, motion_time_scale: float, print_example_config: bool,
+    quiet: bool,
 ) -> None:  # fmt: skip
     """Deform the object into the target shape with the robots, closed loop.
 
     Each iteration one gripper moves by u = −α L̂⁺ e (paper eq. 25), grippers in turn, after B
     exploratory moves per gripper. Every target is checked (workspace box, step limits, tool
-    distance) before it is sent. Prints a JSON summary on stdout; exits 1 if a fault, a
-    refusal or divergence stopped the run (the robots get no further motion), 130 on Ctrl-C.
+    distance) before it is sent. Shows progress on stderr (iteration, ‖e‖, reduction, Hz) and
+    prints a JSON summary on stdout. Stops on converged, plateau or max_iterations (exit 0),
+    or diverged, fault, refused (exit 1; the robots get no further motion); 130 on Ctrl-C.
 
     `tcmap control --robots irb120.yaml` alone runs what the yaml names (camera:, scenario:).
     """
+    from tcmap_cli.cli.map import is_quiet
     from tcmap_cli.control.config import example_config_text, load_config
     from tcmap_cli.control.law import StopReason
     from tcmap_cli.control.session import resolve_source, run_session, with_max_iterations
     from tcmap_cli.errors import ControlError, InputError
+
+    quiet = is_quiet(ctx, {"quiet": quiet})
 
     if print_example_config:
         click.echo(example_config_text(), nl=False)
@@ -75,9 +123,18 @@ def control(
     if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
         msg = f"{out_dir}: output folder is not empty (use --overwrite)"
         raise InputError(msg)
-    result = run_session(
-        config, source, out_dir, target=target, motion_time_scale=motion_time_scale
-    )
+    if stub and source.kind == "sim":
+        msg = "--stub is for --camera/--replay: a simulation always starts its own stubs"
+        raise InputError(msg)
+    progress = None if quiet else ProgressLine()
+    try:
+        result = run_session(
+            config, source, out_dir, target=target, motion_time_scale=motion_time_scale,
+            stubs=stub, progress=progress,
+        )  # fmt: skip
+    finally:
+        if progress is not None:
+            progress.close()
     click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
     if result.reason is StopReason.INTERRUPTED:
         click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)

@@ -43,6 +43,9 @@ class ControlOptions:
     max_iterations: int = 60
     stop_error_m: float = 0.0
     stop_ratio: float = 0.0
+    plateau_iterations: int = 0
+    plateau_improvement: float = 0.02
+    divergence_ratio: float = 0.2
     divergence_iterations: int = 5
     increment_frame: IncrementFrame = IncrementFrame.WOBJ
     seed: int = 0
@@ -75,12 +78,20 @@ def _options(cn: ConfigNode) -> ControlOptions:
         dither=cn.num("dither", 0.0, ge=0),
         max_iterations=cn.integer("max_iterations", 60, ge=1),
         stop_error_m=cn.num("stop_error_m", 0.0, ge=0), stop_ratio=cn.num("stop_ratio", 0.0, ge=0),
+        plateau_iterations=cn.integer("plateau_iterations", 0, ge=0),
+        plateau_improvement=cn.num("plateau_improvement", 0.02, ge=0),
+        divergence_ratio=cn.num("divergence_ratio", 0.2, gt=0),
         divergence_iterations=cn.integer("divergence_iterations", 5, ge=1),
         increment_frame=IncrementFrame(cn.choice("increment_frame", ["wobj", "tool"], "wobj")),
         seed=cn.integer("seed", 0),
     )  # fmt: skip
     if opts.alpha > 1:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
+    if opts.plateau_improvement >= 1:
+        raise cn.err(
+            "plateau_improvement",
+            f"must be in [0, 1) (a fraction), got {opts.plateau_improvement:g}",
+        )
     if opts.dither > 1:
         raise cn.err(
             "dither", f"must be in [0, 1] (a fraction of the exploration), got {opts.dither:g}"

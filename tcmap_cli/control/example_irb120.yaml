@@ -62,7 +62,10 @@ control:                         # paper section IV-A
   max_iterations: 60             # control iterations after the exploration
   stop_error_m: 0.0              # stop when ||e|| (m) falls below this ...
   stop_ratio: 0.05               # ... or below this fraction of the first ||e||
-  divergence_iterations: 5       # stop when ||e|| grows this many iterations in a row
+  plateau_iterations: 0          # stop (plateau, exit 0) when the best ||e|| of this many
+  plateau_improvement: 0.02      # iterations is not this fraction below the best before; 0 = off
+  divergence_ratio: 0.2          # stop (diverged, exit 1) when ||e|| stays above (1 + this) x
+  divergence_iterations: 5       # the best ||e|| reached for this many iterations in a row
   increment_frame: wobj          # actions in work-object axes (wobj) or tool axes (tool)
   seed: 0                        # exploratory actions
 

@@ -233,6 +233,7 @@ class StopReason(enum.Enum):
     """Why the loop stopped."""
 
     CONVERGED = "converged"
+    PLATEAU = "plateau"
     MAX_ITERATIONS = "max_iterations"
     DIVERGED = "diverged"
     FAULT = "fault"
@@ -247,13 +248,23 @@ def stop_reason(
     max_iterations: int,
     stop_error: float = 0.0,
     stop_ratio: float = 0.0,
+    plateau_iterations: int = 0,
+    plateau_improvement: float = 0.02,
+    divergence_ratio: float = 0.2,
     divergence_iterations: int = 5,
 ) -> StopReason | None:
     """Whether to stop after the control iterations whose ‖e‖ are ``norms``.
 
-    ``norms[0]`` is ‖e‖ before the first control action, ``norms[k]`` after action k. Stops on
-    ‖e‖ < ``stop_error`` or < ``stop_ratio`` · norms[0], on ``max_iterations`` actions, or when
-    ‖e‖ grew in each of the last ``divergence_iterations`` actions.
+    ``norms[0]`` is ‖e‖ before the first control action, ``norms[k]`` after action k. In this
+    order:
+
+    - ``converged``: ‖e‖ < ``stop_error`` or < ``stop_ratio`` · norms[0];
+    - ``diverged``: ‖e‖ above (1 + ``divergence_ratio``) × the lowest ‖e‖ reached so far, in
+      each of the last ``divergence_iterations`` actions (a noisy ‖e‖ wandering near its best
+      is not a divergence);
+    - ``plateau``: the best ‖e‖ of the last ``plateau_iterations`` actions (0 = off) is not
+      ``plateau_improvement`` (a fraction) below the best before them;
+    - ``max_iterations``: that many actions.
     """
     if not norms:
         return None
@@ -261,8 +272,13 @@ def stop_reason(
     if last < stop_error or (stop_ratio > 0 and last < stop_ratio * norms[0]):
         return StopReason.CONVERGED
     n = divergence_iterations
-    if len(norms) > n and all(norms[-i] > norms[-i - 1] for i in range(1, n + 1)):
-        return StopReason.DIVERGED
+    if len(norms) > n:
+        best = min(norms[:-n])
+        if all(v > (1.0 + divergence_ratio) * best for v in norms[-n:]):
+            return StopReason.DIVERGED
+    w = plateau_iterations
+    if w > 0 and len(norms) > w and min(norms[-w:]) > (1 - plateau_improvement) * min(norms[:-w]):
+        return StopReason.PLATEAU
     if len(norms) - 1 >= max_iterations:
         return StopReason.MAX_ITERATIONS
     return None

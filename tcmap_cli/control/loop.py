@@ -45,9 +45,11 @@ __all__ = [
     "IterationRecord",
     "Observation",
     "PoseProvider",
+    "Progress",
     "RunLog",
     "RunResult",
     "ShapeSource",
+    "SourceEnded",
     "run_control",
 ]
 
@@ -88,6 +90,14 @@ class Observation:
         object.__setattr__(self, "error", e)
 
 
+class SourceEnded(Exception):  # noqa: N818  (a signal, not an error)
+    """A shape source has no more shapes (e.g. a replayed recording ran out).
+
+    Deliberately not ``StopIteration``: a stray ``next()`` in a source is a bug and must not
+    end a robot run as a clean ``source_ended``.
+    """
+
+
 @runtime_checkable
 class ShapeSource(Protocol):
     """Where the shape comes from (simulator, camera + mapper, replay)."""
@@ -96,8 +106,9 @@ class ShapeSource(Protocol):
         """Return the shape now (called once before the run and once after every move).
 
         Raises a :class:`~tcmap_cli.errors.TcmapError` subclass when no shape can be produced
-        (the loop then stops, reason ``fault``, without further motion), or ``StopIteration``
-        when the source has ended, e.g. a replayed recording (reason ``source_ended``).
+        (the loop then stops, reason ``fault``, without further motion), or
+        :class:`SourceEnded` when the source has ended, e.g. a replayed recording (reason
+        ``source_ended``).
         """
         ...
 
@@ -156,6 +167,7 @@ class RunResult:
     n_moves_sent : MoveL requests sent (all robots).
     duration_s : wall time of the whole run.
     control_rate_hz : control iterations per second (control phase only).
+    increment_frame : the frame the actions are given in (``wobj`` or ``tool``).
     """
 
     reason: StopReason
@@ -166,6 +178,7 @@ class RunResult:
     n_moves_sent: int
     duration_s: float
     control_rate_hz: float
+    increment_frame: str = "wobj"
 
     @property
     def final_norm(self) -> float:
@@ -186,7 +199,7 @@ class RunResult:
             "n_iterations": len(self.iterations),
             "n_control_iterations": max(len(self.control_norms) - 1, 0),
             "n_moves_sent": self.n_moves_sent, "duration_s": self.duration_s,
-            "control_rate_hz": self.control_rate_hz,
+            "control_rate_hz": self.control_rate_hz, "increment_frame": self.increment_frame,
         }  # fmt: skip
 
 
@@ -223,6 +236,8 @@ class RunLog:
         with atomic_path(self.out_dir / "summary.json") as tmp:
             tmp.write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
         if result.iterations:
+            from tcmap_cli.control.plots import write_plots
+
             write_plots(result, self.out_dir)
         self.close()
 
@@ -233,52 +248,31 @@ class RunLog:
             self._iters.close()
 
 
-def write_plots(result: RunResult, out_dir: Path) -> None:
-    """``error.png`` (‖e‖ per iteration) and ``actions.png`` (u per iteration), as the paper's."""
-    import matplotlib
+@dataclass(frozen=True)
+class Progress:
+    """Where a running loop is, after each move (for a live display).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Attributes
+    ----------
+    k : moves so far (exploration included).
+    phase : ``explore`` or ``control``.
+    n_control : control iterations so far.
+    max_iterations : the control iteration budget.
+    error_norm : ‖e‖ now, metres.
+    reduction : 1 − ‖e‖ / ‖e‖ before any motion.
+    rate_hz : control iterations per second so far (0 while exploring).
+    """
 
-    its = result.iterations
-    k = np.array([r.k + 1 for r in its])
-    norms = np.array([r.error_norm for r in its])
-    explore = np.array([r.phase == "explore" for r in its])
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    ax.plot(np.r_[0, k], np.r_[result.initial_norm, norms], color="tab:red", lw=1.5)
-    if explore.any():
-        ax.axvspan(0, k[explore].max(), color="0.9", label="exploration")
-        ax.legend(loc="upper right")
-    ax.set_xlabel("iteration k")
-    ax.set_ylabel("‖e‖ [m]")
-    ax.set_title(f"shape error ({result.reason.value})")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    with atomic_path(out_dir / "error.png") as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    k: int
+    phase: str
+    n_control: int
+    max_iterations: int
+    error_norm: float
+    reduction: float
+    rate_hz: float
 
-    grippers = list(dict.fromkeys(r.gripper for r in its))
-    fig, axes = plt.subplots(2, len(grippers), figsize=(5 * len(grippers), 5), squeeze=False)
-    labels = ["x", "y", "z"]
-    for j, g in enumerate(grippers):
-        rows = [r for r in its if r.gripper == g]
-        kk = np.array([r.k + 1 for r in rows])
-        u = np.array([r.u for r in rows])
-        for i in range(3):
-            axes[0, j].plot(kk, 1000 * u[:, i], ".-", label=f"Δt{labels[i]}")
-            axes[1, j].plot(kk, np.degrees(u[:, 3 + i]), ".-", label=f"Δr{labels[i]}")
-        axes[0, j].set_title(f"gripper {g}")
-        axes[0, j].set_ylabel("translation [mm]")
-        axes[1, j].set_ylabel("rotation [deg]")
-        axes[1, j].set_xlabel("iteration k")
-        for a in axes[:, j]:
-            a.grid(alpha=0.3)
-            a.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    with atomic_path(out_dir / "actions.png") as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+
+ProgressSink = Callable[[Progress], None]
 
 
 def _observe(source: ShapeSource, m: int | None) -> Observation:
@@ -289,71 +283,76 @@ def _observe(source: ShapeSource, m: int | None) -> Observation:
     return obs
 
 
-def run_control(
-    source: ShapeSource,
-    cell: RobotCell,
-    opts: ControlOptions,
-    log_: RunLog | None = None,
-    stop: threading.Event | None = None,
-) -> RunResult:
-    """Run the closed loop until a stop criterion, a fault, a refusal or Ctrl-C.
+class _Run:
+    """The state of one run: buffers, last observation, records (see :func:`run_control`)."""
 
-    Parameters
-    ----------
-    source : gives the tracked points and the error after each command.
-    cell : connected robots (:meth:`RobotCell.connect` done); grippers = its robots, in order.
-    opts : control options (α, γ, B, exploration sizes, stop criteria).
-    log_ : where to log iterations (the cell's links should trace into ``log_.trace``).
-    stop : set from another thread to stop after the current iteration.
+    def __init__(
+        self,
+        source: ShapeSource,
+        cell: RobotCell,
+        opts: ControlOptions,
+        log_: RunLog | None,
+        progress: ProgressSink | None,
+    ) -> None:
+        self.source, self.cell, self.opts, self.log, self.progress = (
+            source, cell, opts, log_, progress,
+        )  # fmt: skip
+        self.grippers = [r.name for r in cell.config.robots]
+        self.records: list[IterationRecord] = []
+        self.norms: list[float] = []  # ‖e‖ before the first control action and after each
+        self.t_start = time.monotonic()
+        self.t_control: float | None = None
+        self.initial = float("nan")
+        self.m: int | None = None
 
-    Returns
-    -------
-    RunResult
-        Never raises for faults, refusals or Ctrl-C: they end the run with that reason, and the
-        cell is halted (no more motion).
-    """
-    t_start = time.monotonic()
-    grippers = [r.name for r in cell.config.robots]
-    records: list[IterationRecord] = []
-    norms: list[float] = []
-    reason: StopReason | None = None
-    message = ""
-    t_control: float | None = None
-    initial = float("nan")
-    try:
-        obs = _observe(source, None)
-        initial = float(np.linalg.norm(obs.error))
-        m = obs.points.shape[0]
-        buffers = {g: GripperBuffer.empty(opts.buffer_size, m) for g in grippers}
-        x = obs.points.reshape(-1)
-        e = obs.error
-        k = 0
+    def start(self) -> None:
+        """First observation; empty buffers."""
+        obs = _observe(self.source, None)
+        self.initial = float(np.linalg.norm(obs.error))
+        self.m = obs.points.shape[0]
+        self.buffers = {
+            g: GripperBuffer.empty(self.opts.buffer_size, self.m) for g in self.grippers
+        }
+        self.x, self.e = obs.points.reshape(-1), obs.error
 
-        def step(g: str, u: NDArray[np.float64], phase: str, t_law: float) -> None:
-            nonlocal x, e, k
-            t0 = time.perf_counter()
-            plan = cell.plan(g, u)
-            cell.execute(plan)
-            t1 = time.perf_counter()
-            new = _observe(source, m)
-            t2 = time.perf_counter()
-            x_new = new.points.reshape(-1)
-            buffers[g] = buffers[g].push(plan.u, x_new - x)
-            x, e = x_new, new.error
-            rec = IterationRecord(
-                k=k, phase=phase, gripper=g, u=plan.u, clamped=plan.clamped,
-                target=plan.target.values, error_norm=float(np.linalg.norm(e)),
-                timings_ms={
-                    "law": t_law, "move": 1000 * (t1 - t0), "observe": 1000 * (t2 - t1),
-                    "total": t_law + 1000 * (t2 - t0), **dict(new.timings_ms),
-                },
+    def step(self, g: str, u: NDArray[np.float64], phase: str, t_law: float) -> None:
+        """Plan, send and check one move of gripper ``g``, observe, record."""
+        t0 = time.perf_counter()
+        plan = self.cell.plan(g, u)
+        self.cell.execute(plan)
+        t1 = time.perf_counter()
+        new = _observe(self.source, self.m)
+        t2 = time.perf_counter()
+        x_new = new.points.reshape(-1)
+        self.buffers[g] = self.buffers[g].push(plan.u, x_new - self.x)
+        self.x, self.e = x_new, new.error
+        rec = IterationRecord(
+            k=len(self.records), phase=phase, gripper=g, u=plan.u, clamped=plan.clamped,
+            target=plan.target.values, error_norm=float(np.linalg.norm(self.e)),
+            timings_ms={
+                "law": t_law, "move": 1000 * (t1 - t0), "observe": 1000 * (t2 - t1),
+                "total": t_law + 1000 * (t2 - t0), **dict(new.timings_ms),
+            },
+        )  # fmt: skip
+        self.records.append(rec)
+        if phase == "control":
+            self.norms.append(rec.error_norm)
+        if self.log is not None:
+            self.log.iteration(rec)
+        if self.progress is not None:
+            self.progress(
+                Progress(
+                    len(self.records), phase, max(len(self.norms) - 1, 0),
+                    self.opts.max_iterations, rec.error_norm,
+                    1.0 - rec.error_norm / self.initial if self.initial > 0 else 0.0,
+                    self.rate_hz(),
+                )
             )  # fmt: skip
-            records.append(rec)
-            if log_ is not None:
-                log_.iteration(rec)
-            k += 1
 
-        for gi, g in enumerate(grippers):
+    def explore(self, stop: threading.Event | None) -> None:
+        """B exploratory actions per gripper, gripper after gripper."""
+        opts = self.opts
+        for gi, g in enumerate(self.grippers):
             explore = exploratory_actions(
                 opts.buffer_size, opts.explore_translation_mm / 1000.0,
                 np.radians(opts.explore_rotation_deg), seed=opts.seed + gi,
@@ -361,54 +360,110 @@ def run_control(
             for a in explore:
                 if stop is not None and stop.is_set():
                     raise KeyboardInterrupt
-                step(g, a, "explore", 0.0)
-        norms.append(float(np.linalg.norm(e)))
-        t_control = time.monotonic()
+                self.step(g, a, "explore", 0.0)
+
+    def control(self, stop: threading.Event | None) -> StopReason:
+        """Control iterations, grippers in turn, until a stop rule fires."""
+        opts = self.opts
+        self.norms.append(float(np.linalg.norm(self.e)))
+        self.t_control = time.monotonic()
         dither_rng = np.random.default_rng([opts.seed, 1])
         j = 0
-        while reason is None:
+        while True:
             if stop is not None and stop.is_set():
                 raise KeyboardInterrupt
-            g = grippers[j % len(grippers)]
+            g = self.grippers[j % len(self.grippers)]
             t0 = time.perf_counter()
-            buf = buffers[g]
+            buf = self.buffers[g]
             interaction = estimate_interaction(buf, opts.gamma)
-            u = control_action(interaction, e, opts.alpha, excited_directions(buf, opts.gamma))
+            u = control_action(interaction, self.e, opts.alpha, excited_directions(buf, opts.gamma))
             if opts.dither > 0:  # persistent excitation (law.dither_action)
                 u = u + dither_action(
                     dither_rng, opts.dither * opts.explore_translation_mm / 1000.0,
                     opts.dither * np.radians(opts.explore_rotation_deg),
                 )  # fmt: skip
-            t_law = 1000 * (time.perf_counter() - t0)
-            step(g, u, "control", t_law)
-            norms.append(records[-1].error_norm)
+            self.step(g, u, "control", 1000 * (time.perf_counter() - t0))
             j += 1
             reason = stop_reason(
-                norms, max_iterations=opts.max_iterations, stop_error=opts.stop_error_m,
-                stop_ratio=opts.stop_ratio, divergence_iterations=opts.divergence_iterations,
+                self.norms, max_iterations=opts.max_iterations, stop_error=opts.stop_error_m,
+                stop_ratio=opts.stop_ratio, plateau_iterations=opts.plateau_iterations,
+                plateau_improvement=opts.plateau_improvement,
+                divergence_ratio=opts.divergence_ratio,
+                divergence_iterations=opts.divergence_iterations,
             )  # fmt: skip
-    except RobotLinkError as err:
-        reason, message = StopReason.FAULT, str(err)
-    except ControlError as err:
-        reason, message = (StopReason.FAULT if cell.halted else StopReason.REFUSED), str(err)
-    except TcmapError as err:  # the shape source failed
-        reason, message = StopReason.FAULT, f"shape source: {err}"
-    except StopIteration:
-        reason, message = StopReason.SOURCE_ENDED, "the shape source ended"
-    except KeyboardInterrupt:
-        reason, message = StopReason.INTERRUPTED, "interrupted"
-    cell.halt(f"run ended ({(reason or StopReason.FAULT).value}) {message}".strip())
-    if reason is not None and message:
-        log.warning("control stopped (%s): %s", reason.value, message)
-    n_ctrl = max(len(norms) - 1, 0)
-    t_end = time.monotonic()
-    rate = n_ctrl / (t_end - t_control) if t_control is not None and n_ctrl else 0.0
-    result = RunResult(
-        reason=reason or StopReason.FAULT, message=message, initial_norm=initial,
-        control_norms=np.asarray(norms, dtype=np.float64), iterations=tuple(records),
-        n_moves_sent=cell.n_moves_sent, duration_s=t_end - t_start, control_rate_hz=rate,
-    )  # fmt: skip
-    if log_ is not None:
-        with contextlib.suppress(KeyboardInterrupt):
-            log_.finish(result)
+            if reason is not None:
+                return reason
+
+    def rate_hz(self) -> float:
+        """Control iterations per second so far."""
+        n = max(len(self.norms) - 1, 0)
+        if self.t_control is None or not n:
+            return 0.0
+        return n / max(time.monotonic() - self.t_control, 1e-9)
+
+    def result(self, reason: StopReason, message: str) -> RunResult:
+        """The outcome so far."""
+        return RunResult(
+            reason=reason, message=message, initial_norm=self.initial,
+            control_norms=np.asarray(self.norms, dtype=np.float64),
+            iterations=tuple(self.records), n_moves_sent=self.cell.n_moves_sent,
+            duration_s=time.monotonic() - self.t_start, control_rate_hz=self.rate_hz(),
+            increment_frame=self.cell.increment_frame.value,
+        )  # fmt: skip
+
+
+def run_control(
+    source: ShapeSource,
+    cell: RobotCell,
+    opts: ControlOptions,
+    log_: RunLog | None = None,
+    stop: threading.Event | None = None,
+    progress: ProgressSink | None = None,
+) -> RunResult:
+    """Run the closed loop until a stop rule, a fault, a refusal or Ctrl-C.
+
+    Parameters
+    ----------
+    source : gives the tracked points and the error after each command.
+    cell : connected robots (:meth:`RobotCell.connect` done); grippers = its robots, in order.
+    opts : control options (α, γ, B, exploration sizes, stop rules).
+    log_ : where to log iterations (the cell's links should trace into ``log_.trace``).
+    stop : set from another thread to stop after the current iteration.
+    progress : called after every move (live display).
+
+    Returns
+    -------
+    RunResult
+        Never raises for faults, refusals, the end of the source or Ctrl-C: they end the run
+        with that reason. Whatever ends the run, even an unexpected exception (which is then
+        re-raised), the cell is halted (no more motion) and the logs are finished.
+    """
+    run = _Run(source, cell, opts, log_, progress)
+    reason, message = StopReason.FAULT, ""
+    try:
+        try:
+            run.start()
+            run.explore(stop)
+            reason = run.control(stop)
+        except RobotLinkError as err:
+            reason, message = StopReason.FAULT, str(err)
+        except ControlError as err:
+            reason, message = (StopReason.FAULT if cell.halted else StopReason.REFUSED), str(err)
+        except TcmapError as err:  # the shape source failed
+            reason, message = StopReason.FAULT, f"shape source: {err}"
+        except SourceEnded:
+            reason, message = StopReason.SOURCE_ENDED, "the shape source ended"
+        except KeyboardInterrupt:
+            reason, message = StopReason.INTERRUPTED, "interrupted"
+        except BaseException as err:
+            reason, message = StopReason.FAULT, f"internal error: {type(err).__name__}: {err}"
+            raise
+    finally:
+        cell.halt(f"run ended ({reason.value}) {message}".strip())
+        if message:
+            log.warning("control stopped (%s): %s", reason.value, message)
+        result = run.result(reason, message)
+        if log_ is not None:
+            with contextlib.suppress(KeyboardInterrupt):
+                log_.finish(result)
     return result

@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from tcmap_cli.control.config import ControlConfig
-from tcmap_cli.control.loop import PoseProvider, RunLog, RunResult, ShapeSource, run_control
+from tcmap_cli.control.loop import (
+    PoseProvider,
+    ProgressSink,
+    RunLog,
+    RunResult,
+    ShapeSource,
+    run_control,
+)
 from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
 from tcmap_cli.errors import ConfigError
 from tcmap_cli.robot.cell import RobotCell
@@ -133,6 +140,19 @@ def _recording_frames(path: Path) -> Iterator[object]:
     return iter(open_recording(path).frames())
 
 
+def _camera_source(source: SourceChoice, target: Path | None) -> ShapeSource:
+    """A live camera or a replayed recording, through perception and the mapper."""
+    if source.kind == "realsense":
+        frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
+        return _pipeline_source(lambda: frames, target, "--camera realsense")
+    if source.kind == "replay":
+        recording = source.recording
+        assert recording is not None
+        return _pipeline_source(lambda: _recording_frames(recording), target, "--replay")
+    msg = f"unknown shape source {source.kind!r}"
+    raise ConfigError(msg)
+
+
 def run_session(
     config: ControlConfig,
     source: SourceChoice,
@@ -142,13 +162,17 @@ def run_session(
     motion_time_scale: float = 0.0,
     stop: threading.Event | None = None,
     faults: Mapping[str, Sequence[Fault]] | None = None,
+    stubs: bool = False,
+    progress: ProgressSink | None = None,
 ) -> RunResult:
     """Run ``tcmap control`` once; logs and plots go to ``out_dir``.
 
     ``target``: the target mesh; default the yaml's ``target:``, except for a ``--sim``
     scenario other than the yaml's ``scenario:``, which uses its own target.
     ``faults`` (simulation only): faults the stub robots inject, by robot name (tests and
-    fault-injection runs).
+    fault-injection runs). ``stubs``: with a camera or a replay, start stub robots (on free
+    loopback ports) instead of connecting to the yaml's robots: a dry run (a simulation
+    always uses stubs). ``progress`` is called after every move.
 
     Returns the :class:`RunResult` whatever the stop reason (faults and refusals included);
     raises only for set-up problems (ConfigError, or RobotLinkError/ControlError while
@@ -166,14 +190,16 @@ def run_session(
             target = config.target
     with contextlib.ExitStack() as stack:
         if source.kind == "sim":
-            bound, stubs = stack.enter_context(
+            bound, sim_stubs = stack.enter_context(
                 run_stubs(
                     config, ephemeral=True, motion_time_scale=motion_time_scale, faults=faults
                 )
             )
 
             def poses():  # the simulated object follows the robots' TRUE poses
-                return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
+                return {
+                    r.name: sim_stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots
+                }
 
             assert source.scenario is not None
             kwargs: dict[str, object] = {"seed": config.control.seed, "log_dir": out_dir}
@@ -181,16 +207,12 @@ def run_session(
                 kwargs["target"] = target
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)
             config = bound
-        elif source.kind == "realsense":
-            frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
-            shape = _pipeline_source(lambda: frames, target, "--camera realsense")
-        elif source.kind == "replay":
-            recording = source.recording
-            assert recording is not None
-            shape = _pipeline_source(lambda: _recording_frames(recording), target, "--replay")
         else:
-            msg = f"unknown shape source {source.kind!r}"
-            raise ConfigError(msg)
+            if stubs:
+                config, _ = stack.enter_context(
+                    run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)
+                )
+            shape = _camera_source(source, target)
         stack.callback(shape.close)
         run_log = RunLog(out_dir)
         stack.callback(run_log.close)
@@ -199,7 +221,7 @@ def run_session(
         )
         cell.connect()
         log.info("robots connected: %s", ", ".join(f"{r.name}@{r.port}" for r in config.robots))
-        return run_control(shape, cell, config.control, run_log, stop)
+        return run_control(shape, cell, config.control, run_log, stop, progress)
     raise AssertionError  # pragma: no cover  (ExitStack does not swallow exceptions)
 
 

@@ -59,7 +59,10 @@ class SimShapeSource:
     robots : the robots (as many as the scenario has grippers; matched by name or order).
     poses : the robots' true TCP poses now (mm, work-object frames), e.g. from the stubs.
     target : the target mesh (metres, camera optical frame); None = the scenario's last
-        configuration (:func:`tcmap_cli.sim.scenario_target`).
+        configuration (:func:`tcmap_cli.sim.scenario_target`), as ``target_view`` says.
+    target_view : how a default target is made: ``camera`` = rendered and perceived like every
+        observation (as a target captured with the camera: the same partial, sampled surface
+        the mapper sees at run time); ``mesh`` = the simulator's whole mesh (``target.ply``).
     resolution : (width, height) of the simulated D415-like camera.
     render_options : the renderer's sensor model (``tcmap_cli.sim.RenderOptions``).
     mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None).
@@ -76,6 +79,7 @@ class SimShapeSource:
         poses: PoseProvider,
         *,
         target: Mesh | None = None,
+        target_view: str = "camera",
         resolution: tuple[int, int] = DEFAULT_RESOLUTION,
         render_options: Any = None,
         mapper_options: Any = None,
@@ -93,6 +97,9 @@ class SimShapeSource:
         if retries < 0:
             msg = f"retries must be ≥ 0, got {retries}"
             raise ConfigError(msg)
+        if target_view not in ("camera", "mesh"):
+            msg = f"target_view must be camera or mesh, got {target_view!r}"
+            raise ConfigError(msg)
         self.scenario = scenario
         self.handles = RobotHandles.match(scenario, robots)
         self._poses = poses
@@ -106,9 +113,17 @@ class SimShapeSource:
         )
         self.faces = scenario.rest.faces
         self.true_target: NDArray[np.float64] | None = None  # (n, 3) m, camera frame
+        self.segment_options = segment_options or SegmentOptions()
+        self.mesh_options = mesh_options or MeshOptions()
+        self.seed = int(seed)
+        self.retries = int(retries)
         if target is None:
-            self.true_target = to_camera(scenario_target(scenario), self.camera_pose)
-            target = Mesh(self.true_target, self.faces)
+            world = scenario_target(scenario)
+            self.true_target = to_camera(world, self.camera_pose)
+            if target_view == "camera":
+                target = self._capture(world, scenario.transforms(1.0))
+            else:
+                target = Mesh(self.true_target, self.faces)
         elif target.n_vertices == scenario.rest.n_vertices:
             # a mesh of the same object (e.g. target.ply): ground truth stays comparable
             self.true_target = np.asarray(target.vertices, dtype=np.float64)
@@ -116,10 +131,6 @@ class SimShapeSource:
         self.mapper = TimeConsistentMapper(
             TargetModel.from_mesh(target, self.mapper_options), self.mapper_options
         )
-        self.segment_options = segment_options or SegmentOptions()
-        self.mesh_options = mesh_options or MeshOptions()
-        self.seed = int(seed)
-        self.retries = int(retries)
         g = len(scenario.grippers)
         self._current = scenario.rest.vertices.copy()  # (n, 3) m, world: the object now
         self._prev_t = np.broadcast_to(np.eye(4), (g, 4, 4)).copy()  # scenario order
@@ -133,21 +144,61 @@ class SimShapeSource:
 
     # -- one observation --------------------------------------------------------------------
 
+    def _capture(self, world: NDArray[np.float64], transforms: NDArray[np.float64]) -> Mesh:
+        """The target as the camera sees it: render the target configuration and perceive it.
+
+        ``world``: (n, 3) float64 m, the object's vertices; ``transforms``: (G, 4, 4) the
+        grippers' motions (scenario order), for the attached occluders. Sensor noise from the
+        stream ``[seed, -1, attempt]`` (no observation uses it). The perceived colour is kept.
+        """
+        from tcmap_cli.perception import perceive
+
+        last: FrameSkipped | None = None
+        for attempt in range(self.retries + 1):
+            rng = np.random.default_rng([self.seed, 2**31, attempt])
+            try:
+                seen = perceive(
+                    self._render(world, transforms, rng, -1),
+                    self.segment_options,
+                    self.mesh_options,
+                )
+            except FrameSkipped as err:
+                last = err
+                continue
+            if self.segment_options.color_lab is None:
+                self.segment_options = dataclasses.replace(
+                    self.segment_options, color_lab=seen.color_lab
+                )
+            return seen.mesh
+        assert last is not None
+        msg = f"the target configuration cannot be perceived: {last.reason}"
+        raise FrameSkipped(msg) from last
+
     def _frame(self, attempt: int) -> Any:
         """Render the object as it is now (world frame) into an ``RgbdFrame``."""
+        rng = np.random.default_rng([self.seed, self._k, attempt])
+        return self._render(self._current, self._prev_t, rng, self._k)
+
+    def _render(
+        self,
+        world: NDArray[np.float64],
+        transforms: NDArray[np.float64],
+        rng: np.random.Generator,
+        index: int,
+    ) -> Any:
         from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
         from tcmap_cli.sim import FRAME_ID
 
-        mesh = Mesh(self._current, self.faces)
+        mesh = Mesh(world, self.faces)
         names = [g.name for g in self.scenario.grippers]
         occ = [
-            o.mesh(self._prev_t[names.index(o.attach)] if o.attach else None)
+            o.mesh(transforms[names.index(o.attach)] if o.attach else None)
             for o in self.scenario.occluders
         ]
-        img = self.renderer.render(mesh, occ, np.random.default_rng([self.seed, self._k, attempt]))
+        img = self.renderer.render(mesh, occ, rng)
         c = self.camera
         return RgbdFrame(
-            index=self._k, stamp=time.time(), color=img.color, depth=img.depth,
+            index=index, stamp=time.time(), color=img.color, depth=img.depth,
             intrinsics=CameraIntrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height),
             frame_id=FRAME_ID,
         )  # fmt: skip

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.control.loop import Observation, PoseProvider
+from tcmap_cli.control.loop import Observation, PoseProvider, SourceEnded
 from tcmap_cli.errors import ConfigError, FrameSkipped
 from tcmap_cli.robot.config import RobotConfig
 
@@ -124,7 +124,8 @@ class PipelineShapeSource:
 
     Each :meth:`observe` takes the next frame; frames the perception skips
     (:class:`~tcmap_cli.errors.FrameSkipped`) are passed over, up to ``max_skipped`` in a row.
-    When the frames run out it raises ``StopIteration`` (the loop stops, ``source_ended``).
+    When the frames run out it raises :class:`~tcmap_cli.control.loop.SourceEnded` (the loop
+    stops, ``source_ended``).
 
     Parameters
     ----------
@@ -153,7 +154,9 @@ class PipelineShapeSource:
         """Map the next usable frame."""
         skipped: list[str] = []
         while True:
-            frame = next(self._frames)  # StopIteration ends the run
+            frame = next(self._frames, None)
+            if frame is None:
+                raise SourceEnded
             t0 = time.perf_counter()
             try:
                 mesh = self._perceive(frame)

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -149,3 +150,62 @@ def test_replay_needs_a_target(runner, robots_yaml, tmp_path):
         ["control", "--robots", str(robots_yaml), "--replay", str(rec), "-o", str(tmp_path / "o")],
     )
     assert res.exit_code == 2 and "--replay needs a target shape: give --target" in res.output
+
+
+def test_progress_on_stderr_and_quiet(runner, robots_yaml, tmp_path):
+    args = ["control", "--robots", str(robots_yaml), "--sim", "linear"]
+    res = runner.invoke(cli, [*args, "-o", str(tmp_path / "a")])
+    assert res.exit_code == 0, res.output
+    lines = [ln for ln in res.stderr.splitlines() if "‖e‖" in ln]
+    # not a terminal: a line every 10 moves (12 exploratory + 20 control = 32 moves)
+    assert [ln.split()[0:2] for ln in lines] == [
+        ["explore", "10"], ["control", "8/20"], ["control", "18/20"]
+    ]  # fmt: skip
+    last = lines[-1].split()
+    assert last[-1] == "Hz" and float(last[-2]) > 0 and last[-3] == "%"
+    assert float(last[-4]) < -60  # −x % : the error fell
+    json.loads(res.stdout)  # stdout stays the JSON summary
+    quiet = runner.invoke(cli, [*args, "-q", "-o", str(tmp_path / "b")])
+    assert quiet.exit_code == 0 and "‖e‖" not in quiet.stderr
+    json.loads(quiet.stdout)
+
+
+def test_plateau_exits_0(runner, robots_yaml, tmp_path):
+    data = yaml.safe_load(robots_yaml.read_text())
+    for r in data["robots"]:
+        r["step_limits"].update(translation_mm=0.02, rotation_deg=0.01)
+    data["control"].update(
+        plateau_iterations=6, explore_translation_mm=0.02, explore_rotation_deg=0.01
+    )
+    robots_yaml.write_text(yaml.safe_dump(data))
+    res = runner.invoke(cli, ["control", "--robots", str(robots_yaml), "-o", str(tmp_path / "o")])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["reason"] == "plateau" and summary["n_control_iterations"] < 20
+
+
+def test_stub_is_refused_with_a_simulation(runner, robots_yaml, tmp_path):
+    res = runner.invoke(
+        cli, ["control", "--robots", str(robots_yaml), "--sim", "linear", "--stub", "-o",
+              str(tmp_path / "o")],
+    )  # fmt: skip
+    assert res.exit_code == 2 and "--stub is for --camera/--replay" in res.output
+
+
+@pytest.mark.slow
+def test_replay_with_stub_robots_runs_until_the_recording_ends(runner, robots_yaml, tmp_path):
+    sample = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend"
+    data = yaml.safe_load(robots_yaml.read_text())
+    # a replay does not follow the robots: only the recording's end may stop this run
+    data["control"].update(max_iterations=200, divergence_iterations=200)
+    robots_yaml.write_text(yaml.safe_dump(data))
+    res = runner.invoke(
+        cli, ["control", "--robots", str(robots_yaml), "--replay", str(sample / "recording.mcap"),
+              "--target", str(sample / "target.ply"), "--stub", "-q", "-o", str(tmp_path / "o")],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    # every frame of the recording but the first answers one move; then the source ends
+    assert summary["reason"] == "source_ended"
+    frames = summary["n_iterations"] + 1
+    assert summary["n_moves_sent"] == frames

@@ -123,9 +123,35 @@ def test_stop_reasons():
     assert stop_reason([1.0, 0.9], **kw) is None
     assert stop_reason([1.0, 0.01], stop_error=0.05, **kw) is StopReason.CONVERGED
     assert stop_reason([1.0, 0.04], stop_ratio=0.05, **kw) is StopReason.CONVERGED
-    assert stop_reason([1.0, 0.5, 0.6, 0.7, 0.8], **kw) is StopReason.DIVERGED
-    assert stop_reason([1.0, 0.5, 0.6, 0.7, 0.65], **kw) is None
     assert stop_reason([1.0] + [0.9] * 10, **kw) is StopReason.MAX_ITERATIONS
+
+
+def test_diverged_only_well_above_the_best_and_sustained():
+    kw = {"max_iterations": 100, "divergence_iterations": 3, "divergence_ratio": 0.2}
+    # rising 3 times in a row, but within 20 % of the best: a noisy plateau, not a divergence
+    assert stop_reason([1.0, 0.5, 0.55, 0.58, 0.59], **kw) is None
+    # 3 in a row above 1.2 × the best (0.5)
+    assert stop_reason([1.0, 0.5, 0.61, 0.7, 0.65], **kw) is StopReason.DIVERGED
+    # not sustained: one of the last 3 is back near the best
+    assert stop_reason([1.0, 0.5, 0.61, 0.55, 0.65], **kw) is None
+    # an initial transient above norms[0] (e.g. after exploration) is measured the same way
+    assert stop_reason([1.0, 1.3, 1.4, 1.5], **kw) is StopReason.DIVERGED
+    assert stop_reason([1.0, 1.1, 1.15, 1.19], **kw) is None
+
+
+def test_plateau_is_no_progress_over_a_window():
+    kw = {"max_iterations": 100, "plateau_iterations": 4, "plateau_improvement": 0.02}
+    # still improving by more than 2 % of the best within the window
+    assert stop_reason([1.0, 0.5, 0.5, 0.5, 0.5, 0.48], **kw) is None
+    # best of the last 4 (0.495) is not 2 % below the best before (0.5)
+    assert stop_reason([1.0, 0.5, 0.52, 0.495, 0.51, 0.5], **kw) is StopReason.PLATEAU
+    assert (
+        stop_reason([1.0, 0.5, 0.52, 0.495, 0.51, 0.5], **{**kw, "plateau_iterations": 0}) is None
+    )
+    # convergence wins over a plateau
+    assert (
+        stop_reason([1.0, 0.5, 0.5, 0.5, 0.5, 0.49], stop_ratio=0.5, **kw) is StopReason.CONVERGED
+    )
 
 
 def test_plain_pseudo_inverse_inflates_actions_on_a_collinear_buffer():

@@ -222,3 +222,57 @@ def test_divergence_stops_the_run(config, tmp_path):
     n = config.control.divergence_iterations
     assert np.all(np.diff(norms[-n - 1 :]) > 0) and len(norms) - 1 < 30
     check_motion_stayed_safe(bound, stubs)
+
+
+def _failing_after(n, exc):
+    class Failing(LinearSheetSource):
+        def observe(self):
+            if self.n_observations >= n:
+                raise exc
+            return super().observe()
+
+    return Failing
+
+
+def test_source_ended_stops_cleanly(config, tmp_path):
+    from tcmap_cli.control.loop import SourceEnded
+
+    result, _, stubs = run(config, tmp_path, source_factory=_failing_after(15, SourceEnded()))
+    assert result.reason is StopReason.SOURCE_ENDED
+    # the 15th move was sent, its observation found the source ended
+    assert result.n_moves_sent == 15 == sum(len(moves_of(s)) for s in stubs.values())
+    assert len(result.iterations) == 14
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["reason"] == "source_ended"
+
+
+@pytest.mark.parametrize("exc", [StopIteration(), ZeroDivisionError("bug")])
+def test_a_bug_in_the_source_halts_the_cell_finishes_the_logs_and_is_raised(config, tmp_path, exc):
+    # a stray StopIteration is a bug, not the end of the source
+    with pytest.raises(type(exc)):
+        run(config, tmp_path, source_factory=_failing_after(5, exc))
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["reason"] == "fault" and "internal error" in summary["message"]
+    assert summary["n_moves_sent"] == 5
+    assert len((tmp_path / "run" / "iterations.jsonl").read_text().splitlines()) == 4
+
+
+def test_plateau_stops_with_its_reason(config, tmp_path):
+    # steps clamped to 0.02 mm / 0.01 deg: ‖e‖ barely moves, a plateau within 8 iterations
+    robots = tuple(
+        dataclasses.replace(
+            r,
+            step_limits=dataclasses.replace(r.step_limits, translation_mm=0.02, rotation_deg=0.01),
+        )
+        for r in config.robots
+    )
+    opts = dataclasses.replace(
+        config.control, plateau_iterations=8, plateau_improvement=0.02, explore_translation_mm=0.02,
+        explore_rotation_deg=0.01,
+    )  # fmt: skip
+    cfg = dataclasses.replace(config, robots=robots, control=opts)
+    result, _, _ = run(cfg, tmp_path)
+    assert result.reason is StopReason.PLATEAU
+    norms = result.control_norms
+    assert len(norms) - 1 == 8 + 1 or min(norms[-8:]) > 0.98 * min(norms[:-8])
+    assert len(norms) - 1 < config.control.max_iterations

@@ -107,8 +107,8 @@ def test_unusable_frames_are_rendered_again_then_reported(config, scenario, monk
             raise FrameSkipped("empty mask")
         return real(frame, seg, mesh_opts)
 
-    monkeypatch.setattr(perception, "perceive", flaky)
     src = SimShapeSource(scenario, config.robots, at_home(config)[1], retries=2)
+    monkeypatch.setattr(perception, "perceive", flaky)
     obs = src.observe()  # the first render is skipped, the second one is mapped
     assert src.n_retried == 1 and obs.points.shape[1] == 3
 

@@ -3,6 +3,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
+from tcmap_cli.control.loop import SourceEnded
 from tcmap_cli.control.sources import PipelineShapeSource
 from tcmap_cli.errors import FrameSkipped
 
@@ -43,7 +44,7 @@ def test_pipeline_source_skips_frames_and_ends():
     assert [o.points[0, 0] for o in obs] == [0.0, 2.0, 3.0]
     assert obs[1].stamp == pytest.approx(0.2) and obs[1].error.shape == (12,)
     assert "perceive" in obs[0].timings_ms and obs[0].timings_ms["map"] == 1.0
-    with pytest.raises(StopIteration):
+    with pytest.raises(SourceEnded):
         src.observe()
 
 

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 
 import click
 
+from tcmap_cli.cli.options import output_option, overwrite_option
+
 if TYPE_CHECKING:
     from tcmap_cli.control.loop import Progress
 
@@ -66,15 +68,12 @@ class ProgressLine:
     "--stub", is_flag=True,
     help="With --camera/--replay: start stub robots here instead of the yaml's (a dry run).",
 )  # fmt: skip
-@click.option(
-    "-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-    default=Path("control_run"), show_default=True,
-    help=(
-        "Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png "
-        "(and sim.jsonl, ground truth, with --sim SCENARIO)."
-    ),
+@output_option(
+    "Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png "
+    "(and sim.jsonl, ground truth, with --sim SCENARIO).",
+    dest="out_dir", default=Path("control_run"), aliases=("--out",),
 )  # fmt: skip
-@click.option("--overwrite", is_flag=True, help="Replace the files of an earlier run in --out.")
+@overwrite_option
 @click.option(
     "--max-iterations", type=click.IntRange(min=1), help="Override control.max_iterations."
 )
@@ -109,6 +108,7 @@ def control(
     from tcmap_cli.control.law import StopReason
     from tcmap_cli.control.session import resolve_source, run_session, with_max_iterations
     from tcmap_cli.errors import ControlError, InputError
+    from tcmap_cli.io.output import claim_folder
 
     quiet = is_quiet(ctx, {"quiet": quiet})
 
@@ -120,21 +120,20 @@ def control(
         raise InputError(msg)
     config = with_max_iterations(load_config(robots_yaml), max_iterations)
     source = resolve_source(config, sim=sim, camera=camera, replay=replay)
-    if out_dir.exists() and any(out_dir.iterdir()) and not overwrite:
-        msg = f"{out_dir}: output folder is not empty (use --overwrite)"
-        raise InputError(msg)
     if stub and source.kind == "sim":
         msg = "--stub is for --camera/--replay: a simulation always starts its own stubs"
         raise InputError(msg)
+    inputs = [robots_yaml, target, replay, config.target]
     progress = None if quiet else ProgressLine()
-    try:
-        result = run_session(
-            config, source, out_dir, target=target, motion_time_scale=motion_time_scale,
-            stubs=stub, progress=progress,
-        )  # fmt: skip
-    finally:
-        if progress is not None:
-            progress.close()
+    with claim_folder(out_dir, overwrite=overwrite, inputs=inputs):
+        try:
+            result = run_session(
+                config, source, out_dir, target=target, motion_time_scale=motion_time_scale,
+                stubs=stub, progress=progress,
+            )  # fmt: skip
+        finally:
+            if progress is not None:
+                progress.close()
     click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
     if result.reason is StopReason.INTERRUPTED:
         click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)

@@ -37,7 +37,7 @@ from tcmap_cli.control.law import (
     stop_reason,
 )
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
-from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.output import atomic_path
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.pose import Pose
 

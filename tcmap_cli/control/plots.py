@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from tcmap_cli.io.atomic import atomic_path
+from tcmap_cli.io.output import atomic_path
 
 if TYPE_CHECKING:
     from tcmap_cli.control.loop import IterationRecord, RunResult

@@ -26,6 +26,7 @@ from tcmap_cli.control.loop import (
     ShapeSource,
     run_control,
 )
+from tcmap_cli.control.shapes import ShapeRecorder
 from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
 from tcmap_cli.errors import ConfigError
 from tcmap_cli.robot.cell import RobotCell
@@ -214,6 +215,8 @@ def run_session(
                 )
             shape = _camera_source(source, target)
         stack.callback(shape.close)
+        recorder = ShapeRecorder(shape, out_dir)  # shapes.npz, for `tcmap render`
+        stack.callback(recorder.save)
         run_log = RunLog(out_dir)
         stack.callback(run_log.close)
         cell = stack.enter_context(
@@ -221,7 +224,7 @@ def run_session(
         )
         cell.connect()
         log.info("robots connected: %s", ", ".join(f"{r.name}@{r.port}" for r in config.robots))
-        return run_control(shape, cell, config.control, run_log, stop, progress)
+        return run_control(recorder, cell, config.control, run_log, stop, progress)
     raise AssertionError  # pragma: no cover  (ExitStack does not swallow exceptions)
 
 

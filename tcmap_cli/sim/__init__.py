@@ -24,9 +24,11 @@ from tcmap_cli.sim.run import (
 )
 from tcmap_cli.sim.scenario import (
     SCENARIOS,
+    Distractor,
     GripperSpec,
     Occluder,
     Scenario,
+    SceneLook,
     Waypoint,
     load_scenario,
     min_jerk,
@@ -41,6 +43,7 @@ __all__ = [
     "SCENARIOS",
     "START_STAMP",
     "ArapModel",
+    "Distractor",
     "GripperSpec",
     "Occluder",
     "PinholeCamera",
@@ -48,6 +51,7 @@ __all__ = [
     "Renderer",
     "Rendering",
     "Scenario",
+    "SceneLook",
     "SimFrame",
     "SimSummary",
     "Waypoint",

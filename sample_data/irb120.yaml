@@ -47,10 +47,13 @@ control:                         # paper section IV-A; tuned on the simulated lo
   explore_translation_mm: 3.0    # the points jitter ~1 mm between frames at rest: explore above it
   explore_rotation_deg: 1.0
   dither: 0.5                    # persistent excitation (keeps the buffer's rank; not in the paper)
-  max_iterations: 100            # seeds 0-3: -72 to -87 % (60 iterations: -58 to -85 %)
+  max_iterations: 250            # README, ### tcmap control: the measured table
   stop_error_m: 0.0
   stop_ratio: 0.05
-  divergence_iterations: 8       # a noisy ||e|| can rise 5 times in a row on a plateau
+  plateau_iterations: 60         # stop (exit 0) when 60 iterations bring < 2 % on the best ||e||
+  plateau_improvement: 0.02
+  divergence_ratio: 0.2          # diverged: ||e|| > 1.2 x its best ...
+  divergence_iterations: 8       # ... 8 iterations in a row
   increment_frame: wobj
   seed: 0
 

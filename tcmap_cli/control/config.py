@@ -40,6 +40,8 @@ class ControlOptions:
     explore_translation_mm: float = 2.0
     explore_rotation_deg: float = 0.5
     dither: float = 0.0
+    alpha_min: float = 0.0
+    dither_follows_gain: bool = False
     max_iterations: int = 60
     stop_error_m: float = 0.0
     stop_ratio: float = 0.0
@@ -76,6 +78,8 @@ def _options(cn: ConfigNode) -> ControlOptions:
         explore_translation_mm=cn.num("explore_translation_mm", 2.0, gt=0),
         explore_rotation_deg=cn.num("explore_rotation_deg", 0.5, ge=0),
         dither=cn.num("dither", 0.0, ge=0),
+        alpha_min=cn.num("alpha_min", 0.0, ge=0),
+        dither_follows_gain=cn.flag("dither_follows_gain", False),
         max_iterations=cn.integer("max_iterations", 60, ge=1),
         stop_error_m=cn.num("stop_error_m", 0.0, ge=0), stop_ratio=cn.num("stop_ratio", 0.0, ge=0),
         plateau_iterations=cn.integer("plateau_iterations", 0, ge=0),
@@ -87,6 +91,8 @@ def _options(cn: ConfigNode) -> ControlOptions:
     )  # fmt: skip
     if opts.alpha > 1:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
+    if opts.alpha_min > opts.alpha:
+        raise cn.err("alpha_min", f"must be <= alpha ({opts.alpha:g}), got {opts.alpha_min:g}")
     if opts.plateau_improvement >= 1:
         raise cn.err(
             "plateau_improvement",

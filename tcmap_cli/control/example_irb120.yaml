@@ -59,6 +59,9 @@ control:                         # paper section IV-A
   dither: 0.0                    # add a random action of this fraction of the exploration size
                                  # to every control action (persistent excitation; not in the
                                  # paper; 0.5 with a camera + mapper, see sample_data/irb120.yaml)
+  alpha_min: 0.0                 # > 0: the gain sinks towards alpha_min while ||e|| rises, climbs
+                                 # back to alpha while it falls (not in the paper; 0 = fixed)
+  dither_follows_gain: false     # scale the dither with that gain
   max_iterations: 60             # control iterations after the exploration
   stop_error_m: 0.0              # stop when ||e|| (m) falls below this ...
   stop_ratio: 0.05               # ... or below this fraction of the first ||e||

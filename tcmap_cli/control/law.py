@@ -31,6 +31,7 @@ from tcmap_cli.errors import ControlError
 __all__ = [
     "GripperBuffer",
     "StopReason",
+    "adapt_gain",
     "control_action",
     "dither_action",
     "estimate_interaction",
@@ -227,6 +228,18 @@ def dither_action(
     t *= translation_m / max(float(np.linalg.norm(t)), 1e-12)
     r *= rotation_rad / max(float(np.linalg.norm(r)), 1e-12)
     return np.r_[t, r]
+
+
+def adapt_gain(scale: float, before: float, after: float, lowest: float) -> float:
+    """The gain's scale after an action: up by 1.2 when ‖e‖ fell, down by 0.6 when it rose.
+
+    Not in the paper (a "bold driver" step size). Near the floor of ‖e‖ (the perception
+    and map noise) a constant α keeps the object jittering around the target by α times the
+    noise; rises are then as frequent as falls and the scale sinks towards ``lowest``, which
+    averages the noise out. While ‖e‖ falls it climbs back to 1 (α as given).
+    """
+    scale = scale * 1.2 if after < before else scale * 0.6
+    return float(min(1.0, max(lowest, scale)))
 
 
 class StopReason(enum.Enum):

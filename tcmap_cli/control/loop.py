@@ -29,6 +29,7 @@ from tcmap_cli.control.config import ControlOptions
 from tcmap_cli.control.law import (
     GripperBuffer,
     StopReason,
+    adapt_gain,
     control_action,
     dither_action,
     estimate_interaction,
@@ -368,6 +369,7 @@ class _Run:
         self.norms.append(float(np.linalg.norm(self.e)))
         self.t_control = time.monotonic()
         dither_rng = np.random.default_rng([opts.seed, 1])
+        scale = 1.0  # the gain's adaptation (law.adapt_gain), 1 = α as given
         j = 0
         while True:
             if stop is not None and stop.is_set():
@@ -376,13 +378,20 @@ class _Run:
             t0 = time.perf_counter()
             buf = self.buffers[g]
             interaction = estimate_interaction(buf, opts.gamma)
-            u = control_action(interaction, self.e, opts.alpha, excited_directions(buf, opts.gamma))
+            u = control_action(
+                interaction, self.e, scale * opts.alpha, excited_directions(buf, opts.gamma)
+            )
             if opts.dither > 0:  # persistent excitation (law.dither_action)
+                d = opts.dither * (scale if opts.dither_follows_gain else 1.0)
                 u = u + dither_action(
-                    dither_rng, opts.dither * opts.explore_translation_mm / 1000.0,
-                    opts.dither * np.radians(opts.explore_rotation_deg),
+                    dither_rng, d * opts.explore_translation_mm / 1000.0,
+                    d * np.radians(opts.explore_rotation_deg),
                 )  # fmt: skip
             self.step(g, u, "control", 1000 * (time.perf_counter() - t0))
+            if 0 < opts.alpha_min < opts.alpha:
+                scale = adapt_gain(
+                    scale, self.norms[-2], self.norms[-1], opts.alpha_min / opts.alpha
+                )
             j += 1
             reason = stop_reason(
                 self.norms, max_iterations=opts.max_iterations, stop_error=opts.stop_error_m,

@@ -24,7 +24,6 @@ vertices (the oracle's measure; only when the target is the simulated mesh), is 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import time
@@ -62,7 +61,14 @@ class SimShapeSource:
         configuration (:func:`tcmap_cli.sim.scenario_target`), as ``target_view`` says.
     target_view : how a default target is made: ``camera`` = rendered and perceived like every
         observation (as a target captured with the camera: the same partial, sampled surface
-        the mapper sees at run time); ``mesh`` = the simulator's whole mesh (``target.ply``).
+        the mapper sees at run time); ``mesh`` = the simulator's whole mesh (``target.ply``);
+        ``auto`` = ``camera`` for a closed object (no boundary: the camera only ever sees part
+        of it, and mapping those partial views to the whole surface is biased), ``mesh`` for an
+        open sheet or shell (seen nearly whole; the simulator's mesh is the noise-free target).
+        Measured with the object placed exactly at its target, the mapper's ‖e‖ there is 56 %
+        (mesh) vs 26 % (camera) of the initial ‖e‖ on beam-stretch; in closed loop (seed 0,
+        250 iterations) the true error fell 41 % (mesh) vs 83 % (camera) on beam-stretch, and
+        on hat-lift the camera target stalled at −63 %.
     resolution : (width, height) of the simulated D415-like camera.
     render_options : the renderer's sensor model (``tcmap_cli.sim.RenderOptions``).
     mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None).
@@ -79,7 +85,7 @@ class SimShapeSource:
         poses: PoseProvider,
         *,
         target: Mesh | None = None,
-        target_view: str = "camera",
+        target_view: str = "auto",
         resolution: tuple[int, int] = DEFAULT_RESOLUTION,
         render_options: Any = None,
         mapper_options: Any = None,
@@ -91,14 +97,14 @@ class SimShapeSource:
         log_dir: str | Path | None = None,
     ) -> None:
         from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
-        from tcmap_cli.perception import MeshOptions, SegmentOptions
+        from tcmap_cli.perception import MeshOptions, Perceiver, SegmentOptions
         from tcmap_cli.sim import ArapModel, Renderer, d415_camera
 
         if retries < 0:
             msg = f"retries must be ≥ 0, got {retries}"
             raise ConfigError(msg)
-        if target_view not in ("camera", "mesh"):
-            msg = f"target_view must be camera or mesh, got {target_view!r}"
+        if target_view not in ("auto", "camera", "mesh"):
+            msg = f"target_view must be auto, camera or mesh, got {target_view!r}"
             raise ConfigError(msg)
         self.scenario = scenario
         self.handles = RobotHandles.match(scenario, robots)
@@ -115,11 +121,18 @@ class SimShapeSource:
         self.true_target: NDArray[np.float64] | None = None  # (n, 3) m, camera frame
         self.segment_options = segment_options or SegmentOptions()
         self.mesh_options = mesh_options or MeshOptions()
+        # one perceiver for the run: the colour is chosen and checked once, then kept
+        self.perceiver = Perceiver(self.segment_options, self.mesh_options)
         self.seed = int(seed)
         self.retries = int(retries)
+        self.target_view = "given"  # how the mapper's target was made: given, camera or mesh
         if target is None:
             world = scenario_target(scenario)
             self.true_target = to_camera(world, self.camera_pose)
+            if target_view == "auto":
+                closed = not scenario.rest.boundary_vertices.any()
+                target_view = "camera" if closed else "mesh"
+            self.target_view = target_view
             if target_view == "camera":
                 target = self._capture(world, scenario.transforms(1.0))
             else:
@@ -149,7 +162,9 @@ class SimShapeSource:
 
         ``world``: (n, 3) float64 m, the object's vertices; ``transforms``: (G, 4, 4) the
         grippers' motions (scenario order), for the attached occluders. Sensor noise from the
-        stream ``[seed, -1, attempt]`` (no observation uses it). The perceived colour is kept.
+        stream ``[seed, 2³¹, attempt]`` (no observation uses it). The object colour chosen
+        here is not kept: the first observation chooses it, on the object at rest, as without
+        a captured target.
         """
         from tcmap_cli.perception import perceive
 
@@ -165,10 +180,6 @@ class SimShapeSource:
             except FrameSkipped as err:
                 last = err
                 continue
-            if self.segment_options.color_lab is None:
-                self.segment_options = dataclasses.replace(
-                    self.segment_options, color_lab=seen.color_lab
-                )
             return seen.mesh
         assert last is not None
         msg = f"the target configuration cannot be perceived: {last.reason}"
@@ -213,8 +224,6 @@ class SimShapeSource:
         SimulationError
             When ARAP fails.
         """
-        from tcmap_cli.perception import perceive
-
         t0 = time.perf_counter()
         t = self.handles.to_scenario_order(self.handles.transforms(self._poses()))
         self._current = self.model.solve(t, self._current, self._prev_t)
@@ -227,7 +236,7 @@ class SimShapeSource:
             t2 = time.perf_counter()
             timings["render"] += 1000 * (t2 - t1)
             try:
-                seen = perceive(frame, self.segment_options, self.mesh_options)
+                seen = self.perceiver.perceive(frame)
             except FrameSkipped as err:
                 timings["perceive"] += 1000 * (time.perf_counter() - t2)
                 last = err
@@ -235,10 +244,6 @@ class SimShapeSource:
                 continue
             t3 = time.perf_counter()
             timings["perceive"] += 1000 * (t3 - t2)
-            if self.segment_options.color_lab is None:  # fix the colour after the first frame
-                self.segment_options = dataclasses.replace(
-                    self.segment_options, color_lab=seen.color_lab
-                )
             try:
                 result = self.mapper.step(seen.mesh)
             except (MappingError, SpectralError) as err:  # mapper state unchanged

@@ -212,6 +212,13 @@ class ConfigNode:
             raise self.err(name, f"must be >= {ge}, got {v!r}")
         return int(v)
 
+    def flag(self, name: str, default: Any = ...) -> bool:
+        """A yaml boolean (true / false)."""
+        v = self.get(name, default)
+        if not isinstance(v, bool):
+            raise self.err(name, f"must be true or false, got {v!r}")
+        return v
+
     def string(self, name: str, default: Any = ...) -> str:
         """A non-empty string."""
         v = self.get(name, default)

@@ -1,9 +1,12 @@
+import itertools
+
 import numpy as np
 import pytest
 
 from tcmap_cli.control.law import (
     GripperBuffer,
     StopReason,
+    adapt_gain,
     control_action,
     dither_action,
     estimate_interaction,
@@ -190,3 +193,16 @@ def test_dither_has_the_given_sizes_and_random_axes():
     unit = d / np.r_[[0.0015] * 3, [0.01] * 3]
     assert np.abs(unit.mean(axis=0)).max() < 0.15  # 200 random axes: ≈ 0.04 per component
     assert np.linalg.matrix_rank(d[:6]) == 6
+
+
+def test_adapt_gain_climbs_while_the_error_falls_and_sinks_on_a_noisy_floor():
+    assert adapt_gain(0.5, 1.0, 0.9, 0.1) == pytest.approx(0.6)
+    assert adapt_gain(0.95, 1.0, 0.9, 0.1) == 1.0  # never above α as given
+    assert adapt_gain(0.5, 1.0, 1.1, 0.1) == pytest.approx(0.3)
+    assert adapt_gain(0.12, 1.0, 1.1, 0.1) == 0.1  # never below the floor
+    # on a noisy floor (rises as often as falls) the scale sinks to the floor: 1.2 · 0.6 < 1
+    rng = np.random.default_rng(0)
+    scale, norms = 1.0, 1.0 + 0.01 * rng.standard_normal(200)
+    for a, b in itertools.pairwise(norms):
+        scale = adapt_gain(scale, a, b, 0.1)
+    assert scale < 0.2

@@ -96,29 +96,27 @@ def test_given_target_mesh_and_gripper_count_check(config, scenario, tmp_path):
 
 
 def test_unusable_frames_are_rendered_again_then_reported(config, scenario, monkeypatch):
-    import tcmap_cli.perception as perception
-
-    real = perception.perceive
+    src = SimShapeSource(scenario, config.robots, at_home(config)[1], retries=2)
+    real = src.perceiver.perceive
     calls = {"n": 0}
 
-    def flaky(frame, seg, mesh_opts):
+    def flaky(frame):
         calls["n"] += 1
         if calls["n"] == 1:
             raise FrameSkipped("empty mask")
-        return real(frame, seg, mesh_opts)
+        return real(frame)
 
-    src = SimShapeSource(scenario, config.robots, at_home(config)[1], retries=2)
-    monkeypatch.setattr(perception, "perceive", flaky)
+    monkeypatch.setattr(src.perceiver, "perceive", flaky)
     obs = src.observe()  # the first render is skipped, the second one is mapped
     assert src.n_retried == 1 and obs.points.shape[1] == 3
 
-    def never(frame, seg, mesh_opts):
+    def never(frame):
         raise FrameSkipped("too few points")
 
-    monkeypatch.setattr(perception, "perceive", never)
+    monkeypatch.setattr(src.perceiver, "perceive", never)
     with pytest.raises(FrameSkipped, match=r"frame 1: 3 renders failed \(last: too few points\)"):
         src.observe()
-    monkeypatch.setattr(perception, "perceive", real)
+    monkeypatch.setattr(src.perceiver, "perceive", real)
 
     def unmappable(mesh):
         raise MappingError("frame too small for I_max")
@@ -173,12 +171,14 @@ def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path):
     # the sample yaml as a newcomer runs it (its own budget), stubs started by tcmap
     out = tmp_path / "run"
     result = run_session(config, resolve_source(config), out)
-    assert result.reason is StopReason.MAX_ITERATIONS, result.summary()
+    ok = {StopReason.CONVERGED, StopReason.PLATEAU, StopReason.MAX_ITERATIONS}
+    assert result.reason in ok, result.summary()
     assert result.reduction >= 0.6, result.summary()
     # the true shape error (simulated mesh against the target) fell as much
     sim = read_jsonl(out / "sim.jsonl")
     assert len(sim) == len(result.iterations) + 1
-    assert sim[-1]["true_error_norm"] <= 0.4 * sim[0]["true_error_norm"], sim[-1]
+    # measured on seed 0: −91.9 % (README); 5 points of margin
+    assert sim[-1]["true_error_norm"] <= 0.13 * sim[0]["true_error_norm"], sim[-1]
     trace = read_jsonl(out / "trace.jsonl")
     sent = check_motion_stayed_safe(config, trace)
     assert len(sent) == result.n_moves_sent == len(result.iterations)
@@ -243,18 +243,18 @@ def test_link_failure_mid_run_stops_all_motion(config, tmp_path):
 
 
 def test_perception_failure_mid_run_stops_all_motion(config, tmp_path, monkeypatch):
-    import tcmap_cli.perception as perception
+    from tcmap_cli.perception import Perceiver
 
-    real = perception.perceive
+    real = Perceiver.perceive
     calls = {"n": 0}
 
-    def dies(frame, seg, mesh_opts):  # the camera goes blind after 8 frames
+    def dies(self, frame):  # the camera goes blind after 8 frames
         calls["n"] += 1
         if calls["n"] > 8:
             raise FrameSkipped("no object-coloured pixels")
-        return real(frame, seg, mesh_opts)
+        return real(self, frame)
 
-    monkeypatch.setattr(perception, "perceive", dies)
+    monkeypatch.setattr(Perceiver, "perceive", dies)
     cfg = dataclasses.replace(config, control=dataclasses.replace(config.control, seed=1))
     out = tmp_path / "run"
     result = run_session(cfg, resolve_source(cfg), out)
@@ -262,3 +262,15 @@ def test_perception_failure_mid_run_stops_all_motion(config, tmp_path, monkeypat
     assert result.message.startswith("shape source: simulated frame 8: 3 renders failed")
     assert len(result.iterations) == 7 and result.n_moves_sent == 8
     assert len(moves(read_jsonl(out / "trace.jsonl"))) == 8
+
+
+def test_default_target_of_a_closed_object_is_captured_with_the_camera(config):
+    _, provider = at_home(config)
+    beam = SimShapeSource(load_scenario("beam-stretch"), config.robots, provider)
+    assert beam.target_view == "camera"
+    # the captured target is a perceived (partial) surface, the ground truth the whole mesh
+    assert beam.mapper.target.mesh.n_vertices != beam.true_target.shape[0]
+    sheet = SimShapeSource(load_scenario("sheet-bend"), config.robots, provider)
+    assert sheet.target_view == "mesh"
+    with pytest.raises(ConfigError, match="target_view must be auto, camera or mesh"):
+        SimShapeSource(load_scenario("sheet-bend"), config.robots, provider, target_view="x")

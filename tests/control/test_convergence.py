@@ -1,0 +1,35 @@
+"""The simulated closed loop at its measured level: sample yaml, seed 0, the other scenarios.
+
+The whole pipeline (ARAP → render → perceive → TC map → law → MoveL to stub robots), scored on
+the TRUE error (the simulated mesh against the target configuration, ``sim.jsonl``).
+Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
+``tests/bench/bench_control_sim.py`` runs every seed. The floors are the measured seed-0
+reductions (README) minus 5 points.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tcmap_cli.control.config import load_config
+from tcmap_cli.control.law import StopReason
+from tcmap_cli.control.session import SourceChoice, run_session
+
+YAML = Path(__file__).resolve().parents[2] / "sample_data" / "irb120.yaml"
+OK = {StopReason.CONVERGED, StopReason.PLATEAU, StopReason.MAX_ITERATIONS}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("scenario", "min_true_reduction"),
+    [("hat-lift", 0.85), ("beam-stretch", 0.77)],
+)
+def test_simulated_loop_reduces_the_true_error(tmp_path, scenario, min_true_reduction):
+    config = load_config(YAML)
+    res = run_session(config, SourceChoice("sim", scenario=scenario), tmp_path)
+    assert res.reason in OK, res.summary()
+    true = [json.loads(s)["true_error_norm"] for s in (tmp_path / "sim.jsonl").open()]
+    assert len(true) == len(res.iterations) + 1
+    assert 1 - true[-1] / true[0] >= min_true_reduction, res.summary()
+    assert len(res.control_norms) - 1 <= 250

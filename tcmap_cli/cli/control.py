@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
+from tcmap_cli.cli.info import seg_options, segment_options_from
 from tcmap_cli.cli.options import output_option, overwrite_option
 
 if TYPE_CHECKING:
@@ -86,12 +87,13 @@ class ProgressLine:
     help="Print a documented example irb120.yaml and exit.",
 )  # fmt: skip
 @click.option("-q", "--quiet", is_flag=True, help="No live progress or notes (as `tcmap -q`).")
+@seg_options
 @click.pass_context
 def control(
     ctx: click.Context, robots_yaml: Path | None, target: Path | None, sim: str | None,
     camera: str | None, replay: Path | None, stub: bool, out_dir: Path, overwrite: bool,
     max_iterations: int | None, motion_time_scale: float, print_example_config: bool,
-    quiet: bool,
+    quiet: bool, **seg_kw: Any,
 ) -> None:  # fmt: skip
     """Deform the object into the target shape with the robots, closed loop.
 
@@ -102,6 +104,8 @@ def control(
     or diverged, fault, refused (exit 1; the robots get no further motion); 130 on Ctrl-C.
 
     `tcmap control --robots irb120.yaml` alone runs what the yaml names (camera:, scenario:).
+    The object colour is chosen on the first frame and kept (or --color; --tolerance and
+    --depth-range as in `tcmap ingest`); the options given here override the yaml's perception:.
     """
     from tcmap_cli.cli.map import is_quiet
     from tcmap_cli.control.config import example_config_text, load_config
@@ -123,13 +127,14 @@ def control(
     if stub and source.kind == "sim":
         msg = "--stub is for --camera/--replay: a simulation always starts its own stubs"
         raise InputError(msg)
+    seg = _segment_options(config.perception, seg_kw)
     inputs = [robots_yaml, target, replay, config.target]
     progress = None if quiet else ProgressLine()
     with claim_folder(out_dir, overwrite=overwrite, inputs=inputs):
         try:
             result = run_session(
                 config, source, out_dir, target=target, motion_time_scale=motion_time_scale,
-                stubs=stub, progress=progress,
+                segment_options=seg, stubs=stub, progress=progress,
             )  # fmt: skip
         finally:
             if progress is not None:
@@ -141,3 +146,23 @@ def control(
     if result.reason in (StopReason.FAULT, StopReason.REFUSED, StopReason.DIVERGED):
         msg = f"control stopped ({result.reason.value}): {result.message or 'see ' + str(out_dir)}"
         raise ControlError(msg)
+
+
+def _segment_options(from_yaml: Any, kw: dict[str, Any]) -> Any:
+    """The yaml's ``perception:`` with the options given on the command line in its place."""
+    import dataclasses
+
+    ctx = click.get_current_context()
+    given = {
+        name: ctx.get_parameter_source(name) is not click.core.ParameterSource.DEFAULT
+        for name in ("color", "tolerance", "depth_range")
+    }
+    cli = segment_options_from(dict(kw))
+    changes: dict[str, Any] = {}
+    if given["color"]:
+        changes["color_lab"] = cli.color_lab
+    if given["tolerance"]:
+        changes["tolerance"] = cli.tolerance
+    if given["depth_range"]:
+        changes["depth_range"] = cli.depth_range
+    return dataclasses.replace(from_yaml, **changes)

@@ -1,7 +1,8 @@
 """``irb120.yaml``: the robots, their safety limits and the control options, validated.
 
 The robot side (``robots``, ``safety``) is :mod:`tcmap_cli.robot.config`; this module adds the
-control options (``control``) and the shape source (``camera``, ``scenario``, ``target``).
+control options (``control``), the shape source (``camera``, ``scenario``, ``target``) and the
+perception options (``perception``: ``color``, ``tolerance``, ``depth_range``).
 Every value is checked when the file is loaded, with an error that names the file and the key;
 unknown keys are errors too. The schema is documented in ``example_irb120.yaml``
 (``tcmap control --print-example-config``).
@@ -14,10 +15,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from tcmap_cli.errors import ConfigError
-from tcmap_cli.robot.config import CellConfig, ConfigNode, is_loopback, parse_cell
+from tcmap_cli.errors import ConfigError, InputError
+from tcmap_cli.io.config import ConfigNode, load_yaml
+from tcmap_cli.perception.segmentation import SegmentOptions, parse_color
+from tcmap_cli.robot.config import CellConfig, is_loopback, parse_cell
 from tcmap_cli.robot.pose import IncrementFrame
 
 __all__ = [
@@ -69,25 +70,63 @@ class ControlConfig(CellConfig):
     target: Path | None = None
     camera: CameraConfig | None = None
     scenario: str | None = None
+    perception: SegmentOptions = field(default_factory=SegmentOptions)
+
+
+def _perception(cn: ConfigNode) -> SegmentOptions:
+    """``perception: {color: '#RRGGBB' | 'L,a,b', tolerance: ΔE, depth_range: [near, far]}``."""
+    color = _color(cn) if cn.has("color") else None
+    tolerance = cn.num("tolerance", SegmentOptions.tolerance, gt=0)
+    depth_range = None
+    if cn.has("depth_range"):
+        near, far = cn.vec("depth_range", 2)
+        if not 0 <= near < far:
+            raise cn.err("depth_range", f"need 0 <= near < far (metres), got [{near:g}, {far:g}]")
+        depth_range = (float(near), float(far))
+    cn.done()
+    return SegmentOptions(color_lab=color, tolerance=tolerance, depth_range=depth_range)
+
+
+def _color(cn: ConfigNode) -> tuple[float, float, float]:
+    """The ``color`` key as CIELAB (``'#RRGGBB'`` or ``'L,a,b'``), with the file in errors."""
+    text = cn.string("color")
+    try:
+        return parse_color(text)
+    except InputError as err:
+        raise cn.err(
+            "color", f"expected '#RRGGBB' or 'L,a,b' with 0 <= L <= 100, got {text!r}"
+        ) from err
+
+
+def _flag(cn: ConfigNode, name: str, default: bool) -> bool:
+    """A yaml boolean (true / false)."""
+    v = cn.get(name, default)
+    if not isinstance(v, bool):
+        raise cn.err(name, f"must be true or false, got {v!r}")
+    return v
 
 
 def _options(cn: ConfigNode) -> ControlOptions:
-    b = cn.integer("buffer_size", 6, ge=6)
+    d = ControlOptions()  # the defaults are the dataclass's
     opts = ControlOptions(
-        alpha=cn.num("alpha", 0.3, gt=0), gamma=cn.num("gamma", 1e-9, gt=0), buffer_size=b,
-        explore_translation_mm=cn.num("explore_translation_mm", 2.0, gt=0),
-        explore_rotation_deg=cn.num("explore_rotation_deg", 0.5, ge=0),
-        dither=cn.num("dither", 0.0, ge=0),
-        alpha_min=cn.num("alpha_min", 0.0, ge=0),
-        dither_follows_gain=cn.flag("dither_follows_gain", False),
-        max_iterations=cn.integer("max_iterations", 60, ge=1),
-        stop_error_m=cn.num("stop_error_m", 0.0, ge=0), stop_ratio=cn.num("stop_ratio", 0.0, ge=0),
-        plateau_iterations=cn.integer("plateau_iterations", 0, ge=0),
-        plateau_improvement=cn.num("plateau_improvement", 0.02, ge=0),
-        divergence_ratio=cn.num("divergence_ratio", 0.2, gt=0),
-        divergence_iterations=cn.integer("divergence_iterations", 5, ge=1),
-        increment_frame=IncrementFrame(cn.choice("increment_frame", ["wobj", "tool"], "wobj")),
-        seed=cn.integer("seed", 0),
+        alpha=cn.num("alpha", d.alpha, gt=0), gamma=cn.num("gamma", d.gamma, gt=0),
+        buffer_size=cn.integer("buffer_size", d.buffer_size, ge=6),
+        explore_translation_mm=cn.num("explore_translation_mm", d.explore_translation_mm, gt=0),
+        explore_rotation_deg=cn.num("explore_rotation_deg", d.explore_rotation_deg, ge=0),
+        dither=cn.num("dither", d.dither, ge=0),
+        alpha_min=cn.num("alpha_min", d.alpha_min, ge=0),
+        dither_follows_gain=_flag(cn, "dither_follows_gain", d.dither_follows_gain),
+        max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
+        stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
+        stop_ratio=cn.num("stop_ratio", d.stop_ratio, ge=0),
+        plateau_iterations=cn.integer("plateau_iterations", d.plateau_iterations, ge=0),
+        plateau_improvement=cn.num("plateau_improvement", d.plateau_improvement, ge=0),
+        divergence_ratio=cn.num("divergence_ratio", d.divergence_ratio, gt=0),
+        divergence_iterations=cn.integer("divergence_iterations", d.divergence_iterations, ge=1),
+        increment_frame=IncrementFrame(
+            cn.choice("increment_frame", [f.value for f in IncrementFrame], d.increment_frame.value)
+        ),
+        seed=cn.integer("seed", d.seed),
     )  # fmt: skip
     if opts.alpha > 1:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
@@ -112,6 +151,7 @@ def parse_config(data: Any, path: str | Path = "<config>") -> ControlConfig:
     top = ConfigNode(path, "", data)
     robots, safety = parse_cell(top)
     opts = _options(top.child("control", {}))
+    perception = _perception(top.child("perception", {}))
     base = path.parent
     target = Path(top.string("target")) if top.has("target") else None
     camera = None
@@ -137,6 +177,7 @@ def parse_config(data: Any, path: str | Path = "<config>") -> ControlConfig:
     return ControlConfig(
         path=path, robots=robots, safety=safety, control=opts,
         target=(base / target) if target is not None else None, camera=camera, scenario=scenario,
+        perception=perception,
     )  # fmt: skip
 
 
@@ -150,17 +191,7 @@ def load_config(path: str | Path) -> ControlConfig:
         the message names the file and the key.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        msg = f"{path}: cannot read robots config: {err.strerror or err}"
-        raise ConfigError(msg) from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        msg = f"{path}: not valid yaml: {str(err).splitlines()[0]}"
-        raise ConfigError(msg) from err
-    return parse_config(data, path)
+    return parse_config(load_yaml(path, "robots config"), path)
 
 
 def example_config_text() -> str:

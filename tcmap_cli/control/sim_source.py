@@ -6,8 +6,8 @@ Each :meth:`SimShapeSource.observe`:
    scenario's gripper handles rigidly by each TCP's motion since home (:mod:`.handles`);
 2. solves ARAP, warm-started from the previous state (``tcmap_cli.sim.arap``);
 3. renders an RGB-D frame with the simulator's camera and sensor noise (``tcmap_cli.sim.render``);
-4. segments and meshes it (``tcmap_cli.perception.perceive``; the object colour is the one
-   chosen automatically on the first frame, then fixed);
+4. segments and meshes it with one ``tcmap_cli.perception.Perceiver`` (the object colour is
+   chosen, or checked, on the first frame, then fixed);
 5. maps the mesh to the target with the time-consistent mapper (``tcmap_cli.mapping``) and
    returns its tracked points X(k) and shape error e(k) (camera optical frame, metres).
 
@@ -98,7 +98,7 @@ class SimShapeSource:
     ) -> None:
         from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
         from tcmap_cli.perception import MeshOptions, Perceiver, SegmentOptions
-        from tcmap_cli.sim import ArapModel, Renderer, d415_camera
+        from tcmap_cli.sim import ArapModel, Renderer, RenderOptions, d415_camera
 
         if retries < 0:
             msg = f"retries must be ≥ 0, got {retries}"
@@ -111,7 +111,11 @@ class SimShapeSource:
         self._poses = poses
         self.camera = d415_camera(*resolution)
         self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
-        self.renderer = Renderer(self.camera, self.camera_pose, render_options)
+        # the scenario's table/object colours and light, and its static distractors, as in
+        # `tcmap simulate`
+        look = scenario.look.apply(render_options or RenderOptions())
+        self.renderer = Renderer(self.camera, self.camera_pose, look)
+        self._props = [(d.mesh(), d.rgb) for d in scenario.distractors]
         # the model keeps the scenario's gripper order (as tcmap simulate), so that the default
         # target is exactly the simulator's target.ply
         self.model = ArapModel(
@@ -122,7 +126,7 @@ class SimShapeSource:
         self.segment_options = segment_options or SegmentOptions()
         self.mesh_options = mesh_options or MeshOptions()
         # one perceiver for the run: the colour is chosen and checked once, then kept
-        self.perceiver = Perceiver(self.segment_options, self.mesh_options)
+        self.perceiver = Perceiver(self.segment_options, self.mesh_options, where="--sim")
         self.seed = int(seed)
         self.retries = int(retries)
         self.target_view = "given"  # how the mapper's target was made: given, camera or mesh
@@ -206,7 +210,7 @@ class SimShapeSource:
             o.mesh(transforms[names.index(o.attach)] if o.attach else None)
             for o in self.scenario.occluders
         ]
-        img = self.renderer.render(mesh, occ, rng)
+        img = self.renderer.render(mesh, occ, rng, self._props)
         c = self.camera
         return RgbdFrame(
             index=index, stamp=time.time(), color=img.color, depth=img.depth,

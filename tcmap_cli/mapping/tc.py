@@ -28,7 +28,7 @@ from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
-from tcmap_cli.mapping.surface import mesh_tree, project_to_surface
+from tcmap_cli.mapping.surface import load_compiled, mesh_tree, project_to_surface
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -334,7 +334,7 @@ def map_next_frame(
     """
     t_all = time.perf_counter()
     _check_frame(mesh, opts)
-    i_max, i_up = opts.i_max, opts.i_update
+    i_max, i_up = opts.i_max, opts.map_start
     x_ret = mesh.vertices
 
     # --- basis of the retrieved mesh, warm-started from the previous retrieved subspace.
@@ -354,7 +354,7 @@ def map_next_frame(
     x_prev = prev.tracked_points
     tree_ret = mesh_tree(mesh)  # shared by the initialisation, the projection and frame k+1
     pim0 = nn_3d(x_prev, x_ret, tree_ret)
-    i_tr = opts.track_start or i_up
+    i_tr = opts.track_from
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
     if opts.track_extrinsic_weight > 0:
@@ -366,7 +366,7 @@ def map_next_frame(
         phi_ret,
         cm0,
         i_max,
-        step=opts.step,
+        step=opts.track_step,
         extra_src=extra_src,
         extra_dst=extra_dst,
         src_sample=_sample(len(x_prev), opts, prev.k + 1),
@@ -478,6 +478,7 @@ class TimeConsistentMapper:
             else TargetModel.from_mesh(target, self.options)
         )
         self.last: FrameResult | None = None
+        load_compiled()  # once per process, before the first frame rather than in the second
 
     def step(self, mesh: Mesh) -> FrameResult:
         """Map one frame's retrieved mesh; returns (and keeps) its result."""

@@ -11,14 +11,14 @@ import contextlib
 import json
 import logging
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 from tcmap_cli._log import NOTE
 from tcmap_cli.errors import InputError, OutputError, PerceptionError
-from tcmap_cli.io.export import FrameRow
+from tcmap_cli.io.export import PARTS_DIR, FrameRow
 from tcmap_cli.io.output import OutputClaim, claim_file, claim_folder
 from tcmap_cli.mapping import MapperOptions
 from tcmap_cli.pipeline.compare import PLOTS, run_compare
@@ -36,6 +36,7 @@ __all__ = [
     "compare_recording",
     "default_output_dir",
     "map_recording",
+    "sample_candidates",
 ]
 
 log = logging.getLogger(__name__)
@@ -80,22 +81,37 @@ class Inputs:
     force: bool = False
 
 
-def bundled_sample() -> Path:
-    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap`` of the repo).
+def sample_candidates() -> list[Path]:
+    """Where the bundled sample may be, in order.
+
+    Installed package data first (a wheel's ``tcmap_cli/sample_data/``), then the source
+    checkout's ``sample_data/`` (editable installs and running from the repository).
+    """
+    import tcmap_cli
+
+    pkg = Path(tcmap_cli.__file__).resolve().parent
+    return [pkg / SAMPLE_RECORDING, pkg.parent / SAMPLE_RECORDING]
+
+
+def bundled_sample(candidates: list[Path] | None = None) -> Path:
+    """The bundled sample recording (``sample_data/sheet-bend/recording.mcap``).
+
+    Parameters
+    ----------
+    candidates : where to look (default :func:`sample_candidates`); the first file found wins.
 
     Raises
     ------
     InputError
-        When the package is installed without the repository (no sample beside it).
+        None of the candidates exists.
     """
-    import tcmap_cli
-
-    root = Path(tcmap_cli.__file__).resolve().parents[1]
-    path = root / SAMPLE_RECORDING
-    if not path.is_file():
-        msg = f"{path}: bundled sample not found (installed without the repository?); give a RECORDING"
-        raise InputError(msg)
-    return path
+    cands = sample_candidates() if candidates is None else candidates
+    for path in cands:
+        if path.is_file():
+            return path
+    msg = (f"bundled sample not found (looked for {', '.join(map(str, cands))}); "
+           "give a RECORDING")  # fmt: skip
+    raise InputError(msg)
 
 
 def default_output_dir(recording: Path, suffix: str, base: Path | None = None) -> Path:
@@ -133,7 +149,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
 
 #: What map/compare write in an output folder (removed by ``--overwrite`` before a new run).
 _OUTPUTS = ("maps.npz", "frames.csv", "summary.json", "comparison.json", "ply", "tc", "ntc",
-            "video.mp4", *PLOTS)  # fmt: skip
+            "video.mp4", PARTS_DIR, *PLOTS)  # fmt: skip
 
 
 def _claim_output(
@@ -198,12 +214,9 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
     frames = summary.get("frames", {})
     if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
         return
-    groups: dict[str, list[Any]] = {}  # reasons grouped by their text before any "(details)"
-    for reason, n in frames.get("skipped_reasons", {}).items():
-        g = groups.setdefault(reason.split(" (")[0], [0, reason])
-        g[0] += n
-    top = sorted(groups.values(), key=lambda g: -g[0])[:2]
-    why = "; ".join(f"{n} × {example}" for n, example in top) or "the recording has no frame"
+    kinds = frames.get("skipped_reasons", {})  # kind of reason -> count
+    top = sorted(kinds.items(), key=lambda kv: -kv[1])[:2]
+    why = "; ".join(f"{n} × {kind}" for kind, n in top) or "the recording has no frame"
     msg = (
         f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
         f"details in {out_dir / 'frames.csv'}"
@@ -213,6 +226,16 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
 
 def _target(inputs: Inputs, rec: Path) -> TargetChoice:
     return resolve_target(rec, inputs.target, inputs.target_frame, lambda p: _open(inputs, p))
+
+
+def _fan_out(callbacks: list[Callable[[FrameRow], None]]) -> Callable[[FrameRow], None]:
+    """One per-frame callback that calls each of ``callbacks``."""
+
+    def call(row: FrameRow) -> None:
+        for f in callbacks:
+            f(row)
+
+    return call
 
 
 def map_recording(
@@ -226,18 +249,27 @@ def map_recording(
     progress: Progress | None = None,
     command: str = "",
     prefetch: int = RunOptions.prefetch,
+    extra_inputs: dict[str, Any] | None = None,
+    on_frame: Callable[[FrameRow], None] | None = None,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
 
+    ``method`` "both" maps TC and NTC in one pass into ``out/tc`` and ``out/ntc``.
     ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
+    ``extra_inputs`` are added to summary.json's ``inputs``; ``on_frame`` is called after each
+    recording frame (after ``progress``; raising KeyboardInterrupt there stops the run cleanly).
 
     Returns
     -------
     (the output folder, the run result with the summary).
     """
-    if method not in ("tc", "ntc"):
-        msg = f"--method {method!r}: expected tc or ntc"
+    if method not in ("tc", "ntc", "both"):
+        msg = f"--method {method!r}: expected tc, ntc or both"
         raise InputError(msg)
+    if method == "both" and mcap_out is not None:
+        msg = "--mcap-out: one results MCAP per method; not with --method both"
+        raise InputError(msg)
+    callbacks = [f for f in (progress.update if progress else None, on_frame) if f is not None]
     with contextlib.ExitStack() as stack:
         rec, out_dir, gt = _prepare(
             inputs, Path(out) if out is not None else None, overwrite, "map", stack
@@ -249,21 +281,29 @@ def map_recording(
             )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
+        if method == "both":
+            outputs = {m: MethodOutput(out_dir / m, ply) for m in ("tc", "ntc")}
+        else:
+            outputs = {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)}
         res = run_map(
             src,
             target,
-            {method: MethodOutput(out_dir, ply, Path(mcap_out) if mcap_out else None)},
+            outputs,
             inputs.mapper,
             run_options=RunOptions(
-                inputs={"command": command, "recording": str(rec)}, prefetch=prefetch
+                inputs={"command": command, "recording": str(rec), **(extra_inputs or {})},
+                prefetch=prefetch,
             ),
             groundtruth=gt,
-            on_frame=progress.update if progress is not None else None,
+            on_frame=_fan_out(callbacks) if callbacks else None,
         )
-    _require_mapped(rec, out_dir, res.summaries[method])
+    main_method = "tc" if method == "both" else method
+    _require_mapped(rec, outputs[main_method].out_dir, res.summaries[main_method])
     return out_dir, res
 
 
@@ -289,6 +329,8 @@ def compare_recording(
         )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)

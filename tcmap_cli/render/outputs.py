@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import InputError
 from tcmap_cli.render.colors import position_palette, target_palette
 
-__all__ = ["RenderInput", "Sequence", "load_arrays", "load_output"]
+__all__ = ["MethodFrames", "RenderInput", "load_arrays", "load_output"]
 
 _MAP_ARRAYS = ("frame_index", "tracked_points", "target_index", "error_norm", "target_vertices")
 _MAP_FILES = ("maps.npz", "summary.json", "frames.csv")
@@ -35,7 +36,7 @@ _SHAPE_ARRAYS = ("iteration", "tracked_points", "matched_target", "error_norm")
 
 
 @dataclass(frozen=True, eq=False)
-class Sequence:
+class MethodFrames:
     """One method's frames, ready to draw.
 
     Attributes
@@ -82,15 +83,18 @@ class RenderInput:
     n_total : frames in the recording (mapped + skipped), or iterations for control.
     skipped : frame k → reason, for frames that were not mapped (from frames.csv).
     files : the files read (what a render must never overwrite).
+    explore : (first, last) index of a control run's exploratory moves (from iterations.jsonl),
+        shaded in the trace; None otherwise.
     """
 
     kind: str
     folder: Path
-    sequences: tuple[Sequence, ...]
+    sequences: tuple[MethodFrames, ...]
     index_label: str
     n_total: int
     skipped: dict[int, str]
     files: tuple[Path, ...] = ()
+    explore: tuple[int, int] | None = None
 
     @property
     def index(self) -> NDArray[np.int64]:
@@ -114,7 +118,9 @@ class RenderInput:
         raise InputError(msg)
 
 
-def load_arrays(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, NDArray[Any]]:
+def load_arrays(
+    path: str | os.PathLike[str], required: tuple[str, ...] = ()
+) -> dict[str, NDArray[Any]]:
     """The arrays of a tcmap ``.npz`` (no pickles); :class:`InputError` when unreadable/incomplete."""
     path = Path(path)
     try:
@@ -167,7 +173,7 @@ def _visible(a: dict[str, NDArray[Any]], shape: tuple[int, int], path: Path) -> 
     return vis.astype(bool)
 
 
-def _map_sequence(folder: Path, name: str) -> tuple[Sequence, int, dict[int, str]]:
+def _map_sequence(folder: Path, name: str) -> tuple[MethodFrames, int, dict[int, str]]:
     path = folder / "maps.npz"
     a = load_arrays(path, _MAP_ARRAYS)
     x = np.asarray(a["tracked_points"], dtype=np.float64)
@@ -183,7 +189,7 @@ def _map_sequence(folder: Path, name: str) -> tuple[Sequence, int, dict[int, str
     faces = np.asarray(a.get("target_faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     palette = target_palette(y)
     n_total, skipped = _skipped(folder / "frames.csv")
-    seq = Sequence(
+    seq = MethodFrames(
         name=name,
         index=np.asarray(a["frame_index"], dtype=np.int64),
         points=x,
@@ -202,8 +208,8 @@ def _method_name(folder: Path, default: str) -> str:
     return str(method).upper()
 
 
-def _rows(seq: Sequence, keep: NDArray[np.bool_]) -> Sequence:
-    return Sequence(seq.name, seq.index[keep], seq.points[keep], seq.colors[keep],
+def _rows(seq: MethodFrames, keep: NDArray[np.bool_]) -> MethodFrames:
+    return MethodFrames(seq.name, seq.index[keep], seq.points[keep], seq.colors[keep],
                     seq.visible[keep], seq.error_norm[keep], seq.target, seq.target_colors,
                     seq.target_faces)  # fmt: skip
 
@@ -230,7 +236,7 @@ def _load_control(folder: Path) -> RenderInput:
     lo, hi = (flat.min(axis=0), flat.max(axis=0)) if len(flat) else (np.zeros(3), np.ones(3))
     colors = position_palette(flat, lo, hi).reshape(x.shape)
     last = y_pi[-1] if len(y_pi) else np.zeros((0, 3))
-    seq = Sequence(
+    seq = MethodFrames(
         name="control",
         index=np.asarray(a["iteration"], dtype=np.int64),
         points=x,
@@ -241,11 +247,32 @@ def _load_control(folder: Path) -> RenderInput:
         target_colors=colors[-1] if len(colors) else np.zeros((0, 3), np.uint8),
         target_faces=np.zeros((0, 3), dtype=np.int64),
     )
-    files = (path, folder / "summary.json")
-    return RenderInput("control", folder, (seq,), "iteration k", len(x), {}, files)
+    files = (path, folder / "summary.json", folder / "iterations.jsonl")
+    explore = _explore_span(folder / "iterations.jsonl")
+    return RenderInput("control", folder, (seq,), "iteration k", len(x), {}, files, explore)
 
 
-def load_output(folder: str | Path) -> RenderInput:
+def _explore_span(path: Path) -> tuple[int, int] | None:
+    """(0, last observation after an exploratory move) from iterations.jsonl; None if absent.
+
+    Observation i of shapes.npz follows move ``k = i − 1``. A line that is not JSON (a run cut
+    mid-write) ends the reading: the span is only a shading.
+    """
+    if not path.is_file():
+        return None
+    last = None
+    try:
+        with path.open(encoding="utf-8") as fh:
+            for line in fh:
+                rec = json.loads(line)
+                if rec.get("phase") == "explore":
+                    last = int(rec["k"]) + 1
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError):
+        pass
+    return (0, last) if last is not None else None
+
+
+def load_output(folder: str | os.PathLike[str]) -> RenderInput:
     """Read a ``tcmap map``, ``compare`` or ``control`` output folder.
 
     Raises

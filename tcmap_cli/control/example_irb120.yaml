@@ -59,10 +59,16 @@ control:                         # paper section IV-A
   dither: 0.0                    # add a random action of this fraction of the exploration size
                                  # to every control action (persistent excitation; not in the
                                  # paper; 0.5 with a camera + mapper, see sample_data/irb120.yaml)
+  alpha_min: 0.0                 # > 0: the gain sinks towards alpha_min while ||e|| rises, climbs
+                                 # back to alpha while it falls (not in the paper; 0 = fixed)
+  dither_follows_gain: false     # scale the dither with that gain
   max_iterations: 60             # control iterations after the exploration
   stop_error_m: 0.0              # stop when ||e|| (m) falls below this ...
   stop_ratio: 0.05               # ... or below this fraction of the first ||e||
-  divergence_iterations: 5       # stop when ||e|| grows this many iterations in a row
+  plateau_iterations: 0          # stop (plateau, exit 0) when the best ||e|| of this many
+  plateau_improvement: 0.02      # iterations is not this fraction below the best before; 0 = off
+  divergence_ratio: 0.2          # stop (diverged, exit 1) when ||e|| stays above (1 + this) x
+  divergence_iterations: 5       # the best ||e|| reached for this many iterations in a row
   increment_frame: wobj          # actions in work-object axes (wobj) or tool axes (tool)
   seed: 0                        # exploratory actions
 

@@ -56,7 +56,7 @@ def _meshes(folder: Path) -> list[Mesh]:
 
 
 def run(folder: Path, target_path: Path, port: ModuleType | None) -> dict[str, list[float]]:
-    """Per-frame ms of each mapper (frame 1 included) and tcmap's ARAPCK fallbacks."""
+    """Per-frame ms of each mapper (frame 1 included) and tcmap's ARPACK fallbacks."""
     meshes = _meshes(folder)
     target = load_mesh(target_path)
     ours = TimeConsistentMapper(target)

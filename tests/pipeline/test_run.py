@@ -10,7 +10,7 @@ import trimesh
 from tcmap_cli.bench.synthetic import make_sequence
 from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper, refine
 from tcmap_cli.mesh import Mesh
-from tcmap_cli.pipeline.run import MethodOutput, ntc_result, run_map
+from tcmap_cli.pipeline.run import MethodOutput, RunOptions, ntc_result, run_map
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
 from tcmap_cli.pipeline.target import TargetChoice
 
@@ -157,6 +157,27 @@ def test_failure_is_recorded_and_propagates(seq, tmp_path):
     assert s["status"] == "failed: disk on fire"
     with np.load(tmp_path / "o" / "maps.npz") as z:
         assert len(z["stamp"]) == 1
+
+
+def test_producer_thread_gives_the_same_outputs(both, seq, tmp_path):
+    # ``both`` ran with the default producer thread (2 frames ahead); now all on one thread.
+    out, _ = both
+    res = run_map(
+        ListSource(_frames(seq)),
+        TargetChoice(seq.target, tmp_path / "t.ply", "file"),
+        {"tc": MethodOutput(tmp_path / "tc")},
+        run_options=RunOptions(prefetch=0),
+    )
+    with np.load(out / "tc" / "maps.npz") as a, np.load(tmp_path / "tc" / "maps.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for name in a.files:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    one = res.summaries["tc"]["timing"]["throughput"]
+    two = json.loads((out / "tc" / "summary.json").read_text())["timing"]["throughput"]
+    assert (one["prefetch"], two["prefetch"]) == (0, 2)
+    # Frames finished: every recording frame, mapped or skipped (N_FRAMES + 2).
+    assert one["frames"] == two["frames"] == N_FRAMES + 2
+    assert one["frames_per_s"] > 0 and two["frames_per_s"] > 0
 
 
 def test_unknown_method(seq, tmp_path):

@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from tcmap_cli.control.config import ControlConfig
-from tcmap_cli.control.loop import PoseProvider, RunLog, RunResult, ShapeSource, run_control
+from tcmap_cli.control.loop import (
+    PoseProvider,
+    ProgressSink,
+    RunLog,
+    RunResult,
+    ShapeSource,
+    run_control,
+)
 from tcmap_cli.control.shapes import ShapeRecorder
 from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
 from tcmap_cli.errors import ConfigError
@@ -139,6 +146,19 @@ def _recording_frames(path: Path) -> Iterator[object]:
     return iter(open_recording(path).frames())
 
 
+def _camera_source(source: SourceChoice, target: Path | None, seg: Any) -> ShapeSource:
+    """A live camera or a replayed recording, through perception and the mapper."""
+    if source.kind == "realsense":
+        frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
+        return _pipeline_source(lambda: frames, target, "--camera realsense", seg)
+    if source.kind == "replay":
+        recording = source.recording
+        assert recording is not None
+        return _pipeline_source(lambda: _recording_frames(recording), target, "--replay", seg)
+    msg = f"unknown shape source {source.kind!r}"
+    raise ConfigError(msg)
+
+
 def run_session(
     config: ControlConfig,
     source: SourceChoice,
@@ -149,6 +169,8 @@ def run_session(
     stop: threading.Event | None = None,
     faults: Mapping[str, Sequence[Fault]] | None = None,
     segment_options: Any = None,
+    stubs: bool = False,
+    progress: ProgressSink | None = None,
 ) -> RunResult:
     """Run ``tcmap control`` once; logs and plots go to ``out_dir``.
 
@@ -158,7 +180,9 @@ def run_session(
     ``target``: the target mesh; default the yaml's ``target:``, except for a ``--sim``
     scenario other than the yaml's ``scenario:``, which uses its own target.
     ``faults`` (simulation only): faults the stub robots inject, by robot name (tests and
-    fault-injection runs).
+    fault-injection runs). ``stubs``: with a camera or a replay, start stub robots (on free
+    loopback ports) instead of connecting to the yaml's robots: a dry run (a simulation
+    always uses stubs). ``progress`` is called after every move.
 
     Returns the :class:`RunResult` whatever the stop reason (faults and refusals included);
     raises only for set-up problems (ConfigError, or RobotLinkError/ControlError while
@@ -177,14 +201,16 @@ def run_session(
             target = config.target
     with contextlib.ExitStack() as stack:
         if source.kind == "sim":
-            bound, stubs = stack.enter_context(
+            bound, sim_stubs = stack.enter_context(
                 run_stubs(
                     config, ephemeral=True, motion_time_scale=motion_time_scale, faults=faults
                 )
             )
 
             def poses():  # the simulated object follows the robots' TRUE poses
-                return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
+                return {
+                    r.name: sim_stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots
+                }
 
             assert source.scenario is not None
             kwargs: dict[str, object] = {
@@ -196,16 +222,12 @@ def run_session(
                 kwargs["target"] = target
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)
             config = bound
-        elif source.kind == "realsense":
-            frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
-            shape = _pipeline_source(lambda: frames, target, "--camera realsense", seg)
-        elif source.kind == "replay":
-            recording = source.recording
-            assert recording is not None
-            shape = _pipeline_source(lambda: _recording_frames(recording), target, "--replay", seg)
         else:
-            msg = f"unknown shape source {source.kind!r}"
-            raise ConfigError(msg)
+            if stubs:
+                config, _ = stack.enter_context(
+                    run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)
+                )
+            shape = _camera_source(source, target, seg)
         stack.callback(shape.close)
         recorder = ShapeRecorder(shape, out_dir)  # shapes.npz, for `tcmap render`
         stack.callback(recorder.save)
@@ -216,7 +238,7 @@ def run_session(
         )
         cell.connect()
         log.info("robots connected: %s", ", ".join(f"{r.name}@{r.port}" for r in config.robots))
-        return run_control(recorder, cell, config.control, run_log, stop)
+        return run_control(recorder, cell, config.control, run_log, stop, progress)
     raise AssertionError  # pragma: no cover  (ExitStack does not swallow exceptions)
 
 

@@ -19,9 +19,9 @@ the image. The choice is made once, on the first frame, in four steps:
    it touches, the fraction of its pixels on a dominant plane, the fraction of that plane it
    covers and its solidity (area / convex-hull area). It is **background-like** when it covers
    more than half of the valid-depth pixels, touches three or more borders, or lies on a
-   dominant plane (≥ 80 % of its pixels on it while covering ≥ 50 % of the plane or touching a
-   border; an object lying flat on a grey table covers a small part of that plane, away from
-   the image borders). Among the others, a candidate is **object-like** when it is compact:
+   dominant plane (≥ 80 % of its pixels on it while covering ≥ 50 % of the plane or running out
+   of the image along a border for more than √area; an object lying flat on a grey table
+   covers a small part of that plane and at most grazes the image edge). Among the others, a candidate is **object-like** when it is compact:
    0.4–40 % of the valid-depth pixels, at most two borders touched, solidity ≥ 0.65. The largest
    ``pixels × solidity × (1 − on-plane fraction / 2) × (1 − share)`` wins.
 
@@ -254,7 +254,10 @@ def dominant_planes(
         a, b, c, d = (np.float32(x) for x in model)
         with np.errstate(invalid="ignore"):
             dist = np.abs((a * uu + b * vv + c) * depth + d)
-            planes.append(dist <= tol)
+            on = dist <= tol
+        for earlier in planes:  # a pixel belongs to the first plane that takes it
+            on &= ~earlier
+        planes.append(on)
         keep = np.ones(len(rest), dtype=bool)
         keep[np.asarray(inliers)] = False
         rest = rest[keep]
@@ -262,7 +265,12 @@ def dominant_planes(
 
 
 def _borders(mask: NDArray[np.bool_], valid: NDArray[np.bool_]) -> int:
-    """Borders (0–4) of the image's valid-depth area the mask touches.
+    """Borders (0–4) of the image's valid-depth area the mask touches."""
+    return sum(int(run > 0) for run in _border_runs(mask, valid))
+
+
+def _border_runs(mask: NDArray[np.bool_], valid: NDArray[np.bool_]) -> list[int]:
+    """Pixels the mask touches along each border (top, bottom, left, right) of the depth area.
 
     The area is the box of rows and columns that are at least 20 % valid (depth sensors lose a
     band along the image edges); touching means coming within 2 % of its size of an edge.
@@ -274,13 +282,12 @@ def _borders(mask: NDArray[np.bool_], valid: NDArray[np.bool_]) -> int:
     r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
     mr = max(2, int(0.02 * (r1 - r0 + 1)))
     mc = max(2, int(0.02 * (c1 - c0 + 1)))
-    sides = (
-        mask[: r0 + mr],
-        mask[max(r1 + 1 - mr, 0) :],
-        mask[:, : c0 + mc],
-        mask[:, max(c1 + 1 - mc, 0) :],
-    )
-    return sum(int(side.any()) for side in sides)
+    return [
+        int(mask[: r0 + mr].any(axis=0).sum()),
+        int(mask[max(r1 + 1 - mr, 0) :].any(axis=0).sum()),
+        int(mask[:, : c0 + mc].any(axis=1).sum()),
+        int(mask[:, max(c1 + 1 - mc, 0) :].any(axis=1).sum()),
+    ]
 
 
 def _is_support(plane: NDArray[np.bool_], valid: NDArray[np.bool_]) -> bool:
@@ -316,7 +323,11 @@ def describe_mask(
     n = int(mask.sum())
     n_valid = max(1, int(valid.sum()))
     share = n / n_valid
-    borders = _borders(mask, valid)
+    runs = _border_runs(mask, valid)
+    borders = sum(int(r > 0) for r in runs)
+    # A patch of floor runs out of the image along a border; an object lying on a table at
+    # most grazes one (measured: floor 1.8 √area, a hat cut by the image edge 0.4 √area).
+    runs_out = max(runs) > np.sqrt(max(n, 1))
     on_plane = cover = 0.0
     if n and planes:
         on_any = np.logical_or.reduce(planes) if len(planes) > 1 else planes[0]
@@ -328,7 +339,7 @@ def describe_mask(
         why.append(f"covers {100 * share:.0f} % of the pixels with depth")
     if borders >= 3:
         why.append(f"touches {borders} image borders")
-    if on_plane >= 0.8 and (cover >= 0.5 or borders >= 1):
+    if on_plane >= 0.8 and (cover >= 0.5 or runs_out):
         why.append(f"lies on the dominant plane ({100 * on_plane:.0f} % of its pixels)")
     score = 0.0
     compact = (

@@ -293,7 +293,8 @@ def map_recording(
             groundtruth=gt,
             on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
         )
-    _require_mapped(rec, out_dir, res.summaries[method])
+    for summary in res.summaries.values():  # one per method ("both": tc and ntc)
+        _require_mapped(rec, out_dir, summary)
     return out_dir, res
 
 

@@ -118,7 +118,7 @@ SCENES: dict[str, dict[str, Any]] = {
 }
 
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
-SCENE_FRAMES = 4
+SCENE_FRAMES = 6
 
 
 @functools.cache

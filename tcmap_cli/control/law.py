@@ -8,7 +8,7 @@ by eq. (25)::
     u_g = −α L̂_g⁺ e                              (6,)
 
 The paper prints "− γ I₆" in (24); a Tikhonov term is "+ γ" (with − γ a near-singular U Uᵀ gets
-worse), so tcmap uses + γ (``../shared/ALGORITHM.md``). For a good estimate L̂ = L the error obeys
+worse), so tcmap uses + γ. For a good estimate L̂ = L the error obeys
 Δe = −α e (eq. 26): it decays geometrically by (1 − α) per iteration.
 
 References

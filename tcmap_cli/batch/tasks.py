@@ -191,7 +191,10 @@ def run_job(job: Job, cancel_event: str | None = None) -> list[dict[str, Any]]:
         _drop_if_empty(job)
         return failed_rows(job, "failed", f"{type(err).__name__}: {err}", worker=host,
                            wall_s=time.perf_counter() - t0)  # fmt: skip
-    return [
-        _row(job, m, "ok", **{**_figures(res.summaries[m], d), "worker": host})
-        for m, d in method_dirs(job).items()
-    ]
+    try:
+        return [
+            _row(job, m, "ok", **{**_figures(res.summaries[m], d), "worker": host})
+            for m, d in method_dirs(job).items()
+        ]
+    except TcmapError as err:  # mapped, but the files cannot be read back here
+        return failed_rows(job, "failed", f"outputs written but unreadable: {err}", worker=host)

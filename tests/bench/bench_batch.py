@@ -1,13 +1,14 @@
 """Benchmark ``tcmap batch``: N recordings on 2 local workers against mapping them one by one.
 
 The recordings are copies of the bundled sample (40 frames, 424×240, with target and ground
-truth beside each). "One by one" maps them in turn in one process (``map_recording``, imports
+truth beside each), or with ``--frames N`` the sample played back and forth to N frames (target
+beside, no ground truth), so the mapping outweighs the cluster's start-up. "One by one" maps them in turn in one process (``map_recording``, imports
 paid once); ``tcmap batch --workers W`` runs as a user would run it (a child process, cluster
 start-up included). Wall times are medians over ``--repeat`` interleaved runs.
 
 Run from the repository root::
 
-    OMP_NUM_THREADS=1 python tests/bench/bench_batch.py [--recordings 4] [--repeat 3]
+    OMP_NUM_THREADS=1 python tests/bench/bench_batch.py [--recordings 4] [--repeat 3] [--frames 300]
 
 Not collected by pytest (the file name does not start with ``test_``).
 """
@@ -70,13 +71,25 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--recordings", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--frames", type=int, help="frames per recording (sample played back and forth)"
+    )
     args = ap.parse_args()
     sample = HERE / "sample_data" / "sheet-bend"
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)
         recs = []
         for i in range(args.recordings):
-            shutil.copytree(sample, base / f"run{i}")
+            if args.frames:
+                from tcmap_cli.io.ros2_mcap_writer import write_rgbd_mcap
+                from tests.bench.soak_export import ping_pong
+
+                (base / f"run{i}").mkdir()
+                shutil.copy(sample / "target.ply", base / f"run{i}" / "target.ply")
+                frames = ping_pong(sample / "recording.mcap", args.frames)
+                write_rgbd_mcap(base / f"run{i}" / "recording.mcap", frames)
+            else:
+                shutil.copytree(sample, base / f"run{i}")
             recs.append(base / f"run{i}" / "recording.mcap")
         times: dict[str, list[float]] = {"one by one": [], "batch 1 worker": [],
                                          "batch 2 workers": []}  # fmt: skip

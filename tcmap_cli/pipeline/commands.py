@@ -228,6 +228,16 @@ def _target(inputs: Inputs, rec: Path) -> TargetChoice:
     return resolve_target(rec, inputs.target, inputs.target_frame, lambda p: _open(inputs, p))
 
 
+def _fan_out(callbacks: list[Callable[[FrameRow], None]]) -> Callable[[FrameRow], None]:
+    """One per-frame callback that calls each of ``callbacks``."""
+
+    def call(row: FrameRow) -> None:
+        for f in callbacks:
+            f(row)
+
+    return call
+
+
 def map_recording(
     inputs: Inputs,
     out: str | os.PathLike[str] | None = None,
@@ -271,6 +281,8 @@ def map_recording(
             )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)
@@ -288,7 +300,7 @@ def map_recording(
                 prefetch=prefetch,
             ),
             groundtruth=gt,
-            on_frame=(lambda row: [f(row) for f in callbacks]) if callbacks else None,
+            on_frame=_fan_out(callbacks) if callbacks else None,
         )
     main_method = "tc" if method == "both" else method
     _require_mapped(rec, outputs[main_method].out_dir, res.summaries[main_method])
@@ -317,6 +329,8 @@ def compare_recording(
         )
         target = _target(inputs, rec)
         src = stack.enter_context(_open(inputs, rec))
+        if gt is not None:
+            gt.check_run(target.mesh, target.path, src.n_frames)
         stack.enter_context(_io_errors())
         if progress is not None:
             progress.start(src.n_frames)

@@ -9,6 +9,9 @@ target):
 - map error (frame k): mean over tracked points of ‖Y[Π(k)[m]] − true image of m‖;
 - drift (frame k): median over tracked points of the distance, on the target configuration,
   between the true image of the material point the point sits on now and at the first frame;
+- tracking error: the same distance per point and frame, summarised over every point-frame
+  after the first frame (median and 90th percentile): how far a tracked point has slid off
+  its material, hidden points included (they are scored where the mapper carried them);
 - jumps: fraction of point-frames whose matched target point Y[Π] moves more than 0.1·√area
   between consecutive mapped frames (see :func:`tcmap_cli.pipeline.metrics.jump_mask`).
 """
@@ -16,7 +19,7 @@ target):
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +31,38 @@ from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.metrics import jump_mask
 
 __all__ = ["GroundTruth", "Scores", "score_maps"]
+
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def _read_npz(path: Path, names: tuple[str, ...]) -> dict[str, NDArray[Any]]:
+    """The named arrays of an ``.npz`` (no pickles), with one-line errors naming ``path``."""
+    import zipfile
+
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(4)
+    except OSError as err:
+        msg = f"{path}: cannot read ground truth: {err.strerror or err}"
+        raise InputError(msg) from err
+    if head != _ZIP_MAGIC:
+        msg = f"{path}: not a ground-truth .npz (groundtruth.npz of `tcmap simulate`)"
+        raise InputError(msg)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [n for n in names if n not in z.files]
+            if missing:
+                msg = f"{path}: not a tcmap ground truth: missing array(s) {', '.join(missing)}"
+                raise InputError(msg)
+            return {n: np.asarray(z[n]) for n in names}
+    except InputError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as err:
+        why = str(err).splitlines()[0] if str(err) else type(err).__name__
+        if "pickle" in why:
+            why = "an array holds Python objects"
+        msg = f"{path}: cannot read ground truth: corrupt or not tcmap's .npz ({why})"
+        raise InputError(msg) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,34 +97,77 @@ class GroundTruth:
         if not path.is_file():
             msg = f"{path}: no such ground-truth file"
             raise InputError(msg)
-        try:
-            with np.load(path) as z:
-                arrays = {k: z[k] for k in ("stamps", "vertices", "faces", "target_vertices")}
-        except KeyError as err:
-            msg = f"{path}: not a tcmap ground truth: missing array {err}"
-            raise InputError(msg) from err
-        except Exception as err:  # np.load raises several types for a non-npz file
-            msg = f"{path}: cannot read ground truth: {err}"
-            raise InputError(msg) from err
-        v, f, t = arrays["vertices"], arrays["faces"], arrays["target_vertices"]
+        arrays = _read_npz(path, ("stamps", "vertices", "faces", "target_vertices"))
+        stamps, v = arrays["stamps"], arrays["vertices"]
+        f, t = arrays["faces"], arrays["target_vertices"]
         if (
-            v.ndim != 3
+            stamps.ndim != 1
+            or v.ndim != 3
             or v.shape[2] != 3
             or t.shape != v.shape[1:]
-            or len(arrays["stamps"]) != len(v)
+            or len(stamps) != len(v)
+            or len(v) == 0
+            or f.ndim != 2
+            or f.shape[1] != 3
         ):
             msg = (
                 f"{path}: inconsistent ground truth: vertices {v.shape}, target_vertices "
-                f"{t.shape}, stamps {arrays['stamps'].shape}"
+                f"{t.shape}, faces {f.shape}, stamps {stamps.shape}"
             )
+            raise InputError(msg)
+        for name in ("stamps", "vertices", "target_vertices"):
+            if (
+                not np.issubdtype(arrays[name].dtype, np.number)
+                or not np.isfinite(arrays[name]).all()
+            ):
+                msg = f"{path}: ground-truth {name} must be finite numbers"
+                raise InputError(msg)
+        if not np.issubdtype(f.dtype, np.integer) or (
+            f.size and (f.min() < 0 or f.max() >= v.shape[1])
+        ):
+            msg = f"{path}: ground-truth faces must be vertex indices in 0..{v.shape[1] - 1}"
             raise InputError(msg)
         return cls(
             path,
-            arrays["stamps"].astype(np.float64),
+            stamps.astype(np.float64),
             v.astype(np.float64),
             f.astype(np.int64),
             t.astype(np.float64),
         )
+
+    def check_run(self, target: Mesh, target_path: Path, n_frames: int | None) -> None:
+        """Refuse a ground truth that cannot belong to this recording and target.
+
+        Checked before mapping: the recording has no more frames than the ground truth, and the
+        target lies on the true target (median distance of its vertices to the nearest true
+        target vertex within 5 % of √area, which a perceived last frame meets and another
+        scenario's target does not). The stamps are checked frame by frame when scoring.
+
+        Raises
+        ------
+        InputError
+            Naming the ground-truth file and the mismatch.
+        """
+        from scipy.spatial import cKDTree
+
+        k = len(self.stamps)
+        if n_frames is not None and n_frames > k:
+            msg = (
+                f"{self.path}: {k} ground-truth frames for a recording of {n_frames}; "
+                "is it the ground truth of this recording?"
+            )
+            raise InputError(msg)
+        scale = float(np.sqrt(self.target_mesh.area)) or 1.0
+        d, _ = cKDTree(self.target_vertices).query(np.asarray(target.vertices))
+        off = float(np.median(d)) / scale
+        if off > 0.05:
+            n, m = len(self.target_vertices), target.n_vertices
+            msg = (
+                f"{self.path}: the target {target_path} ({m} vertices) lies {off:.2f} √area off "
+                f"the ground truth's target ({n} vertices); is it the ground truth of this "
+                "recording?"
+            )
+            raise InputError(msg)
 
     @property
     def target_mesh(self) -> Mesh:
@@ -131,10 +209,10 @@ class GroundTruth:
 
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(
-            o3d.core.Tensor(self.vertices[frame].astype(np.float32)),
-            o3d.core.Tensor(self.faces.astype(np.uint32)),
+            o3d.core.Tensor(self.vertices[frame].astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+            o3d.core.Tensor(self.faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
         )
-        out = scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))
+        out = scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))  # type: ignore[call-overload]  # open3d stub: no default dtype
         face = out["primitive_ids"].numpy().astype(np.int64)
         uv = out["primitive_uvs"].numpy().astype(np.float64)
         w = np.column_stack([1.0 - uv.sum(axis=1), uv])  # open3d: p = (1-u-v)·a + u·b + v·c
@@ -151,12 +229,14 @@ class Scores:
     drift : (K,) float64, median tracked-point drift per frame.
     jump_frac : (K,) float64, fraction of points jumping at each frame (0 at the first).
     scale : √(true target area), m.
+    tracking : (K, M) float64, per-point drift (0 at the first frame); empty if not computed.
     """
 
     map_error: NDArray[np.float64]
     drift: NDArray[np.float64]
     jump_frac: NDArray[np.float64]
     scale: float
+    tracking: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
 
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (the figures the tests and the report quote)."""
@@ -164,6 +244,15 @@ class Scores:
         if k == 0:
             return {"frames": 0}
         n_trans = max(k - 1, 1)
+        later = self.tracking[1:].ravel()
+        track = (
+            {
+                "tracking_median": float(np.median(later)),
+                "tracking_p90": float(np.percentile(later, 90)),
+            }
+            if later.size
+            else {"tracking_median": 0.0, "tracking_p90": 0.0}
+        )
         return {
             "frames": k,
             "unit": "sqrt(target area)",
@@ -175,6 +264,7 @@ class Scores:
             "drift_median_last": float(self.drift[-1]),
             "drift_median_max": float(self.drift.max()),
             "jump_fraction": float(self.jump_frac[1:].sum() / n_trans),
+            **track,
         }
 
 
@@ -204,13 +294,13 @@ def score_maps(
     frames = gt.frame_of(stamps)
     y = np.asarray(target_vertices)
     err = np.empty(k)
-    drift = np.empty(k)
+    track = np.empty(np.shape(target_index), dtype=np.float64)
     first = None
     for i in range(k):  # one closest-point query per frame (vectorised over the points)
         img = gt.true_images(int(frames[i]), tracked_points[i])
         err[i] = np.linalg.norm(y[target_index[i]] - img, axis=1).mean() / scale
         first = img if first is None else first
-        drift[i] = np.median(np.linalg.norm(img - first, axis=1)) / scale
+        track[i] = np.linalg.norm(img - first, axis=1) / scale
     jumps = jump_mask(y, target_index, scale)
     frac = np.concatenate([[0.0], jumps.mean(axis=1)]) if k > 1 else np.zeros(1)
-    return Scores(err, drift, frac, scale)
+    return Scores(err, np.median(track, axis=1), frac, scale, track)

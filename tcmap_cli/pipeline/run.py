@@ -2,7 +2,7 @@
 
 One pass over the recording feeds every requested method: ``tc`` (the time-consistent mapper)
 and ``ntc`` (plain ZoomOut on the same tracked points and basis, as the paper's NTC baseline,
-ALGORITHM.md), each into its own output folder with the same export contract
+see docs/mapper.md), each into its own output folder with the same export contract
 (:mod:`tcmap_cli.io.export`), so the two are comparable point by point.
 
 A frame without a mesh, or one the mapper cannot map, is recorded as skipped with the reason,
@@ -128,6 +128,7 @@ class _MethodSink:
         self.target = target
         self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
+        self.hidden = [0, 0]  # hidden point-frames, point-frames
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -142,7 +143,10 @@ class _MethodSink:
         t0 = time.perf_counter()
         y = self.target.vertices
         x = res.tracked_points
-        frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap)
+        frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
+                            res.visible_mask)  # fmt: skip
+        self.hidden[0] += int((~res.visible_mask).sum())
+        self.hidden[1] += len(pi)
         if self.out.ply:
             from scipy.spatial import cKDTree
 
@@ -216,6 +220,12 @@ def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
     }
 
 
+def _hidden_fraction(sink: _MethodSink) -> float:
+    """Share of the tracked point-frames flagged hidden (carried, not measured)."""
+    hidden, total = sink.hidden
+    return hidden / total if total else 0.0
+
+
 def _summary(
     name: str,
     sink: _MethodSink,
@@ -250,6 +260,7 @@ def _summary(
             "skipped_examples": dict(exp.skipped_examples),
             "tracked_points": exp.n_points,
         },
+        "hidden_fraction": _hidden_fraction(sink),
         "timing": {
             **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,

@@ -1,6 +1,6 @@
 """A TCP client for one robot running open_abb's RAPID server.
 
-Rules (issue 6): one request in flight per robot; bytes are accumulated until the reply is
+Rules: one request in flight per robot; bytes are accumulated until the reply is
 complete by its expected token count (a ``recv`` is never taken to be one reply); the echoed
 code, ok flag and token count are checked, values must be finite and quaternions unit; connect,
 reply and motion have time-outs; after every (re)connect the link pings and checks the answer
@@ -43,6 +43,22 @@ TraceSink = Callable[[dict[str, Any]], None]
 
 _PING_REPLY = b"0 1 "
 _HANDSHAKE_PINGS = 3
+
+
+#: a ping reply longer than this is not open_abb's "0 1 " (plus a stale reply or two)
+_MAX_PING_REPLY = 4096
+
+
+def _ping_failed(buf: bytes, reply_s: float) -> Exception:
+    """Tell silence from garbage: "no answer" only when nothing at all came back."""
+    if not buf:
+        return TimeoutError(f"no answer to the connection ping within {reply_s:g} s")
+    shown = buf[:40].decode("ascii", "replace")
+    more = "…" if len(buf) > 40 else ""
+    return RobotLinkError(
+        f"the server answered the ping with {shown!r}{more} ({len(buf)} bytes), not open_abb's "
+        "'0 1 ': is this port an open_abb server?"
+    )
 
 
 @dataclass(frozen=True)
@@ -200,15 +216,13 @@ class RobotLink:
                 end = time.monotonic() + t.reply_s
                 while not buf.endswith((_PING_REPLY, b"0 0 ")):
                     remaining = end - time.monotonic()
-                    if remaining <= 0:
-                        msg = f"no answer to the connection ping within {t.reply_s:g} s"
-                        raise TimeoutError(msg)
+                    if remaining <= 0 or len(buf) > _MAX_PING_REPLY:
+                        raise _ping_failed(buf, t.reply_s)
                     self._sock.settimeout(remaining)
                     try:
                         chunk = self._sock.recv(4096)
                     except TimeoutError as err:
-                        msg = f"no answer to the connection ping within {t.reply_s:g} s"
-                        raise TimeoutError(msg) from err
+                        raise _ping_failed(buf, t.reply_s) from err
                     if not chunk:
                         msg = "connection closed by the server during the ping"
                         raise RobotLinkError(msg)

@@ -77,6 +77,11 @@ def mutate(example, keys, value):
         (["control", "dither"], 1.5, r"control\.dither: must be in \[0, 1\]"),
         (["control", "dither"], -0.1, r"control\.dither: must be >= 0"),
         (["control", "increment_frame"], "base", "must be one of wobj, tool"),
+        (["control", "alpha_min"], 0.9, r"control\.alpha_min: must be <= alpha \(0\.3\)"),
+        (["control", "dither_follows_gain"], "yes", "must be true or false, got 'yes'"),
+        (["control", "plateau_improvement"], 1.0, r"plateau_improvement: must be in \[0, 1\)"),
+        (["control", "plateau_iterations"], -1, "plateau_iterations: must be >= 0"),
+        (["control", "divergence_ratio"], 0, "divergence_ratio: must be > 0"),
         (["camera"], "webcam", "must be sim, realsense or"),
         (["robots", 0, "host"], "192.168.125.1", "camera: sim drives stub robots"),
         (["robots"], [], "must be a non-empty list"),
@@ -102,12 +107,24 @@ def test_file_errors(tmp_path):
         load_config(tmp_path / "missing.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("robots: [\n")
-    with pytest.raises(ConfigError, match=r"bad.yaml: not valid yaml"):
+    with pytest.raises(
+        ConfigError, match=r"bad.yaml: robots config is not valid YAML: line 2, column 1: expected"
+    ):
         load_config(bad)
     top = tmp_path / "list.yaml"
     top.write_text("- 1\n")
-    with pytest.raises(ConfigError, match=r"list.yaml: top level: must be a mapping"):
+    with pytest.raises(
+        ConfigError,
+        match=r"list.yaml: robots config must be a mapping at the top level, got a list",
+    ):
         load_config(top)
+    latin = tmp_path / "latin1.yaml"
+    latin.write_bytes("# Gerät\nrobots: []\n".encode("latin-1"))
+    with pytest.raises(
+        ConfigError,
+        match=r"latin1.yaml: robots config is not UTF-8 text \(byte 0xe4 at offset 5\)",
+    ):
+        load_config(latin)
 
 
 def test_relative_paths_resolve_beside_the_yaml(example, tmp_path):

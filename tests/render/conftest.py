@@ -49,7 +49,7 @@ def write_map_folder(
     write_json(folder / "summary.json", {"method": method, "status": "complete"})
     if visible is not None:
         with np.load(folder / "maps.npz") as z:
-            arrays = {name: z[name] for name in z.files}
+            arrays = {name: z[name] for name in z.files if name != "visible"}
         np.savez(folder / "maps.npz", **arrays, visible=visible)
     return folder
 

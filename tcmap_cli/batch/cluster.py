@@ -91,6 +91,7 @@ def open_client(
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=None,
+                scheduler_kwargs={"dashboard_address": ":0"},  # its HTTP server: any free port
                 env=BLAS_ENV,
                 silence_logs=logging.ERROR,
             )

@@ -120,10 +120,9 @@ def run_batch(
     for j in jobs:
         key = f"tcmap-batch-{j.name}-{uuid.uuid4().hex[:8]}"
         futures[client.submit(run_job, j, cancel, key=key, pure=False, retries=0)] = j
-    todo = dict(futures)
     try:
         for fut in as_completed(list(futures)):
-            job = todo.pop(fut)
+            job = futures[fut]
             rows[job.name] = _rows_of(fut, job)
             write_table(out, table(), meta)
             if progress is not None:
@@ -132,10 +131,13 @@ def run_batch(
         log.warning("interrupted: stopping the running recordings (Ctrl-C again to leave now)")
         try:  # queued jobs see the flag and return at once; running ones after a frame
             Event(cancel, client=client).set()
-            wait(list(todo), timeout=STOP_GRACE_S)
+            wait([f for f, j in futures.items() if rows[j.name][0]["status"] == "pending"],
+                 timeout=STOP_GRACE_S)  # fmt: skip
         except (KeyboardInterrupt, TimeoutError, OSError):
             pass
-        for fut, job in todo.items():
+        for fut, job in futures.items():  # all: Ctrl-C may have hit while one was stored
+            if rows[job.name][0]["status"] != "pending":
+                continue
             if fut.done():
                 rows[job.name] = _rows_of(fut, job)
             else:

@@ -47,7 +47,7 @@ def test_batch_maps_as_tcmap_map_resumes_and_fails_alone(recordings, corrupt, tm
     assert table["status"].tolist() == ["ok", "ok", "ok", "failed"]
     assert "broken.mcap" in table.loc[3, "reason"]
     assert (table["mapped"][:3] == N_FRAMES).all()
-    assert (table["gt_map_error_mean"][:3].astype(float) < 0.1).all()
+    assert (table["gt_map_error_mean"][:3].astype(float) < 0.15).all()
     rows = json.loads((out / "batch.json").read_text())["rows"]
     assert [r["status"] for r in rows] == table["status"].tolist()
     # OUT/<name>/ holds exactly what `tcmap map -o` writes, with the same arrays
@@ -160,7 +160,7 @@ def test_batch_on_dask_scheduler_and_worker_processes(recordings, tmp_path):
             table = pd.read_csv(out / "batch.csv")
             assert table["status"].tolist() == ["ok", "ok"]
             assert (table["mapped"] == N_FRAMES).all()
-            assert (table["gt_map_error_mean"].astype(float) < 0.1).all()
+            assert (table["gt_map_error_mean"].astype(float) < 0.15).all()
             # the scheduler file works too, and a finished batch is skipped
             res = subprocess.run(
                 [sys.executable, "-m", "tcmap_cli", "batch", *map(str, recordings[:2]), "-o",

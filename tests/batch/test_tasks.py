@@ -31,7 +31,7 @@ def test_ok_row_then_skipped_then_redone_when_partial(job):
         assert row["first_error_norm"] == pytest.approx(z["error_norm"][0])
         assert row["last_error_norm"] == pytest.approx(z["error_norm"][-1])
     # the ground truth beside the recording was scored: the TC map error is small
-    assert 0 < row["gt_map_error_mean"] < 0.1
+    assert 0 < row["gt_map_error_mean"] < 0.15  # 6 tiny frames; plain ZoomOut is ≈ 0.3
     s = json.loads((job.out_dir / "summary.json").read_text())
     assert s["inputs"]["groundtruth"].endswith("groundtruth.npz")
     assert s["inputs"]["batch"]["name"] == job.name

@@ -9,7 +9,7 @@ import shlex
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -23,6 +23,9 @@ from tcmap_cli.cli.options import (
     overwrite_option,
     quiet_option,
 )
+
+if TYPE_CHECKING:
+    from tcmap_cli.pipeline.commands import Inputs
 
 __all__ = [
     "TqdmProgress",
@@ -78,7 +81,7 @@ def map_settings_options(fn: F) -> F:
     return recording_options(seg_options(force_option(fn)))
 
 
-def inputs_from(kw: dict[str, Any]) -> Any:
+def inputs_from(kw: dict[str, Any]) -> Inputs:
     """Build :class:`~tcmap_cli.pipeline.commands.Inputs` from the options (pops them)."""
     from tcmap_cli.perception import MeshOptions
     from tcmap_cli.pipeline.commands import Inputs

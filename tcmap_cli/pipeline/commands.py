@@ -14,7 +14,7 @@ import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from tcmap_cli._log import NOTE
 from tcmap_cli.errors import InputError, OutputError, PerceptionError
@@ -26,6 +26,9 @@ from tcmap_cli.pipeline.groundtruth import GroundTruth
 from tcmap_cli.pipeline.run import MethodOutput, RunOptions, RunResult, run_map
 from tcmap_cli.pipeline.source import FrameSource, RecordingOptions, open_frame_source
 from tcmap_cli.pipeline.target import TargetChoice, resolve_target
+
+if TYPE_CHECKING:
+    from tcmap_cli.perception import MeshOptions, SegmentOptions
 
 __all__ = [
     "SAMPLE_RECORDING",
@@ -75,8 +78,8 @@ class Inputs:
     target_frame: int | None = None
     groundtruth: Path | None = None
     rec_opts: RecordingOptions = field(default_factory=RecordingOptions)
-    seg_opts: Any = None
-    mesh_opts: Any = None
+    seg_opts: SegmentOptions | None = None
+    mesh_opts: MeshOptions | None = None
     mapper: MapperOptions = field(default_factory=MapperOptions)
     force: bool = False
 

@@ -13,10 +13,13 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tcmap_cli.errors import FrameSkipped, InputError, RecordingError
 from tcmap_cli.mesh import Mesh
+
+if TYPE_CHECKING:
+    from tcmap_cli.perception import MeshOptions, SegmentOptions
 
 __all__ = [
     "FrameSource",
@@ -103,8 +106,8 @@ class RecordingSource(FrameSource):
         self,
         path: Path,
         rec_opts: RecordingOptions,
-        seg_opts: Any,
-        mesh_opts: Any,
+        seg_opts: SegmentOptions,
+        mesh_opts: MeshOptions,
         force: bool = False,
     ) -> None:
         from tcmap_cli.io import open_recording
@@ -237,8 +240,8 @@ class IngestFolderSource(FrameSource):
 def open_frame_source(
     path: str | os.PathLike[str],
     rec_opts: RecordingOptions | None = None,
-    seg_opts: Any = None,
-    mesh_opts: Any = None,
+    seg_opts: SegmentOptions | None = None,
+    mesh_opts: MeshOptions | None = None,
     force: bool = False,
 ) -> FrameSource:
     """Open a recording (any container ingest reads) or an ingest output folder.

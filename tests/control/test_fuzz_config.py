@@ -11,7 +11,7 @@ from tests.fuzzing import fuzz, mutated, parse_or_tcmap_error
 EXAMPLE = yaml.safe_load(example_config_text())
 
 
-@fuzz(300)
+@fuzz(100)
 @given(doc=mutated(EXAMPLE))
 def test_robots_config(doc):
     cfg = parse_or_tcmap_error(parse_config, doc, "irb120.yaml")

@@ -92,7 +92,8 @@ def _done_before(job: Job, key: str) -> list[dict[str, Any]] | None:
             return None
         same = (s.get("inputs") or {}).get("batch", {}).get("key") == key
         files = (d / "maps.npz").is_file() and (d / "frames.csv").is_file()
-        if s.get("status") != "complete" or not same or not files:
+        mapped = (s.get("frames") or {}).get("mapped", 0)  # none mapped: that run failed
+        if s.get("status") != "complete" or not same or not files or not mapped:
             return None
         rows.append(_row(job, m, "skipped", "complete from an earlier run with the same options",
                          **_figures(s, d)))  # fmt: skip
@@ -136,7 +137,11 @@ def _cancel_check(event_name: str | None) -> Callable[[Any], None] | None:
         now = time.monotonic()
         if now - last[0] >= CANCEL_POLL_S:
             last[0] = now
-            if event.is_set():
+            try:
+                stop = event.is_set()
+            except Exception:  # the scheduler is gone: nobody will collect the result
+                stop = True
+            if stop:
                 raise KeyboardInterrupt
 
     return check

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from tcmap_cli.cli.map import command_line, inputs_from, is_quiet, map_settings_options
+from tcmap_cli.cli.options import output_option
+
+if TYPE_CHECKING:
+    from tcmap_cli.io.output import OutputClaim
 
 __all__ = ["batch"]
 
@@ -33,7 +37,7 @@ class _Bar:
         self.bar.close()
 
 
-def _claim_out(out: Path, overwrite: bool, recordings: list[Path]) -> Any:
+def _claim_out(out: Path, overwrite: bool, recordings: list[Path]) -> OutputClaim:
     """Claim OUT: new, empty, an earlier batch's folder (resumed), or any with ``--overwrite``."""
     from tcmap_cli.io.output import claim_folder
 
@@ -45,8 +49,8 @@ def _claim_out(out: Path, overwrite: bool, recordings: list[Path]) -> Any:
 @click.argument("recordings", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--from", "from_list", type=click.Path(dir_okay=False, path_type=Path),
               help="Also map the recordings listed in this file (one per line, # comments).")  # fmt: skip
-@click.option("-o", "--output", "out", type=click.Path(path_type=Path), required=True,
-              help="Batch folder: OUT/<name>/ per recording, OUT/batch.csv and batch.json.")  # fmt: skip
+@output_option("Batch folder: OUT/<name>/ per recording, OUT/batch.csv and batch.json.",
+               required=True)  # fmt: skip
 @click.option("--method", type=click.Choice(["tc", "ntc", "both"]), default="tc",
               show_default=True,
               help="tc, ntc, or both in one pass (into OUT/<name>/tc and OUT/<name>/ntc).")  # fmt: skip

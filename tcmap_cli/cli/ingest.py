@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +15,7 @@ from tcmap_cli.cli.info import (
     segment_options_from,
 )
 from tcmap_cli.cli.options import (
+    TqdmProgress,
     is_quiet,
     nodes_option,
     output_option,
@@ -48,8 +48,6 @@ def ingest(
     chosen (or, with --color, checked) on the first frame; a mask that looks like background
     stops with exit 2 and the candidate colours, unless --force.
     """
-    from tqdm import tqdm
-
     from tcmap_cli.io.output import claim_folder
     from tcmap_cli.perception import MeshOptions, ingest_recording
 
@@ -58,21 +56,16 @@ def ingest(
     seg = segment_options_from(kw)
     # claimed before reading anything; built as a hidden sibling and published at the end
     claim = claim_folder(out, overwrite=overwrite, inputs=[rec], create=False)
+    progress = TqdmProgress("ingest", quiet)
     with claim, open_from_options(rec, kw) as recording:
-        # disable=None: a bar on terminals only, not in logs or pipes
-        bar = tqdm(
-            total=recording.n_color,
-            unit="frame",
-            file=sys.stderr,
-            disable=True if quiet else None,
-            desc="ingest",
-            leave=False,
-        )
-        with bar:
+        progress.start(recording.n_color)
+        try:
             summary = ingest_recording(
                 recording, out, seg, mesh_opts, save_masks=save_masks,
-                overwrite=overwrite, force=force, on_frame=lambda _r: bar.update(1),
+                overwrite=overwrite, force=force, on_frame=progress.update,
             )  # fmt: skip
+        finally:
+            progress.close()
     from tcmap_cli.perception import lab_to_hex
 
     click.echo(

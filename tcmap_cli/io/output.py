@@ -123,10 +123,13 @@ def check_not_input(
     inputs: Iterable[str | os.PathLike[str] | None],
     *,
     what: str = "output",
+    names: Iterable[str] | None = None,
 ) -> None:
     """Refuse an output that is, contains or lies inside one of ``inputs`` (real paths).
 
-    ``None`` entries are ignored (options not given).
+    ``None`` entries are ignored (options not given). With ``names`` (the entries a command
+    writes in the output folder), an input inside the folder conflicts only when it is, or
+    lies inside, one of them.
 
     Raises
     ------
@@ -134,11 +137,15 @@ def check_not_input(
         Naming the output and the input it would overwrite.
     """
     out = _real(output)
+    written = None if names is None else [out / n for n in names]
     for given in inputs:
         if given is None:
             continue
         inp = _real(given)
-        if out == inp or inp.is_relative_to(out) or out.is_relative_to(inp):
+        inside = inp.is_relative_to(out)
+        if inside and written is not None:
+            inside = any(inp.is_relative_to(w) for w in written)
+        if out == inp or inside or out.is_relative_to(inp):
             msg = f"{output}: {what} would overwrite the input {given}; choose another path"
             raise OutputError(msg)
 
@@ -293,8 +300,8 @@ def claim_folder(
         input, another tcmap run holds it, or it cannot be created.
     """
     path = Path(path)
-    inputs = list(inputs)
-    check_not_input(path, inputs, what="output folder")
+    outputs = None if outputs is None else list(outputs)
+    check_not_input(path, inputs, what="output folder", names=outputs)
     if path.exists() and not path.is_dir():
         msg = f"{path}: exists and is not a folder"
         raise OutputError(msg)

@@ -131,7 +131,7 @@ def test_ingest_output_policy(bag, tmp_path, umask022):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
-def test_simulate_refuses_its_scenario_as_output(tmp_path):
+def test_simulate_beside_its_scenario_but_never_onto_it(tmp_path):
     spec = tmp_path / "s.yaml"
     spec.write_text(
         "name: s\nshape: {type: sheet}\n"
@@ -139,5 +139,12 @@ def test_simulate_refuses_its_scenario_as_output(tmp_path):
         "    waypoints: [{t: 1, translate: [0, 0, 0.05]}]\n",
         encoding="utf-8",
     )
-    r = run("simulate", spec, "-o", tmp_path, "--frames", "2", "--resolution", "64x48")
+    args = ["--frames", "2", "--resolution", "64x48"]
+    r = run("simulate", spec, "-o", tmp_path / "s.yaml" / "out", *args)
     one_line_error(r, "would overwrite the input")
+    # simulate writes only its three names, so the scenario's own folder is fine
+    r = run("simulate", spec, "-o", tmp_path, *args)
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "groundtruth.npz", "recording.mcap", "s.yaml", "target.ply"
+    ]  # fmt: skip

@@ -125,6 +125,11 @@ def test_never_onto_an_input(tmp_path):
     bag.mkdir()
     with pytest.raises(OutputError, match="would overwrite the input"):
         claim_folder(bag / "out", inputs=[bag])  # inside an input folder
+    # a folder shared with other files: only the names written count
+    with claim_folder(tmp_path, inputs=[rec], outputs=["target.ply"]):
+        pass
+    with pytest.raises(OutputError, match="would overwrite the input"):
+        claim_folder(tmp_path, inputs=[rec], outputs=["rec.mcap"])
     assert rec.read_text() == "data"
 
 

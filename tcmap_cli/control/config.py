@@ -41,9 +41,14 @@ class ControlOptions:
     explore_translation_mm: float = 2.0
     explore_rotation_deg: float = 0.5
     dither: float = 0.0
+    alpha_min: float = 0.0
+    dither_follows_gain: bool = False
     max_iterations: int = 60
     stop_error_m: float = 0.0
     stop_ratio: float = 0.0
+    plateau_iterations: int = 0
+    plateau_improvement: float = 0.02
+    divergence_ratio: float = 0.2
     divergence_iterations: int = 5
     increment_frame: IncrementFrame = IncrementFrame.WOBJ
     seed: int = 0
@@ -93,6 +98,14 @@ def _color(cn: ConfigNode) -> tuple[float, float, float]:
         ) from err
 
 
+def _flag(cn: ConfigNode, name: str, default: bool) -> bool:
+    """A yaml boolean (true / false)."""
+    v = cn.get(name, default)
+    if not isinstance(v, bool):
+        raise cn.err(name, f"must be true or false, got {v!r}")
+    return v
+
+
 def _options(cn: ConfigNode) -> ControlOptions:
     d = ControlOptions()  # the defaults are the dataclass's
     opts = ControlOptions(
@@ -101,9 +114,14 @@ def _options(cn: ConfigNode) -> ControlOptions:
         explore_translation_mm=cn.num("explore_translation_mm", d.explore_translation_mm, gt=0),
         explore_rotation_deg=cn.num("explore_rotation_deg", d.explore_rotation_deg, ge=0),
         dither=cn.num("dither", d.dither, ge=0),
+        alpha_min=cn.num("alpha_min", d.alpha_min, ge=0),
+        dither_follows_gain=_flag(cn, "dither_follows_gain", d.dither_follows_gain),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
         stop_ratio=cn.num("stop_ratio", d.stop_ratio, ge=0),
+        plateau_iterations=cn.integer("plateau_iterations", d.plateau_iterations, ge=0),
+        plateau_improvement=cn.num("plateau_improvement", d.plateau_improvement, ge=0),
+        divergence_ratio=cn.num("divergence_ratio", d.divergence_ratio, gt=0),
         divergence_iterations=cn.integer("divergence_iterations", d.divergence_iterations, ge=1),
         increment_frame=IncrementFrame(
             cn.choice("increment_frame", [f.value for f in IncrementFrame], d.increment_frame.value)
@@ -112,6 +130,13 @@ def _options(cn: ConfigNode) -> ControlOptions:
     )  # fmt: skip
     if opts.alpha > 1:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
+    if opts.alpha_min > opts.alpha:
+        raise cn.err("alpha_min", f"must be <= alpha ({opts.alpha:g}), got {opts.alpha_min:g}")
+    if opts.plateau_improvement >= 1:
+        raise cn.err(
+            "plateau_improvement",
+            f"must be in [0, 1) (a fraction), got {opts.plateau_improvement:g}",
+        )
     if opts.dither > 1:
         raise cn.err(
             "dither", f"must be in [0, 1] (a fraction of the exploration), got {opts.dither:g}"

@@ -23,6 +23,9 @@ target_vertices (N, 3) float64      m, camera optical frame: Y
 target_faces   (F, 3) int64         the target's triangles
 fmap           (K, I_max, J_max)    float64, C(I_max, k) zero-padded to the largest J
 fmap_cols      (K,) int64           J of each frame's C (columns before the zero padding)
+visible        (K, M) bool          False where the tracked point's material was not on the
+                                    retrieved surface: carried by the smooth displacement
+                                    field, its row of X, Π, E is an estimate, not a measurement
 ============== ==================== =========================================================
 
 Streaming: :class:`MapExport` keeps at most one chunk of frames in memory. Every
@@ -103,6 +106,7 @@ MAPS_ARRAYS = (
     "target_faces",
     "fmap",
     "fmap_cols",
+    "visible",
 )
 
 
@@ -171,6 +175,7 @@ class MappedFrame:
     error : E(k) (M, 3) float64, m.
     n_retrieved : int, M_ret(k).
     fmap : C(I_max, k) (I_max, J) float64.
+    visible : (M,) bool, measured (True) or carried hidden (False) rows; None = all visible.
     """
 
     k: int
@@ -180,6 +185,7 @@ class MappedFrame:
     error: NDArray[np.float64]
     n_retrieved: int
     fmap: NDArray[np.float64]
+    visible: NDArray[np.bool_] | None = None
 
     @property
     def point_error(self) -> NDArray[np.float64]:
@@ -374,6 +380,9 @@ def _chunk_arrays(frames: Sequence[MappedFrame]) -> dict[str, NDArray[Any]]:
         "n_retrieved": np.array([f.n_retrieved for f in frames], dtype=np.int64),
         "fmap": fmap,
         "fmap_cols": cols,
+        "visible": np.array(
+            [np.ones(m, dtype=bool) if f.visible is None else f.visible for f in frames], dtype=bool
+        ).reshape(c, m),
     }
 
 
@@ -443,6 +452,7 @@ def assemble_chunks(out_dir: str | os.PathLike[str]) -> Path:
         "point_error": ((k, m), f64), "n_retrieved": ((k,), i64),
         "target_vertices": (y.shape, f64), "target_faces": (faces.shape, i64),
         "fmap": ((k, i_max, j_max), f64), "fmap_cols": ((k,), i64),
+        "visible": ((k, m), np.dtype(bool)),
     }  # fmt: skip
 
     def pieces(name: str) -> Iterator[NDArray[Any]]:

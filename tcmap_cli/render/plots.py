@@ -194,7 +194,8 @@ def plot_point_errors(
 
     Points are sorted by their mean TC error over the sequence. The colour scale ends at the
     99th percentile of both methods' errors; when larger errors exist the colourbar has an arrow
-    and its label gives the clip value and the maximum.
+    and its label gives the clip value and the maximum. Hidden point-frames (``visible`` False:
+    the row is carried by the smooth displacement field, not measured) are shaded grey.
     """
     return _save(point_error_figure(tc, ntc), path)
 
@@ -219,6 +220,12 @@ def point_error_figure(tc: Mapping[str, NDArray[Any]], ntc: Mapping[str, NDArray
     ):
         im = ax.imshow(e[:, order].T, aspect="auto", origin="lower", cmap="viridis",
                        vmin=0, vmax=vmax, extent=extent, interpolation="nearest")  # fmt: skip
+        if "visible" in tc and np.size(tc["visible"]) and not np.all(tc["visible"]):
+            hidden = ~np.asarray(tc["visible"], dtype=bool)[:, order].T
+            ax.imshow(np.ma.masked_where(~hidden, hidden.astype(float)), aspect="auto",
+                      origin="lower", cmap="gray", vmin=0, vmax=2, alpha=0.7, extent=extent,
+                      interpolation="nearest")  # fmt: skip
+            title += " (grey: hidden, carried)"
         ax.set_ylabel("tracked point m\n(sorted by mean TC error)")
         ax.set_title(title)
     label = "point error ‖X(k)[m] − Y[π(k)[m]]‖ [m]"

@@ -65,6 +65,21 @@ def _read_npz(path: Path, names: tuple[str, ...]) -> dict[str, NDArray[Any]]:
         raise InputError(msg) from None
 
 
+def _surface_distance(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64], points: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(P,) float64, m: distance of each point (P, 3) to the triangle mesh (open3d's BVH)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(vertices.astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+        o3d.core.Tensor(faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+    )
+    query = o3d.core.Tensor(points.astype(np.float32))  # type: ignore[call-overload]  # open3d stub: no default dtype
+    return np.asarray(scene.compute_distance(query).numpy(), dtype=np.float64)
+
+
 @dataclass(frozen=True, eq=False)
 class GroundTruth:
     """The arrays of ``groundtruth.npz`` used for scoring.
@@ -139,17 +154,17 @@ class GroundTruth:
         """Refuse a ground truth that cannot belong to this recording and target.
 
         Checked before mapping: the recording has no more frames than the ground truth, and the
-        target lies on the true target (median distance of its vertices to the nearest true
-        target vertex within 5 % of √area, which a perceived last frame meets and another
-        scenario's target does not). The stamps are checked frame by frame when scoring.
+        target lies on the true target surface: 90 % of its vertices within 5 % of √area of it.
+        Measured (90th percentile, ×√area): the sample's perceived last frame 0.002 (its
+        target.ply 0.000); the sample's perceived last frame against the hat-lift and
+        beam-stretch ground truths 0.087 and 0.22.
+        The stamps are checked frame by frame when scoring.
 
         Raises
         ------
         InputError
             Naming the ground-truth file and the mismatch.
         """
-        from scipy.spatial import cKDTree
-
         k = len(self.stamps)
         if n_frames is not None and n_frames > k:
             msg = (
@@ -158,8 +173,8 @@ class GroundTruth:
             )
             raise InputError(msg)
         scale = float(np.sqrt(self.target_mesh.area)) or 1.0
-        d, _ = cKDTree(self.target_vertices).query(np.asarray(target.vertices))
-        off = float(np.median(d)) / scale
+        d = _surface_distance(self.target_vertices, self.faces, np.asarray(target.vertices))
+        off = float(np.percentile(d, 90)) / scale
         if off > 0.05:
             n, m = len(self.target_vertices), target.n_vertices
             msg = (

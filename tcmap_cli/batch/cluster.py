@@ -5,13 +5,12 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import signal
 import socket
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from tcmap_cli._signals import sigint_ignored
 from tcmap_cli.errors import InputError
 
 __all__ = ["BLAS_ENV", "open_client"]
@@ -19,23 +18,6 @@ __all__ = ["BLAS_ENV", "open_client"]
 #: Set in every local worker process before numpy loads: one BLAS/OpenMP thread each (the
 #: per-frame linear algebra is small; more threads only cost, and the workers share the cores).
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-@contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore SIGINT while local workers are spawned (main thread only).
-
-    A terminal's Ctrl-C reaches the whole process group; workers that died of it would leave
-    their recordings half-done. Ignoring it there lets the client stop them cleanly instead.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
 
 
 def _probe(address: str, timeout_s: float) -> None:
@@ -85,7 +67,7 @@ def open_client(
         logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler is None:
         n = workers or os.cpu_count() or 1
-        with _sigint_ignored():  # the worker processes inherit it: Ctrl-C is the client's
+        with sigint_ignored():  # the worker processes inherit it: Ctrl-C is the client's
             cluster = LocalCluster(
                 n_workers=n,
                 threads_per_worker=1,

@@ -15,10 +15,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import platform
-import signal
-import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -28,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli import __version__
+from tcmap_cli._signals import sigint_ignored
 from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.io.export import (
@@ -178,19 +177,6 @@ class _MethodSink:
         self.export.close()
         if self.mcap is not None:
             self.mcap.close()
-
-
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Ignore Ctrl-C while the final files are written (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
 
 
 def _versions() -> dict[str, str]:
@@ -415,7 +401,7 @@ def run_map(
     finally:
         wall = time.perf_counter() - t_start
         summaries: dict[str, dict[str, Any]] = {}
-        with _sigint_deferred():
+        with sigint_ignored():
             for name, sink in sinks.items():
                 sink.close()
                 try:

@@ -21,3 +21,13 @@ def short_recording(sample: Path, folder: Path, n_frames: int) -> Path:
     with open_recording(sample / "recording.mcap") as rec:
         write_rgbd_mcap(folder / "rec.mcap", islice(rec.frames(), n_frames))
     return folder / "rec.mcap"
+
+
+def one_line_error(r, match: str) -> None:
+    """A CLI result that failed as bad input: exit 2, one ``tcmap: error:`` line (the last
+    line of stderr) containing ``match``, and no traceback."""
+    assert r.exit_code == 2, r.output
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("tcmap: error:")]
+    assert len(errors) == 1 and r.stderr.splitlines()[-1] == errors[0], r.stderr
+    assert match in errors[0], r.stderr
+    assert "Traceback" not in r.stderr

@@ -11,19 +11,11 @@ from click.testing import CliRunner
 from tcmap_cli.cli.main import cli
 from tcmap_cli.io import load_mesh, save_mesh
 from tcmap_cli.mesh import Mesh
-from tests.cli.conftest import short_recording
+from tests.cli.conftest import one_line_error, short_recording
 
 
 def run(*args):
     return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def one_line_error(r, match):
-    assert r.exit_code == 2, r.output
-    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("tcmap: error:")]
-    assert len(errors) == 1 and r.stderr.splitlines()[-1] == errors[0], r.stderr
-    assert match in errors[0], errors[0]
-    assert "Traceback" not in r.stderr
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
-from tests.cli.conftest import short_recording
+from tests.cli.conftest import one_line_error, short_recording
 from tests.io import recwriters as rw
 from tests.io.scene import make_frame
 
@@ -23,14 +23,6 @@ REPO = Path(__file__).resolve().parents[2]
 
 def run(*args):
     return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def one_line_error(r, match):
-    assert r.exit_code == 2, r.output
-    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("tcmap: error:")]
-    assert len(errors) == 1 and r.stderr.splitlines()[-1] == errors[0], r.stderr
-    assert match in errors[0], r.stderr
-    assert "Traceback" not in r.stderr
 
 
 @pytest.fixture(scope="module")

@@ -43,6 +43,7 @@ class ControlOptions:
     dither: float = 0.0
     alpha_min: float = 0.0
     dither_follows_gain: bool = False
+    match_correction: float = 0.04
     max_iterations: int = 60
     stop_error_m: float = 0.0
     stop_ratio: float = 0.0
@@ -116,6 +117,7 @@ def _options(cn: ConfigNode) -> ControlOptions:
         dither=cn.num("dither", d.dither, ge=0),
         alpha_min=cn.num("alpha_min", d.alpha_min, ge=0),
         dither_follows_gain=_flag(cn, "dither_follows_gain", d.dither_follows_gain),
+        match_correction=cn.num("match_correction", d.match_correction, ge=0),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
         stop_ratio=cn.num("stop_ratio", d.stop_ratio, ge=0),

@@ -26,6 +26,7 @@ from tcmap_cli.control.loop import (
     ShapeSource,
     run_control,
 )
+from tcmap_cli.control.refine import MatchRefiner
 from tcmap_cli.control.shapes import ShapeRecorder
 from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
 from tcmap_cli.errors import ConfigError
@@ -120,12 +121,14 @@ def _pipeline_source(
     target: Path | None,
     what: str,
     segment_options: Any = None,
+    correction: float = 0.0,
 ) -> ShapeSource:
     """Perception + time-consistent mapper over frames.
 
     One :class:`~tcmap_cli.perception.Perceiver` perceives every frame, so the object colour
     chosen (or checked) on the first frame is kept for the whole run. ``frames`` is only
-    called once the target is known to be there.
+    called once the target is known to be there. ``correction``: ``control.match_correction``
+    (:class:`~tcmap_cli.control.refine.MatchRefiner`; 0 = off).
     """
     from tcmap_cli.io import load_mesh
     from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
@@ -135,9 +138,13 @@ def _pipeline_source(
         msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
         raise ConfigError(msg)
     opts = MapperOptions()
-    mapper = TimeConsistentMapper(TargetModel.from_mesh(load_mesh(target), opts), opts)
+    mesh = load_mesh(target)
+    mapper = TimeConsistentMapper(TargetModel.from_mesh(mesh, opts), opts)
     perceiver = Perceiver(segment_options, MeshOptions(), where=what)
-    return PipelineShapeSource(frames(), lambda f: perceiver.perceive(f).mesh, mapper)
+    refine = MatchRefiner(mesh, correction) if correction > 0 else None
+    return PipelineShapeSource(
+        frames(), lambda f: perceiver.perceive(f).mesh, mapper, refine=refine
+    )
 
 
 def _recording_frames(path: Path) -> Iterator[object]:
@@ -146,15 +153,19 @@ def _recording_frames(path: Path) -> Iterator[object]:
     return iter(open_recording(path).frames())
 
 
-def _camera_source(source: SourceChoice, target: Path | None, seg: Any) -> ShapeSource:
+def _camera_source(
+    source: SourceChoice, target: Path | None, seg: Any, correction: float
+) -> ShapeSource:
     """A live camera or a replayed recording, through perception and the mapper."""
     if source.kind == "realsense":
         frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
-        return _pipeline_source(lambda: frames, target, "--camera realsense", seg)
+        return _pipeline_source(lambda: frames, target, "--camera realsense", seg, correction)
     if source.kind == "replay":
         recording = source.recording
         assert recording is not None
-        return _pipeline_source(lambda: _recording_frames(recording), target, "--replay", seg)
+        return _pipeline_source(
+            lambda: _recording_frames(recording), target, "--replay", seg, correction
+        )
     msg = f"unknown shape source {source.kind!r}"
     raise ConfigError(msg)
 
@@ -215,6 +226,7 @@ def run_session(
             assert source.scenario is not None
             kwargs: dict[str, object] = {
                 "seed": config.control.seed,
+                "refine_radius": config.control.match_correction,
                 "log_dir": out_dir,
                 "segment_options": seg,
             }
@@ -227,7 +239,7 @@ def run_session(
                 config, _ = stack.enter_context(
                     run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)
                 )
-            shape = _camera_source(source, target, seg)
+            shape = _camera_source(source, target, seg, config.control.match_correction)
         stack.callback(shape.close)
         recorder = ShapeRecorder(shape, out_dir)  # shapes.npz, for `tcmap render`
         stack.callback(recorder.save)

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation, PoseProvider
+from tcmap_cli.control.refine import MatchRefiner
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
@@ -76,6 +77,9 @@ class SimShapeSource:
     retries : renders tried again (fresh noise) for a frame that cannot be perceived or mapped.
     arap_iterations : ARAP local/global iterations per observation.
     log_dir : if given, ``sim.jsonl`` there gets one line per observation (ground truth).
+    refine_radius : the bounded closest-point correction of the matches
+        (:class:`~tcmap_cli.control.refine.MatchRefiner`), a fraction of √(target area); 0 =
+        off (the mapper's error as it is). ``sim.jsonl``'s ``error_norm`` is the mapper's.
     """
 
     def __init__(
@@ -95,10 +99,12 @@ class SimShapeSource:
         retries: int = 2,
         arap_iterations: int = 10,
         log_dir: str | Path | None = None,
+        refine_radius: float = 0.0,
     ) -> None:
         from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
         from tcmap_cli.perception import MeshOptions, Perceiver, SegmentOptions
         from tcmap_cli.sim import ArapModel, Renderer, RenderOptions, d415_camera
+        from tcmap_cli.sim.render_loop import StaticSceneRenderer
 
         if retries < 0:
             msg = f"retries must be ≥ 0, got {retries}"
@@ -114,8 +120,11 @@ class SimShapeSource:
         # the scenario's table/object colours and light, and its static distractors, as in
         # `tcmap simulate`
         look = scenario.look.apply(render_options or RenderOptions())
-        self.renderer = Renderer(self.camera, self.camera_pose, look)
-        self._props = [(d.mesh(), d.rgb) for d in scenario.distractors]
+        # the table and the distractors do not move: rendered once (tcmap_cli.sim.render_loop)
+        self.renderer = StaticSceneRenderer(
+            Renderer(self.camera, self.camera_pose, look),
+            [(d.mesh(), d.rgb) for d in scenario.distractors],
+        )
         # the model keeps the scenario's gripper order (as tcmap simulate), so that the default
         # target is exactly the simulator's target.ply
         self.model = ArapModel(
@@ -148,6 +157,7 @@ class SimShapeSource:
         self.mapper = TimeConsistentMapper(
             TargetModel.from_mesh(target, self.mapper_options), self.mapper_options
         )
+        self.refiner = MatchRefiner(target, refine_radius) if refine_radius > 0 else None
         g = len(scenario.grippers)
         self._current = scenario.rest.vertices.copy()  # (n, 3) m, world: the object now
         self._prev_t = np.broadcast_to(np.eye(4), (g, 4, 4)).copy()  # scenario order
@@ -210,7 +220,7 @@ class SimShapeSource:
             o.mesh(transforms[names.index(o.attach)] if o.attach else None)
             for o in self.scenario.occluders
         ]
-        img = self.renderer.render(mesh, occ, rng, self._props)
+        img = self.renderer.render(mesh, occ, rng)
         c = self.camera
         return RgbdFrame(
             index=index, stamp=time.time(), color=img.color, depth=img.depth,
@@ -282,7 +292,10 @@ class SimShapeSource:
             self._sim_log.write(json.dumps(line) + "\n")
             self._sim_log.flush()
         self._k += 1
-        return Observation(result.tracked_points, result.error_vector, stamp, timings)
+        error = result.error_vector
+        if self.refiner is not None:
+            error = self.refiner(result.tracked_points, error)
+        return Observation(result.tracked_points, error, stamp, timings)
 
     def close(self) -> None:
         """Close ``sim.jsonl``."""

@@ -133,6 +133,8 @@ class PipelineShapeSource:
     perceive : frame → mesh (raises FrameSkipped), e.g. ``lambda f: perceive(f, s, m).mesh``.
     mapper : object with ``step(mesh) -> FrameResult`` (``tracked_points`` (M, 3), ``error``
         (M, 3), ``timings_ms``), e.g. ``tcmap_cli.mapping.TimeConsistentMapper``.
+    refine : (points (M, 3), error (3M,)) → error (3M,), applied to every observation, e.g.
+        :class:`~tcmap_cli.control.refine.MatchRefiner`; None = the mapper's error.
     """
 
     def __init__(
@@ -143,12 +145,14 @@ class PipelineShapeSource:
         *,
         max_skipped: int = 10,
         on_close: Callable[[], None] | None = None,
+        refine: Callable[[Any, Any], Any] | None = None,
     ) -> None:
         self._frames = frames
         self._perceive = perceive
         self._mapper = mapper
         self.max_skipped = max_skipped
         self._on_close = on_close
+        self._refine = refine
 
     def observe(self) -> Observation:
         """Map the next usable frame."""
@@ -170,6 +174,8 @@ class PipelineShapeSource:
             result = self._mapper.step(mesh)
             timings = {"perceive": 1000 * (t1 - t0), **dict(result.timings_ms)}
             err_vec = np.asarray(result.error, dtype=np.float64).reshape(-1)
+            if self._refine is not None:
+                err_vec = self._refine(result.tracked_points, err_vec)
             return Observation(result.tracked_points, err_vec, float(frame.stamp), timings)
 
     def close(self) -> None:

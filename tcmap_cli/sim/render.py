@@ -202,68 +202,102 @@ class Renderer:
         """
         import open3d as o3d
 
-        opts = self.options
         rng = rng if rng is not None else np.random.default_rng(0)
         scene = o3d.t.geometry.RaycastingScene()
-
-        def add(mesh: Mesh) -> int:
-            return int(
-                scene.add_triangles(
-                    o3d.core.Tensor(mesh.vertices.astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
-                    o3d.core.Tensor(mesh.faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
-                )
-            )
-
-        obj_id = add(obj)
-        table_id = add(self._table) if self._table is not None else -1
+        obj_id = _add(scene, obj)
+        table_id = _add(scene, self._table) if self._table is not None else -1
         for occ in occluders:
-            add(occ)
-        prop_ids = [add(mesh) for mesh, _ in props]
+            _add(scene, occ)
+        prop_ids = [_add(scene, mesh) for mesh, _ in props]
         hit = scene.cast_rays(o3d.core.Tensor(self._rays))  # type: ignore[call-overload]  # open3d stub: no default dtype
         # float32 throughout the per-pixel work (it dominates the frame time at 640×480).
         t = hit["t_hit"].numpy()
         gid = hit["geometry_ids"].numpy()
         valid = np.isfinite(t)
-        mask = valid & (gid == obj_id)
         label = np.zeros(t.shape, dtype=np.intp)  # 0 background, 1 occluder, 2 table, 3 object
         label[valid] = 1
         label[valid & (gid == table_id)] = 2
-        label[mask] = 3
+        label[valid & (gid == obj_id)] = 3
         for k, pid in enumerate(prop_ids):  # 4 + k: the k-th prop
             label[valid & (gid == pid)] = 4 + k
-
-        # Shading normals: smooth with sharp creases on the object, geometric elsewhere.
         n_geo = hit["primitive_normals"].numpy()
+        mask = label == 3
+        color = self.shade(
+            t, label, n_geo, obj, hit["primitive_ids"].numpy()[mask],
+            hit["primitive_uvs"].numpy()[mask], props, self._dir_unit,
+        )  # fmt: skip
+        return self.sensor(color, t, n_geo, mask, rng)
+
+    def shade(
+        self,
+        t: NDArray[np.float32],
+        label: NDArray[np.intp],
+        n_geo: NDArray[np.float32],
+        obj: Mesh | None,
+        prim: NDArray[np.uint32],
+        uv: NDArray[np.float32],
+        props: Sequence[tuple[Mesh, tuple[int, int, int]]],
+        dir_unit: NDArray[np.float32],
+    ) -> NDArray[np.float32]:
+        """(…, 3) float32 RGB before noise.
+
+        For pixels with hit distance ``t`` (inf = none), ``label`` (0 background, 1 occluder,
+        2 table, 3 object, 4 + k prop k), geometric normals ``n_geo`` (…, 3), the object's hit
+        triangles and barycentrics (``prim``, ``uv`` for the label-3 pixels, in order) and the
+        view directions ``dir_unit`` (…, 3).
+        """
+        opts = self.options
+        valid = np.isfinite(t)
+        mask = label == 3
+        # Shading normals: smooth with sharp creases on the object, geometric elsewhere.
         normals = n_geo.copy()
-        prim = hit["primitive_ids"].numpy()[mask].astype(np.int64)
-        uv = hit["primitive_uvs"].numpy()[mask]
-        cn = corner_normals(obj.vertices, obj.faces)[prim]  # (m, 3 corners, 3)
-        w = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
-        smooth = np.einsum("mk,mkd->md", w, cn)
-        normals[mask] = smooth / np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
+        if obj is not None and mask.any():
+            cn = corner_normals(obj.vertices, obj.faces)[prim.astype(np.int64)]  # (m, 3, 3)
+            w = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+            smooth = np.einsum("mk,mkd->md", w, cn)
+            normals[mask] = smooth / np.maximum(
+                np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12
+            )
         # Two-sided Lambert: flip normals that face away from the camera.
-        view = np.einsum("hwc,hwc->hw", normals, self._dir_unit)
-        lit = np.einsum("hwc,c->hw", normals, self._light) * np.where(view > 0, -1.0, 1.0)
+        view = (normals * dir_unit).sum(axis=-1)
+        lit = (normals @ self._light) * np.where(view > 0, -1.0, 1.0)
         diffuse = (1.0 - opts.ambient) * opts.light_intensity
         shade = opts.ambient + diffuse * np.clip(lit, 0.0, 1.0)
         shade[~valid] = 1.0
-
         palette = np.array(
             [opts.background_rgb, opts.occluder_rgb, opts.table_rgb, opts.object_rgb]
             + [rgb for _, rgb in props],
             dtype=np.float32,
         )
-        color = palette[label] * shade[..., None].astype(np.float32)
+        return np.asarray(palette[label] * shade[..., None].astype(np.float32), dtype=np.float32)
+
+    def sensor(
+        self,
+        color: NDArray[np.float32],
+        t: NDArray[np.float32],
+        n_geo: NDArray[np.float32],
+        mask: NDArray[np.bool_],
+        rng: np.random.Generator,
+        dir_unit: NDArray[np.float32] | None = None,
+    ) -> Rendering:
+        """The sensor model: colour noise, depth noise and dropouts.
+
+        On the whole frame, or on part of it with that part's view directions ``dir_unit``
+        (default the whole frame's).
+        """
+        opts = self.options
+        dir_unit = self._dir_unit if dir_unit is None else dir_unit
+        valid = np.isfinite(t)
         if opts.noise > 0 and opts.color_noise > 0:
             noise = rng.standard_normal(color.shape, dtype=np.float32)
-            color += np.float32(opts.color_noise * opts.noise) * noise
+            color = color + np.float32(opts.color_noise * opts.noise) * noise
         color_u8 = np.clip(np.rint(color), 0, 255).astype(np.uint8)
 
         depth_true = t.astype(np.float32)  # +inf where nothing was hit
         depth_true[~valid] = np.nan
         depth = depth_true.copy()
         if opts.noise > 0:
-            cos_inc = np.abs(np.einsum("hwc,hwc->hw", n_geo, self._dir_unit))
+            cos_inc = np.abs((n_geo * dir_unit).sum(axis=-1))
             lo, hi = opts.dropout_cos
             p_drop = np.clip((hi - cos_inc) / max(hi - lo, 1e-9), 0.0, 1.0)
             p_drop = p_drop * min(opts.noise, 1.0) + opts.speckle_dropout * opts.noise
@@ -272,3 +306,15 @@ class Renderer:
             depth += rng.standard_normal(t.shape, dtype=np.float32) * sigma
             depth[drop] = np.nan
         return Rendering(color=color_u8, depth=depth, depth_true=depth_true, mask=mask)
+
+
+def _add(scene: object, mesh: Mesh) -> int:
+    """Add a mesh's triangles to an open3d RaycastingScene; its geometry id."""
+    import open3d as o3d
+
+    return int(
+        scene.add_triangles(  # type: ignore[attr-defined]
+            o3d.core.Tensor(mesh.vertices.astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+            o3d.core.Tensor(mesh.faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
+        )
+    )

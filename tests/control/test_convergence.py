@@ -1,10 +1,12 @@
-"""The simulated closed loop at its measured level: sample yaml, seed 0, the other scenarios.
+"""Regression guards of the simulated closed loop: sample yaml, seed 0, the other scenarios.
 
 The whole pipeline (ARAP → render → perceive → TC map → law → MoveL to stub robots), scored on
 the TRUE error (the simulated mesh against the target configuration, ``sim.jsonl``).
 Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
-``tests/bench/bench_control_sim.py`` runs every seed. The floors are the measured seed-0
-reductions (with occlusion-aware tracking: hat-lift −56 %, beam-stretch −49 %) minus 5 points.
+``tests/bench/bench_control_sim.py`` runs every seed. Neither scenario reaches its goal (−95 %
+hat-lift, −90 % beam-stretch), so these are guards at the measured level, not goal tests: the
+floors are the measured seed-0 reductions (with the matches' closest-point correction:
+hat-lift −81.3 %, beam-stretch −57.4 %) minus 5 points.
 """
 
 import json
@@ -23,9 +25,9 @@ HONEST = {StopReason.CONVERGED, StopReason.PLATEAU, StopReason.MAX_ITERATIONS, S
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("scenario", "min_true_reduction"),
-    [("hat-lift", 0.51), ("beam-stretch", 0.44)],
+    [("hat-lift", 0.76), ("beam-stretch", 0.52)],
 )
-def test_simulated_loop_reduces_the_true_error(tmp_path, scenario, min_true_reduction):
+def test_regression_guard_simulated_loop_true_error(tmp_path, scenario, min_true_reduction):
     config = load_config(YAML)
     res = run_session(config, SourceChoice("sim", scenario=scenario), tmp_path)
     assert res.reason in HONEST, res.summary()  # no fault, no refusal

@@ -379,6 +379,7 @@ def map_next_frame(
     if opts.track_extrinsic_weight > 0:
         s = opts.track_extrinsic_weight * _extrinsic_scale(prev.basis, mesh.area)
         extra_src, extra_dst = s * x_prev, s * x_ret
+    smooth = opts.tracking != "vertex"
     track = refine(
         prev.basis,
         prev.point_areas,
@@ -390,8 +391,17 @@ def map_next_frame(
         extra_dst=extra_dst,
         src_sample=_sample(len(x_prev), opts, prev.k + 1),
         dst_sample=_sample(len(x_ret), opts, prev.k + 1),
+        # Smooth tracking only fits a low-pass field to the matches: on a large mesh the
+        # sampled rows' matches are enough and the full-size final search is skipped.
+        final_on_sample=smooth,
     )
     pim = track.pi_src_to_dst
+    fit_rows = prev.visible_mask
+    if track.rows is not None:  # matched rows only: the others keep their 3-D match, unfitted
+        pim = pim0.copy()
+        pim[track.rows] = track.pi_src_to_dst
+        fit_rows = np.zeros_like(fit_rows)
+        fit_rows[track.rows] = prev.visible_mask[track.rows]
     q = _align(track.fmap, opts.align)  # applied to the M picked rows, not all M_ret
     visible = np.ones(len(pim), dtype=bool)
     if opts.tracking == "vertex":
@@ -406,7 +416,7 @@ def map_next_frame(
             x_prev,
             prev.basis,
             prev.point_areas,
-            prev.visible_mask,
+            fit_rows,  # the rows whose match the displacement fit may use
             mesh,
             pim,
             phi_ret,

@@ -41,12 +41,15 @@ class ZoomOutResult:
     fmap : (I, J) float64, the final functional map ``C`` (dst coefficients → src coefficients).
     j_per_i : (S,) int64, the J used after each increment of I (equal to I without slant).
     n_queries : int, number of pointwise (nearest-neighbour) steps done.
+    rows : (R,) int64, the ``src`` rows ``pi_src_to_dst`` refers to (then of shape (R,)), when
+        the final step matched only the sampled rows (``final_on_sample``); None = all rows.
     """
 
     pi_src_to_dst: NDArray[np.int64]
     fmap: NDArray[np.float64]
     j_per_i: NDArray[np.int64]
     n_queries: int
+    rows: NDArray[np.int64] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +165,7 @@ def refine(
     final_pointwise: bool = True,
     src_sample: NDArray[np.int64] | None = None,
     dst_sample: NDArray[np.int64] | None = None,
+    final_on_sample: bool = False,
 ) -> ZoomOutResult:
     """Grow and refine ``fmap0`` (I0, J0) up to I = ``i_max`` (Algorithm 1, lines 10–15).
 
@@ -183,6 +187,9 @@ def refine(
         steps on large meshes (ZoomOut's subsampling): C is estimated from the sampled src rows
         (areas rescaled to the full area) matched among the sampled dst rows; the final
         pointwise step is done on all rows.
+    final_on_sample : with ``src_sample``, the final pointwise step matches only the sampled
+        src rows (among all dst rows) and the result says so in ``rows``: for callers that use
+        the matches as samples of a smooth field (a 5000-row final step is 5000 × 5000).
     """
     if phi_src.shape[1] < i_max:
         msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
@@ -224,13 +231,17 @@ def refine(
         j = slant_j(slant, i) if slant is not None else min(i, j_max)
         js.append(j)
         fmap = ph_s_wt[:i] @ phi_dst[pi, :j]
+    rows = None
     if final_pointwise or n_q == 0 or src_sample is not None:
         if dense is not None and src_sample is None and dst_sample is None:
             pi = dense(i, j, fmap)
+        elif final_on_sample and src_sample is not None:
+            pi = _pointwise(ph_s[:, :i], phi_dst[:, :j], fmap, ex_s, extra_dst)
+            rows = src_sample
         else:
             pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst)
         n_q += 1
-    return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q)
+    return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q, rows)
 
 
 def zoomout(

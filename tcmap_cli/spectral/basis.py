@@ -29,6 +29,9 @@ from tcmap_cli.spectral.laplacian import LaplaceOperator, cotangent_laplacian
 
 __all__ = ["SpectralBasis", "laplacian_basis"]
 
+#: Precision of the shift-invert factorisation and solves in the warm solver.
+LU_DTYPE: type = np.float64
+
 #: Extra Ritz vectors carried along for the warm start (convergence rate ~ λ_k / λ_{k+extra}).
 OVERSAMPLE = 10
 
@@ -108,7 +111,7 @@ def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]
     return evals[order], evecs[:, order]
 
 
-def _factor(op: LaplaceOperator, sigma: float) -> sla.SuperLU:
+def _factor(op: LaplaceOperator, sigma: float, dtype: type = np.float64) -> sla.SuperLU:
     """Sparse factorisation of the symmetric matrix ``W − σA``.
 
     SuperLU runs in its symmetric mode (minimum degree on Aᵀ + A, diagonal pivots preferred):
@@ -123,18 +126,23 @@ def _factor(op: LaplaceOperator, sigma: float) -> sla.SuperLU:
     data = w.data.copy()
     on_diag = w.indices == rows
     data[on_diag] -= sigma * op.mass[w.indices[on_diag]]
-    a = sp.csc_matrix((data, w.indices, w.indptr), shape=w.shape)
+    a = sp.csc_matrix((data.astype(dtype), w.indices, w.indptr), shape=w.shape)
     if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal
-        a = (w + sp.diags(-sigma * op.mass)).tocsc()
+        a = (w + sp.diags(-sigma * op.mass)).tocsc().astype(dtype)
     return sla.splu(
         a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True}
     )
 
 
 def _rayleigh_ritz(
-    w: sp.csr_matrix, m: NDArray[np.float64], x: NDArray[np.float64]
+    w: sp.csr_matrix, m: NDArray[np.float64], x: NDArray[np.float64], k: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Ritz pairs of ``W φ = λ A φ`` in span(x): θ (p,), A-orthonormal X (n, p), W X (n, p)."""
+    """Ritz pairs of ``W φ = λ A φ`` in span(x): θ (p,), A-orthonormal X (n, p), residuals.
+
+    The residuals are those of the first ``k + 1`` pairs, ``‖W X_i − θ_i A X_i‖_{A⁻¹}`` (k+1,),
+    taken from projected matrices: with ``X = x z``, ``‖r_i‖² = z_iᵀ (xᵀ W A⁻¹ W x) z_i − θ_i²``,
+    so no (n, p) residual block and no ``W X`` rotation are formed.
+    """
     wx = w @ x
     gram_m = x.T @ (m[:, None] * x)
     # Unit A-norm columns (a diagonal scaling of both projected matrices): the solved block's
@@ -151,7 +159,10 @@ def _rayleigh_ritz(
         x = q / sqrt_m[:, None]
         wx = w @ x
         theta, y = la.eigh(x.T @ wx, check_finite=False)
-    return theta, x @ y, wx @ y
+    yk = y[:, : k + 1]
+    gram_r = wx.T @ (wx / m[:, None])
+    r2 = np.einsum("pi,pi->i", yk, gram_r @ yk) - theta[: k + 1] ** 2
+    return theta, x @ y, np.sqrt(np.maximum(r2, 0.0))
 
 
 def _warm(
@@ -160,7 +171,6 @@ def _warm(
     """Block shift-invert iteration + Rayleigh–Ritz from ``start`` (n, p); None if not converged."""
     w = op.stiffness
     m = op.mass
-    sqrt_m = np.sqrt(m)
     # Shift to the middle of the wanted spectrum [0, λ_k]: pair i then converges at the rate
     # |λ_i − σ| / |λ_p − σ|, at worst ≈ 0.6 per iteration at both ends instead of λ_k / λ_p ≈
     # 0.75 for the top pairs with σ ≈ 0 (measured on depth-image meshes: median 5 → 3
@@ -168,17 +178,16 @@ def _warm(
     xk = start[:, k]
     sigma = 0.5 * float(xk @ (w @ xk)) / max(float(xk @ (m * xk)), 1e-300)
     try:
-        lu = _factor(op, sigma)
+        lu = _factor(op, sigma, LU_DTYPE)
     except RuntimeError:  # σ on an eigenvalue (singular): the caller falls back to ARPACK
         return None
     x = start
     for it in range(1, max_iter + 1):
-        theta, x, wx = _rayleigh_ritz(w, m, lu.solve(m[:, None] * x))
+        solved = lu.solve((m[:, None] * x).astype(LU_DTYPE)).astype(np.float64)
+        theta, x, res = _rayleigh_ritz(w, m, solved, k)
         # Residual of each wanted pair in the A⁻¹-norm, relative to the largest wanted λ (the
         # null pair has λ≈0, so a per-pair relative residual would be noise over noise).
-        r = (wx[:, : k + 1] - (m[:, None] * x[:, : k + 1]) * theta[: k + 1]) / sqrt_m[:, None]
-        rel = np.linalg.norm(r, axis=0) / max(float(theta[k]), 1e-300)
-        if rel.max() <= tol:
+        if res.max() <= tol * max(float(theta[k]), 1e-300):
             return theta, x, x, it
     return None
 

@@ -68,6 +68,11 @@ class MapperOptions:
     track_step : increment of I in the tracking refinement. Measured: 2 keeps the map error
         and drift of 1, also at 3–5× the usual speed, with half the pointwise steps.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
+    eig_tol : residual every eigenpair of a frame's basis must reach in the warm-started
+        solver (``‖Wφ − λAφ‖_{A⁻¹} / λ_k``; eigenvalue errors are of the order of its square).
+        Measured (bench sheets, seeds 0–1, 500 nodes): 4e-2 instead of 1e-2 takes one
+        shift-invert iteration instead of two, map error and drift unchanged (0.0181/0.0062 →
+        0.0180/0.0063, 0.0141/0.0105 → 0.0142/0.0109).
     icp_iterations : ICP iterations of the first-frame initialisation.
     icp_normals : for a closed target (no boundary), match in that ICP and the first
         nearest-neighbour map only points whose normals agree (within 60°), so that a partial
@@ -102,6 +107,7 @@ class MapperOptions:
     track_start: int | None = None
     track_step: int = 2
     eig_warm_start: bool = True
+    eig_tol: float = 4e-2
     icp_iterations: int = 30
     icp_normals: bool = True
     max_points: int = 600
@@ -133,6 +139,9 @@ class MapperOptions:
             raise InputError(msg)
         if self.tracking not in ("vertex", "smooth"):
             msg = f"tracking must be 'vertex' or 'smooth', got {self.tracking!r}"
+            raise InputError(msg)
+        if not 0 < self.eig_tol < 1:
+            msg = f"eig_tol must be in (0, 1), got {self.eig_tol}"
             raise InputError(msg)
         weights = (self.extrinsic_weight, self.first_extrinsic_weight, self.track_extrinsic_weight)
         if min(weights) < 0:

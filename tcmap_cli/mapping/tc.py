@@ -229,9 +229,11 @@ def _map_to_target(
     )
 
 
-def _solve_basis(mesh: Mesh, k: int, warm: NDArray[np.float64] | None) -> SpectralBasis:
+def _solve_basis(
+    mesh: Mesh, k: int, warm: NDArray[np.float64] | None, tol: float = 1e-2
+) -> SpectralBasis:
     try:
-        return laplacian_basis(mesh, k, warm_start=warm)
+        return laplacian_basis(mesh, k, warm_start=warm, warm_tol=tol)
     except SpectralError as err:
         msg = f"frame mesh: {err}"
         raise MappingError(msg) from err
@@ -364,7 +366,7 @@ def map_next_frame(
         # that 2–3 shift-invert iterations converge (a nearest-vertex transfer needs 5–6).
         on_prev = project_to_surface(prev.retrieved, x_ret, n_vertices=1)
         warm = on_prev.interpolate(prev.retrieved_basis.subspace)
-    basis_ret = _solve_basis(mesh, i_max, warm)
+    basis_ret = _solve_basis(mesh, i_max, warm, opts.eig_tol)
     phi_ret = basis_ret.evecs
     t_basis = _ms(t0)
 

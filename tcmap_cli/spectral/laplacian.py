@@ -10,6 +10,7 @@ degenerate (zero-area or needle) triangles from depth meshing cannot blow the we
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,7 +19,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import SpectralError
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["LaplaceOperator", "cotangent_laplacian"]
+__all__ = ["LaplaceOperator", "cotangent_laplacian", "load_compiled"]
 
 #: Faces with area below this fraction of the mean face area are treated as degenerate.
 DEGENERATE_REL_AREA = 1e-8
@@ -60,30 +61,106 @@ def cotangent_laplacian(mesh: Mesh) -> LaplaceOperator:
         msg = "mesh has no non-degenerate faces"
         raise SpectralError(msg)
 
-    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    # Cotangent of the angle at each corner: dot of the two edges leaving it / |cross|.
-    cot0 = np.einsum("ij,ij->i", p1 - p0, p2 - p0) / double_area  # opposite edge (1, 2)
-    cot1 = np.einsum("ij,ij->i", p2 - p1, p0 - p1) / double_area  # opposite edge (2, 0)
-    cot2 = np.einsum("ij,ij->i", p0 - p2, p1 - p2) / double_area  # opposite edge (0, 1)
-
-    rows = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    cols = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
-    w = 0.5 * np.concatenate([cot0, cot1, cot2])
-    # One COO → CSR conversion (it sums the duplicates): both triangles of the off-diagonal
-    # part and the diagonal, which makes every row sum to zero.
-    diag = np.bincount(rows, weights=w, minlength=n) + np.bincount(cols, weights=w, minlength=n)
-    ids = np.arange(n)
-    stiffness = sp.csr_matrix(
-        (np.concatenate([-w, -w, diag]),
-         (np.concatenate([rows, cols, ids]), np.concatenate([cols, rows, ids]))),
-        shape=(n, n),
-    )  # fmt: skip
-
-    mass = np.bincount(f.ravel(), weights=np.repeat(double_area / 6.0, 3), minlength=n).astype(
-        np.float64, copy=False
-    )
+    indptr, indices, data, mass = _compiled()(v, f, double_area, n)
+    stiffness = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+    stiffness.has_sorted_indices = True  # each row sorted and summed by the assembly
     if not (mass > 0).all():
         bad = int((mass <= 0).sum())
         msg = f"{bad} of {n} vertices have no non-degenerate face (zero area)"
         raise SpectralError(msg)
     return LaplaceOperator(stiffness=stiffness, mass=mass, area=float(double_area.sum() / 2.0))
+
+
+_COMPILED: list[Any] = []
+
+
+def load_compiled() -> Any:
+    """The compiled assembly loop (numba, machine code cached on disk after the first run)."""
+    if not _COMPILED:
+        import numba
+
+        _COMPILED.append(numba.njit(cache=True, nogil=True)(_assemble))
+    return _COMPILED[0]
+
+
+def _compiled() -> Any:
+    return _COMPILED[0] if _COMPILED else load_compiled()
+
+
+def _assemble(
+    v: NDArray[np.float64], f: NDArray[np.int64], double_area: NDArray[np.float64], n: int
+) -> tuple[
+    NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], NDArray[np.float64]
+]:  # pragma: no cover
+    """CSR arrays of W (rows sorted, duplicates summed, every diagonal entry stored) and the mass.
+
+    Per face, the cotangent of the angle at each corner weighs the opposite edge:
+    ``W[a, b] −= cot / 2`` both ways and ``W[a, a] += cot / 2``, ``W[b, b] += cot / 2``; each
+    vertex gets a third of the face's area. A compiled loop: scipy's COO → CSR conversion with
+    its duplicate summing was most of the operator's cost (2.5 of 4.7 ms at 5000 vertices).
+    """
+    n_f = f.shape[0]
+    count = np.ones(n + 1, dtype=np.int64)  # the diagonal entry of each row
+    count[n] = 0
+    for t in range(n_f):
+        for c in range(3):
+            count[f[t, c]] += 2  # two edges leave each corner
+    start = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        start[i + 1] = start[i] + count[i]
+    cols = np.empty(start[n], dtype=np.int64)
+    vals = np.empty(start[n], dtype=np.float64)
+    pos = start[:n].copy()
+    diag = np.zeros(n)
+    mass = np.zeros(n)
+    for i in range(n):
+        cols[pos[i]] = i
+        vals[pos[i]] = 0.0
+        pos[i] += 1
+    for t in range(n_f):
+        third = double_area[t] / 6.0
+        for c in range(3):
+            o, a, b = f[t, c], f[t, (c + 1) % 3], f[t, (c + 2) % 3]
+            mass[o] += third
+            ea0 = v[a, 0] - v[o, 0]
+            ea1 = v[a, 1] - v[o, 1]
+            ea2 = v[a, 2] - v[o, 2]
+            eb0 = v[b, 0] - v[o, 0]
+            eb1 = v[b, 1] - v[o, 1]
+            eb2 = v[b, 2] - v[o, 2]
+            w = 0.5 * (ea0 * eb0 + ea1 * eb1 + ea2 * eb2) / double_area[t]
+            cols[pos[a]] = b
+            vals[pos[a]] = -w
+            pos[a] += 1
+            cols[pos[b]] = a
+            vals[pos[b]] = -w
+            pos[b] += 1
+            diag[a] += w
+            diag[b] += w
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    indices = np.empty(start[n], dtype=np.int32)
+    data = np.empty(start[n], dtype=np.float64)
+    k = 0
+    for i in range(n):
+        lo, hi = start[i], start[i + 1]
+        for p in range(lo + 1, hi):  # insertion sort of the row by column (≈ 13 entries)
+            cp, vp = cols[p], vals[p]
+            q = p - 1
+            while q >= lo and cols[q] > cp:
+                cols[q + 1] = cols[q]
+                vals[q + 1] = vals[q]
+                q -= 1
+            cols[q + 1] = cp
+            vals[q + 1] = vp
+        p = lo
+        while p < hi:
+            cp = cols[p]
+            acc = 0.0
+            while p < hi and cols[p] == cp:
+                acc += vals[p]
+                p += 1
+            indices[k] = cp
+            data[k] = diag[i] if cp == i else acc
+            k += 1
+        indptr[i + 1] = k
+    return indptr, indices[:k].copy(), data[:k].copy(), mass

@@ -259,6 +259,22 @@ class StopReason(enum.Enum):
     SOURCE_ENDED = "source_ended"
 
 
+#: actions in a row ‖e‖ must stay at or below a level for it to count as the best reached.
+HOLD = 3
+
+
+def _held_best(norms: Sequence[float]) -> float:
+    """The lowest level ‖e‖ stayed at or below for ``HOLD`` values in a row.
+
+    The plain minimum while there are fewer values.
+    """
+    v = np.asarray(norms, dtype=np.float64)
+    if v.size < HOLD:
+        return float(v.min())
+    held = np.lib.stride_tricks.sliding_window_view(v, HOLD).max(axis=1)
+    return float(held.min())
+
+
 def stop_reason(
     norms: Sequence[float],
     *,
@@ -276,9 +292,12 @@ def stop_reason(
     order:
 
     - ``converged``: ‖e‖ < ``stop_error`` or < ``stop_ratio`` · norms[0];
-    - ``diverged``: ‖e‖ above (1 + ``divergence_ratio``) × the lowest ‖e‖ reached so far, in
-      each of the last ``divergence_iterations`` actions (a noisy ‖e‖ wandering near its best
-      is not a divergence);
+    - ``diverged``: ‖e‖ above (1 + ``divergence_ratio``) × the best ‖e‖ held so far, in each
+      of the last ``divergence_iterations`` actions (a noisy ‖e‖ wandering near its best is
+      not a divergence). The best held is the lowest level ‖e‖ stayed at or below for
+      ``HOLD`` actions in a row: one lucky low reading does not set it (measured on the
+      simulated beam: a single dip to 0.35 of the initial ‖e‖, then 0.39–0.45, stopped the
+      run as diverged after 30 iterations);
     - ``plateau``: the best ‖e‖ of the last ``plateau_iterations`` actions (0 = off) is not
       ``plateau_improvement`` (a fraction) below the best before them;
     - ``max_iterations``: that many actions.
@@ -290,7 +309,7 @@ def stop_reason(
         return StopReason.CONVERGED
     n = divergence_iterations
     if len(norms) > n:
-        best = min(norms[:-n])
+        best = _held_best(norms[:-n])
         if all(v > (1.0 + divergence_ratio) * best for v in norms[-n:]):
             return StopReason.DIVERGED
     w = plateau_iterations

@@ -112,31 +112,50 @@ class Rendering:
     mask: NDArray[np.bool_]
 
 
+def corner_pairs(
+    faces: NDArray[np.int64], n_vertices: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Every (corner, face around the corner's vertex) pair of a triangulation.
+
+    Returns
+    -------
+    pair_c, pair_g : (P,) int64, the corner (index into ``faces.ravel()``) and the face. They
+        depend on the faces only, so a renderer keeps them while the object deforms.
+    """
+    n_f = len(faces)
+    corner_v = faces.ravel()  # (3F,) vertex of each corner
+    corner_f = np.repeat(np.arange(n_f), 3)
+    order = np.argsort(corner_v, kind="stable")
+    counts = np.bincount(corner_v, minlength=n_vertices)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    # built without Python loops
+    reps = counts[corner_v]
+    pair_c = np.repeat(np.arange(3 * n_f), reps)
+    offs = np.arange(len(pair_c)) - np.repeat(np.cumsum(reps) - reps, reps)
+    pair_g = corner_f[order[starts[corner_v[pair_c]] + offs]]
+    return pair_c, pair_g
+
+
 def corner_normals(
-    vertices: NDArray[np.float64], faces: NDArray[np.int64], crease_deg: float = 30.0
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.int64],
+    crease_deg: float = 30.0,
+    pairs: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
 ) -> NDArray[np.float64]:
     """(F, 3, 3) float64 unit shading normals at each face corner, with sharp creases.
 
     The normal at corner (f, k) averages (area-weighted) the normals of the faces around vertex
     ``faces[f, k]`` that lie within ``crease_deg`` of face f, so smooth surfaces shade smoothly
-    while a beam's edges stay sharp.
+    while a beam's edges stay sharp. ``pairs``: :func:`corner_pairs` of the faces, if known.
     """
     fn = np.cross(
         vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]
     )
     unit = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
     n_f = len(faces)
-    corner_v = faces.ravel()  # (3F,) vertex of each corner
-    corner_f = np.repeat(np.arange(n_f), 3)
-    order = np.argsort(corner_v, kind="stable")
-    counts = np.bincount(corner_v, minlength=len(vertices))
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    # Every (corner, face around the corner's vertex) pair, built without Python loops.
-    reps = counts[corner_v]
-    pair_c = np.repeat(np.arange(3 * n_f), reps)
-    offs = np.arange(len(pair_c)) - np.repeat(np.cumsum(reps) - reps, reps)
-    pair_g = corner_f[order[starts[corner_v[pair_c]] + offs]]
-    keep = (unit[pair_g] * unit[corner_f[pair_c]]).sum(axis=1) >= np.cos(np.deg2rad(crease_deg))
+    pair_c, pair_g = pairs if pairs is not None else corner_pairs(faces, len(vertices))
+    corner_f = pair_c // 3  # the face of each corner
+    keep = (unit[pair_g] * unit[corner_f]).sum(axis=1) >= np.cos(np.deg2rad(crease_deg))
     out = np.zeros((3 * n_f, 3))
     for d in range(3):  # three bincounts (x, y, z), not a loop over points
         out[:, d] = np.bincount(pair_c[keep], weights=fn[pair_g[keep], d], minlength=3 * n_f)
@@ -181,12 +200,20 @@ class Renderer:
         )
         light = np.asarray(self.options.light_dir, dtype=np.float64)
         self._light = (light / np.linalg.norm(light)).astype(np.float32)
+        self._pair_cache: tuple[tuple[int, bytes], tuple[NDArray, NDArray]] | None = None
         h = self.options.table_half_size
         self._table: Mesh | None = None
         if self.options.table_z is not None:
             z = self.options.table_z
             corners = np.array([[-h, -h, z], [h, -h, z], [h, h, z], [-h, h, z]])
             self._table = Mesh(corners, np.array([[0, 1, 2], [0, 2, 3]]))
+
+    def _pairs(self, obj: Mesh) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """:func:`corner_pairs` of the object's faces, kept while they stay the same."""
+        key = (obj.n_vertices, obj.faces.tobytes())
+        if self._pair_cache is None or self._pair_cache[0] != key:
+            self._pair_cache = (key, corner_pairs(obj.faces, obj.n_vertices))
+        return self._pair_cache[1]
 
     def render(
         self,
@@ -252,7 +279,8 @@ class Renderer:
         # Shading normals: smooth with sharp creases on the object, geometric elsewhere.
         normals = n_geo.copy()
         if obj is not None and mask.any():
-            cn = corner_normals(obj.vertices, obj.faces)[prim.astype(np.int64)]  # (m, 3, 3)
+            cn = corner_normals(obj.vertices, obj.faces, pairs=self._pairs(obj))
+            cn = cn[prim.astype(np.int64)]  # (m, 3, 3)
             w = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
             smooth = np.einsum("mk,mkd->md", w, cn)
             normals[mask] = smooth / np.maximum(

@@ -133,8 +133,11 @@ def test_diverged_only_well_above_the_best_and_sustained():
     kw = {"max_iterations": 100, "divergence_iterations": 3, "divergence_ratio": 0.2}
     # rising 3 times in a row, but within 20 % of the best: a noisy plateau, not a divergence
     assert stop_reason([1.0, 0.5, 0.55, 0.58, 0.59], **kw) is None
-    # 3 in a row above 1.2 × the best (0.5)
-    assert stop_reason([1.0, 0.5, 0.61, 0.7, 0.65], **kw) is StopReason.DIVERGED
+    # 3 in a row above 1.2 × the best held (0.5 for 3 iterations)
+    assert stop_reason([1.0, 0.5, 0.5, 0.5, 0.61, 0.7, 0.65], **kw) is StopReason.DIVERGED
+    # one lucky low reading (0.4) does not set the best: 0.5 is the level held
+    assert stop_reason([1.0, 0.5, 0.5, 0.4, 0.5, 0.58, 0.59, 0.55], **kw) is None
+    assert stop_reason([1.0, 0.5, 0.5, 0.4, 0.5, 0.61, 0.7, 0.65], **kw) is StopReason.DIVERGED
     # not sustained: one of the last 3 is back near the best
     assert stop_reason([1.0, 0.5, 0.61, 0.55, 0.65], **kw) is None
     # an initial transient above norms[0] (e.g. after exploration) is measured the same way

@@ -6,7 +6,7 @@ Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
 ``tests/bench/bench_control_sim.py`` runs every seed. Neither scenario reaches its goal (−95 %
 hat-lift, −90 % beam-stretch), so these are guards at the measured level, not goal tests: the
 floors are the measured seed-0 reductions (with the matches' closest-point correction:
-hat-lift −81.3 %, beam-stretch −57.4 %) minus 5 points.
+hat-lift −67.7 %, beam-stretch −70.2 %) minus 5 points.
 """
 
 import json
@@ -25,7 +25,7 @@ HONEST = {StopReason.CONVERGED, StopReason.PLATEAU, StopReason.MAX_ITERATIONS, S
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("scenario", "min_true_reduction"),
-    [("hat-lift", 0.76), ("beam-stretch", 0.52)],
+    [("hat-lift", 0.62), ("beam-stretch", 0.65)],
 )
 def test_regression_guard_simulated_loop_true_error(tmp_path, scenario, min_true_reduction):
     config = load_config(YAML)

@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import connected_components
 
 from tcmap_cli.errors import MeshError
 
-__all__ = ["Mesh"]
+__all__ = ["Mesh", "component_roots"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,7 +181,7 @@ class Mesh:
             return int(np.count_nonzero(np.bincount(self._labels[used])))
         # Checked on every mapped frame: a compiled union-find over the faces (≈ 0.05 ms at
         # 500 vertices) instead of building a sparse graph for scipy (≈ 0.8 ms).
-        return int(_count_components()(self.faces, self.n_vertices))
+        return component_roots(self.faces, self.n_vertices)[0]
 
     def submesh(self, keep_faces: NDArray[np.bool_]) -> Mesh:
         """Mesh of the selected faces, with unused vertices removed (order kept)."""
@@ -220,17 +220,24 @@ class Mesh:
 _COMPILED: list[Any] = []
 
 
-def _count_components() -> Any:
-    """The compiled union-find (numba, imported on first use; machine code cached on disk)."""
+def component_roots(faces: NDArray[np.int64], n: int) -> tuple[int, NDArray[np.int64]]:
+    """Connected components of the vertices used by ``faces`` (n vertices in all).
+
+    Returns the number of components among the used vertices and, per vertex, its component's
+    smallest vertex index (an unused vertex is its own). A compiled union-find over the faces:
+    ≈ 0.05 ms at 500 vertices, against ≈ 0.8 ms to build a sparse graph for scipy.
+    """
     if not _COMPILED:
         import numba
 
-        _COMPILED.append(numba.njit(cache=True, nogil=True)(_union_find_count))
-    return _COMPILED[0]
+        _COMPILED.append(numba.njit(cache=True, nogil=True)(_union_find))
+    count, roots = _COMPILED[0](np.ascontiguousarray(faces, dtype=np.int64), n)
+    return int(count), roots
 
 
-def _union_find_count(faces: NDArray[np.int64], n: int) -> int:  # pragma: no cover
-    """Connected components among the vertices used by ``faces`` (union by linking roots)."""
+def _union_find(
+    faces: NDArray[np.int64], n: int
+) -> tuple[int, NDArray[np.int64]]:  # pragma: no cover
     parent = np.arange(n)
     for t in range(faces.shape[0]):
         a = faces[t, 0]
@@ -242,7 +249,7 @@ def _union_find_count(faces: NDArray[np.int64], n: int) -> int:  # pragma: no co
             while parent[b] != b:
                 parent[b] = parent[parent[b]]
                 b = parent[b]
-            if a != b:
+            if a != b:  # the smaller index stays the root
                 if a < b:
                     parent[b] = a
                 else:
@@ -253,7 +260,8 @@ def _union_find_count(faces: NDArray[np.int64], n: int) -> int:  # pragma: no co
         for c in range(3):
             used[faces[t, c]] = True
     count = 0
-    for i in range(n):
+    for i in range(n):  # parents have smaller indices, so one pass resolves every root
+        parent[i] = parent[parent[i]]
         if used[i] and parent[i] == i:
             count += 1
-    return count
+    return count, parent

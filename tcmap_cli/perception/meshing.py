@@ -25,13 +25,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.csgraph import connected_components
 
 from tcmap_cli.errors import FrameSkipped, InputError, MeshError
 from tcmap_cli.io.frames import RgbdFrame
-from tcmap_cli.mesh import Mesh
+from tcmap_cli.mesh import Mesh, component_roots
 
 __all__ = ["MAX_NODES", "MIN_NODES", "MeshOptions", "grid_mesh", "mesh_from_depth"]
 
@@ -206,25 +204,21 @@ def grid_mesh(
 
 
 def _largest_component(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Faces of the connected component with the largest area.
+    """Faces of the connected component with the largest area (the first one on a tie).
 
-    Same result as ``Mesh.largest_component`` but ≈ 20× faster: the face graph goes straight
-    into a sparse matrix, without building the unique edge list first.
+    Same result as ``Mesh.largest_component`` but faster: a compiled union-find over the faces
+    (``component_roots``), no edge list or sparse graph.
     """
-    n = len(verts)
-    rows = faces[:, [0, 1, 2]].ravel()
-    cols = faces[:, [1, 2, 0]].ravel()
-    graph = sp.csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n, n))
-    n_comp, labels = connected_components(graph, directed=False)
+    n_comp, roots = component_roots(faces, len(verts))
     if n_comp == 1:
         return faces
     v = verts
     area = np.linalg.norm(
         np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]]), axis=1
     )
-    face_label = labels[faces[:, 0]]
-    best = int(np.argmax(np.bincount(face_label, weights=area, minlength=n_comp)))
-    return faces[face_label == best]
+    face_root = roots[faces[:, 0]]
+    best = int(np.argmax(np.bincount(face_root, weights=area, minlength=len(verts))))
+    return faces[face_root == best]
 
 
 def _n_samples(valid: NDArray[np.bool_], rows_any: NDArray[np.intp], cols_any: NDArray[np.intp],

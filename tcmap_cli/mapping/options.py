@@ -83,6 +83,12 @@ class MapperOptions:
         of this size (areas rescaled) and only the final pointwise step uses every point.
         Measured (bench, per frame): 1000 nodes 102 → 53 ms, 5000 nodes 256 → 191 ms at 600
         instead of 1000, map error 0.010 → 0.012 √area. 0 = never subsample.
+    track_fit_points : above this many tracked points, the tracking's final match ("smooth"
+        tracking, whose matches only feed the low-pass displacement fit) is done for a random
+        subset of this size (among all retrieved vertices) instead of all: at 5000 nodes the
+        full 5000 × 5000 search cost ≈ 20 ms. 0 = all points. Measured (bench, 2000 nodes,
+        seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average, hence a
+        subset that leaves meshes up to 2000 points as they were.
     """
 
     i_initial: int = 4
@@ -111,6 +117,7 @@ class MapperOptions:
     icp_iterations: int = 30
     icp_normals: bool = True
     max_points: int = 600
+    track_fit_points: int = 2000
 
     def __post_init__(self) -> None:
         if not 0 < self.i_initial <= self.map_start < self.i_max:

@@ -159,10 +159,15 @@ class FrameResult:
 
 def _sample(n: int, opts: MapperOptions, seed: int) -> NDArray[np.int64] | None:
     """Rows for the intermediate ZoomOut steps: all (None) or a fixed-seed random subset."""
-    if opts.max_points <= 0 or n <= opts.max_points:
+    return _subset(n, opts.max_points, seed)
+
+
+def _subset(n: int, size: int, seed: int) -> NDArray[np.int64] | None:
+    """All of n rows (None) when n ≤ size or size ≤ 0, else a sorted fixed-seed random subset."""
+    if size <= 0 or n <= size:
         return None
     rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(n, opts.max_points, replace=False)).astype(np.int64)
+    return np.sort(rng.choice(n, size, replace=False)).astype(np.int64)
 
 
 def _ms(t0: float) -> float:
@@ -381,7 +386,6 @@ def map_next_frame(
     if opts.track_extrinsic_weight > 0:
         s = opts.track_extrinsic_weight * _extrinsic_scale(prev.basis, mesh.area)
         extra_src, extra_dst = s * x_prev, s * x_ret
-    smooth = opts.tracking != "vertex"
     track = refine(
         prev.basis,
         prev.point_areas,
@@ -393,9 +397,11 @@ def map_next_frame(
         extra_dst=extra_dst,
         src_sample=_sample(len(x_prev), opts, prev.k + 1),
         dst_sample=_sample(len(x_ret), opts, prev.k + 1),
-        # Smooth tracking only fits a low-pass field to the matches: on a large mesh the
-        # sampled rows' matches are enough and the full-size final search is skipped.
-        final_on_sample=smooth,
+        # Smooth tracking only fits a low-pass field to the matches: on a large mesh a subset
+        # of the rows is enough and the full-size final search is skipped.
+        final_rows=None
+        if opts.tracking == "vertex"
+        else _subset(len(x_prev), opts.track_fit_points, prev.k + 1),
     )
     pim = track.pi_src_to_dst
     fit_rows = prev.visible_mask

@@ -42,7 +42,7 @@ class ZoomOutResult:
     j_per_i : (S,) int64, the J used after each increment of I (equal to I without slant).
     n_queries : int, number of pointwise (nearest-neighbour) steps done.
     rows : (R,) int64, the ``src`` rows ``pi_src_to_dst`` refers to (then of shape (R,)), when
-        the final step matched only the sampled rows (``final_on_sample``); None = all rows.
+        the final step matched only some rows (``final_rows``); None = all rows.
     """
 
     pi_src_to_dst: NDArray[np.int64]
@@ -165,7 +165,7 @@ def refine(
     final_pointwise: bool = True,
     src_sample: NDArray[np.int64] | None = None,
     dst_sample: NDArray[np.int64] | None = None,
-    final_on_sample: bool = False,
+    final_rows: NDArray[np.int64] | None = None,
 ) -> ZoomOutResult:
     """Grow and refine ``fmap0`` (I0, J0) up to I = ``i_max`` (Algorithm 1, lines 10–15).
 
@@ -187,8 +187,8 @@ def refine(
         steps on large meshes (ZoomOut's subsampling): C is estimated from the sampled src rows
         (areas rescaled to the full area) matched among the sampled dst rows; the final
         pointwise step is done on all rows.
-    final_on_sample : with ``src_sample``, the final pointwise step matches only the sampled
-        src rows (among all dst rows) and the result says so in ``rows``: for callers that use
+    final_rows : optional src rows (int64 indices): the final pointwise step matches only
+        these (among all dst rows) and the result says so in ``rows``; for callers that use
         the matches as samples of a smooth field (a 5000-row final step is 5000 × 5000).
     """
     if phi_src.shape[1] < i_max:
@@ -232,12 +232,14 @@ def refine(
         js.append(j)
         fmap = ph_s_wt[:i] @ phi_dst[pi, :j]
     rows = None
-    if final_pointwise or n_q == 0 or src_sample is not None:
+    if final_rows is not None:
+        ex_f = None if extra_src is None else extra_src[final_rows]
+        pi = _pointwise(phi_src[final_rows, :i], phi_dst[:, :j], fmap, ex_f, extra_dst)
+        rows = final_rows
+        n_q += 1
+    elif final_pointwise or n_q == 0 or src_sample is not None:
         if dense is not None and src_sample is None and dst_sample is None:
             pi = dense(i, j, fmap)
-        elif final_on_sample and src_sample is not None:
-            pi = _pointwise(ph_s[:, :i], phi_dst[:, :j], fmap, ex_s, extra_dst)
-            rows = src_sample
         else:
             pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst)
         n_q += 1

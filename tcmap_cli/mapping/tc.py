@@ -293,10 +293,13 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
     for _ in range(opts.first_refits):
         # Re-fit the extrinsic alignment to the map just found (affine: absorbs stretch that
         # the rigid ICP cannot) and refine again from it.
+        # From 2/5 of I_max (the low modes are set by the map just found): started at full
+        # size the re-fit skipped the ladder (twisted beam's first map 0.044 → 0.08); from
+        # 4–6 one hat's first map slid (0.023 → 0.040); 10 was worse on one synthetic beam.
+        i0 = max(opts.i_initial, (2 * opts.i_max) // 5)
         c1 = fmap_from_pointwise(
-            basis.evecs[:, : opts.i_update], basis.mass, target.basis.evecs[:, : opts.i_update],
-            res.pi_src_to_dst,
-        )  # fmt: skip
+            basis.evecs[:, :i0], basis.mass, target.basis.evecs[:, :i0], res.pi_src_to_dst
+        )
         res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
                              target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1)  # fmt: skip
     t_map = _ms(t0)

@@ -25,7 +25,7 @@ GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
 CEILINGS = {
     "square-twist": GOAL,
     "hat-fold": GOAL,
-    "beam-twist": {**GOAL, "map_error_mean": 0.08, "tracking_median": 0.04, "tracking_p90": 0.17},
+    "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
     "sheet-u": {
         "map_error_mean": 0.065,
         "tracking_median": 0.045,

@@ -70,9 +70,10 @@ class MapperOptions:
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
     eig_tol : residual every eigenpair of a frame's basis must reach in the warm-started
         solver (``‖Wφ − λAφ‖_{A⁻¹} / λ_k``; eigenvalue errors are of the order of its square).
-        Measured (bench sheets, seeds 0–1, 500 nodes): 4e-2 instead of 1e-2 takes one
-        shift-invert iteration instead of two, map error and drift unchanged (0.0181/0.0062 →
-        0.0180/0.0063, 0.0141/0.0105 → 0.0142/0.0109).
+        Measured (bench sheets, seeds 0–2): 4e-2 instead of 1e-2 takes one shift-invert
+        iteration instead of two (≈ 1.5 ms less at 500 nodes, ≈ 15 ms at 5000); map error
+        unchanged at 500–5000 nodes, mean drift 0.0095 → 0.0096 (500), 0.0103 → 0.0108
+        (2000), 0.0115 → 0.0113 (5000); jumps at 5000 nodes 0.10 → 0.24 % on seed 0.
     icp_iterations : ICP iterations of the first-frame initialisation.
     icp_normals : for a closed target (no boundary), match in that ICP and the first
         nearest-neighbour map only points whose normals agree (within 60°), so that a partial

@@ -3,8 +3,8 @@
 Seed 0 of each scenario is simulated, segmented with the object colour given (perception is not
 what is tested), mapped by TC and NTC in one pass and scored (units of √target area). Where the
 mapper meets the goal (map error ≤ 0.04, tracking median ≤ 0.03 and p90 ≤ 0.08, jumps ≤ 0.3 %)
-the goal is asserted; where it does not yet, the ceiling is the measured figure plus a margin,
-so that a regression fails. ``tests/bench/bench_accuracy.py`` prints the full table (seeds 0–2).
+the goal is asserted (``GOAL_MET``); where it does not yet, ``REGRESSION_GUARDS`` holds the
+measured figure plus a margin, so that a regression fails — those are not the goal. ``tests/bench/bench_accuracy.py`` prints the full table (seeds 0–2).
 """
 
 from __future__ import annotations
@@ -21,17 +21,21 @@ from tcmap_cli.pipeline.target import resolve_target
 SCENARIOS = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
 GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
         "jump_fraction": 0.003}  # fmt: skip
-#: Ceilings per scenario: the goal, or (not met yet) the measured seed-0 figure plus a margin.
-CEILINGS = {
-    "square-twist": GOAL,
-    "hat-fold": GOAL,
+#: Scenarios that meet the goal on every seed: the goal itself is asserted.
+GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL}
+#: Regression guards, NOT the goal: scenarios that miss it (bench_accuracy.py, seeds 0–2), with
+#: the measured seed-0 figure plus a margin for the seed-to-seed spread, so a regression fails.
+REGRESSION_GUARDS = {
+    # measured 0.053 / 0.031 / 0.147 / 0.04 %
     "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
+    # measured 0.043 / 0.034 / 0.242 / 2.2 %
     "sheet-u": {
-        "map_error_mean": 0.065,
+        "map_error_mean": 0.055,
         "tracking_median": 0.045,
         "tracking_p90": 0.29,
         "jump_fraction": 0.05,
     },
+    # measured 0.059 / 0.057 / 0.234 / 10.3 % (seeds 1–2: map 0.047–0.069, jumps 3–15 %)
     "sheet-occluded": {
         "map_error_mean": 0.08,
         "tracking_median": 0.07,
@@ -39,6 +43,7 @@ CEILINGS = {
         "jump_fraction": 0.15,
     },
 }
+CEILINGS = {**GOAL_MET, **REGRESSION_GUARDS}
 
 
 @pytest.fixture(scope="module")

@@ -43,7 +43,7 @@ class ControlOptions:
     dither: float = 0.0
     alpha_min: float = 0.0
     dither_follows_gain: bool = False
-    match_correction: float = 0.04
+    match_correction: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
     stop_ratio: float = 0.0

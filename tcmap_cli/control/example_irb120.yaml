@@ -62,10 +62,9 @@ control:                         # paper section IV-A
   alpha_min: 0.0                 # > 0: the gain sinks towards alpha_min while ||e|| rises, climbs
                                  # back to alpha while it falls (not in the paper; 0 = fixed)
   dither_follows_gain: false     # scale the dither with that gain
-  match_correction: 0.04         # move each matched target point towards the target surface
-                                 # point closest to its tracked point, by at most this x
-                                 # sqrt(target area): removes the map's sliding bias near the
-                                 # target (not in the paper; 0 = the mapper's error as it is)
+  match_correction: 0.0          # > 0: move each matched target point towards the target
+                                 # surface point closest to its tracked point, by at most this
+                                 # x sqrt(target area) (not in the paper; README: measured)
   max_iterations: 60             # control iterations after the exploration
   stop_error_m: 0.0              # stop when ||e|| (m) falls below this ...
   stop_ratio: 0.05               # ... or below this fraction of the first ||e||

@@ -8,16 +8,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse.csgraph import connected_components
 
+from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.errors import MeshError
 
-__all__ = ["Mesh", "component_roots"]
+__all__ = ["Mesh", "component_roots", "largest_component_faces"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,33 +154,15 @@ class Mesh:
             shape=(n, n),
         )
 
-    def components(self) -> NDArray[np.int64]:
-        """(n,) int64: connected-component label of each vertex (isolated vertices are their own)."""
-        return self._labels.copy()
-
     @cached_property
-    def _labels(self) -> NDArray[np.int64]:
-        # Two edges per face connect its three vertices, and ``directed=False`` adds the
-        # reverse edges itself: a third of adjacency()'s entries (it is checked every frame).
-        f = self.faces
-        n = self.n_vertices
-        graph = sp.csr_matrix(
-            (np.ones(2 * len(f), dtype=bool), (np.concatenate([f[:, 0], f[:, 1]]),
-                                               np.concatenate([f[:, 1], f[:, 2]]))),
-            shape=(n, n),
-        )  # fmt: skip
-        _, labels = connected_components(graph, directed=False)
-        return labels.astype(np.int64)
+    def _components(self) -> tuple[int, NDArray[np.int64]]:
+        # checked on every mapped frame: see component_roots
+        return component_roots(self.faces, self.n_vertices)
 
-    @cached_property
+    @property
     def n_components(self) -> int:
         """Number of connected components among the vertices used by faces."""
-        if "_labels" in self.__dict__:
-            used = np.bincount(self.faces.ravel(), minlength=self.n_vertices) > 0
-            return int(np.count_nonzero(np.bincount(self._labels[used])))
-        # Checked on every mapped frame: a compiled union-find over the faces (≈ 0.05 ms at
-        # 500 vertices) instead of building a sparse graph for scipy (≈ 0.8 ms).
-        return component_roots(self.faces, self.n_vertices)[0]
+        return self._components[0]
 
     def submesh(self, keep_faces: NDArray[np.bool_]) -> Mesh:
         """Mesh of the selected faces, with unused vertices removed (order kept)."""
@@ -195,10 +176,9 @@ class Mesh:
         return Mesh(self.vertices[used], remap[faces])
 
     def largest_component(self) -> Mesh:
-        """The connected component with the largest area."""
-        face_label = self._labels[self.faces[:, 0]]
-        comp_area = np.bincount(face_label, weights=self.face_areas)
-        return self.submesh(face_label == int(np.argmax(comp_area)))
+        """The connected component with the largest area (the first one on a tie)."""
+        return self.submesh(largest_component_faces(self.faces, self.face_areas,
+                                                    self._components))  # fmt: skip
 
     def without_degenerate_faces(self, rel_area: float = 1e-10) -> Mesh:
         """Drop faces with repeated vertices or area below ``rel_area`` × mean face area."""
@@ -217,9 +197,6 @@ class Mesh:
         return Mesh(self.vertices @ r.T + t, self.faces)
 
 
-_COMPILED: list[Any] = []
-
-
 def component_roots(faces: NDArray[np.int64], n: int) -> tuple[int, NDArray[np.int64]]:
     """Connected components of the vertices used by ``faces`` (n vertices in all).
 
@@ -227,12 +204,25 @@ def component_roots(faces: NDArray[np.int64], n: int) -> tuple[int, NDArray[np.i
     smallest vertex index (an unused vertex is its own). A compiled union-find over the faces:
     ≈ 0.05 ms at 500 vertices, against ≈ 0.8 ms to build a sparse graph for scipy.
     """
-    if not _COMPILED:
-        import numba
-
-        _COMPILED.append(numba.njit(cache=True, nogil=True)(_union_find))
-    count, roots = _COMPILED[0](np.ascontiguousarray(faces, dtype=np.int64), n)
+    count, roots = _union_find_kernel()(np.ascontiguousarray(faces, dtype=np.int64), n)
     return int(count), roots
+
+
+def largest_component_faces(
+    faces: NDArray[np.int64],
+    face_areas: NDArray[np.float64],
+    components: tuple[int, NDArray[np.int64]],
+) -> NDArray[np.bool_]:
+    """(F,) bool: the faces of the component with the largest area (the first on a tie).
+
+    ``components`` is :func:`component_roots` of these faces.
+    """
+    n_comp, roots = components
+    if n_comp <= 1:
+        return np.ones(len(faces), dtype=bool)
+    face_root = roots[faces[:, 0]]
+    best = int(np.argmax(np.bincount(face_root, weights=face_areas, minlength=len(roots))))
+    return np.asarray(face_root == best)
 
 
 def _union_find(
@@ -265,3 +255,6 @@ def _union_find(
         if used[i] and parent[i] == i:
             count += 1
     return count, parent
+
+
+_union_find_kernel = lazy_kernel(_union_find)

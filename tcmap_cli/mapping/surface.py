@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.mapping.nn import knn_3d
 from tcmap_cli.mesh import Mesh
 
@@ -103,31 +104,24 @@ def project_to_surface(
     _, near = knn_3d(queries, mesh.vertices, n_vertices, tree or data.tree)  # (P, k)
     org, e0, e1, d00, d01, d11, inv_den = data.face_terms
     q = np.ascontiguousarray(queries, dtype=np.float64)
-    face, bary, points = load_compiled()(
+    face, bary, points = _closest_kernel()(
         q, near, data.incident, org, e0, e1, d00, d01, d11, inv_den
     )
     return SurfacePoints(mesh.faces[face], bary, points)
 
 
-_COMPILED: list[Any] = []
-
-
 def load_compiled() -> Any:
-    """The compiled closest-point loop, loaded on first use.
+    """The compiled closest-point loop, loaded and run once on a tiny input.
 
-    numba is imported here, not with this module, and the machine code comes from numba's cache
-    after the first run: about 0.5 s once per process, which the mapper spends when it is
-    created rather than on its second frame.
+    The mapper calls this when it is created, so that the ≈ 0.5 s of loading the kernel (numba
+    compiles per signature on the first call) is not spent on its second frame.
     """
-    if not _COMPILED:
-        import numba
-
-        _COMPILED.append(numba.njit(cache=True, nogil=True)(_closest_on_candidates))
-        q = np.zeros((1, 3))
-        one = np.zeros((1, 3))
-        _COMPILED[0](q, np.zeros((1, 1), np.int64), np.zeros((1, 1), np.int64), one, one,
-                     one, *(np.ones(1) for _ in range(4)))  # fmt: skip
-    return _COMPILED[0]
+    kernel = _closest_kernel()
+    q = np.zeros((1, 3))
+    one = np.zeros((1, 3))
+    kernel(q, np.zeros((1, 1), np.int64), np.zeros((1, 1), np.int64), one, one,
+           one, *(np.ones(1) for _ in range(4)))  # fmt: skip
+    return kernel
 
 
 def _closest_on_candidates(
@@ -195,3 +189,6 @@ def _face_terms(mesh: Mesh) -> tuple[NDArray[np.float64], ...]:
     den = d00 * d11 - d01 * d01
     inv_den = 1.0 / np.where(np.abs(den) > 1e-30, den, 1e-30)
     return org, e0, e1, d00, d01, d11, inv_den
+
+
+_closest_kernel = lazy_kernel(_closest_on_candidates)

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import FrameSkipped, InputError, MeshError
 from tcmap_cli.io.frames import RgbdFrame
-from tcmap_cli.mesh import Mesh, component_roots
+from tcmap_cli.mesh import Mesh, component_roots, largest_component_faces
 
 __all__ = ["MAX_NODES", "MIN_NODES", "MeshOptions", "grid_mesh", "mesh_from_depth"]
 
@@ -206,19 +206,16 @@ def grid_mesh(
 def _largest_component(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.int64]:
     """Faces of the connected component with the largest area (the first one on a tie).
 
-    Same result as ``Mesh.largest_component`` but faster: a compiled union-find over the faces
-    (``component_roots``), no edge list or sparse graph.
+    ``Mesh.largest_component`` without building the Mesh (its areas and vertex clean-up) first.
     """
-    n_comp, roots = component_roots(faces, len(verts))
-    if n_comp == 1:
+    components = component_roots(faces, len(verts))
+    if components[0] == 1:
         return faces
     v = verts
-    area = np.linalg.norm(
+    area = 0.5 * np.linalg.norm(
         np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]]), axis=1
     )
-    face_root = roots[faces[:, 0]]
-    best = int(np.argmax(np.bincount(face_root, weights=area, minlength=len(verts))))
-    return faces[face_root == best]
+    return faces[largest_component_faces(faces, area, components)]
 
 
 def _n_samples(valid: NDArray[np.bool_], rows_any: NDArray[np.intp], cols_any: NDArray[np.intp],

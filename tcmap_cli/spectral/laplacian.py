@@ -10,12 +10,12 @@ degenerate (zero-area or needle) triangles from depth meshing cannot blow the we
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.errors import SpectralError
 from tcmap_cli.mesh import Mesh
 
@@ -61,7 +61,7 @@ def cotangent_laplacian(mesh: Mesh) -> LaplaceOperator:
         msg = "mesh has no non-degenerate faces"
         raise SpectralError(msg)
 
-    indptr, indices, data, mass = _compiled()(v, f, double_area, n)
+    indptr, indices, data, mass = load_compiled()(v, f, double_area, n)
     stiffness = sp.csr_matrix((data, indices, indptr), shape=(n, n))
     stiffness.has_sorted_indices = True  # each row sorted and summed by the assembly
     if not (mass > 0).all():
@@ -69,22 +69,6 @@ def cotangent_laplacian(mesh: Mesh) -> LaplaceOperator:
         msg = f"{bad} of {n} vertices have no non-degenerate face (zero area)"
         raise SpectralError(msg)
     return LaplaceOperator(stiffness=stiffness, mass=mass, area=float(double_area.sum() / 2.0))
-
-
-_COMPILED: list[Any] = []
-
-
-def load_compiled() -> Any:
-    """The compiled assembly loop (numba, machine code cached on disk after the first run)."""
-    if not _COMPILED:
-        import numba
-
-        _COMPILED.append(numba.njit(cache=True, nogil=True)(_assemble))
-    return _COMPILED[0]
-
-
-def _compiled() -> Any:
-    return _COMPILED[0] if _COMPILED else load_compiled()
 
 
 def _assemble(
@@ -164,3 +148,7 @@ def _assemble(
             k += 1
         indptr[i + 1] = k
     return indptr, indices[:k].copy(), data[:k].copy(), mass
+
+
+#: The compiled assembly loop (see :mod:`tcmap_cli._jit`).
+load_compiled = lazy_kernel(_assemble)

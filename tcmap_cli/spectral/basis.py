@@ -29,9 +29,6 @@ from tcmap_cli.spectral.laplacian import LaplaceOperator, cotangent_laplacian
 
 __all__ = ["SpectralBasis", "laplacian_basis"]
 
-#: Precision of the shift-invert factorisation and solves in the warm solver.
-LU_DTYPE: type = np.float64
-
 #: Extra Ritz vectors carried along for the warm start (convergence rate ~ λ_k / λ_{k+extra}).
 OVERSAMPLE = 10
 
@@ -111,7 +108,7 @@ def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]
     return evals[order], evecs[:, order]
 
 
-def _factor(op: LaplaceOperator, sigma: float, dtype: type = np.float64) -> sla.SuperLU:
+def _factor(op: LaplaceOperator, sigma: float) -> sla.SuperLU:
     """Sparse factorisation of the symmetric matrix ``W − σA``.
 
     SuperLU runs in its symmetric mode (minimum degree on Aᵀ + A, diagonal pivots preferred):
@@ -126,9 +123,9 @@ def _factor(op: LaplaceOperator, sigma: float, dtype: type = np.float64) -> sla.
     data = w.data.copy()
     on_diag = w.indices == rows
     data[on_diag] -= sigma * op.mass[w.indices[on_diag]]
-    a = sp.csc_matrix((data.astype(dtype), w.indices, w.indptr), shape=w.shape)
+    a = sp.csc_matrix((data, w.indices, w.indptr), shape=w.shape)
     if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal
-        a = (w + sp.diags(-sigma * op.mass)).tocsc().astype(dtype)
+        a = (w + sp.diags(-sigma * op.mass)).tocsc()
     return sla.splu(
         a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True}
     )
@@ -178,13 +175,12 @@ def _warm(
     xk = start[:, k]
     sigma = 0.5 * float(xk @ (w @ xk)) / max(float(xk @ (m * xk)), 1e-300)
     try:
-        lu = _factor(op, sigma, LU_DTYPE)
+        lu = _factor(op, sigma)
     except RuntimeError:  # σ on an eigenvalue (singular): the caller falls back to ARPACK
         return None
     x = start
     for it in range(1, max_iter + 1):
-        solved = lu.solve((m[:, None] * x).astype(LU_DTYPE)).astype(np.float64)
-        theta, x, res = _rayleigh_ritz(w, m, solved, k)
+        theta, x, res = _rayleigh_ritz(w, m, lu.solve(m[:, None] * x), k)
         # Residual of each wanted pair in the A⁻¹-norm, relative to the largest wanted λ (the
         # null pair has λ≈0, so a per-pair relative residual would be noise over noise).
         if res.max() <= tol * max(float(theta[k]), 1e-300):

@@ -16,12 +16,11 @@ its distance to the target surface and the map's sliding bias is gone.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import ControlError
+from tcmap_cli.mapping.surface import project_to_surface
 from tcmap_cli.mesh import Mesh
 
 __all__ = ["MatchRefiner"]
@@ -37,25 +36,19 @@ class MatchRefiner:
     """
 
     def __init__(self, target: Mesh, radius: float) -> None:
-        import open3d as o3d
-
         if not radius > 0:
             msg = f"the match correction radius must be > 0, got {radius}"
             raise ControlError(msg)
+        self.target = target
         self.radius_m = float(radius * np.sqrt(target.area))
-        self._scene: Any = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(
-            o3d.core.Tensor(target.vertices.astype(np.float32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
-            o3d.core.Tensor(target.faces.astype(np.uint32)),  # type: ignore[call-overload]  # open3d stub: no default dtype
-        )
-        self._o3d = o3d
 
     def closest(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(M, 3) float64 m: the closest point of the target surface to each of ``points``."""
-        out = self._scene.compute_closest_points(
-            self._o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))  # type: ignore[call-overload]  # open3d stub: no default dtype
-        )
-        return np.asarray(out["points"].numpy(), dtype=np.float64)
+        """(M, 3) float64 m: the closest point of the target surface to each of ``points``.
+
+        The mapper's own projection (searched on the faces around the 3 nearest vertices; the
+        target's KD-tree and face terms are built once and kept with the mesh).
+        """
+        return project_to_surface(self.target, points, n_vertices=3).points
 
     def __call__(
         self, points: NDArray[np.float64], error: NDArray[np.float64]

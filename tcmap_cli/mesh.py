@@ -28,6 +28,11 @@ class Mesh:
     vertices : (n, 3) float64, metres, in the frame its producer documents (for perceived and
         simulated meshes: the camera optical frame, x right, y down, z forward).
     faces : (f, 3) int64, indices into ``vertices``, counter-clockwise seen from the camera.
+    occlusion_boundary : (n,) bool or None. True for a boundary vertex where the surface goes
+        on out of sight — a nearer surface beside it in the depth image (an occluder in front),
+        or the image border — as opposed to the object's own edge (its silhouette against a
+        farther background). Set by perception's meshing; None = not known (a mesh read from a
+        file without it, a target): every boundary is taken as the object's own edge.
 
     Raises
     ------
@@ -37,6 +42,7 @@ class Mesh:
 
     vertices: NDArray[np.float64]
     faces: NDArray[np.int64]
+    occlusion_boundary: NDArray[np.bool_] | None = None
 
     def __post_init__(self) -> None:
         v = np.asarray(self.vertices)
@@ -76,6 +82,20 @@ class Mesh:
         f.setflags(write=False)
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "faces", f)
+        if self.occlusion_boundary is not None:
+            occ = np.array(self.occlusion_boundary, dtype=bool).reshape(-1)
+            if occ.shape[0] != v.shape[0]:
+                msg = f"occlusion_boundary has {occ.shape[0]} entries for {v.shape[0]} vertices"
+                raise MeshError(msg)
+            occ.setflags(write=False)
+            object.__setattr__(self, "occlusion_boundary", occ)
+
+    @property
+    def occlusion_mask(self) -> NDArray[np.bool_]:
+        """(n,) bool: ``occlusion_boundary``, all False when not known."""
+        if self.occlusion_boundary is None:
+            return np.zeros(self.n_vertices, dtype=bool)
+        return self.occlusion_boundary
 
     @classmethod
     def from_arrays(cls, vertices: ArrayLike, faces: ArrayLike) -> Mesh:
@@ -173,7 +193,8 @@ class Mesh:
         used = np.unique(faces)
         remap = np.full(self.n_vertices, -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
-        return Mesh(self.vertices[used], remap[faces])
+        occ = None if self.occlusion_boundary is None else self.occlusion_boundary[used]
+        return Mesh(self.vertices[used], remap[faces], occ)
 
     def largest_component(self) -> Mesh:
         """The connected component with the largest area (the first one on a tie)."""
@@ -194,7 +215,7 @@ class Mesh:
         """Rigidly moved copy: ``x' = R x + t`` (R (3,3), t (3,) metres)."""
         r = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
         t = np.asarray(translation, dtype=np.float64).reshape(3)
-        return Mesh(self.vertices @ r.T + t, self.faces)
+        return Mesh(self.vertices @ r.T + t, self.faces, self.occlusion_boundary)
 
 
 def component_roots(faces: NDArray[np.int64], n: int) -> tuple[int, NDArray[np.int64]]:

@@ -1,9 +1,15 @@
-"""Load and save meshes (PLY, OBJ, OFF, STL) through trimesh."""
+"""Load and save meshes (PLY, OBJ, OFF, STL) through trimesh.
+
+A PLY file also carries ``Mesh.occlusion_boundary`` as the vertex property ``occlusion``
+(uchar, 1 = on an occlusion edge), which ``tcmap ingest`` writes and the mappers read back;
+the other formats drop it.
+"""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,6 +21,23 @@ from tcmap_cli.mesh import Mesh
 __all__ = ["MESH_SUFFIXES", "load_mesh", "save_mesh"]
 
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl")
+#: PLY vertex property holding ``Mesh.occlusion_boundary``.
+OCCLUSION_PROPERTY = "occlusion"
+
+
+def _ply_occlusion(loaded: object, n: int) -> NDArray[np.bool_] | None:
+    """The ``occlusion`` vertex property of a loaded PLY, if it has one for every vertex."""
+    raw: Any = getattr(loaded, "metadata", {}).get("_ply_raw")
+    if raw is None:
+        return None
+    try:
+        data = raw["vertex"]["data"]
+        if OCCLUSION_PROPERTY not in (data.dtype.names or ()):
+            return None
+        flags = np.asarray(data[OCCLUSION_PROPERTY]).reshape(-1)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return flags.astype(bool) if len(flags) == n else None
 
 
 def _check_suffix(path: Path) -> str:
@@ -55,7 +78,7 @@ def load_mesh(path: str | os.PathLike[str]) -> Mesh:
         msg = f"{path}: not a triangle mesh: no faces (a point cloud or an empty file?)"
         raise MeshError(msg)
     try:
-        return Mesh(vertices, faces)
+        return Mesh(vertices, faces, _ply_occlusion(loaded, len(vertices)))
     except MeshError as err:
         msg = f"{path}: {err}"
         raise MeshError(msg) from err
@@ -72,6 +95,8 @@ def save_mesh(
     path = Path(path)
     file_type = _check_suffix(path)
     tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False, vertex_colors=vertex_colors)
+    if file_type == "ply" and mesh.occlusion_boundary is not None:
+        tm.vertex_attributes[OCCLUSION_PROPERTY] = mesh.occlusion_boundary.astype(np.uint8)
     with atomic_path(path) as tmp:
         tm.export(tmp, file_type=file_type)
     return path

@@ -47,6 +47,13 @@ class MapperOptions:
         snapped onto the edge. 0 = never.
     hidden_far : the same for a moved position this many edges from the surface in any
         direction. 0 = never.
+    occlusion_weight : weight, in the displacement fit, of tracked points matched to a vertex on
+        an occlusion edge of the retrieved mesh (``Mesh.occlusion_boundary``: the object goes on
+        behind an occluder or out of the view there, so the match only says "at the edge").
+    occlusion_hide : a tracked point matched to an occlusion-edge vertex, or carried beyond an
+        occlusion edge by more than this many median edge lengths, is hidden (its material
+        went behind the occluder) instead of being placed on the edge. < 0 = never (only the
+        general ``hidden_edge`` test applies).
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
@@ -105,6 +112,8 @@ class MapperOptions:
     boundary_weight: float = 0.0
     hidden_edge: float = 0.5
     hidden_far: float = 2.0
+    occlusion_weight: float = 0.0
+    occlusion_hide: float = -1.0
     hidden_map_weight: float = 1.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"

@@ -436,6 +436,8 @@ def map_next_frame(
             boundary_weight=opts.boundary_weight,
             hidden_edge=opts.hidden_edge,
             hidden_far=opts.hidden_far,
+            occlusion_weight=opts.occlusion_weight,
+            occlusion_hide=opts.occlusion_hide,
             tree=tree_ret,
         )
         x, phi, visible = carried.points, carried.basis, carried.visible

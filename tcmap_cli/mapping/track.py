@@ -103,6 +103,8 @@ def carry_points(
     boundary_weight: float,
     hidden_edge: float,
     hidden_far: float,
+    occlusion_weight: float = 0.0,
+    occlusion_hide: float = -1.0,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
@@ -122,12 +124,19 @@ def carry_points(
     boundary_weight : weight in that fit of points matched to a boundary vertex.
     hidden_edge, hidden_far : visibility thresholds in median edge lengths of ``mesh``
         (a value ≤ 0 disables the test: every point is projected and visible).
+    occlusion_weight : weight in the fit of points matched to an occlusion-edge vertex
+        (``mesh.occlusion_boundary``).
+    occlusion_hide : points matched to an occlusion-edge vertex, or carried beyond an
+        occlusion edge by more than this many median edges, are hidden (< 0: not).
     tree : ``cKDTree(mesh.vertices)``, if already built.
     """
     x_ret = mesh.vertices
+    occ = mesh.occlusion_mask
     w = areas_prev * visible_prev
     if boundary_weight < 1.0:
         w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)
+    if occlusion_weight != boundary_weight:
+        w = np.where(occ[pim], areas_prev * visible_prev * occlusion_weight, w)
     if not np.any(w > 0):  # nothing reliable: fall back to every match
         w = areas_prev
     disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
@@ -151,6 +160,10 @@ def carry_points(
             hidden |= tangential > hidden_edge * h
         if hidden_far > 0:
             hidden |= np.linalg.norm(off, axis=1) > hidden_far * h
+        if occlusion_hide >= 0 and occ.any():
+            near_occ = (occ[surf.vertex_ids] & (surf.weights > 0)).any(axis=1)
+            hidden |= near_occ & (tangential > max(occlusion_hide, 1e-3) * h)
+            hidden |= occ[pim]
     points = np.where(hidden[:, None], moved, surf.points)
     basis = surf.interpolate(phi_ret) @ align
     if hidden.any():

@@ -11,6 +11,12 @@ respect to the image plane — are dropped, then vertices where two fans touch a
 (bow-ties) and their faces, then everything but the largest connected component and degenerate
 faces.
 
+Boundary vertices are then told apart (``Mesh.occlusion_boundary``): a boundary vertex with a
+clearly nearer non-object surface within about a grid step of it in the depth image lies on an
+*occlusion edge* (the object goes on behind an occluder), as does one at the image border (the
+object goes on out of the view); the others are the object's own edges (its silhouette against
+a farther background or the table).
+
 The stride is chosen so that the final vertex count lands within ``node_tolerance`` of
 ``nodes``: start from ``sqrt(valid pixels / nodes)`` and correct it by ``sqrt(n / nodes)``
 a few times (fractional strides are allowed; grid lines are rounded to pixels).
@@ -22,7 +28,7 @@ z forward), faces counter-clockwise seen from the camera.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +37,14 @@ from tcmap_cli.errors import FrameSkipped, InputError, MeshError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh, component_roots, largest_component_faces
 
-__all__ = ["MAX_NODES", "MIN_NODES", "MeshOptions", "grid_mesh", "mesh_from_depth"]
+__all__ = [
+    "MAX_NODES",
+    "MIN_NODES",
+    "MeshOptions",
+    "grid_mesh",
+    "mesh_from_depth",
+    "occlusion_edges",
+]
 
 #: ``nodes`` range: below MIN_NODES every frame would be skipped (a frame needs ``min_vertices``
 #: vertices); above MAX_NODES a frame maps at well under 1 Hz and most objects have fewer
@@ -55,6 +68,14 @@ class MeshOptions:
         image plane are treated as spanning a depth discontinuity and dropped.
     min_vertices : int; a frame with fewer vertices after cleaning is skipped.
     max_iterations : int; stride corrections tried to reach ``nodes``.
+    occluder_margin : float, metres; a non-object pixel beside a boundary vertex (within
+        ``occluder_reach`` grid steps) that is nearer than the vertex by more than this
+        (or ``occluder_rel`` × its depth, whichever is larger) makes it an occlusion edge.
+        0 = never (every edge is the object's own).
+    occluder_rel : float, the relative part of that margin.
+    occluder_reach : float, grid steps (strides) searched around a boundary vertex.
+    border_occludes : bool; a boundary vertex within ``occluder_reach`` steps of the image
+        border is an occlusion edge too (the object goes on out of the view).
     """
 
     nodes: int = 500
@@ -64,6 +85,10 @@ class MeshOptions:
     max_slope_deg: float = 80.0
     min_vertices: int = 30
     max_iterations: int = 6
+    occluder_margin: float = 0.015
+    occluder_rel: float = 0.03
+    occluder_reach: float = 1.5
+    border_occludes: bool = True
 
     def __post_init__(self) -> None:
         if not MIN_NODES <= self.nodes <= MAX_NODES:
@@ -279,12 +304,13 @@ def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions
     target = opts.nodes
     stride = opts.stride or _stride_for(valid, target, opts.max_iterations)
     best: Mesh | None = None
+    best_stride = stride
     for _ in range(1 if opts.stride else opts.max_iterations):
         mesh = grid_mesh(frame, valid, stride, opts)
         if mesh is None:
             break
         if best is None or abs(mesh.n_vertices - target) < abs(best.n_vertices - target):
-            best = mesh
+            best, best_stride = mesh, stride
         if abs(mesh.n_vertices - target) <= opts.node_tolerance * target:
             break
         new = max(1.0, stride * math.sqrt(mesh.n_vertices / target))
@@ -298,4 +324,52 @@ def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions
             f"(need {opts.min_vertices}; {n_valid} masked pixels with depth)"
         )
         raise FrameSkipped(msg)
-    return best
+    return replace(best, occlusion_boundary=occlusion_edges(frame, mask, best, best_stride, opts))
+
+
+def occlusion_edges(
+    frame: RgbdFrame, mask: NDArray[np.bool_], mesh: Mesh, stride: float, opts: MeshOptions
+) -> NDArray[np.bool_]:
+    """(n,) bool: the boundary vertices of ``mesh`` that lie on an occlusion edge.
+
+    A boundary vertex is on an occlusion edge when a pixel outside ``mask`` within
+    ``occluder_reach`` grid steps of its own pixel has valid depth nearer than the vertex by
+    more than the margin (something in front of the object hides its continuation), or, with
+    ``border_occludes``, when that neighbourhood reaches the image border. Pixels without
+    depth say nothing either way.
+
+    Parameters
+    ----------
+    frame : RgbdFrame the mesh was made from (depth, intrinsics).
+    mask : (H, W) bool, the object's pixels.
+    mesh : the frame's mesh, metres, camera optical frame.
+    stride : float, pixels, the grid step the mesh was sampled with.
+    opts : MeshOptions.
+    """
+    out = np.zeros(mesh.n_vertices, dtype=bool)
+    bnd = np.flatnonzero(mesh.boundary_vertices)
+    if len(bnd) == 0 or (opts.occluder_margin <= 0 and not opts.border_occludes):
+        return out
+    k = frame.intrinsics
+    v = mesh.vertices[bnd]
+    z = v[:, 2]
+    cols = np.rint(k.fx * v[:, 0] / z + k.cx).astype(np.int64)
+    rows = np.rint(k.fy * v[:, 1] / z + k.cy).astype(np.int64)
+    h, w = frame.depth.shape
+    reach = max(2, math.ceil(opts.occluder_reach * stride))
+    if opts.border_occludes:
+        at_border = (rows < reach) | (cols < reach) | (rows >= h - reach) | (cols >= w - reach)
+        out[bnd[at_border]] = True
+    if opts.occluder_margin > 0:
+        # A 9 × 9 sample of the window is enough: an occluder thinner than a quarter of the
+        # reach (a few pixels) does not hide enough of the object to matter.
+        off = np.unique(np.rint(np.linspace(-reach, reach, 9)).astype(np.int64))
+        rr = np.clip(rows[:, None, None] + off[None, :, None], 0, h - 1).reshape(len(bnd), -1, 1)
+        cc = np.clip(cols[:, None, None] + off[None, None, :], 0, w - 1).reshape(len(bnd), 1, -1)
+        rr, cc = np.broadcast_arrays(rr, cc)
+        d = frame.depth[rr, cc].reshape(len(bnd), -1)
+        other = ~mask[rr, cc].reshape(len(bnd), -1) & np.isfinite(d)
+        nearest = np.where(other, d, np.inf).min(axis=1)
+        margin = np.maximum(opts.occluder_margin, opts.occluder_rel * z)
+        out[bnd[nearest < z - margin]] = True
+    return out

@@ -31,6 +31,7 @@ import ast
 import json
 import sys
 import tempfile
+from dataclasses import asdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -55,7 +56,8 @@ def prepare(scenario: str, seed: int, base: Path, frames: int, size: tuple[int, 
     if not (data / "groundtruth.npz").is_file():
         write_simulation(data, load_scenario(SCENARIO_DIR / f"{scenario}.yaml"),
                          d415_camera(*size), RenderOptions(), seed=seed, frames=frames)  # fmt: skip
-    if not (data / "ingest" / "frames.csv").is_file():
+    meta = data / "ingest" / "ingest.json"
+    if not meta.is_file() or json.loads(meta.read_text()).get("meshing") != asdict(MeshOptions()):
         seg = SegmentOptions(color_lab=rgb_to_lab(RenderOptions().object_rgb))
         with open_recording(data / "recording.mcap") as rec:
             ingest_recording(rec, data / "ingest", seg, MeshOptions(), overwrite=True)

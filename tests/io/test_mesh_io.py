@@ -3,6 +3,7 @@ import pytest
 
 from tcmap_cli.errors import MeshError
 from tcmap_cli.io import load_mesh, save_mesh
+from tcmap_cli.mesh import Mesh
 
 
 @pytest.mark.parametrize("suffix", [".ply", ".obj", ".off", ".stl"])
@@ -57,3 +58,18 @@ def test_points_only_file(tmp_path):
     )
     with pytest.raises(MeshError, match=r"pts\.ply: not a triangle mesh: no faces"):
         load_mesh(p)
+
+
+def test_ply_keeps_the_occlusion_flags(tmp_path):
+    v = np.array([[0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]], dtype=float)
+    f = np.array([[0, 1, 2], [1, 3, 2]])
+    flags = np.array([True, False, False, True])
+    mesh = Mesh(v, f, flags)
+    save_mesh(tmp_path / "m.ply", mesh, vertex_colors=np.full((4, 3), 7, dtype=np.uint8))
+    np.testing.assert_array_equal(load_mesh(tmp_path / "m.ply").occlusion_boundary, flags)
+    save_mesh(tmp_path / "plain.ply", Mesh(v, f))
+    assert load_mesh(tmp_path / "plain.ply").occlusion_boundary is None
+    save_mesh(tmp_path / "m.obj", mesh)  # formats without vertex properties drop it
+    assert load_mesh(tmp_path / "m.obj").occlusion_boundary is None
+    with pytest.raises(MeshError, match="occlusion_boundary"):
+        Mesh(v, f, flags[:3])

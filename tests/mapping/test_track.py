@@ -70,3 +70,18 @@ def test_hidden_rows_do_not_steer_the_field():
     w = np.where(v[:, 0] > 0.05, 0.0, 1.0)
     fitted = low_pass(phi, w, values)
     np.testing.assert_allclose(fitted[w > 0], values[w > 0], atol=1e-9)
+
+
+def test_matches_on_an_occlusion_edge_hide_their_points(occluded_step):
+    """With the new edge flagged as an occlusion edge, points matched onto it are hidden."""
+    prev, basis, cur, pim, moved, truth_hidden = occluded_step
+    edge = cur.boundary_vertices & (cur.vertices[:, 0] > cur.vertices[:, 0].max() - 1e-6)
+    flagged = Mesh(cur.vertices, cur.faces, edge)
+    step = (prev, basis, flagged, pim, moved, truth_hidden)
+    plain = _carry(step)
+    hide = _carry(step, occlusion_hide=0.0)
+    on_edge = flagged.occlusion_boundary[pim]
+    assert (~hide.visible)[on_edge].all()
+    # points whose material is in view and away from the edge are untouched
+    np.testing.assert_array_equal(hide.visible[~on_edge & ~truth_hidden],
+                                  plain.visible[~on_edge & ~truth_hidden])  # fmt: skip

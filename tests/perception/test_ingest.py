@@ -47,6 +47,7 @@ def test_ingest_writes_meshes_csv_and_metadata(bag, tmp_path):
         assert int(row["mask_pixels"]) == int(want.mask.sum())
         assert float(row["stamp"]) == pytest.approx(frame.stamp)
         np.testing.assert_allclose(mesh.vertices, want.mesh.vertices, atol=1e-6)
+        np.testing.assert_array_equal(mesh.occlusion_boundary, want.mesh.occlusion_boundary)
         assert (out / f"mask_{int(row['k']):06d}.png").is_file()
     meta = json.loads((out / "ingest.json").read_text())
     assert meta["meshed"] == 3 and meta["pairing"]["pairs"] == 3

@@ -134,3 +134,63 @@ def test_cotangent_spectrum_matches_a_fine_mesh():
     assert abs(coarse[0]) < 1e-6 and (coarse[1:] > 0).all()
     np.testing.assert_allclose(coarse[1:6], fine[1:6], rtol=0.03)
     np.testing.assert_allclose(coarse[1:], fine[1:], rtol=0.06)
+
+
+def _occluded_frame(bar_cols=(300, 340), object_cols=(200, 450)):
+    """A flat object at 0.8 m (cols 200–449, rows 150–329) over a 1.2 m background, with a
+    nearer bar (0.6 m, not the object's colour) across it, and the object reaching the
+    image's bottom border in cols 420–449."""
+    from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
+
+    h, w = 480, 640
+    depth = np.full((h, w), 1.2, dtype=np.float32)
+    mask = np.zeros((h, w), dtype=bool)
+    mask[150:330, object_cols[0] : object_cols[1]] = True
+    mask[330:, 420:450] = True  # a strip running out of the image at the bottom
+    depth[mask] = 0.8
+    bar = np.zeros((h, w), dtype=bool)
+    bar[100:300, bar_cols[0] : bar_cols[1]] = True
+    depth[bar] = 0.6
+    mask &= ~bar
+    color = np.zeros((h, w, 3), dtype=np.uint8)
+    color[mask] = (235, 80, 20)
+    k = CameraIntrinsics(600.0, 600.0, w / 2, h / 2, w, h)
+    return RgbdFrame(0, 0.0, color, depth, k, "cam"), mask
+
+
+def test_occlusion_edges_are_told_from_the_objects_own_edges():
+    frame, mask = _occluded_frame()
+    mesh = mesh_from_depth(frame, mask, MeshOptions(nodes=600))
+    occ = mesh.occlusion_boundary
+    assert occ is not None and occ.shape == (mesh.n_vertices,)
+    b = mesh.boundary_vertices
+    assert not (occ & ~b).any()  # only boundary vertices are ever flagged
+    k = frame.intrinsics
+    v = mesh.vertices
+    u = k.fx * v[:, 0] / v[:, 2] + k.cx
+    row = k.fy * v[:, 1] / v[:, 2] + k.cy
+    beside_bar = b & (row < 300) & (np.abs(u - 300) < 12) | b & (row < 300) & (np.abs(u - 340) < 12)
+    beside_bar |= b & (row > 290) & (row < 312) & (u > 295) & (u < 345)
+    at_border = b & (row > 470)
+    own = b & ~beside_bar & ~at_border
+    assert occ[beside_bar].mean() > 0.9
+    assert occ[at_border].all()
+    assert not occ[own & (row < 460)].any()  # silhouette against the farther background
+    no_border = mesh_from_depth(frame, mask, MeshOptions(nodes=600, border_occludes=False))
+    assert not no_border.occlusion_boundary[no_border.vertices[:, 1] / no_border.vertices[:, 2]
+                                            * k.fy + k.cy > 470].any()  # fmt: skip
+    off = mesh_from_depth(frame, mask, MeshOptions(nodes=600, occluder_margin=0.0,
+                                                    border_occludes=False))  # fmt: skip
+    assert not off.occlusion_boundary.any()
+
+
+def test_occlusion_flag_survives_submesh_and_transform():
+    frame, mask = _occluded_frame()
+    mesh = mesh_from_depth(frame, mask, MeshOptions(nodes=300))
+    keep = np.ones(mesh.n_faces, dtype=bool)
+    keep[: mesh.n_faces // 3] = False
+    sub = mesh.submesh(keep)
+    used = np.unique(mesh.faces[keep])
+    np.testing.assert_array_equal(sub.occlusion_boundary, mesh.occlusion_boundary[used])
+    moved = mesh.transformed(np.eye(3), [0.1, 0, 0])
+    np.testing.assert_array_equal(moved.occlusion_boundary, mesh.occlusion_boundary)

@@ -54,6 +54,14 @@ class MapperOptions:
         occlusion edge by more than this many median edge lengths, is hidden (its material
         went behind the occluder) instead of being placed on the edge. < 0 = never (only the
         general ``hidden_edge`` test applies).
+    strain_weight : β of the occlusion-aware displacement fit, used in frames whose retrieved
+        mesh has an occlusion edge (0 = the plain low-pass fit in every frame). There a match
+        only says where the surface is (its normal component) except at the object's own
+        edges, which also pin the motion across the edge; the tangential motion is carried
+        from them by a linearised edge-length (strain) penalty of weight β on the tracked
+        points' first-frame edges (see :func:`tcmap_cli.mapping.track.aperture_fit`).
+    strain_tangential : τ, the weight (relative to the normal part) of the tangential part
+        of an interior match, and of the along-edge part of an own-edge match, in that fit.
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
@@ -114,6 +122,8 @@ class MapperOptions:
     hidden_far: float = 2.0
     occlusion_weight: float = 0.0
     occlusion_hide: float = -1.0
+    strain_weight: float = 100.0
+    strain_tangential: float = 0.0
     hidden_map_weight: float = 1.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"

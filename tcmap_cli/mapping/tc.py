@@ -114,6 +114,9 @@ class FrameResult:
     visible : (M,) bool, False for tracked points whose material is not on the retrieved
         surface (carried by the smooth displacement field, see :mod:`tcmap_cli.mapping.track`);
         None = all visible.
+    tracked_edges : (E, 2) int64, pairs of tracked points joined by an edge of the first
+        frame's mesh (the tracked points' own connectivity; None = unknown).
+    tracked_boundary : (M,) bool, tracked points on that mesh's boundary.
     """
 
     k: int
@@ -133,6 +136,8 @@ class FrameResult:
     retrieved_basis: SpectralBasis = field(repr=False)
     rho: float = 1.0
     visible: NDArray[np.bool_] | None = field(default=None, repr=False)
+    tracked_edges: NDArray[np.int64] | None = field(default=None, repr=False)
+    tracked_boundary: NDArray[np.bool_] | None = field(default=None, repr=False)
 
     @property
     def visible_mask(self) -> NDArray[np.bool_]:
@@ -336,6 +341,8 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
         retrieved=mesh,
         retrieved_basis=basis,
         rho=rho,
+        tracked_edges=mesh.edges,
+        tracked_boundary=mesh.boundary_vertices,
     )
 
 
@@ -438,6 +445,10 @@ def map_next_frame(
             hidden_far=opts.hidden_far,
             occlusion_weight=opts.occlusion_weight,
             occlusion_hide=opts.occlusion_hide,
+            strain_weight=opts.strain_weight,
+            strain_tangential=opts.strain_tangential,
+            edges=prev.tracked_edges,
+            own_boundary=prev.tracked_boundary,
             tree=tree_ret,
         )
         x, phi, visible = carried.points, carried.basis, carried.visible
@@ -492,6 +503,8 @@ def map_next_frame(
         retrieved_basis=basis_ret,
         rho=rho,
         visible=visible,
+        tracked_edges=prev.tracked_edges,
+        tracked_boundary=prev.tracked_boundary,
     )
 
 

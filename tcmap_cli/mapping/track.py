@@ -19,6 +19,15 @@ boundary. Every point moves by that smooth field; then
   its basis row is extended smoothly from the visible rows (the linear map between the previous
   and the new basis, fitted on the visible points, applied to its previous row).
 
+Where the retrieved mesh has an occlusion edge (``Mesh.occlusion_boundary``: the object goes
+on behind something nearer, or out of the view), the matches are not trusted as they are: a
+spectral or nearest-point match on a smooth surface fixes where the surface is, not where
+along it the material went, and near an occlusion edge the match follows the edge (a sheet
+sliding under a plate is matched as a shrinking sheet, each edge onto an edge). There the
+field is fitted by :func:`aperture_fit`: interior matches count along the surface normal only,
+matches of the object's own edges also across the edge, and the tangential motion is carried
+in from them by keeping the tracked points' edge lengths (a linearised strain penalty).
+
 Hidden points keep their rows everywhere downstream (see ``docs/mapper.md``): X(k), Π(k) and
 e(k) always have M rows, each about the same material point, and ``visible`` says which rows
 are measured and which are carried.
@@ -89,6 +98,118 @@ def _extend_rows(
     return phi_prev[rows] @ t
 
 
+def _vertex_normals(mesh: Mesh) -> NDArray[np.float64]:
+    """(n, 3) unit area-weighted vertex normals."""
+    fn = mesh.face_normals_scaled
+    n = np.column_stack(
+        [np.bincount(mesh.faces.ravel(), np.repeat(fn[:, d], 3), mesh.n_vertices) for d in range(3)]
+    )
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+
+
+def _edge_directions(mesh: Mesh) -> NDArray[np.float64]:
+    """(n, 3, 3): mean of t tᵀ over the unit boundary edges t at each vertex (0 inside)."""
+    f = mesh.faces
+    n = mesh.n_vertices
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e.sort(axis=1)
+    key, cnt = np.unique(e[:, 0] * np.int64(n) + e[:, 1], return_counts=True)
+    be = np.column_stack([key // n, key % n])[cnt == 1]
+    t = mesh.vertices[be[:, 1]] - mesh.vertices[be[:, 0]]
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-30)
+    tt = (t[:, :, None] * t[:, None, :]).reshape(-1, 9)
+    ends = be.ravel()
+    out = np.column_stack([np.bincount(ends, np.repeat(tt[:, c], 2), n) for c in range(9)])
+    count = np.bincount(ends, minlength=n)
+    return (out / np.maximum(count, 1)[:, None]).reshape(n, 3, 3)
+
+
+def aperture_fit(
+    phi: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    values: NDArray[np.float64],
+    metric: NDArray[np.float64],
+    points: NDArray[np.float64],
+    edges: NDArray[np.int64],
+    strain_weight: float,
+) -> NDArray[np.float64]:
+    """Displacement field in span{1, phi} from matches trusted along some directions only.
+
+    Minimises Σ_m w_m (d_m − v_m)ᵀ G_m (d_m − v_m) + β' Σ_(i,j) (êᵢⱼ · (d_j − d_i))², with
+    d = [1, phi] c, over c ((S+1) × 3), where êᵢⱼ is the unit edge (i, j) at ``points`` and
+    β' = β Σw / (number of edges), so that β weighs the strain against the data per point.
+    A field that keeps every edge length (a translation, a small rotation, bending of a
+    sheet) costs nothing in the second term; the directions G_m leaves free are filled in by
+    it from the points whose G_m pins them.
+
+    Parameters
+    ----------
+    phi : (M, S) float64, the tracked basis.
+    weights : (M,) float64, w_m (m²; 0 = no data).
+    values : (M, 3) float64, m, the matched displacements v_m.
+    metric : (M, 3, 3) float64, G_m, symmetric positive semi-definite.
+    points : (M, 3) float64, m, the tracked points X(k−1).
+    edges : (E, 2) int64, pairs of tracked points that keep their distance.
+    strain_weight : β.
+
+    Returns
+    -------
+    (M, 3) float64, m: the fitted displacement of every tracked point.
+    """
+    b = np.concatenate([np.ones((len(phi), 1)), phi], axis=1)
+    size = b.shape[1]
+    edge = points[edges[:, 1]] - points[edges[:, 0]]
+    edge /= np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-30)
+    db = b[edges[:, 1]] - b[edges[:, 0]]  # (E, S + 1)
+    beta = strain_weight * float(weights.sum()) / max(len(edges), 1)
+    wg = weights[:, None, None] * metric
+    gram = np.empty((3, size, 3, size))
+    rhs = np.empty((3, size))
+    for d in range(3):
+        rhs[d] = b.T @ np.einsum("me,me->m", wg[:, d, :], values)
+        for e in range(d, 3):
+            block = b.T @ (wg[:, d, e, None] * b)
+            block += beta * (db.T @ ((edge[:, d] * edge[:, e])[:, None] * db))
+            gram[d, :, e, :] = block
+            gram[e, :, d, :] = block.T
+    full = gram.reshape(3 * size, 3 * size)
+    full += 1e-9 * np.trace(full) / len(full) * np.eye(len(full))
+    coef = np.linalg.solve(full, rhs.reshape(-1)).reshape(3, size)
+    return b @ coef.T
+
+
+def _occluded_fit(
+    x_prev: NDArray[np.float64],
+    basis: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    mesh: Mesh,
+    pim: NDArray[np.int64],
+    own_prev: NDArray[np.bool_],
+    edges: NDArray[np.int64],
+    strain_weight: float,
+    tangential: float,
+) -> NDArray[np.float64]:
+    """The displacement field of a frame with occlusion edges (see the module docstring).
+
+    Trust per match: none on an occlusion edge; on an own edge of the retrieved mesh, for a
+    point that was on the tracked points' own boundary, everything but the along-edge part
+    (τ of it); elsewhere the normal part (and τ of the tangential part).
+    """
+    occ = mesh.occlusion_mask[pim]
+    own = mesh.boundary_vertices[pim] & ~occ & own_prev
+    n = _vertex_normals(mesh)[pim]
+    nn = n[:, :, None] * n[:, None, :]
+    eye = np.eye(3)
+    metric = np.where(
+        own[:, None, None],
+        eye - (1.0 - tangential) * _edge_directions(mesh)[pim],
+        nn + tangential * (eye - nn),
+    )
+    w = weights * ~occ
+    values = mesh.vertices[pim] - x_prev
+    return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight)
+
+
 def carry_points(
     x_prev: NDArray[np.float64],
     basis_prev: NDArray[np.float64],
@@ -105,6 +226,10 @@ def carry_points(
     hidden_far: float,
     occlusion_weight: float = 0.0,
     occlusion_hide: float = -1.0,
+    strain_weight: float = 0.0,
+    strain_tangential: float = 0.0,
+    edges: NDArray[np.int64] | None = None,
+    own_boundary: NDArray[np.bool_] | None = None,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
@@ -128,6 +253,10 @@ def carry_points(
         (``mesh.occlusion_boundary``).
     occlusion_hide : points matched to an occlusion-edge vertex, or carried beyond an
         occlusion edge by more than this many median edges, are hidden (< 0: not).
+    strain_weight, strain_tangential : β and τ of :func:`aperture_fit`, used when ``mesh``
+        has an occlusion edge and ``edges`` are given (β = 0: never).
+    edges : (E, 2) int64, the tracked points' edges (their first frame's mesh).
+    own_boundary : (M,) bool, tracked points on that mesh's boundary (None = all may be).
     tree : ``cKDTree(mesh.vertices)``, if already built.
     """
     x_ret = mesh.vertices
@@ -139,7 +268,12 @@ def carry_points(
         w = np.where(occ[pim], areas_prev * visible_prev * occlusion_weight, w)
     if not np.any(w > 0):  # nothing reliable: fall back to every match
         w = areas_prev
-    disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
+    if strain_weight > 0 and edges is not None and occ.any():
+        own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
+        disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], areas_prev * visible_prev,
+                             mesh, pim, own_prev, edges, strain_weight, strain_tangential)  # fmt: skip
+    else:
+        disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
     moved = x_prev + disp
     surf = project_to_surface(mesh, moved, tree=tree)
     hidden = np.zeros(len(moved), dtype=bool)

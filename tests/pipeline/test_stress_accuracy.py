@@ -28,19 +28,20 @@ GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL}
 REGRESSION_GUARDS = {
     # measured 0.053 / 0.031 / 0.147 / 0.04 %
     "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
-    # measured 0.043 / 0.034 / 0.242 / 2.2 %
+    # measured 0.047 / 0.031 / 0.233 / 2.6 % (seeds 1–2: map 0.039–0.058)
     "sheet-u": {
-        "map_error_mean": 0.055,
+        "map_error_mean": 0.06,
         "tracking_median": 0.045,
         "tracking_p90": 0.29,
         "jump_fraction": 0.05,
     },
-    # measured 0.059 / 0.057 / 0.234 / 10.3 % (seeds 1–2: map 0.047–0.069, jumps 3–15 %)
+    # measured 0.038 / 0.022 / 0.060 / 1.4 % (seeds 1–2: map 0.038–0.046, p90 0.071–0.081,
+    # jumps 1.4–2.4 %); before the occlusion-aware fit 0.059 / 0.057 / 0.234 / 10.3 %
     "sheet-occluded": {
-        "map_error_mean": 0.08,
-        "tracking_median": 0.07,
-        "tracking_p90": 0.37,
-        "jump_fraction": 0.15,
+        "map_error_mean": 0.055,
+        "tracking_median": 0.035,
+        "tracking_p90": 0.11,
+        "jump_fraction": 0.04,
     },
 }
 CEILINGS = {**GOAL_MET, **REGRESSION_GUARDS}

@@ -124,7 +124,12 @@ _MCAP_ERRORS: tuple[type[Exception], ...] = (struct.error, ValueError, EOFError,
 def _mcap_errors() -> tuple[type[Exception], ...]:
     from mcap.exceptions import McapError
 
-    return (McapError, *_MCAP_ERRORS)
+    errors: tuple[type[Exception], ...] = (McapError, *_MCAP_ERRORS)
+    try:  # a damaged zstd chunk (mcap's default compression)
+        from zstandard import ZstdError
+    except ImportError:  # pragma: no cover - mcap depends on it
+        return errors
+    return (*errors, ZstdError)
 
 
 class McapSource:

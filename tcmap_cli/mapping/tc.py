@@ -40,6 +40,7 @@ __all__ = [
     "FrameResult",
     "TargetModel",
     "TimeConsistentMapper",
+    "frame_basis",
     "map_first_frame",
     "map_next_frame",
     "ntc_map",
@@ -244,8 +245,53 @@ def _solve_basis(
         raise MappingError(msg) from err
 
 
-def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> FrameResult:
+def frame_basis(
+    mesh: Mesh, opts: MapperOptions, prev: tuple[Mesh, SpectralBasis] | None = None
+) -> SpectralBasis:
+    """The retrieved mesh's own eigenbasis Φ_ret (n, I_max), solved as the mapper solves it.
+
+    ``prev`` is the previous mapped frame's retrieved mesh and basis (None for the first frame):
+    the solve is warm-started from it. It depends on nothing else the mapper computes, so a
+    producer may solve it ahead and hand it to :meth:`TimeConsistentMapper.step`.
+
+    Raises
+    ------
+    MappingError
+        If the mesh is too small or not connected, or the eigensolver fails.
+    """
+    _check_frame(mesh, opts)
+    warm = None
+    if prev is not None and opts.eig_warm_start:
+        # Transfer by barycentric interpolation on the previous surface: a smooth start, so
+        # that 2–3 shift-invert iterations converge (a nearest-vertex transfer needs 5–6).
+        on_prev = project_to_surface(prev[0], mesh.vertices, n_vertices=1)
+        warm = on_prev.interpolate(prev[1].subspace)
+    return _solve_basis(mesh, opts.i_max, warm, opts.eig_tol)
+
+
+def _basis_of(
+    mesh: Mesh,
+    opts: MapperOptions,
+    prev: tuple[Mesh, SpectralBasis] | None,
+    given: tuple[SpectralBasis, float] | None,
+) -> tuple[SpectralBasis, float]:
+    """The frame's basis and its ms: the one given (solved ahead, with its time), else solved."""
+    if given is not None:
+        _check_frame(mesh, opts)
+        return given
+    t0 = time.perf_counter()
+    return frame_basis(mesh, opts, prev), _ms(t0)
+
+
+def map_first_frame(
+    mesh: Mesh,
+    target: TargetModel,
+    opts: MapperOptions,
+    basis_ahead: tuple[SpectralBasis, float] | None = None,
+) -> FrameResult:
     """Frame k = 1 (III-A): X(1) = retrieved points, ICP + nearest neighbour, eq. (10), ZoomOut.
+
+    ``basis_ahead`` is ``frame_basis(mesh, opts)`` and its ms, if already solved.
 
     Raises
     ------
@@ -253,10 +299,7 @@ def map_first_frame(mesh: Mesh, target: TargetModel, opts: MapperOptions) -> Fra
         If the mesh is too small or not connected (the caller may skip the frame).
     """
     t_all = time.perf_counter()
-    _check_frame(mesh, opts)
-    t0 = time.perf_counter()
-    basis = _solve_basis(mesh, opts.i_max, None)
-    t_basis = _ms(t0)
+    basis, t_basis = _basis_of(mesh, opts, None, basis_ahead)
 
     t0 = time.perf_counter()
     x = mesh.vertices
@@ -350,11 +393,17 @@ def _align(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
 
 
 def map_next_frame(
-    prev: FrameResult, mesh: Mesh, target: TargetModel, opts: MapperOptions
+    prev: FrameResult,
+    mesh: Mesh,
+    target: TargetModel,
+    opts: MapperOptions,
+    basis_ahead: tuple[SpectralBasis, float] | None = None,
 ) -> FrameResult:
     """Frame k > 1: basis tracking (III-B), warm start (III-C), refinement with slant (III-D).
 
     ``prev`` is not modified; on an error the caller keeps ``prev`` as the state.
+    ``basis_ahead`` is ``frame_basis(mesh, opts, (prev.retrieved, prev.retrieved_basis))`` and
+    its ms, if already solved.
 
     Raises
     ------
@@ -362,21 +411,13 @@ def map_next_frame(
         If the mesh is too small or not connected (the caller may skip the frame).
     """
     t_all = time.perf_counter()
-    _check_frame(mesh, opts)
     i_max, i_up = opts.i_max, opts.map_start
     x_ret = mesh.vertices
 
     # --- basis of the retrieved mesh, warm-started from the previous retrieved subspace.
-    t0 = time.perf_counter()
-    warm = None
-    if opts.eig_warm_start:
-        # Transfer by barycentric interpolation on the previous surface: a smooth start, so
-        # that 2–3 shift-invert iterations converge (a nearest-vertex transfer needs 5–6).
-        on_prev = project_to_surface(prev.retrieved, x_ret, n_vertices=1)
-        warm = on_prev.interpolate(prev.retrieved_basis.subspace)
-    basis_ret = _solve_basis(mesh, i_max, warm, opts.eig_tol)
+    prev_ret = (prev.retrieved, prev.retrieved_basis)
+    basis_ret, t_basis = _basis_of(mesh, opts, prev_ret, basis_ahead)
     phi_ret = basis_ret.evecs
-    t_basis = _ms(t0)
 
     # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
     t0 = time.perf_counter()
@@ -528,12 +569,18 @@ class TimeConsistentMapper:
         self.last: FrameResult | None = None
         load_compiled()  # once per process, before the first frame rather than in the second
 
-    def step(self, mesh: Mesh) -> FrameResult:
-        """Map one frame's retrieved mesh; returns (and keeps) its result."""
+    def step(
+        self, mesh: Mesh, basis_ahead: tuple[SpectralBasis, float] | None = None
+    ) -> FrameResult:
+        """Map one frame's retrieved mesh; returns (and keeps) its result.
+
+        ``basis_ahead``: the mesh's basis and its ms if already solved, as :func:`frame_basis`
+        does from the last result's retrieved mesh and basis (or from none on the first frame).
+        """
         if self.last is None:
-            res = map_first_frame(mesh, self.target, self.options)
+            res = map_first_frame(mesh, self.target, self.options, basis_ahead)
         else:
-            res = map_next_frame(self.last, mesh, self.target, self.options)
+            res = map_next_frame(self.last, mesh, self.target, self.options, basis_ahead)
         self.last = res
         return res
 

@@ -252,13 +252,16 @@ def map_recording(
     progress: Progress | None = None,
     command: str = "",
     prefetch: int = RunOptions.prefetch,
+    producer: str = RunOptions.producer,
+    basis_ahead: bool = RunOptions.basis_ahead,
     extra_inputs: dict[str, Any] | None = None,
     on_frame: Callable[[FrameRow], None] | None = None,
 ) -> tuple[Path, RunResult]:
     """``tcmap map``: map a recording, write the export contract into ``out``.
 
     ``method`` "both" maps TC and NTC in one pass into ``out/tc`` and ``out/ntc``.
-    ``prefetch`` frames are perceived ahead of the mapper in a producer thread (0 = none).
+    ``prefetch`` frames are perceived ahead of the mapper by a ``producer`` ("process" or
+    "thread"; 0 = none); a producer process also solves their bases with ``basis_ahead``.
     ``extra_inputs`` are added to summary.json's ``inputs``; ``on_frame`` is called after each
     recording frame (after ``progress``; raising KeyboardInterrupt there stops the run cleanly).
 
@@ -301,6 +304,8 @@ def map_recording(
             run_options=RunOptions(
                 inputs={"command": command, "recording": str(rec), **(extra_inputs or {})},
                 prefetch=prefetch,
+                producer=producer,
+                basis_ahead=basis_ahead,
             ),
             groundtruth=gt,
             on_frame=_fan_out(callbacks) if callbacks else None,

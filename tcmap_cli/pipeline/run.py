@@ -16,7 +16,7 @@ import contextlib
 import logging
 import platform
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Generator, Iterable
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -45,6 +45,7 @@ from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import rate_stats
 from tcmap_cli.pipeline.prefetch import prefetch
+from tcmap_cli.pipeline.producer import bases_ahead, can_fork, process_prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
 from tcmap_cli.pipeline.target import TargetChoice, target_mapper
 from tcmap_cli.render.colors import target_palette
@@ -82,12 +83,17 @@ class RunOptions:
     ----------
     flush_every_s : rewrite maps.npz/frames.csv at least this often (s) while running.
     inputs : extra JSON-able facts for summary.json's ``inputs`` (command line, paths).
-    prefetch : frames read, segmented and meshed ahead of the mapper in a producer thread
-        (0 = all on one thread); the outputs are the same either way.
+    prefetch : frames read, segmented and meshed ahead of the mapper by a producer (0 = all
+        in the mapper's thread); the outputs are the same either way.
+    producer : "process" (a forked child process, so the mapper's core is free of the
+        producer's interpreter work; where no process can be forked, a thread) or "thread".
+    basis_ahead : with a producer process, it also solves each frame's eigenbasis.
     """
 
     flush_every_s: float = 2.0
     prefetch: int = 2
+    producer: str = "process"
+    basis_ahead: bool = True
     inputs: dict[str, Any] = field(default_factory=dict)
 
 
@@ -215,7 +221,7 @@ def _hidden_fraction(sink: _MethodSink) -> float:
 def _summary(
     name: str,
     sink: _MethodSink,
-    source: FrameSource,
+    source_desc: dict[str, Any],
     target: TargetChoice,
     opts: MapperOptions,
     run_opts: RunOptions,
@@ -223,6 +229,7 @@ def _summary(
     status: str,
     wall_s: float,
     done_s: list[float],
+    producer: str,
 ) -> dict[str, Any]:
     exp = sink.export
     n_mapped = exp.n_mapped
@@ -231,13 +238,13 @@ def _summary(
         "status": status,
         "inputs": {
             **run_opts.inputs,
-            "source": source.describe(),
+            "source": source_desc,
             "target": target.describe(),
             "groundtruth": str(gt.path) if gt is not None else None,
         },
         "options": {"mapper": asdict(opts)},
         "versions": _versions(),
-        "streams": source.describe().get("streams"),
+        "streams": source_desc.get("streams"),
         "frames": {
             "total": exp.n_rows,
             "mapped": n_mapped,
@@ -253,7 +260,7 @@ def _summary(
             "flush_s": exp.flush_s,
             "flushes": exp.n_flushes,
             "frames_per_s": exp.n_rows / wall_s if wall_s > 0 else None,
-            "throughput": _throughput(done_s, run_opts.prefetch),
+            "throughput": _throughput(done_s, run_opts.prefetch, producer),
         },
         "outputs": {
             "maps": str(sink.export.maps_path),
@@ -277,7 +284,7 @@ def _summary(
     return summary
 
 
-def _throughput(done_s: list[float], depth: int) -> dict[str, Any]:
+def _throughput(done_s: list[float], depth: int, producer: str) -> dict[str, Any]:
     """Wall-clock rate of the frames after the first (its target basis and ICP are one-off).
 
     With the producer thread the per-stage times overlap, so their sum per frame is no longer
@@ -288,7 +295,50 @@ def _throughput(done_s: list[float], depth: int) -> dict[str, Any]:
         "frames_per_s": (len(done_s) - 1) / span if span > 0 else None,
         "frames": len(done_s),
         "prefetch": depth,
+        "producer": producer,
     }
+
+
+class _BasisChain:
+    """Whether a basis the producer solved ahead is the one the mapper would solve itself.
+
+    The producer warm-starts each frame's basis from the previous frame it solved one for; the
+    mapper from its previous *mapped* frame. They agree as long as every frame with a basis was
+    mapped (the mapper's later stages do not fail on a valid mesh); after a frame mapped
+    without the producer's basis, the two chains differ and the mapper solves on its own.
+    """
+
+    def __init__(self) -> None:
+        self.last_k: int | None = None
+        self.in_step = True
+        self._used = False
+
+    def usable(self, src: SourceFrame, mapper: TimeConsistentMapper) -> tuple[Any, float] | None:
+        fb = src.basis
+        ok = fb is not None and self.in_step and fb.after_k == self.last_k
+        if mapper.last is None:
+            ok = ok and fb is not None and fb.after_k is None
+        self._used = ok
+        return (fb.basis, fb.ms) if ok and fb is not None else None
+
+    def mapped(self, src: SourceFrame) -> None:
+        self.in_step = self.in_step and self._used
+        self.last_k = src.k
+
+
+def _frames(
+    source: FrameSource, opts: MapperOptions, run_opts: RunOptions, desc: list[dict[str, Any]]
+) -> tuple[Generator[SourceFrame, None, None], str]:
+    """The source's frames through the producer, and which producer it is."""
+    depth = run_opts.prefetch
+    if depth >= 1 and run_opts.producer == "process" and can_fork():
+        items = source.frames()
+        if run_opts.basis_ahead:
+            items = bases_ahead(items, opts)
+        gen = process_prefetch(items, depth, "tcmap-producer", source.describe, desc.append)
+        return gen, "process"
+    gen = prefetch(source.frames(), depth, "tcmap-perception")
+    return gen, "thread" if depth >= 1 else "none"
 
 
 def _loop(
@@ -300,6 +350,7 @@ def _loop(
     done_s: list[float],
 ) -> None:
     """Map each frame into every sink; ``done_s`` gets the time each frame was finished."""
+    chain = _BasisChain()
     for src in frames:
         if groundtruth is not None:  # fail early on the wrong ground truth (InputError)
             groundtruth.frame_of(np.array([src.stamp]))
@@ -310,7 +361,8 @@ def _loop(
                 row = sink.skipped(src, src.reason, times, 0)
         else:
             try:
-                res = mapper.step(src.mesh)
+                res = mapper.step(src.mesh, chain.usable(src, mapper))
+                chain.mapped(src)
             except (MappingError, SpectralError) as err:
                 log.info("frame %d skipped: %s", src.k, err)
                 for sink in sinks.values():
@@ -381,12 +433,14 @@ def run_map(
     }
     status = "failed"
     done_s: list[float] = []
+    desc: list[dict[str, Any]] = []  # the producer process's final source description
+    producer = "none"
     t_start = time.perf_counter()
     try:
         # Small per-frame linear algebra: BLAS threads only cost here. Perception of the next
-        # frames runs ahead in a producer thread (the limit is process-wide, so it too).
+        # frames runs ahead in a producer (a thread, or a process limited the same way).
         with single_thread_blas():
-            frames = prefetch(source.frames(), run_opts.prefetch, "tcmap-perception")
+            frames, producer = _frames(source, opts, run_opts, desc)
             try:
                 _loop(frames, mapper, sinks, on_frame, groundtruth, done_s)
             finally:
@@ -402,11 +456,12 @@ def run_map(
         wall = time.perf_counter() - t_start
         summaries: dict[str, dict[str, Any]] = {}
         with sigint_ignored():
+            source_desc = desc[0] if desc and desc[0] else source.describe()
             for name, sink in sinks.items():
                 sink.close()
                 try:
-                    summaries[name] = _summary(name, sink, source, target, opts, run_opts,
-                                               groundtruth, status, wall, done_s)  # fmt: skip
+                    summaries[name] = _summary(name, sink, source_desc, target, opts, run_opts,
+                                               groundtruth, status, wall, done_s, producer)  # fmt: skip
                 except Exception as err:  # never lose the outputs for a scoring failure
                     if status != "complete":
                         log.warning("summary of %s: %s", name, err)

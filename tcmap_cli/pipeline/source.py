@@ -20,8 +20,10 @@ from tcmap_cli.mesh import Mesh
 
 if TYPE_CHECKING:
     from tcmap_cli.perception import MeshOptions, SegmentOptions
+    from tcmap_cli.spectral import SpectralBasis
 
 __all__ = [
+    "FrameBasis",
     "FrameSource",
     "IngestFolderSource",
     "RecordingOptions",
@@ -30,6 +32,23 @@ __all__ = [
     "is_ingest_folder",
     "open_frame_source",
 ]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameBasis:
+    """A frame mesh's eigenbasis, solved by the producer ahead of the mapper.
+
+    Attributes
+    ----------
+    basis : ``frame_basis(mesh, options, prev)`` (:func:`tcmap_cli.mapping.frame_basis`).
+    after_k : the ``k`` of the frame whose mesh and basis it was warm-started from (None: solved
+        cold, as for the first mapped frame); valid only if that is the mapper's previous frame.
+    ms : wall time of the solve, ms.
+    """
+
+    basis: SpectralBasis
+    after_k: int | None
+    ms: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,6 +63,7 @@ class SourceFrame:
     reason : why there is no mesh ("" when there is one).
     timings_ms : stage -> ms ("read", "segment", "mesh").
     frame_id : the camera optical frame's name.
+    basis : the mesh's eigenbasis if a producer solved it ahead, else None.
     """
 
     k: int
@@ -52,6 +72,7 @@ class SourceFrame:
     reason: str = ""
     timings_ms: dict[str, float] = field(default_factory=dict)
     frame_id: str = ""
+    basis: FrameBasis | None = None
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,9 @@
 
 decode → segment → mesh → basis → TC map → export, per frame, as ``summary.json`` reports it
 (medians over frames, the first frame excluded from the rates), and the wall-clock throughput
-with the perception of the next frames in a producer thread (``prefetch 2``, the default)
-against all stages on one thread (``prefetch 0``), run alternately. Simulates sheet-bend and
+of the producers, run alternately: all stages on one thread (``none``), perception in a
+producer thread (``thread``), in a producer process (``process``), and in a process that also
+solves each frame's eigenbasis (``process+basis``, the default). Simulates sheet-bend and
 hat-lift at 640×480 (40 frames) into a temporary folder first.
 
 Run from the repository root:  OMP_NUM_THREADS=1 python tests/bench/bench_map.py [--keep DIR]
@@ -31,7 +32,15 @@ from tcmap_cli.sim import RenderOptions, d415_camera, load_scenario, write_simul
 STAGES = ("read", "segment", "mesh", "basis", "track", "map", "export", "total")
 
 
-def bench(scenario: str, base: Path, method: str, prefetch: int) -> dict:
+VARIANTS: dict[str, dict] = {
+    "none": {"prefetch": 0},
+    "thread": {"producer": "thread"},
+    "process": {"producer": "process", "basis_ahead": False},
+    "process+basis": {"producer": "process", "basis_ahead": True},
+}
+
+
+def bench(scenario: str, base: Path, method: str, variant: str) -> dict:
     data = base / scenario
     if not (data / "recording.mcap").is_file():
         write_simulation(data, load_scenario(scenario), d415_camera(640, 480), RenderOptions())
@@ -41,7 +50,7 @@ def bench(scenario: str, base: Path, method: str, prefetch: int) -> dict:
         out,
         method=method,
         overwrite=True,
-        prefetch=prefetch,
+        **VARIANTS[variant],
     )
     return res.summaries[method]
 
@@ -56,22 +65,23 @@ def main() -> None:
         base.mkdir(parents=True, exist_ok=True)
         for scenario in ("sheet-bend", "hat-lift"):
             for method in ("tc", "ntc"):
-                fps: dict[int, list[float]] = {0: [], 2: []}
+                fps: dict[str, list[float]] = {v: [] for v in VARIANTS}
                 for _ in range(args.repeat):
-                    for prefetch in (0, 2):
-                        s = bench(scenario, base, method, prefetch)
-                        fps[prefetch].append(s["timing"]["throughput"]["frames_per_s"])
+                    for variant in VARIANTS:
+                        s = bench(scenario, base, method, variant)
+                        fps[variant].append(s["timing"]["throughput"]["frames_per_s"])
                 _report(scenario, method, s, fps)
 
 
-def _report(scenario: str, method: str, s: dict, fps: dict[int, list[float]]) -> None:
+def _report(scenario: str, method: str, s: dict, fps: dict[str, list[float]]) -> None:
     t = s["timing"]
     st = t["stages"]
-    one, two = (float(sorted(v)[len(v) // 2]) for v in (fps[0], fps[2]))
+    med = {v: float(sorted(f)[len(f) // 2]) for v, f in fps.items()}
     print(
         f"{scenario:11s} {method:3s} 640x480, {s['frames']['mapped']} frames, "
-        f"M = {s['frames']['tracked_points']}: wall clock {two:.1f} frames/s with the "
-        f"producer thread, {one:.1f} without ({two / one:.2f}×); sum of stages median "
+        f"M = {s['frames']['tracked_points']}: wall clock frames/s "
+        + ", ".join(f"{v} {f:.1f}" for v, f in med.items())
+        + f"; last run (process+basis): sum of stages median "
         f"{t['end_to_end']['hz_median']:.1f} Hz, mapping {t['mapping']['hz_median']:.1f} Hz"
     )
     print("    median ms: " + ", ".join(f"{k} {st[k]['median_ms']:.2f}" for k in STAGES if k in st))

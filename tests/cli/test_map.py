@@ -205,20 +205,56 @@ def long_rec(sample, tmp_path_factory):
     return d / "long.mcap"
 
 
+def _session_members(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (field 6 of /proc/PID/stat), zombies excluded."""
+    out = []
+    for stat in os.listdir("/proc"):
+        if not stat.isdigit():
+            continue
+        try:
+            with open(f"/proc/{stat}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[3]) == sid:
+            out.append(int(stat))
+    return out
+
+
+def test_an_error_in_the_producer_is_one_line_and_keeps_the_frames_done(sample, tmp_path):
+    """A damaged chunk half-way through: read in the producer process, reported as usual."""
+    data = bytearray((sample / "recording.mcap").read_bytes())
+    mid = len(data) // 2
+    data[mid : mid + 2000] = bytes(2000)
+    rec = tmp_path / "damaged.mcap"
+    rec.write_bytes(bytes(data))
+    out = tmp_path / "out"
+    r = run("map", rec, "--target", sample / "target.ply", "-o", out, "-q")
+    assert r.exit_code == 2, r.output
+    assert r.stderr.splitlines()[-1].startswith(f"tcmap: error: {rec}: corrupt MCAP after ")
+    assert "Traceback" not in r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"].startswith("failed: ") and s["timing"]["throughput"]["producer"] == "process"
+    with np.load(out / "maps.npz") as z:
+        assert 0 < len(z["stamp"]) == s["frames"]["mapped"] < 40
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
 def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(repo_root), "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "tcmap_cli", "-vv", "map", long_rec, "-o", out],
-        stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+        stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path, start_new_session=True,
     )  # fmt: skip
     assert proc.stderr is not None
     for line in proc.stderr:
         if "frame 3 mapped" in line:
-            proc.send_signal(signal.SIGINT)
+            os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the producer process too
             break
     rest = proc.stderr.read()
     assert proc.wait(timeout=60) == 130, rest
+    assert not _session_members(proc.pid), "a process of the run outlived it"
     assert "tcmap: interrupted" in rest
     with np.load(out / "maps.npz") as z:
         k = len(z["stamp"])

@@ -8,6 +8,7 @@ import pytest
 import trimesh
 
 from tcmap_cli.bench.synthetic import make_sequence
+from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper, refine
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.run import MethodOutput, RunOptions, ntc_result, run_map
@@ -159,14 +160,19 @@ def test_failure_is_recorded_and_propagates(seq, tmp_path):
         assert len(z["stamp"]) == 1
 
 
-def test_producer_thread_gives_the_same_outputs(both, seq, tmp_path):
-    # ``both`` ran with the default producer thread (2 frames ahead); now all on one thread.
+@pytest.mark.parametrize(
+    ("prefetch", "producer", "basis_ahead"),
+    [(0, "process", True), (2, "thread", True), (2, "process", False)],
+)
+def test_producers_give_the_same_outputs(both, seq, tmp_path, prefetch, producer, basis_ahead):
+    # ``both`` ran with the default producer process (2 frames ahead, bases solved there); now
+    # all on one thread, with a producer thread, and with a process that meshes only.
     out, _ = both
     res = run_map(
         ListSource(_frames(seq)),
         TargetChoice(seq.target, tmp_path / "t.ply", "file"),
         {"tc": MethodOutput(tmp_path / "tc")},
-        run_options=RunOptions(prefetch=0),
+        run_options=RunOptions(prefetch=prefetch, producer=producer, basis_ahead=basis_ahead),
     )
     with np.load(out / "tc" / "maps.npz") as a, np.load(tmp_path / "tc" / "maps.npz") as b:
         assert sorted(a.files) == sorted(b.files)
@@ -174,10 +180,13 @@ def test_producer_thread_gives_the_same_outputs(both, seq, tmp_path):
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
     one = res.summaries["tc"]["timing"]["throughput"]
     two = json.loads((out / "tc" / "summary.json").read_text())["timing"]["throughput"]
-    assert (one["prefetch"], two["prefetch"]) == (0, 2)
+    assert (one["prefetch"], two["prefetch"]) == (prefetch, 2)
+    assert one["producer"] == (producer if prefetch else "none") and two["producer"] == "process"
     # Frames finished: every recording frame, mapped or skipped (N_FRAMES + 2).
     assert one["frames"] == two["frames"] == N_FRAMES + 2
     assert one["frames_per_s"] > 0 and two["frames_per_s"] > 0
+    stages = res.summaries["tc"]["timing"]["stages"]
+    assert all(stages[s]["median_ms"] > 0 for s in ("basis", "track", "map"))
 
 
 def test_unknown_method(seq, tmp_path):
@@ -202,3 +211,37 @@ def test_skip_reasons_are_counted_by_kind():
         "no usable mesh", "no usable mesh", "no valid depth inside the mask", "mapping",
         "empty mask",
     ]  # fmt: skip
+
+
+def test_mapper_failure_after_the_basis_breaks_the_chain_safely(seq, tmp_path, monkeypatch):
+    """A frame the producer solved a basis for but the mapper skips: later bases are re-solved.
+
+    The producer warm-starts the next basis from the skipped frame; the mapper's previous frame
+    is the one before it, so it must not use the producer's bases any more (outputs equal to
+    the run without a producer).
+    """
+    import tcmap_cli.mapping.tc as tc
+
+    real = tc.map_next_frame
+    bad = seq.frames[3]
+
+    def flaky(prev, mesh, *args, **kwargs):
+        if np.array_equal(mesh.vertices, bad.vertices):  # the process hands over a copy
+            raise MappingError("simulated failure after the basis")
+        return real(prev, mesh, *args, **kwargs)
+
+    monkeypatch.setattr(tc, "map_next_frame", flaky)
+    outs = {}
+    for name, opts in {"none": RunOptions(prefetch=0), "process": RunOptions()}.items():
+        res = run_map(
+            ListSource(_frames(seq)),
+            TargetChoice(seq.target, tmp_path / "t.ply", "file"),
+            {"tc": MethodOutput(tmp_path / name)},
+            run_options=opts,
+        )
+        assert res.summaries["tc"]["frames"]["skipped_reasons"]
+        outs[name] = tmp_path / name / "maps.npz"
+    with np.load(outs["none"]) as a, np.load(outs["process"]) as b:
+        assert len(a["stamp"]) == N_FRAMES - 1
+        for name in a.files:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)

@@ -124,8 +124,10 @@ def _child(
         data = pickle.dumps(end, protocol=5)
     except Exception:
         data = pickle.dumps(_End(end.error), protocol=5)
-    if not _put(out, data, parent, None, time.monotonic() + _JOIN_S) or stop.is_set():
-        out.cancel_join_thread()  # exit even if the consumer stopped reading
+    if not _put(out, data, parent, None, time.monotonic() + _JOIN_S):
+        out.cancel_join_thread()  # the consumer is gone: exit without flushing to it
+    # Otherwise exiting flushes the queue to the consumer, which reads until this end marker
+    # (a message cut short would reach it as a broken pipe).
 
 
 def _stop_child(proc: Any, out: Any, stop: Any, got_end: list[_End]) -> None:
@@ -139,6 +141,8 @@ def _stop_child(proc: Any, out: Any, stop: Any, got_end: list[_End]) -> None:
             if not proc.is_alive():
                 break
             continue
+        except (EOFError, OSError, pickle.UnpicklingError):  # the child went mid-message
+            break
         if isinstance(item, _End):
             got_end.append(item)
     proc.join(max(deadline - time.monotonic(), 0.1))
@@ -187,6 +191,13 @@ def process_prefetch(
                     msg = f"the producer process ended unexpectedly (exit code {proc.exitcode})"
                     raise RuntimeError(msg) from None
                 continue
+            except (EOFError, OSError, pickle.UnpicklingError) as err:
+                proc.join(1.0)
+                msg = (
+                    f"the producer process ended unexpectedly (exit code {proc.exitcode}): "
+                    f"{type(err).__name__}"
+                )
+                raise RuntimeError(msg) from err
             if isinstance(item, _End):
                 got_end.append(item)
                 if item.error is not None:

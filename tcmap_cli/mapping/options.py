@@ -60,8 +60,20 @@ class MapperOptions:
         edges, which also pin the motion across the edge; the tangential motion is carried
         from them by a linearised edge-length (strain) penalty of weight β on the tracked
         points' first-frame edges (see :func:`tcmap_cli.mapping.track.aperture_fit`).
+    isometric_tol : when the target's area is within this fraction of the first frame's
+        retrieved area, the deformation is taken as isometric (bending, no stretch) and the
+        strain fit runs in every frame, not only in frames with an occlusion edge (a sheet's
+        steep sides turn away from the camera at its own silhouette and slide like occluded
+        material). Measured ratios: isometric sheets 1.07–1.11 (the first view misses steep
+        parts), a beam stretched 17.5 % 1.22, a closed beam seen from one side 3.0.
+        0 (default) = only in frames with an occlusion edge: at 0.15 the U's tracking met
+        the goal but the sample's closed loop fell from −91 % to −71 % (docs/mapper.md).
     strain_tangential : τ, the weight (relative to the normal part) of the tangential part
         of an interior match, and of the along-edge part of an own-edge match, in that fit.
+    hidden_keep_map : a hidden point keeps its previous target vertex instead of the one its
+        extrapolated basis row maps to (its material is not observed). Off: on the occluded
+        sheet it cut the jumps 0.65–0.79 → 0.13–0.24 % but raised the map error 0.033 →
+        0.040–0.045, and the sample's closed loop did worse (docs/mapper.md).
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
@@ -122,8 +134,10 @@ class MapperOptions:
     hidden_far: float = 2.0
     occlusion_weight: float = 0.0
     occlusion_hide: float = -1.0
-    strain_weight: float = 100.0
+    strain_weight: float = 10.0
+    isometric_tol: float = 0.0
     strain_tangential: float = 0.0
+    hidden_keep_map: bool = False
     hidden_map_weight: float = 1.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"

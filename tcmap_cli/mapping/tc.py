@@ -118,6 +118,8 @@ class FrameResult:
     tracked_edges : (E, 2) int64, pairs of tracked points joined by an edge of the first
         frame's mesh (the tracked points' own connectivity; None = unknown).
     tracked_boundary : (M,) bool, tracked points on that mesh's boundary.
+    isometric : the target's area is within ``isometric_tol`` of the first retrieved area: the
+        deformation is taken as bending without stretch, and the strain fit runs every frame.
     """
 
     k: int
@@ -139,6 +141,7 @@ class FrameResult:
     visible: NDArray[np.bool_] | None = field(default=None, repr=False)
     tracked_edges: NDArray[np.int64] | None = field(default=None, repr=False)
     tracked_boundary: NDArray[np.bool_] | None = field(default=None, repr=False)
+    isometric: bool = False
 
     @property
     def visible_mask(self) -> NDArray[np.bool_]:
@@ -386,6 +389,7 @@ def map_first_frame(
         rho=rho,
         tracked_edges=mesh.edges,
         tracked_boundary=mesh.boundary_vertices,
+        isometric=abs(target.mesh.area / mesh.area - 1) < opts.isometric_tol,
     )
 
 
@@ -490,6 +494,7 @@ def map_next_frame(
             strain_tangential=opts.strain_tangential,
             edges=prev.tracked_edges,
             own_boundary=prev.tracked_boundary,
+            always_strain=prev.isometric,
             tree=tree_ret,
         )
         x, phi, visible = carried.points, carried.basis, carried.visible
@@ -526,6 +531,10 @@ def map_next_frame(
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst
+    if opts.hidden_keep_map and not visible.all():
+        # No observation of a hidden point's material: its target image stays what it was
+        # (the map of an extrapolated basis row jumps; see docs/mapper.md).
+        pi = np.where(visible, pi, prev.pi_cur_to_tgt)
     return FrameResult(
         k=prev.k + 1,
         tracked_points=x,
@@ -546,6 +555,7 @@ def map_next_frame(
         visible=visible,
         tracked_edges=prev.tracked_edges,
         tracked_boundary=prev.tracked_boundary,
+        isometric=prev.isometric,
     )
 
 

@@ -26,7 +26,9 @@ along it the material went, and near an occlusion edge the match follows the edg
 sliding under a plate is matched as a shrinking sheet, each edge onto an edge). There the
 field is fitted by :func:`aperture_fit`: interior matches count along the surface normal only,
 matches of the object's own edges also across the edge, and the tangential motion is carried
-in from them by keeping the tracked points' edge lengths (a linearised strain penalty).
+in from them by keeping the tracked points' edge lengths (a linearised strain penalty). The
+same fit runs in every frame of a sequence whose deformation is taken as isometric
+(``always_strain``; see ``MapperOptions.isometric_tol``).
 
 Hidden points keep their rows everywhere downstream (see ``docs/mapper.md``): X(k), Π(k) and
 e(k) always have M rows, each about the same material point, and ``visible`` says which rows
@@ -230,6 +232,7 @@ def carry_points(
     strain_tangential: float = 0.0,
     edges: NDArray[np.int64] | None = None,
     own_boundary: NDArray[np.bool_] | None = None,
+    always_strain: bool = False,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
@@ -257,6 +260,8 @@ def carry_points(
         has an occlusion edge and ``edges`` are given (β = 0: never).
     edges : (E, 2) int64, the tracked points' edges (their first frame's mesh).
     own_boundary : (M,) bool, tracked points on that mesh's boundary (None = all may be).
+    always_strain : use that fit in every frame (an isometric sequence), not only in frames
+        with an occlusion edge.
     tree : ``cKDTree(mesh.vertices)``, if already built.
     """
     x_ret = mesh.vertices
@@ -268,7 +273,7 @@ def carry_points(
         w = np.where(occ[pim], areas_prev * visible_prev * occlusion_weight, w)
     if not np.any(w > 0):  # nothing reliable: fall back to every match
         w = areas_prev
-    if strain_weight > 0 and edges is not None and occ.any():
+    if strain_weight > 0 and edges is not None and (occ.any() or always_strain):
         own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
         disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], areas_prev * visible_prev,
                              mesh, pim, own_prev, edges, strain_weight, strain_tangential)  # fmt: skip

@@ -32,9 +32,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from tcmap_cli.errors import FrameSkipped, InputError, MeshError
-from tcmap_cli.io.frames import RgbdFrame
+from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.mesh import Mesh, component_roots, largest_component_faces
 
 __all__ = [
@@ -76,6 +77,9 @@ class MeshOptions:
     occluder_reach : float, grid steps (strides) searched around a boundary vertex.
     border_occludes : bool; a boundary vertex within ``occluder_reach`` steps of the image
         border is an occlusion edge too (the object goes on out of the view).
+    occluder_below_mesh : bool; the nearer pixel must also be nearer than every mesh vertex
+        within the same reach (a steep part of the object itself whose pixels failed the
+        colour test lies between its neighbours' depths; an occluder lies in front of them).
     """
 
     nodes: int = 500
@@ -89,6 +93,7 @@ class MeshOptions:
     occluder_rel: float = 0.03
     occluder_reach: float = 1.5
     border_occludes: bool = True
+    occluder_below_mesh: bool = True
 
     def __post_init__(self) -> None:
         if not MIN_NODES <= self.nodes <= MAX_NODES:
@@ -327,6 +332,18 @@ def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions
     return replace(best, occlusion_boundary=occlusion_edges(frame, mask, best, best_stride, opts))
 
 
+def _nearest_mesh_depth(
+    mesh: Mesh, k: CameraIntrinsics, bnd: NDArray[np.int64], rows: NDArray[np.int64],
+    cols: NDArray[np.int64], reach: int,
+) -> NDArray[np.float64]:  # fmt: skip
+    """Smallest depth of the mesh vertices within ``reach`` pixels of each boundary vertex."""
+    v = mesh.vertices
+    pix = np.column_stack([k.fx * v[:, 0] / v[:, 2] + k.cx, k.fy * v[:, 1] / v[:, 2] + k.cy])
+    tree = cKDTree(pix)
+    near = tree.query_ball_point(np.column_stack([cols, rows]).astype(np.float64), r=reach)
+    return np.array([v[idx, 2].min() if idx else v[b, 2] for idx, b in zip(near, bnd, strict=True)])
+
+
 def occlusion_edges(
     frame: RgbdFrame, mask: NDArray[np.bool_], mesh: Mesh, stride: float, opts: MeshOptions
 ) -> NDArray[np.bool_]:
@@ -371,5 +388,8 @@ def occlusion_edges(
         other = ~mask[rr, cc].reshape(len(bnd), -1) & np.isfinite(d)
         nearest = np.where(other, d, np.inf).min(axis=1)
         margin = np.maximum(opts.occluder_margin, opts.occluder_rel * z)
-        out[bnd[nearest < z - margin]] = True
+        front = z
+        if opts.occluder_below_mesh:
+            front = np.minimum(z, _nearest_mesh_depth(mesh, k, bnd, rows, cols, reach))
+        out[bnd[nearest < front - margin]] = True
     return out

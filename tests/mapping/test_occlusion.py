@@ -8,6 +8,8 @@ and the tracked points stay behind their material; with the wall's edge flagged 
 occlusion edge they slide with it and the points that went under the wall are flagged hidden.
 """
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -39,14 +41,16 @@ def _frame(k, flag):
 def _slide(flag, **opts):
     """Tracking error (visible points, √area) and hidden flags after FRAMES frames."""
     tv, tf = _lattice(0.0, WIDTH, 0.0095)
-    mapper = TimeConsistentMapper(Mesh(tv, tf), MapperOptions(**opts))
-    for k in range(FRAMES):
-        res = mapper.step(_frame(k, flag))
+    # isometric_tol 0: the strain fit only where an occlusion edge is seen (the grid is
+    # isometric to its target, so by default it would run in every frame)
+    mapper = TimeConsistentMapper(Mesh(tv, tf), MapperOptions(**{"isometric_tol": 0.0, **opts}))
+    results = [mapper.step(_frame(k, flag)) for k in range(FRAMES)]
+    res = results[-1]
     x1 = _frame(0, flag).vertices  # X(1) = the first retrieved vertices
     material = res.tracked_points - [(FRAMES - 1) * STEP, 0, 0]
     err = np.linalg.norm(material - x1, axis=1) / np.sqrt(WIDTH * HEIGHT)
     truly_hidden = x1[:, 0] + (FRAMES - 1) * STEP > WALL + 0.003
-    return err, res.visible_mask, truly_hidden
+    return err, res.visible_mask, truly_hidden, results
 
 
 @pytest.fixture(scope="module")
@@ -55,21 +59,36 @@ def flagged():
 
 
 def test_unflagged_wall_leaves_the_points_behind():
-    err, visible, _ = _slide(False)
+    err, visible, _, _ = _slide(False)
     assert np.median(err[visible]) > 0.1  # ≈ 4 cm behind after 6.6 cm of sliding
 
 
 def test_occlusion_edge_lets_the_points_slide_with_the_material(flagged):
-    err, visible, truly_hidden = flagged
+    err, visible, truly_hidden, _ = flagged
     assert np.median(err[visible]) < 0.015
     assert np.percentile(err[visible], 90) < 0.02
     assert not (~visible & ~truly_hidden).any()  # no point in view is flagged hidden
     assert (~visible)[truly_hidden].mean() > 0.8  # most that went under are
 
 
+def test_strain_fit_without_the_flag_trusts_the_wall_as_an_edge():
+    err, visible, _, _ = _slide(False, isometric_tol=0.25)
+    assert np.median(err[visible]) > 0.08  # the wall's edge pins the grid back
+
+
 def test_without_the_strain_fit_the_flag_alone_does_not_help():
-    err, visible, _ = _slide(True, strain_weight=0.0)
+    err, visible, _, _ = _slide(True, strain_weight=0.0)
     assert np.median(err[visible]) > 0.1
+
+
+def test_hidden_points_can_keep_their_target_image():
+    results = _slide(True, hidden_keep_map=True)[3]
+    hidden_seen = 0
+    for prev, cur in itertools.pairwise(results):
+        hidden = ~cur.visible_mask
+        hidden_seen += int(hidden.sum())
+        np.testing.assert_array_equal(cur.pi_cur_to_tgt[hidden], prev.pi_cur_to_tgt[hidden])
+    assert hidden_seen > 100
 
 
 def test_aperture_fit_fills_free_directions_from_pinned_points():

@@ -21,10 +21,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from tcmap_cli._jit import lazy_kernel
-from tcmap_cli.mapping.nn import knn_3d
+from tcmap_cli.mapping.nn import KdTree, build_tree, knn_3d
 from tcmap_cli.mesh import Mesh
 
 __all__ = ["SurfacePoints", "load_compiled", "mesh_tree", "project_to_surface", "vertex_faces"]
@@ -68,7 +67,7 @@ def vertex_faces(mesh: Mesh) -> NDArray[np.int64]:
 class _MeshQuery:
     """What closest-point queries on one mesh reuse: its vertex KD-tree and per-face terms."""
 
-    tree: cKDTree
+    tree: KdTree
     incident: NDArray[np.int64]
     face_terms: tuple[NDArray[np.float64], ...]
 
@@ -79,13 +78,13 @@ _QUERIES: weakref.WeakKeyDictionary[Mesh, _MeshQuery] = weakref.WeakKeyDictionar
 def _query_data(mesh: Mesh) -> _MeshQuery:
     data = _QUERIES.get(mesh)
     if data is None:
-        data = _MeshQuery(cKDTree(mesh.vertices), vertex_faces(mesh), _face_terms(mesh))
+        data = _MeshQuery(build_tree(mesh.vertices), vertex_faces(mesh), _face_terms(mesh))
         _QUERIES[mesh] = data
     return data
 
 
-def mesh_tree(mesh: Mesh) -> cKDTree:
-    """``cKDTree(mesh.vertices)``, built once per mesh object."""
+def mesh_tree(mesh: Mesh) -> KdTree:
+    """``build_tree(mesh.vertices)``, built once per mesh object."""
     return _query_data(mesh).tree
 
 
@@ -94,11 +93,11 @@ def project_to_surface(
     queries: NDArray[np.float64],
     *,
     n_vertices: int = 2,
-    tree: cKDTree | None = None,
+    tree: KdTree | None = None,
 ) -> SurfacePoints:
     """Closest point on ``mesh`` of each query (P, 3), searched around its nearest vertices.
 
-    ``tree`` is an already built ``cKDTree(mesh.vertices)`` (default: :func:`mesh_tree`).
+    ``tree`` is an already built tree of ``mesh.vertices`` (default: :func:`mesh_tree`).
     """
     data = _query_data(mesh)
     _, near = knn_3d(queries, mesh.vertices, n_vertices, tree or data.tree)  # (P, k)

@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from tcmap_cli.mapping.nn import knn_3d, nn_brute
+from tcmap_cli.mapping.nn import build_tree, knn_3d, nn_3d, nn_brute
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
 from tcmap_cli.mapping.surface import project_to_surface, vertex_faces
 from tcmap_cli.mesh import Mesh
@@ -18,6 +18,20 @@ def test_brute_nn_matches_kdtree(m, n, d):
     q, p = rng.standard_normal((m, d)), rng.standard_normal((n, d))
     _, ref = cKDTree(p).query(q)
     assert np.mean(nn_brute(q, p) == ref) > 0.999  # float32 distances: ties only
+
+
+def test_3d_tree_finds_what_ckdtree_finds():
+    # The hot path's tree (pykdtree where installed): exact, same neighbours and distances,
+    # also for strided float32 queries.
+    rng = np.random.default_rng(3)
+    p = rng.random((700, 3))
+    q = rng.random((900, 6)).astype(np.float32)[:, ::2]
+    ref_d, ref_i = cKDTree(p).query(q.astype(np.float64), k=3)
+    dist, idx = knn_3d(q, p, 3, build_tree(p))
+    np.testing.assert_array_equal(idx, ref_i)
+    np.testing.assert_allclose(dist, ref_d, rtol=1e-12)
+    assert idx.dtype == np.int64 and dist.dtype == np.float64
+    np.testing.assert_array_equal(nn_3d(q, p), ref_i[:, 0])
 
 
 def test_knn_k1_shape():

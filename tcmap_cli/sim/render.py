@@ -26,7 +26,7 @@ from tcmap_cli.errors import SimulationError
 from tcmap_cli.io.frames import CameraIntrinsics
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["RenderOptions", "Renderer", "Rendering", "corner_normals"]
+__all__ = ["RenderOptions", "Renderer", "Rendering", "add_to_scene", "corner_normals"]
 
 
 @dataclass(frozen=True)
@@ -208,6 +208,28 @@ class Renderer:
             corners = np.array([[-h, -h, z], [h, -h, z], [h, h, z], [-h, h, z]])
             self._table = Mesh(corners, np.array([[0, 1, 2], [0, 2, 3]]))
 
+    @property
+    def rays(self) -> NDArray[np.float32]:
+        """(H, W, 6) float32 read-only: each pixel's ray (origin, direction), world frame, m.
+
+        The directions have z = 1 in the camera frame, so the hit distance is the z-depth.
+        """
+        view = self._rays.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def view_dirs(self) -> NDArray[np.float32]:
+        """(H, W, 3) float32 read-only: each pixel's unit viewing direction, world frame."""
+        view = self._dir_unit.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def table(self) -> Mesh | None:
+        """The table (two triangles, world frame, metres), None without one."""
+        return self._table
+
     def _pairs(self, obj: Mesh) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """:func:`corner_pairs` of the object's faces, kept while they stay the same."""
         key = (obj.n_vertices, obj.faces.tobytes())
@@ -231,11 +253,11 @@ class Renderer:
 
         rng = rng if rng is not None else np.random.default_rng(0)
         scene = o3d.t.geometry.RaycastingScene()
-        obj_id = _add(scene, obj)
-        table_id = _add(scene, self._table) if self._table is not None else -1
+        obj_id = add_to_scene(scene, obj)
+        table_id = add_to_scene(scene, self._table) if self._table is not None else -1
         for occ in occluders:
-            _add(scene, occ)
-        prop_ids = [_add(scene, mesh) for mesh, _ in props]
+            add_to_scene(scene, occ)
+        prop_ids = [add_to_scene(scene, mesh) for mesh, _ in props]
         hit = scene.cast_rays(o3d.core.Tensor(self._rays))  # type: ignore[call-overload]  # open3d stub: no default dtype
         # float32 throughout the per-pixel work (it dominates the frame time at 640×480).
         t = hit["t_hit"].numpy()
@@ -281,8 +303,9 @@ class Renderer:
         if obj is not None and mask.any():
             cn = corner_normals(obj.vertices, obj.faces, pairs=self._pairs(obj))
             cn = cn[prim.astype(np.int64)]  # (m, 3, 3)
-            w = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
-            smooth = np.einsum("mk,mkd->md", w, cn)
+            # barycentric blend of the three corner normals (einsum was 10× slower here)
+            u0, u1 = uv[:, 0:1], uv[:, 1:2]
+            smooth = (1.0 - u0 - u1) * cn[:, 0] + u0 * cn[:, 1] + u1 * cn[:, 2]
             normals[mask] = smooth / np.maximum(
                 np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12
             )
@@ -336,7 +359,7 @@ class Renderer:
         return Rendering(color=color_u8, depth=depth, depth_true=depth_true, mask=mask)
 
 
-def _add(scene: object, mesh: Mesh) -> int:
+def add_to_scene(scene: object, mesh: Mesh) -> int:
     """Add a mesh's triangles to an open3d RaycastingScene; its geometry id."""
     import open3d as o3d
 

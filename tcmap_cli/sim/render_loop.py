@@ -4,11 +4,12 @@ In the closed loop every frame shows the same table and static distractors; only
 and the occluders attached to the grippers move. :class:`StaticSceneRenderer` renders the
 static layer once (with its sensor noise), and per frame casts, shades and adds sensor noise
 only to the pixels inside the image box of the moving meshes (their vertices projected, plus a
-margin), taking the nearer hit of the two layers. Shading and the sensor model are
+margin), taking the nearer hit of the two layers; only the pixels where the moving layer is
+in front are shaded and get sensor noise. Shading and the sensor model are
 :class:`~tcmap_cli.sim.render.Renderer`'s own: without sensor noise a frame equals
 ``Renderer.render`` of the whole scene (``tests/sim/test_render_loop.py``); with it, the pixels
-outside the box keep the static layer's noise from frame to frame (the object's pixels, all in
-the box, get fresh noise every frame). Measured (CPU time per 424×240 frame): about 3× faster
+where the moving layer is not in front keep the static layer's noise from frame to frame (the
+object's and the occluders' pixels get fresh noise every frame). Measured (CPU time per 424×240 frame): about 3× faster
 than ``Renderer.render``; the box is 15–25 % of the frame in the built-in scenarios.
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.mesh import Mesh
-from tcmap_cli.sim.render import Renderer, Rendering, _add
+from tcmap_cli.sim.render import Renderer, Rendering, add_to_scene
 
 __all__ = ["StaticSceneRenderer"]
 
@@ -45,10 +46,10 @@ class StaticSceneRenderer:
         self.renderer = renderer
         self.props = list(props)
         scene = o3d.t.geometry.RaycastingScene()
-        table = renderer._table
-        table_id = _add(scene, table) if table is not None else -1
-        prop_ids = [_add(scene, mesh) for mesh, _ in self.props]
-        hit = scene.cast_rays(o3d.core.Tensor(renderer._rays))  # type: ignore[call-overload]  # open3d stub: no default dtype
+        table = renderer.table
+        table_id = add_to_scene(scene, table) if table is not None else -1
+        prop_ids = [add_to_scene(scene, mesh) for mesh, _ in self.props]
+        hit = scene.cast_rays(o3d.core.Tensor(np.ascontiguousarray(renderer.rays)))  # type: ignore[call-overload]  # open3d stub: no default dtype
         t = hit["t_hit"].numpy()
         gid = hit["geometry_ids"].numpy()
         valid = np.isfinite(t)
@@ -62,7 +63,7 @@ class StaticSceneRenderer:
         none = np.zeros(0, dtype=np.float32)
         self._color: NDArray[np.float32] = renderer.shade(
             t, label, self._n_geo, None, none.astype(np.uint32), none.reshape(0, 2), self.props,
-            renderer._dir_unit,
+            renderer.view_dirs,
         )  # fmt: skip
         mask = np.zeros(t.shape, dtype=bool)
         self._frame = renderer.sensor(self._color, t, self._n_geo, mask, np.random.default_rng(0))
@@ -99,33 +100,31 @@ class StaticSceneRenderer:
         static = self._frame
         color, depth = static.color.copy(), static.depth.copy()
         depth_true, mask = static.depth_true.copy(), static.mask.copy()
-        rays = np.ascontiguousarray(r._rays[rows, cols])
+        rays = np.ascontiguousarray(r.rays[rows, cols])
         if rays.size:
             scene = o3d.t.geometry.RaycastingScene()
-            obj_id = _add(scene, obj)
+            obj_id = add_to_scene(scene, obj)
             for occ in occluders:
-                _add(scene, occ)
+                add_to_scene(scene, occ)
             hit = scene.cast_rays(o3d.core.Tensor(rays))  # type: ignore[call-overload]  # open3d stub: no default dtype
-            t_s = self._t[rows, cols]
             t_d = hit["t_hit"].numpy()
-            near = t_d < t_s  # the moving layer is in front (inf < inf is False)
-            t_box = np.where(near, t_d, t_s)
-            gid = hit["geometry_ids"].numpy()
-            lab_box = np.where(near, np.where(gid == obj_id, 3, 1), self._label[rows, cols])
-            n_box = np.where(
-                near[..., None], hit["primitive_normals"].numpy(), self._n_geo[rows, cols]
-            )
-            m = lab_box == 3
-            dirs = r._dir_unit[rows, cols]
+            near = t_d < self._t[rows, cols]  # the moving layer is in front (inf < inf is False)
+            # only the pixels of the moving layer are shaded and get sensor noise; the others
+            # keep the static layer's (the same shading, per pixel)
+            t_n = t_d[near]
+            lab_n = np.where(hit["geometry_ids"].numpy()[near] == obj_id, 3, 1)
+            n_n = hit["primitive_normals"].numpy()[near]
+            m = lab_n == 3
+            dirs = r.view_dirs[rows, cols][near]
             rgb = r.shade(
-                t_box, lab_box, n_box, obj, hit["primitive_ids"].numpy()[m],
-                hit["primitive_uvs"].numpy()[m], self.props, dirs,
+                t_n, lab_n, n_n, obj, hit["primitive_ids"].numpy()[near][m],
+                hit["primitive_uvs"].numpy()[near][m], self.props, dirs,
             )  # fmt: skip
-            box = r.sensor(rgb, t_box, n_box, m, rng, dirs)
-            color[rows, cols] = box.color
-            depth[rows, cols] = box.depth
-            depth_true[rows, cols] = box.depth_true
-            mask[rows, cols] = box.mask
+            box = r.sensor(rgb, t_n, n_n, m, rng, dirs)
+            color[rows, cols][near] = box.color
+            depth[rows, cols][near] = box.depth
+            depth_true[rows, cols][near] = box.depth_true
+            mask[rows, cols][near] = box.mask
         return Rendering(color=color, depth=depth, depth_true=depth_true, mask=mask)
 
     def box_fraction(self, obj: Mesh, occluders: Sequence[Mesh] = ()) -> float:

@@ -72,16 +72,16 @@ class RobotHandles:
 
         ``poses``: every robot's TCP pose now, mm, in its work-object frame.
         """
-        from tcmap_cli.sim.arap import rigid_transform
-
-        out = []
+        out = np.broadcast_to(np.eye(4), (len(self.robots), 4, 4)).copy()
         for g, r in enumerate(self.robots):
             now = r.wobj_in_world * poses[r.name]
             home = self.homes_world[g]
-            d_rot = now.rotation * home.rotation.inv()
+            rot = now.matrix()[:3, :3] @ home.matrix()[:3, :3].T  # the turn since home
             d_p = (now.position_mm - home.position_mm) / 1000.0
-            out.append(rigid_transform(d_rot.as_rotvec(), d_p, self.centres[g]))
-        return np.stack(out)
+            c = self.centres[g]
+            out[g, :3, :3] = rot  # x' = R (x − c) + c + Δp
+            out[g, :3, 3] = c + d_p - rot @ c
+        return out
 
     def to_scenario_order(self, per_robot: NDArray[np.float64]) -> NDArray[np.float64]:
         """Reorder a (G, ...) array from robot order to the scenario's gripper order."""

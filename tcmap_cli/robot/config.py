@@ -122,8 +122,7 @@ class RobotConfig:
 
     def tool_point_world(self, pose: Pose) -> NDArray[np.float64]:
         """(3,) float64 mm: a TCP position given in this robot's work-object frame, in world."""
-        p = np.array(pose.position_mm)  # scipy refuses read-only input
-        return self.wobj_in_world.rotation.apply(p) + self.wobj_in_world.position_mm
+        return self.wobj_in_world.rotate(pose.position_mm) + self.wobj_in_world.position_mm
 
 
 @dataclass(frozen=True)

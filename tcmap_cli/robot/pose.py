@@ -103,10 +103,14 @@ class Pose:
         """(7,) float64: x y z (mm) q1 q2 q3 q4."""
         return np.concatenate([self.position_mm, self.quat_wxyz])
 
+    def rotate(self, v: ArrayLike) -> NDArray[np.float64]:
+        """(3,) float64: the vector ``v`` turned by this pose's orientation (no translation)."""
+        return _quat_rotate(self.quat_wxyz, np.asarray(v, dtype=np.float64).reshape(3))
+
     def matrix(self) -> NDArray[np.float64]:
         """(4, 4) float64 homogeneous transform, translation in mm."""
         t = np.eye(4)
-        t[:3, :3] = self.rotation.as_matrix()
+        t[:3, :3] = _quat_matrix(self.quat_wxyz)
         t[:3, 3] = self.position_mm
         return t
 
@@ -118,11 +122,15 @@ class Pose:
 
     def __mul__(self, other: Pose) -> Pose:
         """Composition ``self ∘ other`` (other expressed in self's frame)."""
-        return Pose.from_matrix(self.matrix() @ other.matrix())
+        q = self.quat_wxyz
+        return Pose(
+            self.position_mm + _quat_rotate(q, other.position_mm), _quat_mul(q, other.quat_wxyz)
+        )
 
     def inverse(self) -> Pose:
         """Return the inverse transform."""
-        return Pose.from_matrix(np.linalg.inv(self.matrix()))
+        conj = self.quat_wxyz * _CONJ
+        return Pose(-_quat_rotate(conj, self.position_mm), conj)
 
     def __repr__(self) -> str:
         p = ", ".join(f"{v:.3f}" for v in self.position_mm)
@@ -151,15 +159,65 @@ def compose_increment(
         msg = f"an action must be 6 finite numbers (Δt m, Δr rad), got {u.tolist()}"
         raise ControlError(msg)
     dt_mm = 1000.0 * u[:3]
-    d_rot = Rotation.from_rotvec(u[3:])
-    r = pose.rotation
+    d_rot = _rotvec_quat(u[3:])
+    q = pose.quat_wxyz
     if frame is IncrementFrame.WOBJ:
-        return Pose.from_rotation(pose.position_mm + dt_mm, d_rot * r)
-    return Pose.from_rotation(pose.position_mm + r.apply(dt_mm), r * d_rot)
+        return Pose(pose.position_mm + dt_mm, _quat_mul(d_rot, q))
+    return Pose(pose.position_mm + _quat_rotate(q, dt_mm), _quat_mul(q, d_rot))
 
 
 def pose_difference(a: Pose, b: Pose) -> tuple[float, float]:
     """Distance between two poses: (translation mm, rotation angle rad) of ``a⁻¹·b``."""
     dt = float(np.linalg.norm(b.position_mm - a.position_mm))
-    dr = float((a.rotation.inv() * b.rotation).magnitude())
+    d = _quat_mul(a.quat_wxyz * _CONJ, b.quat_wxyz)
+    dr = 2.0 * float(np.arctan2(np.linalg.norm(d[1:]), abs(d[0])))
     return dt, dr
+
+
+# Unit quaternions (w, x, y, z) in plain numpy: the loop composes and checks a few poses per
+# move, and scipy's Rotation costs ~50 µs per object (most of a stub round trip).
+
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def _quat_mul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Hamilton product ``a ⊗ b`` (rotation b first, then a)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])  # fmt: skip
+
+
+def _quat_rotate(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3,) ``v`` rotated by the unit quaternion ``q``."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return np.array([
+        vx + w * tx + y * tz - z * ty,
+        vy + w * ty + z * tx - x * tz,
+        vz + w * tz + x * ty - y * tx,
+    ])  # fmt: skip
+
+
+def _quat_matrix(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3, 3) rotation matrix of the unit quaternion ``q``."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def _rotvec_quat(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternion of a rotation vector (axis × angle, rad)."""
+    angle = float(np.linalg.norm(r))
+    half = 0.5 * angle
+    # sin(θ/2)/θ, with its series near 0
+    k = np.sin(half) / angle if angle > 1e-8 else 0.5 - angle * angle / 48.0
+    return np.array([np.cos(half), *(k * r)])

@@ -5,9 +5,9 @@ the TRUE error (the simulated mesh against the target configuration, ``sim.jsonl
 Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
 ``tests/bench/bench_control_sim.py`` runs every seed. Neither scenario reaches its goal (−95 %
 hat-lift, −90 % beam-stretch), so these are guards at the measured level, not goal tests: the
-floors are the measured seed-0 reductions (hat-lift −83.4 %, beam-stretch −54.3 %) minus
-9–23 points: the loop is chaotic in its inputs (the seed-0 runs ranged over −58 to −83 % on the
-hat and −44 to −80 % on the beam across this round's mapper and option changes).
+floors are the measured seed-0 reductions (hat-lift −87.2 %, beam-stretch −64.8 %) minus
+20–27 points: the loop is chaotic in its inputs (the seed-0 runs ranged over −58 to −91 % on the
+hat and −44 to −83 % on the beam across the mapper, renderer and law variants measured).
 """
 
 import json

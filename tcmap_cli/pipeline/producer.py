@@ -178,6 +178,11 @@ def process_prefetch(
         target=_child, args=(items, finish, out, stop, os.getpid()), name=name, daemon=True
     )
     proc.start()
+    # The consumer never puts. Close its copy of the pipe's write end: a child that dies halfway
+    # through a message (killed, or exiting without flushing) is then an end of file here
+    # (EOFError / OSError below) instead of a read that waits forever for bytes that only this
+    # process could still write. multiprocessing.Queue has no public way to do this.
+    cast(Any, out)._writer.close()
     close = getattr(items, "close", None)
     if close is not None:
         close()  # the parent's copy never runs (a generator not yet started just closes)

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -123,3 +124,31 @@ def test_a_killed_consumer_leaves_no_orphan(tmp_path: Path, repo_root: Path) -> 
     while _alive(child):
         assert time.monotonic() < deadline, "the producer process outlived its consumer"
         time.sleep(0.05)
+
+
+def _big(n: int) -> Iterator[tuple[int, int, bytes]]:
+    for i in range(n):
+        yield i, os.getpid(), b"x" * (4 << 20)  # far larger than a pipe's 64 kB buffer
+
+
+def test_a_child_killed_mid_message_is_an_error_not_a_hang() -> None:
+    gen = process_prefetch(_big(10), 1)
+    _, pid, _ = next(gen)
+    time.sleep(0.5)  # the child's feeder is now blocked halfway through writing the next item
+    os.kill(pid, signal.SIGKILL)
+    errors: list[BaseException] = []
+
+    def drain() -> None:
+        try:
+            for _ in gen:
+                pass
+        except RuntimeError as err:
+            errors.append(err)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    reader.join(30)
+    assert not reader.is_alive(), "the consumer hangs on a message the dead child cut short"
+    assert len(errors) == 1
+    with pytest.raises(RuntimeError, match="producer process ended unexpectedly"):
+        raise errors[0]

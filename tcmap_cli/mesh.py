@@ -150,18 +150,35 @@ class Mesh:
         return np.column_stack([key // self.n_vertices, key % self.n_vertices])
 
     @cached_property
-    def boundary_vertices(self) -> NDArray[np.bool_]:
-        """(n,) bool: vertices on a boundary edge (an edge with one incident face)."""
+    def boundary_edges(self) -> NDArray[np.int64]:
+        """(b, 2) int64: the edges with one incident face, each row sorted (i < j)."""
         f = self.faces
+        n = self.n_vertices
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        key = e[:, 0] * np.int64(self.n_vertices) + e[:, 1]
-        uniq, counts = np.unique(key, return_counts=True)
+        uniq, counts = np.unique(e[:, 0] * np.int64(n) + e[:, 1], return_counts=True)
         once = uniq[counts == 1]
+        return np.column_stack([once // n, once % n])
+
+    @cached_property
+    def boundary_vertices(self) -> NDArray[np.bool_]:
+        """(n,) bool: vertices on a boundary edge (an edge with one incident face)."""
         out = np.zeros(self.n_vertices, dtype=bool)
-        out[once // self.n_vertices] = True
-        out[once % self.n_vertices] = True
+        out[self.boundary_edges.ravel()] = True
         return out
+
+    @cached_property
+    def vertex_normals(self) -> NDArray[np.float64]:
+        """(n, 3) float64: unit area-weighted vertex normals, in the faces' winding.
+
+        Not oriented; ``mapping.rigid.oriented_normals`` orients them outwards or to the camera.
+        """
+        fn = self.face_normals_scaled
+        idx = self.faces.ravel()
+        n = np.column_stack(
+            [np.bincount(idx, np.repeat(fn[:, d], 3), self.n_vertices) for d in range(3)]
+        )
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
 
     def adjacency(self) -> sp.csr_matrix:
         """(n, n) sparse bool: vertex adjacency through edges."""

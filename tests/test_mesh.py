@@ -74,3 +74,12 @@ def test_boundary_vertices(grid_mesh):
     on_edge = np.isclose(v[:, 0], 0) | np.isclose(v[:, 0], 1) | np.isclose(v[:, 1], 0)
     on_edge |= np.isclose(v[:, 1], 0.7)
     np.testing.assert_array_equal(b, on_edge)
+
+
+def test_boundary_edges_and_vertex_normals_of_two_triangles() -> None:
+    # a unit square split along its diagonal 0-2, in the z = 0 plane, counter-clockwise
+    mesh = Mesh(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float),
+                np.array([[0, 1, 2], [0, 2, 3]]))  # fmt: skip
+    assert sorted(map(tuple, mesh.boundary_edges.tolist())) == [(0, 1), (0, 3), (1, 2), (2, 3)]
+    assert mesh.boundary_vertices.all()
+    np.testing.assert_allclose(mesh.vertex_normals, np.tile([0.0, 0.0, 1.0], (4, 1)))

@@ -100,23 +100,10 @@ def _extend_rows(
     return phi_prev[rows] @ t
 
 
-def _vertex_normals(mesh: Mesh) -> NDArray[np.float64]:
-    """(n, 3) unit area-weighted vertex normals."""
-    fn = mesh.face_normals_scaled
-    n = np.column_stack(
-        [np.bincount(mesh.faces.ravel(), np.repeat(fn[:, d], 3), mesh.n_vertices) for d in range(3)]
-    )
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-
-
 def _edge_directions(mesh: Mesh) -> NDArray[np.float64]:
     """(n, 3, 3): mean of t tᵀ over the unit boundary edges t at each vertex (0 inside)."""
-    f = mesh.faces
     n = mesh.n_vertices
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e.sort(axis=1)
-    key, cnt = np.unique(e[:, 0] * np.int64(n) + e[:, 1], return_counts=True)
-    be = np.column_stack([key // n, key % n])[cnt == 1]
+    be = mesh.boundary_edges
     t = mesh.vertices[be[:, 1]] - mesh.vertices[be[:, 0]]
     t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-30)
     tt = (t[:, :, None] * t[:, None, :]).reshape(-1, 9)
@@ -199,7 +186,7 @@ def _occluded_fit(
     """
     occ = mesh.occlusion_mask[pim]
     own = mesh.boundary_vertices[pim] & ~occ & own_prev
-    n = _vertex_normals(mesh)[pim]
+    n = mesh.vertex_normals[pim]
     nn = n[:, :, None] * n[:, None, :]
     eye = np.eye(3)
     metric = np.where(
@@ -267,17 +254,17 @@ def carry_points(
     x_ret = mesh.vertices
     occ = mesh.occlusion_mask
     w = areas_prev * visible_prev
-    if boundary_weight < 1.0:
-        w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)
-    if occlusion_weight != boundary_weight:
-        w = np.where(occ[pim], areas_prev * visible_prev * occlusion_weight, w)
-    if not np.any(w > 0):  # nothing reliable: fall back to every match
-        w = areas_prev
     if strain_weight > 0 and edges is not None and (occ.any() or always_strain):
         own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
-        disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], areas_prev * visible_prev,
-                             mesh, pim, own_prev, edges, strain_weight, strain_tangential)  # fmt: skip
+        disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
+                             edges, strain_weight, strain_tangential)  # fmt: skip
     else:
+        if boundary_weight < 1.0:
+            w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)
+        if occlusion_weight != boundary_weight:
+            w = np.where(occ[pim], areas_prev * visible_prev * occlusion_weight, w)
+        if not np.any(w > 0):  # nothing reliable: fall back to every match
+            w = areas_prev
         disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
     moved = x_prev + disp
     surf = project_to_surface(mesh, moved, tree=tree)

@@ -48,21 +48,30 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--max-iterations", type=int, default=None)
     ap.add_argument("--fault-after", type=int, default=15, help="right's MoveL that fails")
+    ap.add_argument(
+        "--set", nargs="+", default=[], metavar="KEY=VALUE",
+        help="override control options of the yaml, e.g. --set dither=0.3",
+    )  # fmt: skip
+    ap.add_argument("--keep", type=Path, default=None, help="keep every run's files here")
     args = ap.parse_args()
     base = load_config(YAML)
+    base = dataclasses.replace(base, control=_override(base.control, args.set))
     if args.max_iterations is not None:
         base = dataclasses.replace(
             base, control=dataclasses.replace(base.control, max_iterations=args.max_iterations)
         )
     print("| scenario | seed | ‖e‖ | true error | control iterations | stop | Hz | median ms |")
     print("|---|---|---|---|---|---|---|---|")
-    with single_thread_blas(), tempfile.TemporaryDirectory() as tmp:
+    means: dict[str, list[float]] = {}
+    with single_thread_blas(), tempfile.TemporaryDirectory() as tmp_dir:
+        tmp = args.keep if args.keep is not None else Path(tmp_dir)
         for scenario in args.scenarios:
             for seed in args.seeds:
                 cfg = dataclasses.replace(
                     base, control=dataclasses.replace(base.control, seed=seed)
                 )
-                res, true = one_run(cfg, scenario, Path(tmp) / f"{scenario}-{seed}")
+                res, true = one_run(cfg, scenario, tmp / f"{scenario}-{seed}")
+                means.setdefault(scenario, []).append(1 - true[-1] / true[0])
                 ctrl = [r for r in res.iterations if r.phase == "control"]
                 med = {
                     k: statistics.median(r.timings_ms.get(k, np.nan) for r in ctrl) for k in STAGES
@@ -75,8 +84,22 @@ def main() -> None:
                     + " |",
                     flush=True,
                 )
+        print(
+            "mean true error reduction: "
+            + ", ".join(f"{k} −{100 * statistics.mean(v):.1f} %" for k, v in means.items())
+        )
         if args.fault_after > 0:
-            fault_run(base, args.scenarios[0], args.seeds[0], args.fault_after, Path(tmp))
+            fault_run(base, args.scenarios[0], args.seeds[0], args.fault_after, tmp)
+
+
+def _override(opts, pairs: list[str]):
+    """``opts`` with ``KEY=VALUE`` pairs applied (each value parsed as the field's type)."""
+    changes = {}
+    for pair in pairs:
+        key, _, text = pair.partition("=")
+        kind = type(getattr(opts, key))
+        changes[key] = text.lower() in ("1", "true", "yes") if kind is bool else kind(text)
+    return dataclasses.replace(opts, **changes)
 
 
 def fault_run(base, scenario: str, seed: int, after: int, tmp: Path) -> None:

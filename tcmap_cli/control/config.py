@@ -43,6 +43,7 @@ class ControlOptions:
     dither: float = 0.0
     alpha_min: float = 0.0
     dither_follows_gain: bool = False
+    damping: float = 0.0
     match_correction: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
@@ -117,6 +118,7 @@ def _options(cn: ConfigNode) -> ControlOptions:
         dither=cn.num("dither", d.dither, ge=0),
         alpha_min=cn.num("alpha_min", d.alpha_min, ge=0),
         dither_follows_gain=_flag(cn, "dither_follows_gain", d.dither_follows_gain),
+        damping=cn.num("damping", d.damping, ge=0),
         match_correction=cn.num("match_correction", d.match_correction, ge=0),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
@@ -134,6 +136,8 @@ def _options(cn: ConfigNode) -> ControlOptions:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
     if opts.alpha_min > opts.alpha:
         raise cn.err("alpha_min", f"must be <= alpha ({opts.alpha:g}), got {opts.alpha_min:g}")
+    if opts.damping > 0 and opts.explore_rotation_deg <= 0:
+        raise cn.err("damping", "needs explore_rotation_deg > 0 (it scales the rotations)")
     if opts.plateau_improvement >= 1:
         raise cn.err(
             "plateau_improvement",

@@ -155,6 +155,9 @@ def control_action(
     error: ArrayLike,
     alpha: float,
     directions: NDArray[np.float64] | None = None,
+    *,
+    unit: ArrayLike | None = None,
+    damping: float = 0.0,
 ) -> NDArray[np.float64]:
     """Eq. (25): ``u = −α L̂⁺ e`` (left pseudo-inverse by least squares).
 
@@ -165,6 +168,13 @@ def control_action(
     alpha : gain in (0, 1].
     directions : (6, r) orthonormal action directions to act in (see
         :func:`excited_directions`); None for the plain pseudo-inverse of the paper.
+    unit : (6,) an action's size per component (metres, radians), for ``damping``.
+    damping : ρ ≥ 0, not in the paper: a damped least squares (Levenberg–Marquardt)
+        ``min ‖L̂ u + e‖² + μ² ‖u / unit‖²`` with ``μ = ρ σ_max``, σ_max the largest singular
+        value of ``L̂ · diag(unit)`` on the directions acted in. An action direction whose
+        response σ is much weaker than μ gets the coefficient ``σ / (σ² + μ²)`` instead of
+        ``1 / σ``: the noise of e along a response the map barely shows is not amplified into
+        a large motion. The fixed point (``L̂ᵀ e = 0``) is the same as without damping.
 
     Returns
     -------
@@ -177,13 +187,17 @@ def control_action(
     if not np.isfinite(e).all():
         msg = "the shape error has NaN or infinite values"
         raise ControlError(msg)
-    if directions is None:
-        sol, *_ = np.linalg.lstsq(interaction, e, rcond=None)
-        return np.asarray(-alpha * sol, dtype=np.float64)
-    if directions.shape[1] == 0:
+    basis = np.eye(6) if directions is None else directions
+    if basis.shape[1] == 0:
         return np.zeros(6)
-    sol, *_ = np.linalg.lstsq(interaction @ directions, e, rcond=None)
-    return -alpha * (directions @ sol)
+    a = interaction @ basis  # (3M, r)
+    if damping > 0 and unit is not None:
+        w = basis / np.asarray(unit, dtype=np.float64).reshape(6, 1)  # (6, r): u/unit per s
+        mu = damping * float(np.linalg.svd(a @ np.linalg.pinv(w), compute_uv=False)[0])
+        a = np.vstack([a, mu * w])
+        e = np.concatenate([e, np.zeros(6)])
+    sol, *_ = np.linalg.lstsq(a, e, rcond=None)
+    return np.asarray(-alpha * (basis @ sol), dtype=np.float64)
 
 
 def exploratory_actions(

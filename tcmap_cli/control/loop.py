@@ -305,6 +305,9 @@ class _Run:
         self.t_control: float | None = None
         self.initial = float("nan")
         self.m: int | None = None
+        # an action's size per component: the exploration's (m, rad), for the damping
+        t, r = opts.explore_translation_mm / 1000.0, np.radians(opts.explore_rotation_deg)
+        self.unit = np.array([t, t, t, r, r, r])
 
     def start(self) -> None:
         """First observation; empty buffers."""
@@ -376,17 +379,7 @@ class _Run:
                 raise KeyboardInterrupt
             g = self.grippers[j % len(self.grippers)]
             t0 = time.perf_counter()
-            buf = self.buffers[g]
-            interaction = estimate_interaction(buf, opts.gamma)
-            u = control_action(
-                interaction, self.e, scale * opts.alpha, excited_directions(buf, opts.gamma)
-            )
-            if opts.dither > 0:  # persistent excitation (law.dither_action)
-                d = opts.dither * (scale if opts.dither_follows_gain else 1.0)
-                u = u + dither_action(
-                    dither_rng, d * opts.explore_translation_mm / 1000.0,
-                    d * np.radians(opts.explore_rotation_deg),
-                )  # fmt: skip
+            u = self.action(g, scale, dither_rng)
             self.step(g, u, "control", 1000 * (time.perf_counter() - t0))
             if 0 < opts.alpha_min < opts.alpha:
                 scale = adapt_gain(
@@ -402,6 +395,22 @@ class _Run:
             )  # fmt: skip
             if reason is not None:
                 return reason
+
+    def action(self, g: str, scale: float, dither_rng: np.random.Generator) -> NDArray[np.float64]:
+        """Eq. (25) for gripper ``g`` with the gain scaled by ``scale``, plus the dither."""
+        opts, buf = self.opts, self.buffers[g]
+        u = control_action(
+            estimate_interaction(buf, opts.gamma), self.e, scale * opts.alpha,
+            excited_directions(buf, opts.gamma), unit=self.unit, damping=opts.damping,
+        )  # fmt: skip
+        if opts.dither <= 0:
+            return u
+        # persistent excitation (law.dither_action)
+        d = opts.dither * (scale if opts.dither_follows_gain else 1.0)
+        return u + dither_action(
+            dither_rng, d * opts.explore_translation_mm / 1000.0,
+            d * np.radians(opts.explore_rotation_deg),
+        )  # fmt: skip
 
     def rate_hz(self) -> float:
         """Control iterations per second so far."""

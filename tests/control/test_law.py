@@ -209,3 +209,23 @@ def test_adapt_gain_climbs_while_the_error_falls_and_sinks_on_a_noisy_floor():
     for a, b in itertools.pairwise(norms):
         scale = adapt_gain(scale, a, b, 0.1)
     assert scale < 0.2
+
+
+def test_damping_limits_the_action_along_a_weak_response_not_the_fixed_point():
+    """A response 50× weaker than the strongest: undamped, e's noise along it is amplified."""
+    rng = np.random.default_rng(1)
+    unit = np.array([0.003] * 3 + [np.radians(1.0)] * 3)
+    q, _ = np.linalg.qr(rng.standard_normal((3 * M, 6)))
+    v, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    sv = np.array([100, 60, 40, 30, 20, 2]) * 1e-3  # m of response per exploration-size action
+    L = q @ np.diag(sv) @ v.T @ np.diag(1 / unit)
+    e = q @ np.full(6, 0.01)  # the same error along every response
+    along = [v.T @ (control_action(L, e, 1.0, unit=unit, damping=d) / unit) for d in (0, 0.1)]
+    np.testing.assert_allclose(np.abs(along[0]), 0.01 / sv)  # 5 exploration steps on the weak one
+    assert abs(along[1][-1]) < 0.2 and abs(along[1][0]) == pytest.approx(0.1, rel=0.02)
+    # the same fixed point: the damped law still drives e to zero, slowly along the weak
+    # response (0.5 · 2² / (2² + 10²) of it per iteration)
+    x = e.copy()
+    for _ in range(1000):
+        x += L @ control_action(L, x, 0.5, unit=unit, damping=0.1)
+    assert np.linalg.norm(x) < 1e-6 * np.linalg.norm(e)

@@ -30,13 +30,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from tcmap_cli.errors import FrameSkipped, InputError, MeshError
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.mesh import Mesh, component_roots, largest_component_faces
+from tcmap_cli.perception._kernels import (
+    grid_faces_kernel,
+    median_depth_kernel,
+    nearest_mesh_depth_kernel,
+)
 
 __all__ = [
     "MAX_NODES",
@@ -125,21 +130,15 @@ def _sample_depth(
     depth: NDArray[np.float32], valid: NDArray[np.bool_], rr: NDArray[np.int64],
     cc: NDArray[np.int64], window: int,
 ) -> NDArray[np.float64]:  # fmt: skip
-    """Median of the valid depth in a window around each sample (vectorised gather)."""
+    """Median of the valid depth in a window around each sample.
+
+    Window pixels past the image edge are clamped to it. A compiled loop: ≈ 0.1 ms for 500
+    samples, against ≈ 1 ms for the gathered (samples × window) arrays it replaced.
+    """
     if window <= 1:
         return depth[rr, cc].astype(np.float64)
-    h = window // 2
-    off = np.arange(-h, h + 1)
-    r = np.clip(rr[:, None, None] + off[None, :, None], 0, depth.shape[0] - 1)
-    c = np.clip(cc[:, None, None] + off[None, None, :], 0, depth.shape[1] - 1)
-    r = np.broadcast_to(r, (len(rr), len(off), len(off))).reshape(len(rr), -1)
-    c = np.broadcast_to(c, (len(rr), len(off), len(off))).reshape(len(rr), -1)
-    vals = np.where(valid[r, c], depth[r, c], np.inf)
-    vals.sort(axis=1)
-    k = valid[r, c].sum(axis=1)  # >= 1: the centre pixel is valid
-    lo = vals[np.arange(len(rr)), (k - 1) // 2]
-    hi = vals[np.arange(len(rr)), k // 2]
-    return 0.5 * (lo.astype(np.float64) + hi.astype(np.float64))
+    out: NDArray[np.float64] = median_depth_kernel()(depth, valid, rr, cc, window // 2)
+    return out
 
 
 def _drop_bowties(faces: NDArray[np.int64], n: int) -> NDArray[np.int64]:
@@ -175,10 +174,9 @@ def grid_mesh(
     -------
     Mesh, or None if no triangle survives.
     """
-    rows_any = np.flatnonzero(valid.any(axis=1))
-    cols_any = np.flatnonzero(valid.any(axis=0))
-    rows = _axis(int(rows_any[0]), int(rows_any[-1]), stride)
-    cols = _axis(int(cols_any[0]), int(cols_any[-1]), stride)
+    r0, r1, c0, c1 = _extent(valid)
+    rows = _axis(r0, r1, stride)
+    cols = _axis(c0, c1, stride)
     sub = valid[np.ix_(rows, cols)]
     ids = np.full(sub.shape, -1, dtype=np.int64)
     ri, ci = np.nonzero(sub)
@@ -190,34 +188,12 @@ def grid_mesh(
     z = _sample_depth(frame.depth, valid, rr, cc, min(opts.depth_window, max(1, int(stride)) | 1))
     verts = np.column_stack([(cc - k.cx) * z / k.fx, (rr - k.cy) * z / k.fy, z])
 
-    # cell corners: a top-left, b top-right, c bottom-left, d bottom-right
-    a, b = ids[:-1, :-1].ravel(), ids[:-1, 1:].ravel()
-    c, d = ids[1:, :-1].ravel(), ids[1:, 1:].ravel()
-    va, vb, vc, vd = a >= 0, b >= 0, c >= 0, d >= 0
-    full = va & vb & vc & vd
-    ad_short = np.zeros_like(full)
-    if full.any():
-        ia, ib, ic, idd = a[full], b[full], c[full], d[full]
-        l_ad = np.sum((verts[ia] - verts[idd]) ** 2, axis=1)
-        l_bc = np.sum((verts[ib] - verts[ic]) ** 2, axis=1)
-        ad_short[full] = l_ad < l_bc
-    use_bc = full & ~ad_short
-    use_ad = full & ad_short
-    tris = [
-        np.column_stack([a, c, b])[use_bc | (va & vb & vc & ~vd)],
-        np.column_stack([b, c, d])[use_bc | (vb & vc & vd & ~va)],
-        np.column_stack([a, c, d])[use_ad | (va & vc & vd & ~vb)],
-        np.column_stack([a, d, b])[use_ad | (va & vd & vb & ~vc)],
-    ]
-    faces = np.concatenate(tris)
-    if len(faces) == 0:
-        return None
-    # Depth discontinuities: |dz| over the in-plane spacing (≈ s·z/f per grid step) too steep.
-    fz = z[faces]
-    zmean = fz.mean(axis=1)
-    spacing = math.sqrt(2.0) * stride * zmean / min(k.fx, k.fy)
-    steep = (fz.max(axis=1) - fz.min(axis=1)) > math.tan(math.radians(opts.max_slope_deg)) * spacing
-    faces = faces[~steep]
+    # Cell triangles, then depth discontinuities dropped: |dz| over the in-plane spacing
+    # (≈ s·z/f per grid step) too steep.
+    faces = grid_faces_kernel()(
+        ids, verts, math.sqrt(2.0) * stride, min(k.fx, k.fy),
+        math.tan(math.radians(opts.max_slope_deg)),
+    )  # fmt: skip
     if len(faces) == 0:
         return None
     faces = _drop_bowties(faces, len(verts))
@@ -248,21 +224,26 @@ def _largest_component(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> 
     return faces[largest_component_faces(faces, area, components)]
 
 
-def _n_samples(valid: NDArray[np.bool_], rows_any: NDArray[np.intp], cols_any: NDArray[np.intp],
-               stride: float) -> int:  # fmt: skip
-    rows = _axis(int(rows_any[0]), int(rows_any[-1]), stride)
-    cols = _axis(int(cols_any[0]), int(cols_any[-1]), stride)
-    return int(valid[np.ix_(rows, cols)].sum())
+def _extent(valid: NDArray[np.bool_]) -> tuple[int, int, int, int]:
+    """First and last row, first and last column (inclusive) holding a True pixel."""
+    x, y, w, h = cv2.boundingRect(valid.view(np.uint8))
+    return y, y + h - 1, x, x + w - 1
+
+
+def _n_samples(valid: NDArray[np.bool_], extent: tuple[int, int, int, int], stride: float) -> int:
+    r0, r1, c0, c1 = extent
+    rows = _axis(r0, r1, stride)
+    cols = _axis(c0, c1, stride)
+    return int(np.count_nonzero(valid[np.ix_(rows, cols)]))
 
 
 def _stride_for(valid: NDArray[np.bool_], target: int, iterations: int) -> float:
     """Stride whose grid has about ``target`` valid samples (cheap: counts, no meshing)."""
-    rows_any = np.flatnonzero(valid.any(axis=1))
-    cols_any = np.flatnonzero(valid.any(axis=0))
-    stride = max(1.0, math.sqrt(int(valid.sum()) / target))
+    extent = _extent(valid)
+    stride = max(1.0, math.sqrt(np.count_nonzero(valid) / target))
     best, best_err = stride, math.inf
     for _ in range(iterations):
-        n = _n_samples(valid, rows_any, cols_any, stride)
+        n = _n_samples(valid, extent, stride)
         err = abs(n - target) / target
         if err < best_err:
             best, best_err = stride, err
@@ -297,12 +278,12 @@ def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions
     if mask.shape != frame.depth.shape:
         msg = f"mask shape {mask.shape} differs from the frame's {frame.depth.shape}"
         raise InputError(msg)
-    n_mask = int(mask.sum())
+    n_mask = int(np.count_nonzero(mask))
     if n_mask == 0:
         msg = "empty mask: no pixel matched the object colour"
         raise FrameSkipped(msg)
     valid = mask & np.isfinite(frame.depth)
-    n_valid = int(valid.sum())
+    n_valid = int(np.count_nonzero(valid))
     if n_valid < 3:
         msg = f"no valid depth inside the mask ({n_mask} mask pixels, {n_valid} with depth)"
         raise FrameSkipped(msg)
@@ -338,10 +319,11 @@ def _nearest_mesh_depth(
 ) -> NDArray[np.float64]:  # fmt: skip
     """Smallest depth of the mesh vertices within ``reach`` pixels of each boundary vertex."""
     v = mesh.vertices
-    pix = np.column_stack([k.fx * v[:, 0] / v[:, 2] + k.cx, k.fy * v[:, 1] / v[:, 2] + k.cy])
-    tree = cKDTree(pix)
-    near = tree.query_ball_point(np.column_stack([cols, rows]).astype(np.float64), r=reach)
-    return np.array([v[idx, 2].min() if idx else v[b, 2] for idx, b in zip(near, bnd, strict=True)])
+    px = k.fx * v[:, 0] / v[:, 2] + k.cx
+    py = k.fy * v[:, 1] / v[:, 2] + k.cy
+    z = np.ascontiguousarray(v[:, 2])
+    out: NDArray[np.float64] = nearest_mesh_depth_kernel()(px, py, z, bnd, cols, rows, float(reach))
+    return out
 
 
 def occlusion_edges(

@@ -20,7 +20,7 @@ from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.choice import ObjectChoice, choose_object
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
-from tcmap_cli.perception.segmentation import Roi, SegmentOptions, lab_to_hex, segment
+from tcmap_cli.perception.segmentation import ColorTable, Roi, SegmentOptions, lab_to_hex, segment
 
 __all__ = ["Perceived", "Perceiver", "perceive"]
 
@@ -77,6 +77,7 @@ class Perceiver:
         self.choice: ObjectChoice | None = None
         self.choose_ms = 0.0
         self._box: tuple[int, int, int, int] | None = None  # last mask's x, y, w, h (pixels)
+        self._table: ColorTable | None = None  # the fixed colour's test, memoised
 
     @property
     def color_lab(self) -> tuple[float, float, float] | None:
@@ -141,10 +142,15 @@ class Perceiver:
             except PerceptionError as err:  # a depth problem: skip, choose on a later frame
                 reason = str(err).removeprefix(f"frame {frame.index}: ")
                 raise FrameSkipped(reason) from err
+        so = self.seg_opts
+        assert so.color_lab is not None
+        key = ColorTable.key_of(so.color_lab, so.lightness_weight, so.tolerance)
+        if self._table is None or self._table.key != key:
+            self._table = ColorTable(so.color_lab, so.lightness_weight, so.tolerance)
         roi = self._roi(frame.height, frame.width)
-        mask = segment(frame, self.seg_opts, roi) if roi is not None else None
+        mask = segment(frame, so, roi, self._table) if roi is not None else None
         if mask is None or not _inside(mask, roi):  # lost or left the window: whole image
-            mask = segment(frame, self.seg_opts)
+            mask = segment(frame, so, table=self._table)
         x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
         self._box = (x, y, w, h) if w and h else None
         return mask

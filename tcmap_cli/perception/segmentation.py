@@ -30,8 +30,10 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import InputError
 from tcmap_cli.io.frames import RgbdFrame
+from tcmap_cli.perception._kernels import table_match_kernel
 
 __all__ = [
+    "ColorTable",
     "Roi",
     "SegmentOptions",
     "color_match",
@@ -152,6 +154,61 @@ def color_match(
     return cv2.add(cv2.add(c0, c1), c2) <= _UNITS
 
 
+def _block_offsets() -> NDArray[np.uint8]:
+    """(4096, 3) uint8: the colours of a 16³ block relative to its base, in table order."""
+    o = np.arange(4096)
+    return np.stack([o >> 8, (o >> 4) & 15, o & 15], axis=1).astype(np.uint8)
+
+
+class ColorTable:
+    """:func:`color_match` for one colour, memoised per sRGB value.
+
+    The table holds the test's answer for every 8-bit sRGB colour, filled in blocks of 16³
+    colours the first time a pixel of a block is seen (one OpenCV conversion of the block's
+    4096 colours, ≈ 0.1 ms; a recording touches a few hundred blocks, mostly on its first
+    frame). A frame then costs one look-up per pixel instead of the Lab conversion and the
+    per-channel look-ups: ≈ 0.5 against ≈ 2.3 ms for 640 × 360 pixels on one core. The answers
+    are those of :func:`color_match` exactly, since OpenCV converts each pixel on its own.
+    16 MB of address space, of which only the touched blocks' pages are ever written.
+
+    Parameters
+    ----------
+    lab, lightness_weight, tolerance : as for :func:`color_match`.
+    """
+
+    def __init__(
+        self, lab: tuple[float, float, float], lightness_weight: float, tolerance: float
+    ) -> None:
+        self.key = self.key_of(lab, lightness_weight, tolerance)
+        self._table = np.zeros(1 << 24, dtype=np.uint8)
+        self._done = np.zeros(1 << 12, dtype=bool)
+
+    @staticmethod
+    def key_of(
+        lab: tuple[float, float, float], lightness_weight: float, tolerance: float
+    ) -> tuple[tuple[float, ...], float, float]:
+        """The test a table answers: (colour, lightness weight, tolerance) as floats."""
+        return tuple(float(x) for x in lab), float(lightness_weight), float(tolerance)
+
+    def match(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
+        """(H, W) bool: :func:`color_match` of ``rgb`` (H, W, 3) uint8 sRGB (any strides)."""
+        out = np.empty(rgb.shape[:2], dtype=np.uint8)
+        missing = np.zeros(1 << 12, dtype=bool)
+        kernel = table_match_kernel()
+        if kernel(rgb, self._table, self._done, out, missing):
+            self._fill(np.flatnonzero(missing))
+            kernel(rgb, self._table, self._done, out, missing)
+        return out.view(bool)
+
+    def _fill(self, blocks: NDArray[np.intp]) -> None:
+        base = np.stack([blocks >> 8, (blocks >> 4) & 15, blocks & 15], axis=1) * 16
+        rgb = (base[:, None, :] + _block_offsets()[None]).astype(np.uint8).reshape(1, -1, 3)
+        lab, weight, tol = self.key
+        hit = color_match(_lab8(rgb), lab, weight, tol)  # type: ignore[arg-type]
+        self._table.reshape(1 << 12, 1 << 12)[blocks] = hit.reshape(len(blocks), -1)
+        self._done[blocks] = True
+
+
 def _kernel(d: int) -> NDArray[np.uint8]:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
 
@@ -160,7 +217,10 @@ def _kernel(d: int) -> NDArray[np.uint8]:
 Roi = tuple[slice, slice]
 
 
-def segment(frame: RgbdFrame, opts: SegmentOptions, roi: Roi | None = None) -> NDArray[np.bool_]:
+def segment(
+    frame: RgbdFrame, opts: SegmentOptions, roi: Roi | None = None,
+    table: ColorTable | None = None,
+) -> NDArray[np.bool_]:  # fmt: skip
     """Mask of the object in a frame.
 
     Parameters
@@ -168,6 +228,7 @@ def segment(frame: RgbdFrame, opts: SegmentOptions, roi: Roi | None = None) -> N
     frame : RgbdFrame.
     opts : SegmentOptions with ``color_lab`` set (the Perceiver chooses it when not given).
     roi : (rows, cols) slices, optional; look only there (the mask is all False outside).
+    table : ColorTable of ``opts``' colour test, optional (same mask, faster over many frames).
 
     Returns
     -------
@@ -182,14 +243,21 @@ def segment(frame: RgbdFrame, opts: SegmentOptions, roi: Roi | None = None) -> N
     if opts.color_lab is None:
         msg = "segment() needs an object colour; Perceiver chooses one automatically"
         raise InputError(msg)
+    if table is not None and table.key != ColorTable.key_of(
+        opts.color_lab, opts.lightness_weight, opts.tolerance
+    ):
+        table = None
+    rows, cols = roi if roi is not None else (slice(None), slice(None))
+    color = frame.color[rows, cols]
+    if table is not None:
+        raw = table.match(color)
+    else:
+        raw = color_match(_lab8(np.ascontiguousarray(color)), opts.color_lab,
+                          opts.lightness_weight, opts.tolerance)  # fmt: skip
     if roi is None:
-        return mask_from_match(frame, _lab8(frame.color), opts.color_lab, opts)
-    rows, cols = roi
+        return _clean(raw, frame.depth, opts)
     out = np.zeros(frame.depth.shape, dtype=bool)
-    out[rows, cols] = _match_mask(
-        _lab8(np.ascontiguousarray(frame.color[rows, cols])), frame.depth[rows, cols],
-        opts.color_lab, opts,
-    )  # fmt: skip
+    out[rows, cols] = _clean(raw, frame.depth[rows, cols], opts)
     return out
 
 
@@ -213,7 +281,13 @@ def _match_mask(
     color_lab: tuple[float, float, float],
     opts: SegmentOptions,
 ) -> NDArray[np.bool_]:
-    raw = color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance)
+    return _clean(color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance), depth, opts)
+
+
+def _clean(
+    raw: NDArray[np.bool_], depth: NDArray[np.float32], opts: SegmentOptions
+) -> NDArray[np.bool_]:
+    """Depth range, opening, closing and the largest component of a raw colour match."""
     if opts.depth_range is not None:
         near, far = opts.depth_range
         with np.errstate(invalid="ignore"):

@@ -194,3 +194,52 @@ def test_occlusion_flag_survives_submesh_and_transform():
     np.testing.assert_array_equal(sub.occlusion_boundary, mesh.occlusion_boundary[used])
     moved = mesh.transformed(np.eye(3), [0.1, 0, 0])
     np.testing.assert_array_equal(moved.occlusion_boundary, mesh.occlusion_boundary)
+
+
+def _median_reference(depth, valid, rr, cc, window):
+    """The vectorised gather the compiled depth median replaced."""
+    h = window // 2
+    off = np.arange(-h, h + 1)
+    r = np.clip(rr[:, None, None] + off[None, :, None], 0, depth.shape[0] - 1)
+    c = np.clip(cc[:, None, None] + off[None, None, :], 0, depth.shape[1] - 1)
+    r = np.broadcast_to(r, (len(rr), len(off), len(off))).reshape(len(rr), -1)
+    c = np.broadcast_to(c, (len(rr), len(off), len(off))).reshape(len(rr), -1)
+    vals = np.where(valid[r, c], depth[r, c], np.inf)
+    vals.sort(axis=1)
+    k = valid[r, c].sum(axis=1)
+    lo = vals[np.arange(len(rr)), (k - 1) // 2]
+    hi = vals[np.arange(len(rr)), k // 2]
+    return 0.5 * (lo.astype(np.float64) + hi.astype(np.float64))
+
+
+@pytest.mark.parametrize("window", [3, 5, 7])
+def test_compiled_depth_median_equals_the_gathered_one(window):
+    from tcmap_cli.perception.meshing import _sample_depth
+
+    rng = np.random.default_rng(window)
+    depth = rng.uniform(0.4, 1.2, (60, 80)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.3] = np.nan
+    depth[:, :3] = 0.7  # repeated values: ties
+    valid = np.isfinite(depth) & (rng.random(depth.shape) < 0.8)
+    rr, cc = np.nonzero(valid)  # every sample pixel is valid; edges and corners included
+    got = _sample_depth(depth, valid, rr.astype(np.int64), cc.astype(np.int64), window)
+    np.testing.assert_array_equal(got, _median_reference(depth, valid, rr, cc, window))
+
+
+def test_compiled_nearest_mesh_depth_equals_a_kd_tree_search():
+    from scipy.spatial import cKDTree
+
+    from tcmap_cli.perception.meshing import _nearest_mesh_depth
+
+    frame = make_frame(1, 640, 480)
+    mesh = mesh_from_depth(frame, _truth_mask(frame), MeshOptions(nodes=400))
+    k = frame.intrinsics
+    v = mesh.vertices
+    pix = np.column_stack([k.fx * v[:, 0] / v[:, 2] + k.cx, k.fy * v[:, 1] / v[:, 2] + k.cy])
+    bnd = np.flatnonzero(mesh.boundary_vertices)
+    cols, rows = np.rint(pix[bnd]).astype(np.int64).T
+    for reach in (2, 9, 40):
+        near = cKDTree(pix).query_ball_point(np.column_stack([cols, rows]).astype(float), r=reach)
+        want = np.array([v[i, 2].min() if i else v[b, 2] for i, b in zip(near, bnd, strict=True)])
+        got = _nearest_mesh_depth(mesh, k, bnd, rows, cols, reach)
+        np.testing.assert_array_equal(got, want)

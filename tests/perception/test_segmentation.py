@@ -107,3 +107,35 @@ def test_bad_options():
         SegmentOptions(tolerance=0)
     with pytest.raises(InputError, match=r"--depth-range 2,1: need 0 <= near < far"):
         SegmentOptions(depth_range=(2, 1))
+
+
+@pytest.mark.parametrize(("lab", "weight", "tolerance"), [((40.0, 30.0, -10.0), 0.5, 25.0),
+                                                          ((70.0, -40.0, 50.0), 0.2, 30.0),
+                                                          ((20.0, 5.0, 5.0), 1.0, 8.0)])  # fmt: skip
+def test_colour_table_answers_exactly_as_colour_match(lab, weight, tolerance):
+    import cv2
+
+    from tcmap_cli.perception.segmentation import ColorTable
+
+    rng = np.random.default_rng(1)
+    img = rng.integers(0, 256, size=(240, 320, 3), dtype=np.uint8)
+    # many colours near the object's, so both answers occur
+    img[:40] = np.clip(_lab_to_rgb(lab) + rng.integers(-20, 21, (40, 320, 3)), 0, 255)
+    table = ColorTable(lab, weight, tolerance)
+    want = color_match(cv2.cvtColor(img, cv2.COLOR_RGB2Lab), lab, weight, tolerance)
+    assert want.any() and not want.all()
+    np.testing.assert_array_equal(table.match(img), want)  # blocks filled on the way
+    view = img[17:201, 33:290]  # a strided window, blocks already known
+    np.testing.assert_array_equal(table.match(view), want[17:201, 33:290])
+    frame = make_frame(2, 640, 480)
+    opts = SegmentOptions(color_lab=lab, lightness_weight=weight, tolerance=tolerance)
+    roi = (slice(50, 400), slice(100, 500))
+    for r in (None, roi):
+        np.testing.assert_array_equal(segment(frame, opts, r, table), segment(frame, opts, r))
+
+
+def _lab_to_rgb(lab):
+    import cv2
+
+    px = np.asarray(lab, dtype=np.float32).reshape(1, 1, 3)
+    return np.clip(cv2.cvtColor(px, cv2.COLOR_Lab2RGB)[0, 0] * 255.0, 0, 255).astype(int)

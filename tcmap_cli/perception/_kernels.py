@@ -15,6 +15,7 @@ __all__ = [
     "grid_faces_kernel",
     "median_depth_kernel",
     "nearest_mesh_depth_kernel",
+    "nearest_other_kernel",
     "table_match_kernel",
 ]
 
@@ -169,8 +170,33 @@ def _table_match(
     return n_missing
 
 
+def _nearest_other(
+    depth: NDArray[np.float32], mask: NDArray[np.bool_], rows: NDArray[np.int64],
+    cols: NDArray[np.int64], off: NDArray[np.int64],
+) -> NDArray[np.float32]:  # fmt: skip
+    """Smallest valid depth outside ``mask`` at the offsets ``off`` × ``off`` around each pixel.
+
+    Offsets past the image edge are clamped to it; inf where no such pixel has depth.
+    """
+    n = rows.shape[0]
+    h, w = depth.shape
+    out = np.empty(n, dtype=np.float32)
+    for i in range(n):
+        best = np.float32(np.inf)
+        for dr in off:
+            r = min(max(rows[i] + dr, 0), h - 1)
+            for dc in off:
+                c = min(max(cols[i] + dc, 0), w - 1)
+                d = depth[r, c]
+                if not mask[r, c] and np.isfinite(d) and d < best:
+                    best = d
+        out[i] = best
+    return out
+
+
 #: Loaders of the compiled kernels.
 median_depth_kernel = lazy_kernel(_median_depth)
 nearest_mesh_depth_kernel = lazy_kernel(_nearest_mesh_depth)
 grid_faces_kernel = lazy_kernel(_grid_faces)
 table_match_kernel = lazy_kernel(_table_match)
+nearest_other_kernel = lazy_kernel(_nearest_other)

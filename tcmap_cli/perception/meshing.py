@@ -41,6 +41,7 @@ from tcmap_cli.perception._kernels import (
     grid_faces_kernel,
     median_depth_kernel,
     nearest_mesh_depth_kernel,
+    nearest_other_kernel,
 )
 
 __all__ = [
@@ -123,7 +124,8 @@ def _axis(lo: int, hi: int, s: float) -> NDArray[np.int64]:
     span = hi - lo
     n = math.floor(span / s) + 1
     start = lo + (span - (n - 1) * s) / 2.0
-    return np.unique(np.round(start + s * np.arange(n)).astype(np.int64))
+    x = np.round(start + s * np.arange(n)).astype(np.int64)  # non-decreasing
+    return x[np.concatenate(([True], x[1:] != x[:-1]))]
 
 
 def _sample_depth(
@@ -363,12 +365,7 @@ def occlusion_edges(
         # A 9 × 9 sample of the window is enough: an occluder thinner than a quarter of the
         # reach (a few pixels) does not hide enough of the object to matter.
         off = np.unique(np.rint(np.linspace(-reach, reach, 9)).astype(np.int64))
-        rr = np.clip(rows[:, None, None] + off[None, :, None], 0, h - 1).reshape(len(bnd), -1, 1)
-        cc = np.clip(cols[:, None, None] + off[None, None, :], 0, w - 1).reshape(len(bnd), 1, -1)
-        rr, cc = np.broadcast_arrays(rr, cc)
-        d = frame.depth[rr, cc].reshape(len(bnd), -1)
-        other = ~mask[rr, cc].reshape(len(bnd), -1) & np.isfinite(d)
-        nearest = np.where(other, d, np.inf).min(axis=1)
+        nearest = nearest_other_kernel()(frame.depth, mask, rows, cols, off)
         margin = np.maximum(opts.occluder_margin, opts.occluder_rel * z)
         front = z
         if opts.occluder_below_mesh:

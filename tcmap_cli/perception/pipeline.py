@@ -208,7 +208,7 @@ class Perceiver:
 
 
 #: Margin of the segmentation window around the last mask, as a fraction of its larger side.
-ROI_MARGIN = 0.25
+ROI_MARGIN = 0.1
 
 
 def _inside(mask: NDArray[np.bool_], roi: Roi | None) -> bool:

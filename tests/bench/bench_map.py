@@ -59,15 +59,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--keep", type=Path, help="keep the recordings and outputs in this folder")
     ap.add_argument("--repeat", type=int, default=1, help="runs per setting (median throughput)")
+    ap.add_argument("--scenarios", nargs="+", default=["sheet-bend", "hat-lift"])
+    ap.add_argument("--methods", nargs="+", default=["tc", "ntc"], choices=["tc", "ntc"])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
+                    help="producers to run (the last one's stages are printed)")  # fmt: skip
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         base = args.keep or Path(tmp)
         base.mkdir(parents=True, exist_ok=True)
-        for scenario in ("sheet-bend", "hat-lift"):
-            for method in ("tc", "ntc"):
-                fps: dict[str, list[float]] = {v: [] for v in VARIANTS}
+        for scenario in args.scenarios:
+            for method in args.methods:
+                fps: dict[str, list[float]] = {v: [] for v in args.variants}
                 for _ in range(args.repeat):
-                    for variant in VARIANTS:
+                    for variant in args.variants:
                         s = bench(scenario, base, method, variant)
                         fps[variant].append(s["timing"]["throughput"]["frames_per_s"])
                 _report(scenario, method, s, fps)
@@ -81,7 +85,7 @@ def _report(scenario: str, method: str, s: dict, fps: dict[str, list[float]]) ->
         f"{scenario:11s} {method:3s} 640x480, {s['frames']['mapped']} frames, "
         f"M = {s['frames']['tracked_points']}: wall clock frames/s "
         + ", ".join(f"{v} {f:.1f}" for v, f in med.items())
-        + f"; last run (process+basis): sum of stages median "
+        + f"; last run ({list(fps)[-1]}): sum of stages median "
         f"{t['end_to_end']['hz_median']:.1f} Hz, mapping {t['mapping']['hz_median']:.1f} Hz"
     )
     print("    median ms: " + ", ".join(f"{k} {st[k]['median_ms']:.2f}" for k in STAGES if k in st))

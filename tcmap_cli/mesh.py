@@ -90,6 +90,18 @@ class Mesh:
             occ.setflags(write=False)
             object.__setattr__(self, "occlusion_boundary", occ)
 
+    def with_occlusion_boundary(self, occlusion_boundary: NDArray[np.bool_] | None) -> Mesh:
+        """The same mesh with ``occlusion_boundary`` set, keeping what was computed of it.
+
+        The cached geometry (areas, normals, edges, boundary, components) depends on vertices
+        and faces only, so it is carried over instead of being recomputed.
+        """
+        out = Mesh(self.vertices, self.faces, occlusion_boundary)
+        for name, value in self.__dict__.items():
+            if name not in ("vertices", "faces", "occlusion_boundary"):
+                out.__dict__[name] = value
+        return out
+
     @property
     def occlusion_mask(self) -> NDArray[np.bool_]:
         """(n,) bool: ``occlusion_boundary``, all False when not known."""

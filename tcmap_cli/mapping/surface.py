@@ -10,7 +10,9 @@ away from the boundary).
 
 A mesh is queried in two consecutive frames (as the retrieved mesh, then as the previous one the
 next basis is transferred from), so its KD-tree, vertex-to-face table and per-face terms are
-kept per mesh object (weakly: they go with the mesh).
+kept per mesh object (weakly: they go with the mesh). The table and the face terms are stored
+in the mesh itself, so a mesh prepared in a producer process (:func:`prepare_queries`) arrives
+with them; the KD-tree does not pickle and is rebuilt (≈ 0.02 ms at 500 vertices).
 """
 
 from __future__ import annotations
@@ -26,7 +28,14 @@ from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.mapping.nn import KdTree, build_tree, knn_3d
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["SurfacePoints", "load_compiled", "mesh_tree", "project_to_surface", "vertex_faces"]
+__all__ = [
+    "SurfacePoints",
+    "load_compiled",
+    "mesh_tree",
+    "prepare_queries",
+    "project_to_surface",
+    "vertex_faces",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,14 +82,26 @@ class _MeshQuery:
 
 
 _QUERIES: weakref.WeakKeyDictionary[Mesh, _MeshQuery] = weakref.WeakKeyDictionary()
+#: Key of the (vertex-face table, face terms) pair in a mesh's ``__dict__`` (beside its cached
+#: properties; pickled with the mesh).
+_ARRAYS = "_surface_query_arrays"
 
 
 def _query_data(mesh: Mesh) -> _MeshQuery:
     data = _QUERIES.get(mesh)
     if data is None:
-        data = _MeshQuery(build_tree(mesh.vertices), vertex_faces(mesh), _face_terms(mesh))
+        arrays = mesh.__dict__.get(_ARRAYS)
+        if arrays is None:
+            arrays = (vertex_faces(mesh), _face_terms(mesh))
+            mesh.__dict__[_ARRAYS] = arrays
+        data = _MeshQuery(build_tree(mesh.vertices), *arrays)
         _QUERIES[mesh] = data
     return data
+
+
+def prepare_queries(mesh: Mesh) -> None:
+    """Compute what closest-point queries on ``mesh`` need, ahead of them (e.g. in a producer)."""
+    _query_data(mesh)
 
 
 def mesh_tree(mesh: Mesh) -> KdTree:

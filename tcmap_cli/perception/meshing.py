@@ -28,7 +28,7 @@ z forward), faces counter-clockwise seen from the camera.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -312,7 +312,7 @@ def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions
             f"(need {opts.min_vertices}; {n_valid} masked pixels with depth)"
         )
         raise FrameSkipped(msg)
-    return replace(best, occlusion_boundary=occlusion_edges(frame, mask, best, best_stride, opts))
+    return best.with_occlusion_boundary(occlusion_edges(frame, mask, best, best_stride, opts))
 
 
 def _nearest_mesh_depth(

@@ -34,6 +34,8 @@ from typing import Any, TypeVar, cast
 from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping import MapperOptions, frame_basis
+from tcmap_cli.mapping.surface import prepare_queries
+from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.source import FrameBasis, SourceFrame
 
 __all__ = ["bases_ahead", "can_fork", "process_prefetch"]
@@ -217,6 +219,17 @@ def process_prefetch(
             on_finish(got_end[0].final)
 
 
+def _prepare(mesh: Mesh) -> None:
+    """Compute the per-mesh data the mapper uses, so it arrives pickled with the mesh.
+
+    The boundary, vertex normals, components and closest-point tables depend on the mesh
+    only; here they cost the producer's core instead of the mapper's (the closest-point tables
+    are computed here anyway, for the next frame's basis transfer).
+    """
+    _ = mesh.boundary_vertices, mesh.vertex_normals, mesh.n_components
+    prepare_queries(mesh)
+
+
 def bases_ahead(frames: Iterable[SourceFrame], options: MapperOptions) -> Iterator[SourceFrame]:
     """The frames, each meshed one with its eigenbasis solved (``SourceFrame.basis``).
 
@@ -235,6 +248,7 @@ def bases_ahead(frames: Iterable[SourceFrame], options: MapperOptions) -> Iterat
                 yield src
                 continue
             ms = 1e3 * (time.perf_counter() - t0)
+            _prepare(src.mesh)
             after = None if prev is None else prev[0]
             src = replace(src, basis=FrameBasis(basis, after, ms))
             prev = (src.k, src.mesh, basis)

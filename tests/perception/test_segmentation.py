@@ -139,3 +139,22 @@ def _lab_to_rgb(lab):
 
     px = np.asarray(lab, dtype=np.float32).reshape(1, 1, 3)
     return np.clip(cv2.cvtColor(px, cv2.COLOR_Lab2RGB)[0, 0] * 255.0, 0, 255).astype(int)
+
+
+@pytest.mark.parametrize("shape", [(120, 160), (480, 640)])  # 16-bit labels, 32-bit labels
+def test_largest_component_is_the_one_opencvs_statistics_pick(shape):
+    import cv2
+
+    from tcmap_cli.perception.segmentation import _largest_component
+
+    rng = np.random.default_rng(3)
+    for density in (0.3, 0.55, 0.7):  # many small components, a few large ones
+        m = (rng.random(shape) < density).astype(np.uint8)
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+        want = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        np.testing.assert_array_equal(_largest_component(m), want)
+    tie = np.zeros(shape, np.uint8)
+    tie[10:20, 10:20] = 1
+    tie[40:50, 40:50] = 1  # the same area: the first one wins
+    assert _largest_component(tie)[15, 15] and not _largest_component(tie)[45, 45]
+    assert not _largest_component(np.zeros(shape, np.uint8)).any()

@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping.surface import project_to_surface
 from tcmap_cli.mesh import Mesh
 
@@ -250,6 +251,11 @@ def carry_points(
     always_strain : use that fit in every frame (an isometric sequence), not only in frames
         with an occlusion edge.
     tree : ``cKDTree(mesh.vertices)``, if already built.
+
+    Raises
+    ------
+    MappingError
+        Every point is hidden: no visible point to carry the basis rows from.
     """
     x_ret = mesh.vertices
     occ = mesh.occlusion_mask
@@ -290,6 +296,11 @@ def carry_points(
             near_occ = (occ[surf.vertex_ids] & (surf.weights > 0)).any(axis=1)
             hidden |= near_occ & (tangential > max(occlusion_hide, 1e-3) * h)
             hidden |= occ[pim]
+    if hidden.all():
+        # Nothing left to fit the hidden rows' basis on (the least squares below would be
+        # singular): the frame cannot be mapped; the caller skips it with the state unchanged.
+        msg = f"every tracked point ({len(hidden)}) is out of view in this frame"
+        raise MappingError(msg)
     points = np.where(hidden[:, None], moved, surf.points)
     basis = surf.interpolate(phi_ret) @ align
     if hidden.any():

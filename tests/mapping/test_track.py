@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping.track import carry_points, low_pass
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import laplacian_basis
@@ -51,6 +52,17 @@ def test_hidden_points_are_flagged_and_carried(occluded_step):
     assert err[hidden].max() < 1e-3  # carried by the smooth field to where the material went
     assert err[~hidden].max() < 1e-3  # on the surface where the material is
     assert np.all(res.basis[hidden] != 0) and res.basis.shape == (len(moved), 30)
+
+
+def test_a_frame_where_every_point_is_hidden_is_refused(occluded_step):
+    """No visible point left to carry the basis from: a MappingError (the frame is skipped),
+    not a singular least-squares solve."""
+    prev, basis, cur, pim, moved, truth_hidden = occluded_step
+    rng = np.random.default_rng(0)
+    bumpy = Mesh(cur.vertices + rng.normal(0.0, 0.002, cur.vertices.shape) * [0, 0, 1], cur.faces)
+    step = (prev, basis, bumpy, pim, moved, truth_hidden)
+    with pytest.raises(MappingError, match=r"every tracked point \(651\) is out of view"):
+        _carry(step, hidden_far=1e-6)
 
 
 def test_without_the_visibility_test_points_pile_on_the_edge(occluded_step):

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from scipy.spatial import Delaunay
 from scipy.spatial.transform import Rotation
 
-from tcmap_cli.mapping.tc import FrameResult
+from tcmap_cli.mapping.state import FrameResult
 from tcmap_cli.mesh import Mesh
 
 __all__ = [

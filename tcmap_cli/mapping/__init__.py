@@ -1,9 +1,8 @@
 """Surface mapping: ZoomOut and the time-consistent mapper (paper section III)."""
 
 from tcmap_cli.mapping.options import MapperOptions
+from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.tc import (
-    FrameResult,
-    TargetModel,
     TimeConsistentMapper,
     frame_basis,
     map_first_frame,

@@ -28,7 +28,12 @@ from tcmap_cli.control.loop import (
 )
 from tcmap_cli.control.refine import MatchRefiner
 from tcmap_cli.control.shapes import ShapeRecorder
-from tcmap_cli.control.sources import LinearSheetSource, PipelineShapeSource, realsense_frames
+from tcmap_cli.control.sources import (
+    LinearSheetSource,
+    PipelineShapeSource,
+    loop_mapper_options,
+    realsense_frames,
+)
 from tcmap_cli.errors import ConfigError
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.config import RobotConfig
@@ -131,13 +136,13 @@ def _pipeline_source(
     (:class:`~tcmap_cli.control.refine.MatchRefiner`; 0 = off).
     """
     from tcmap_cli.io import load_mesh
-    from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
+    from tcmap_cli.mapping import TargetModel, TimeConsistentMapper
     from tcmap_cli.perception import MeshOptions, Perceiver
 
     if target is None:
         msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
         raise ConfigError(msg)
-    opts = MapperOptions()
+    opts = loop_mapper_options()
     mesh = load_mesh(target)
     mapper = TimeConsistentMapper(TargetModel.from_mesh(mesh, opts), opts)
     perceiver = Perceiver(segment_options, MeshOptions(), where=what)

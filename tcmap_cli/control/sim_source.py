@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation, PoseProvider
 from tcmap_cli.control.refine import MatchRefiner
+from tcmap_cli.control.sources import loop_mapper_options
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
@@ -72,7 +73,8 @@ class SimShapeSource:
         on hat-lift the camera target stalled at −63 %.
     resolution : (width, height) of the simulated D415-like camera.
     render_options : the renderer's sensor model (``tcmap_cli.sim.RenderOptions``).
-    mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None).
+    mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None;
+        the mapper's are :func:`~tcmap_cli.control.sources.loop_mapper_options`).
     seed : seed of the sensor noise (frame k, attempt a use the stream ``[seed, k, a]``).
     retries : renders tried again (fresh noise) for a frame that cannot be perceived or mapped.
     arap_iterations : ARAP local/global iterations per observation.
@@ -101,7 +103,7 @@ class SimShapeSource:
         log_dir: str | Path | None = None,
         refine_radius: float = 0.0,
     ) -> None:
-        from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
+        from tcmap_cli.mapping import TargetModel, TimeConsistentMapper
         from tcmap_cli.perception import MeshOptions, Perceiver, SegmentOptions
         from tcmap_cli.sim import ArapModel, Renderer, RenderOptions, d415_camera
         from tcmap_cli.sim.render_loop import StaticSceneRenderer
@@ -153,7 +155,7 @@ class SimShapeSource:
         elif target.n_vertices == scenario.rest.n_vertices:
             # a mesh of the same object (e.g. target.ply): ground truth stays comparable
             self.true_target = np.asarray(target.vertices, dtype=np.float64)
-        self.mapper_options = mapper_options or MapperOptions()
+        self.mapper_options = mapper_options or loop_mapper_options()
         self.mapper = TimeConsistentMapper(
             TargetModel.from_mesh(target, self.mapper_options), self.mapper_options
         )

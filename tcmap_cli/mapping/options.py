@@ -74,6 +74,13 @@ class MapperOptions:
         extrapolated basis row maps to (its material is not observed). Off: on the occluded
         sheet it cut the jumps 0.65–0.79 → 0.13–0.24 % but raised the map error 0.033 →
         0.040–0.045, and the sample's closed loop did worse (docs/mapper.md).
+    hidden_max_move : a hidden point's target image moves at most this far per frame, in
+        √(target area) (0 = no limit): its material is not observed, and a far move of the
+        map of its extrapolated basis row is not evidence. Half the jump threshold: on the
+        occluded stress sheet the jumps went 0.65/0.62/0.79 → 0.14/0.11/0.23 % (seeds 0–2),
+        map error 0.033/0.033/0.034 → 0.035/0.034/0.035; the U's 2.6/1.5/1.7 → 1.9/0.8/1.2 %,
+        map 0.047/0.039/0.053 → 0.056/0.041/0.049 (docs/mapper.md). The control loop keeps
+        it off (``control.sources.loop_mapper_options``).
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
@@ -139,6 +146,7 @@ class MapperOptions:
     strain_tangential: float = 0.0
     hidden_keep_map: bool = False
     hidden_map_weight: float = 1.0
+    hidden_max_move: float = 0.05
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0
@@ -180,6 +188,9 @@ class MapperOptions:
             raise InputError(msg)
         if self.tracking not in ("vertex", "smooth"):
             msg = f"tracking must be 'vertex' or 'smooth', got {self.tracking!r}"
+            raise InputError(msg)
+        if not self.hidden_max_move >= 0:
+            msg = f"hidden_max_move {self.hidden_max_move}: must be >= 0 (0 = no limit)"
             raise InputError(msg)
         if not 0 < self.eig_tol < 1:
             msg = f"eig_tol must be in (0, 1), got {self.eig_tol}"

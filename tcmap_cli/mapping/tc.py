@@ -284,6 +284,31 @@ def _align(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
     return (u @ vt).T  # nearest orthogonal matrix to C^Mᵀ
 
 
+def _limit_hidden_moves(
+    pi: NDArray[np.int64],
+    pi_prev: NDArray[np.int64],
+    visible: NDArray[np.bool_],
+    target: TargetModel,
+    max_move: float,
+) -> NDArray[np.int64]:
+    """Π(k) with each hidden point's image moved at most ``max_move`` √area from Π(k−1).
+
+    A longer move is cut short: the point takes the target vertex nearest to the point
+    ``max_move`` along the straight line from its previous image to its new one.
+    """
+    y = target.vertices
+    r = max_move * float(np.sqrt(target.mesh.area))
+    step = y[pi] - y[pi_prev]
+    dist = np.linalg.norm(step, axis=1)
+    far = ~visible & (dist > r)
+    if not far.any():
+        return pi
+    aim = y[pi_prev[far]] + step[far] * (r / dist[far])[:, None]
+    out = pi.copy()
+    out[far] = nn_3d(aim, y, mesh_tree(target.mesh))
+    return out
+
+
 def map_next_frame(
     prev: FrameResult,
     mesh: Mesh,
@@ -416,6 +441,8 @@ def map_next_frame(
         # No observation of a hidden point's material: its target image stays what it was
         # (the map of an extrapolated basis row jumps; see docs/mapper.md).
         pi = np.where(visible, pi, prev.pi_cur_to_tgt)
+    elif opts.hidden_max_move > 0 and not visible.all():
+        pi = _limit_hidden_moves(pi, prev.pi_cur_to_tgt, visible, target, opts.hidden_max_move)
     return FrameResult(
         k=prev.k + 1,
         tracked_points=x,

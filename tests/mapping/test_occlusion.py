@@ -13,7 +13,8 @@ import itertools
 import numpy as np
 import pytest
 
-from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper
+from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
+from tcmap_cli.mapping.tc import _limit_hidden_moves
 from tcmap_cli.mapping.track import aperture_fit
 from tcmap_cli.mesh import Mesh
 
@@ -105,3 +106,29 @@ def test_aperture_fit_fills_free_directions_from_pinned_points():
     d = aperture_fit(phi, np.full(n, 1e-4), values, metric, v, mesh.edges, 100.0)
     np.testing.assert_allclose(d[:, 0], 0.004, atol=2e-5)
     np.testing.assert_allclose(d[:, 1:], 0.0, atol=2e-5)
+
+
+def test_hidden_points_images_move_at_most_the_limit():
+    """hidden_max_move cuts a hidden point's far move short; visible points move freely."""
+    tv, tf = _lattice(0.0, WIDTH, 0.01)
+    target = TargetModel.from_mesh(Mesh(tv, tf))
+    scale = np.sqrt(target.mesh.area)  # ≈ 0.245 m
+    far = int(np.argmin(np.linalg.norm(tv - [0.25, 0.1, DEPTH], axis=1)))
+    start = int(np.argmin(np.linalg.norm(tv - [0.05, 0.1, DEPTH], axis=1)))
+    pi_prev = np.array([start, start, start])
+    pi = np.array([far, far, start + 1])
+    visible = np.array([False, True, False])
+    out = _limit_hidden_moves(pi, pi_prev, visible, target, 0.1)
+    aim = tv[start] + [0.1 * scale, 0.0, 0.0]  # 0.1 √area towards the far image
+    assert np.linalg.norm(tv[out[0]] - aim) < 0.0075  # the lattice vertex nearest the aim
+    assert out[1] == far and out[2] == start + 1  # visible, and hidden but near: unchanged
+
+
+def test_the_limit_holds_over_a_sliding_sequence():
+    results = _slide(True, hidden_max_move=0.02)[3]
+    y = TargetModel.from_mesh(Mesh(*_lattice(0.0, WIDTH, 0.0095))).vertices
+    scale = np.sqrt(WIDTH * HEIGHT)
+    for prev, cur in itertools.pairwise(results):
+        hidden = ~cur.visible_mask
+        moves = np.linalg.norm(y[cur.pi_cur_to_tgt] - y[prev.pi_cur_to_tgt], axis=1) / scale
+        assert np.all(moves[hidden] <= 0.02 + 0.0095 / scale)  # the limit + one target edge

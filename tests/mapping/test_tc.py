@@ -167,6 +167,7 @@ def test_target_too_small():
         ({"extrinsic_fit": "x"}, "extrinsic_fit"),
         ({"extrinsic_weight": -1.0}, "extrinsic weights"),
         ({"track_start": 40}, "track_start"),
+        ({"hidden_max_move": -0.1}, "hidden_max_move -0.1: must be >= 0"),
     ],
 )
 def test_bad_options(kwargs, match):

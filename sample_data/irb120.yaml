@@ -47,6 +47,7 @@ control:                         # paper section IV-A; tuned on the simulated lo
   explore_translation_mm: 3.0    # the points jitter ~1 mm between frames at rest: explore above it
   explore_rotation_deg: 1.0
   dither: 0.5                    # persistent excitation (keeps the buffer's rank; not in the paper)
+  damping: 0.1                   # damped least squares: weak responses not amplified (README)
   match_correction: 0.0          # off: in closed loop it did not pay on every mapper (README)
   max_iterations: 250            # README, ### tcmap control: the measured table
   stop_error_m: 0.0

@@ -62,6 +62,10 @@ control:                         # paper section IV-A
   alpha_min: 0.0                 # > 0: the gain sinks towards alpha_min while ||e|| rises, climbs
                                  # back to alpha while it falls (not in the paper; 0 = fixed)
   dither_follows_gain: false     # scale the dither with that gain
+  damping: 0.0                   # > 0: damped least squares in u = -alpha L^+ e (not in the
+                                 # paper): an action direction whose response is weaker than
+                                 # this x the strongest (sizes in exploration steps) is damped,
+                                 # so e's noise along it is not amplified (0.1 in the sample)
   match_correction: 0.0          # > 0: move each matched target point towards the target
                                  # surface point closest to its tracked point, by at most this
                                  # x sqrt(target area) (not in the paper; README: measured)

@@ -79,6 +79,7 @@ def mutate(example, keys, value):
         (["control", "increment_frame"], "base", "must be one of wobj, tool"),
         (["control", "alpha_min"], 0.9, r"control\.alpha_min: must be <= alpha \(0\.3\)"),
         (["control", "dither_follows_gain"], "yes", "must be true or false, got 'yes'"),
+        (["control", "damping"], -0.1, "damping: must be >= 0"),
         (["control", "plateau_improvement"], 1.0, r"plateau_improvement: must be in \[0, 1\)"),
         (["control", "plateau_iterations"], -1, "plateau_iterations: must be >= 0"),
         (["control", "divergence_ratio"], 0, "divergence_ratio: must be > 0"),
@@ -91,6 +92,14 @@ def mutate(example, keys, value):
 def test_config_errors_name_file_and_key(example, keys, value, match):
     with pytest.raises(ConfigError, match=r"cell/irb120\.yaml: .*" + match):
         parse_config(mutate(example, keys, value), "cell/irb120.yaml")
+
+
+def test_damping_needs_rotations_to_scale(example):
+    data = mutate(example, ["control", "damping"], 0.1)
+    assert parse_config(data).control.damping == 0.1
+    data["control"]["explore_rotation_deg"] = 0
+    with pytest.raises(ConfigError, match=r"control\.damping: needs explore_rotation_deg > 0"):
+        parse_config(data, "cell/irb120.yaml")
 
 
 def test_homes_too_close_refused(example):

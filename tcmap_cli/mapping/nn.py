@@ -3,7 +3,10 @@
 In spectral space (dimension 5–60, a few hundred to a few thousand points) a brute-force search
 by one matrix product in float32 beats KD-trees by 5–30×: ``‖q − p‖² = ‖q‖² − 2 q·p + ‖p‖²``,
 minimised over ``p`` row by row. Rows are processed in chunks so the score block stays in
-cache. In 3-D a KD-tree is used instead: pykdtree's where installed (exact, the same
+cache. When a good guess of every row's match is known (the previous ZoomOut level's, or the
+previous frame's), :func:`local_argmax` searches only the guess's neighbourhood instead (a
+compiled loop over K ≪ n candidates, with a brute-force fall-back; see its docstring). In 3-D a
+KD-tree is used instead: pykdtree's where installed (exact, the same
 neighbours; measured 3× faster to query and 5× to build than scipy's cKDTree at 500 points,
 1.8× and 3× at 5000), else scipy's. pykdtree's OpenMP pool obeys the one-thread limit of the
 hot path (``_threads.single_thread_blas``).
@@ -17,6 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tcmap_cli._jit import lazy_kernel
+
 try:
     from pykdtree.kdtree import KDTree as _FastTree
 
@@ -24,7 +29,17 @@ try:
 except ImportError:  # pragma: no cover - an optional speed-up
     _HAVE_FAST = False
 
-__all__ = ["KdTree", "build_tree", "knn_3d", "nn_3d", "nn_brute"]
+__all__ = [
+    "KdTree",
+    "augmented",
+    "build_tree",
+    "knn_3d",
+    "load_compiled",
+    "local_argmax",
+    "nn_3d",
+    "nn_brute",
+    "nn_local",
+]
 
 #: A 3-D KD-tree: ``query(points (m, 3) float64, k)`` → (distances, indices), as cKDTree's.
 KdTree = Any
@@ -95,3 +110,122 @@ def knn_3d(
     if k == 1:
         dist, idx = dist[:, None], idx[:, None]
     return dist.astype(np.float64, copy=False), idx.astype(np.int64)
+
+
+def augmented(
+    queries: NDArray[np.floating], points: NDArray[np.floating]
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Rows [1, q] (m, d + 1) and [−½‖p‖², p] (n, d + 1), float32: score q·p ranks like −‖q − p‖²."""
+    q = np.empty((queries.shape[0], queries.shape[1] + 1), dtype=np.float32)
+    q[:, 0] = 1.0
+    q[:, 1:] = queries
+    p = np.empty((points.shape[0], points.shape[1] + 1), dtype=np.float32)
+    p[:, 1:] = points
+    p[:, 0] = -0.5 * np.einsum("ij,ij->i", p[:, 1:], p[:, 1:])
+    return q, p
+
+
+def _local_search(
+    q: NDArray[np.float32],
+    p: NDArray[np.float32],
+    d: int,
+    prior: NDArray[np.int64],
+    table: NDArray[np.int64],
+    rim: int,
+    rounds: int,
+    out: NDArray[np.int64],
+    unresolved: NDArray[np.bool_],
+) -> None:  # pragma: no cover - compiled
+    """Per row m, the best-scoring candidate of ``table[c]``, from c = prior[m].
+
+    The search moves c to that best while it lies at rank ≥ ``rim`` of the table row, at most
+    ``rounds`` times; ``unresolved[m]`` says it was still moving.
+    """
+    k = table.shape[1]
+    for m in range(q.shape[0]):
+        centre = prior[m]
+        best_c = centre
+        unresolved[m] = True
+        for _ in range(rounds):
+            best = np.float32(0.0)
+            rank = -1
+            for a in range(k):
+                c = table[centre, a]
+                s = np.float32(0.0)
+                for t in range(d):
+                    s += q[m, t] * p[c, t]
+                if rank < 0 or s > best:
+                    best, rank, best_c = s, a, c
+            if rank < rim:
+                unresolved[m] = False
+                break
+            centre = best_c
+        out[m] = best_c
+
+
+_local_kernel = lazy_kernel(_local_search, reassociate=True)
+
+#: Searches per row before :func:`local_argmax` falls back to brute force for it.
+LOCAL_ROUNDS = 32
+#: A neighbourhood's best at this rank or beyond moves the search (1: unless it is the centre).
+LOCAL_RIM = 1
+
+
+def local_argmax(
+    q: NDArray[np.float32],
+    p: NDArray[np.float32],
+    d: int,
+    prior: NDArray[np.int64],
+    table: NDArray[np.int64],
+    *,
+    rim: int | None = None,
+    rounds: int = LOCAL_ROUNDS,
+) -> tuple[NDArray[np.int64], int]:
+    """Row of ``p`` with the largest score ``q[m, :d] · p[:, :d]``, searched near a guess.
+
+    Parameters
+    ----------
+    q : (m, ≥ d) float32, C-contiguous, query rows (augmented: see :func:`augmented`).
+    p : (n, ≥ d) float32, C-contiguous, point rows.
+    d : number of leading columns scored.
+    prior : (m,) int64, a guess of each row's best point (e.g. the previous level's match).
+    table : (n, K) int64, each point's neighbourhood, nearest first (``table[c, 0] = c``).
+    rim : a best candidate at rank ≥ ``rim`` of its neighbourhood (the outer part) moves the
+        search there; default K // 2. After ``rounds`` searches without a best in the inner part
+        the row is searched among all points.
+
+    Returns
+    -------
+    (m,) int64 indices into ``p`` and the number of rows that fell back to the full search.
+    The best of a neighbourhood whose inner part holds it is accepted without looking further:
+    a point scoring higher outside the neighbourhood, past a worse rim, is not seen.
+    """
+    m = q.shape[0]
+    out = np.empty(m, dtype=np.int64)
+    unresolved = np.empty(m, dtype=np.bool_)
+    _local_kernel()(
+        q, p, d, prior, table, LOCAL_RIM if rim is None else rim, rounds, out, unresolved
+    )
+    rows = np.flatnonzero(unresolved)
+    for start in range(0, len(rows), CHUNK):
+        block = rows[start : start + CHUNK]
+        out[block] = np.argmax(q[block, :d] @ p[:, :d].T, axis=1)
+    return out, len(rows)
+
+
+def nn_local(
+    queries: NDArray[np.floating],
+    points: NDArray[np.floating],
+    prior: NDArray[np.int64],
+    table: NDArray[np.int64],
+) -> NDArray[np.int64]:
+    """:func:`nn_brute` searched near ``prior`` (m,) in the neighbourhoods ``table`` (n, K)."""
+    q, p = augmented(queries, points)
+    return local_argmax(q, p, q.shape[1], prior, table)[0]
+
+
+def load_compiled() -> None:
+    """Load (or compile) the local-search kernel and run it once on a tiny input."""
+    one = np.zeros((1, 1), dtype=np.float32)
+    idx = np.zeros((1, 1), dtype=np.int64)
+    local_argmax(one, one, 1, idx[0], idx)

@@ -117,6 +117,13 @@ class MapperOptions:
         full 5000 × 5000 search cost ≈ 20 ms. 0 = all points. Measured (bench, 2000 nodes,
         seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average, hence a
         subset that leaves meshes up to 2000 points as they were.
+    local_candidates : K of the local search in the pointwise ZoomOut steps (later frames):
+        each row is scored against the K nearest vertices (in 3-D) of its latest match, and the
+        search moves to the best of them until that best is the centre itself, instead of
+        scoring all points (brute force for a row still moving after 32 moves; see
+        :func:`tcmap_cli.mapping.nn.local_argmax`). Measured on the bench sheets (seeds 0–2):
+        at 16 no row's match differs from brute force at 500 nodes and 0.005 % at 2000–5000
+        (at 8: 0.03 % and 0.3–0.4 %). 0 = brute force always.
     """
 
     i_initial: int = 4
@@ -152,6 +159,7 @@ class MapperOptions:
     icp_normals: bool = True
     max_points: int = 600
     track_fit_points: int = 2000
+    local_candidates: int = 16
 
     def __post_init__(self) -> None:
         if not 0 < self.i_initial <= self.map_start < self.i_max:
@@ -183,6 +191,9 @@ class MapperOptions:
             raise InputError(msg)
         if not 0 < self.eig_tol < 1:
             msg = f"eig_tol must be in (0, 1), got {self.eig_tol}"
+            raise InputError(msg)
+        if self.local_candidates < 0:
+            msg = f"local_candidates must be ≥ 0, got {self.local_candidates}"
             raise InputError(msg)
         weights = (self.extrinsic_weight, self.first_extrinsic_weight, self.track_extrinsic_weight)
         if min(weights) < 0:

@@ -26,7 +26,14 @@ from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.mapping.nn import KdTree, build_tree, knn_3d
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["SurfacePoints", "load_compiled", "mesh_tree", "project_to_surface", "vertex_faces"]
+__all__ = [
+    "SurfacePoints",
+    "load_compiled",
+    "mesh_neighbours",
+    "mesh_tree",
+    "project_to_surface",
+    "vertex_faces",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,6 +93,26 @@ def _query_data(mesh: Mesh) -> _MeshQuery:
 def mesh_tree(mesh: Mesh) -> KdTree:
     """``build_tree(mesh.vertices)``, built once per mesh object."""
     return _query_data(mesh).tree
+
+
+_NEIGHBOURS: weakref.WeakKeyDictionary[Mesh, dict[int, NDArray[np.int64]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def mesh_neighbours(mesh: Mesh, k: int) -> NDArray[np.int64]:
+    """(n, min(k, n)) int64: each vertex's k nearest vertices in 3-D, itself first (cached)."""
+    tables = _NEIGHBOURS.setdefault(mesh, {})
+    table = tables.get(k)
+    if table is None:
+        _, table = knn_3d(mesh.vertices, mesh.vertices, k, mesh_tree(mesh))
+        # A duplicate vertex may come first in its twin's row: every vertex first in its own.
+        for v in np.flatnonzero(table[:, 0] != np.arange(len(table))):
+            others = table[v][table[v] != v]
+            table[v] = np.concatenate([[v], others])[: table.shape[1]]
+        table = np.ascontiguousarray(table)
+        tables[k] = table
+    return table
 
 
 def project_to_surface(

@@ -25,10 +25,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError, SpectralError
+from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import affine_fit, compatible_nn, icp, kabsch, oriented_normals
-from tcmap_cli.mapping.surface import load_compiled, mesh_tree, project_to_surface
+from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
 from tcmap_cli.mapping.track import carry_points
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
@@ -203,6 +204,11 @@ def _slant(
     return Slant(evals_cur, target.basis.evals, rho) if opts.slant else None
 
 
+def _neighbours(mesh: Mesh, opts: MapperOptions) -> NDArray[np.int64] | None:
+    """The local search's candidate table on ``mesh`` (None = brute force)."""
+    return mesh_neighbours(mesh, opts.local_candidates) if opts.local_candidates > 0 else None
+
+
 def _map_to_target(
     phi: NDArray[np.float64],
     areas: NDArray[np.float64],
@@ -216,8 +222,13 @@ def _map_to_target(
     pi_prev: NDArray[np.int64] | None,
     weight: float,
     seed: int,
+    guess: NDArray[np.int64] | None,
 ) -> ZoomOutResult:
-    """Refinement (17)–(18) towards the target, with the optional extrinsic term."""
+    """Refinement (17)–(18) towards the target, with the optional extrinsic term.
+
+    ``guess`` (M,) int64: the target vertices ``fmap0`` was computed from, where the local
+    searches start (None = brute force: the first frame's start map may be far off).
+    """
     extra_src = extra_dst = None
     if weight > 0:
         y = target.vertices
@@ -240,6 +251,8 @@ def _map_to_target(
         extra_dst=extra_dst,
         src_sample=_sample(len(points), opts, seed),
         dst_sample=_sample(len(target.vertices), opts, 0),
+        prior=guess,
+        neighbours=_neighbours(target.mesh, opts),
     )
 
 
@@ -347,6 +360,7 @@ def map_first_frame(
         None,
         opts.first_extrinsic_weight,
         1,
+        None,
     )
     for _ in range(opts.first_refits):
         # Re-fit the extrinsic alignment to the map just found (affine: absorbs stretch that
@@ -359,7 +373,8 @@ def map_first_frame(
             basis.evecs[:, :i0], basis.mass, target.basis.evecs[:, :i0], res.pi_src_to_dst
         )
         res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
-                             target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1)  # fmt: skip
+                             target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1,
+                             None)  # fmt: skip
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
     w = np.zeros((mesh.n_vertices, 3))
@@ -457,6 +472,8 @@ def map_next_frame(
         final_rows=None
         if opts.tracking == "vertex"
         else _subset(len(x_prev), opts.track_fit_points, prev.k + 1),
+        prior=pim0,
+        neighbours=_neighbours(mesh, opts),
     )
     pim = track.pi_src_to_dst
     fit_rows = prev.visible_mask
@@ -528,6 +545,7 @@ def map_next_frame(
         prev.pi_cur_to_tgt,
         opts.extrinsic_weight,
         prev.k + 1,
+        prev.pi_cur_to_tgt,
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst
@@ -593,6 +611,7 @@ class TimeConsistentMapper:
         )
         self.last: FrameResult | None = None
         load_compiled()  # once per process, before the first frame rather than in the second
+        load_nn_kernel()
 
     def step(
         self, mesh: Mesh, basis_ahead: tuple[SpectralBasis, float] | None = None

@@ -19,13 +19,14 @@ Control", IEEE T-ASE, 2025, doi:10.1109/TASE.2025.3529180.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError
-from tcmap_cli.mapping.nn import nn_brute
+from tcmap_cli.mapping.nn import CHUNK, local_argmax, nn_brute, nn_local
 from tcmap_cli.spectral import SpectralBasis
 
 __all__ = ["Slant", "ZoomOutResult", "fmap_from_pointwise", "refine", "slant_j", "zoomout"]
@@ -90,12 +91,16 @@ def _pointwise(
     fmap: NDArray[np.float64],
     extra_src: NDArray[np.float64] | None,
     extra_dst: NDArray[np.float64] | None,
+    local: tuple[NDArray[np.int64], NDArray[np.int64] | None] | None = None,
 ) -> NDArray[np.int64]:
+    """Nearest row of ``Φ_dst Cᵀ`` (with the extrinsic columns); near ``local`` = (guess, table)."""
     q = phi_src_i
     p = phi_dst_j @ fmap.T
     if extra_src is not None and extra_dst is not None:
         q = np.concatenate([q, extra_src], axis=1)
         p = np.concatenate([p, extra_dst], axis=1)
+    if local is not None and local[1] is not None:
+        return nn_local(q, p, local[0], local[1])
     return nn_brute(q, p)
 
 
@@ -151,6 +156,86 @@ class _DenseSteps:
         return np.argmax(self.score, axis=1)
 
 
+class _LocalSteps:
+    """Pointwise steps searched near a guess (:func:`~tcmap_cli.mapping.nn.local_argmax`).
+
+    Same augmented scores as :class:`_DenseSteps`, with the points kept row by row: row n of
+    ``p`` is [−½(‖p‖² + ‖p_e‖²), p_e, (Φ_dst Cᵀ)[n]], so that each candidate is one contiguous
+    read. Each src row is scored only against the dst rows of ``table`` around its guess.
+    """
+
+    def __init__(
+        self,
+        phi_src: NDArray[np.float64],
+        phi_dst: NDArray[np.float64],
+        extra_src: NDArray[np.float64] | None,
+        extra_dst: NDArray[np.float64] | None,
+        table: NDArray[np.int64],
+    ) -> None:
+        m, n = phi_src.shape[0], phi_dst.shape[0]
+        e = 0 if extra_src is None or extra_dst is None else extra_src.shape[1]
+        self.lead = 1 + e
+        self.q = np.empty((m, self.lead + phi_src.shape[1]), dtype=np.float32)
+        self.q[:, 0] = 1.0
+        self.q[:, self.lead :] = phi_src
+        self.phi_dst = np.ascontiguousarray(phi_dst, dtype=np.float32)  # (N, J_max)
+        self.p = np.empty((n, self.lead + phi_src.shape[1]), dtype=np.float32)
+        self.half_ed2: NDArray[np.float32] | float = 0.0
+        if e and extra_src is not None and extra_dst is not None:
+            self.q[:, 1 : self.lead] = extra_src
+            self.p[:, 1 : self.lead] = extra_dst
+            ed = self.p[:, 1 : self.lead]
+            self.half_ed2 = 0.5 * np.einsum("ni,ni->n", ed, ed)
+        self.table = table
+        self.fallbacks = 0
+
+    def __call__(
+        self, i: int, j: int, fmap: NDArray[np.float64], guess: NDArray[np.int64] | None
+    ) -> NDArray[np.int64]:
+        """Best dst row (of ``Φ_dst[:, :j] Cᵀ``) of each src row at level ``i``, near ``guess``.
+
+        Without a guess, among all dst rows (one product and an argmax per block of rows).
+        """
+        proj = self.phi_dst[:, :j] @ fmap.T.astype(np.float32)  # (N, i)
+        self.p[:, self.lead : self.lead + i] = proj
+        head = np.einsum("ni,ni->n", proj, proj)
+        head *= -0.5
+        head -= self.half_ed2
+        self.p[:, 0] = head
+        d = self.lead + i
+        if guess is None:
+            out = np.empty(len(self.q), dtype=np.int64)
+            p_t = self.p[:, :d].T
+            for start in range(0, len(out), CHUNK):
+                out[start : start + CHUNK] = np.argmax(self.q[start : start + CHUNK, :d] @ p_t, 1)
+            return out
+        pi, fell_back = local_argmax(self.q, self.p, d, guess, self.table)
+        self.fallbacks += fell_back
+        return pi
+
+
+#: One pointwise step of a refinement: (I, J, C, each src row's guess or None) → matches.
+_Search = Callable[[int, int, NDArray[np.float64], NDArray[np.int64] | None], NDArray[np.int64]]
+
+
+def _level_search(
+    phi_src: NDArray[np.float64],
+    phi_dst: NDArray[np.float64],
+    extra_src: NDArray[np.float64] | None,
+    extra_dst: NDArray[np.float64] | None,
+    table: NDArray[np.int64] | None,
+) -> _Search:
+    """The search of a refinement's pointwise steps: local with a table, else brute force."""
+    if table is not None:
+        return _LocalSteps(phi_src, phi_dst, extra_src, extra_dst, table)
+    if phi_src.shape[0] * phi_dst.shape[0] <= DENSE_BLOCK:
+        dense = _DenseSteps(phi_src, phi_dst, extra_src, extra_dst)
+        return lambda i, j, fmap, _guess: dense(i, j, fmap)
+    return lambda i, j, fmap, _guess: _pointwise(
+        phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst
+    )
+
+
 def refine(
     phi_src: NDArray[np.float64],
     area_src: NDArray[np.float64],
@@ -166,6 +251,8 @@ def refine(
     src_sample: NDArray[np.int64] | None = None,
     dst_sample: NDArray[np.int64] | None = None,
     final_rows: NDArray[np.int64] | None = None,
+    prior: NDArray[np.int64] | None = None,
+    neighbours: NDArray[np.int64] | None = None,
 ) -> ZoomOutResult:
     """Grow and refine ``fmap0`` (I0, J0) up to I = ``i_max`` (Algorithm 1, lines 10–15).
 
@@ -190,12 +277,22 @@ def refine(
     final_rows : optional src rows (int64 indices): the final pointwise step matches only
         these (among all dst rows) and the result says so in ``rows``; for callers that use
         the matches as samples of a smooth field (a 5000-row final step is 5000 × 5000).
+    neighbours : (N, K) int64, each dst row's K nearest dst rows (itself first), e.g.
+        :func:`~tcmap_cli.mapping.surface.mesh_neighbours`. Then the pointwise steps after the
+        first search near each row's match of the step before instead of among all dst rows
+        (:func:`~tcmap_cli.mapping.nn.local_argmax`); steps on a dst subsample stay brute force.
+    prior : (M,) int64, a guess of each src row's dst match (e.g. the previous frame's), for
+        the final step of a subsampled refinement: with ``neighbours`` it searches near the
+        row's last match, or near this guess for rows outside the sample (None: brute force).
     """
     if phi_src.shape[1] < i_max:
         msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
         raise MappingError(msg)
     if step < 1:
         msg = f"step must be ≥ 1, got {step}"
+        raise MappingError(msg)
+    if neighbours is not None and neighbours.shape[0] != phi_dst.shape[0]:
+        msg = f"neighbour table has {neighbours.shape[0]} rows for {phi_dst.shape[0]} dst rows"
         raise MappingError(msg)
     fmap = np.asarray(fmap0, dtype=np.float64)
     i, j = fmap.shape
@@ -214,18 +311,22 @@ def refine(
     ex_d = None if extra_dst is None or d_rows is None else extra_dst[d_rows]
     if d_rows is None:
         ex_d = extra_dst
-    small = ph_s.shape[0] * ph_d.shape[0] <= DENSE_BLOCK
-    dense = _DenseSteps(ph_s, ph_d, ex_s, ex_d) if small else None
+    # With a neighbour table, the first level searches all dst rows and every later one near
+    # the level before's matches (started at the previous frame's map, the levels got stuck
+    # where that map was wrong). ``guess``: each src row's latest match, for the final step of
+    # a subsampled refinement (rows outside the sample keep ``prior``).
+    table = neighbours if d_rows is None else None
+    search = _level_search(ph_s, ph_d, ex_s, ex_d, table)
+    guess = None if prior is None or neighbours is None else np.array(prior, dtype=np.int64)
     # Eq. (9) per level as (Φ_srcᵀ diag(A))[:I] Φ_dst[Π, :J]: the weighted transpose once.
     ph_s_wt = np.ascontiguousarray((a_s[:, None] * ph_s[:, :i_max]).T)  # (I_max, M)
     pi = np.zeros(ph_s.shape[0], dtype=np.int64)
     while i < i_max:
-        if dense is not None:
-            pi = dense(i, j, fmap)
-        else:
-            pi = _pointwise(ph_s[:, :i], ph_d[:, :j], fmap, ex_s, ex_d)
+        pi = search(i, j, fmap, pi if n_q and table is not None else None)
         if d_rows is not None:
             pi = d_rows[pi]
+        if guess is not None:
+            guess[s_rows] = pi
         n_q += 1
         i = min(i + step, i_max)
         j = slant_j(slant, i) if slant is not None else min(i, j_max)
@@ -234,14 +335,16 @@ def refine(
     rows = None
     if final_rows is not None:
         ex_f = None if extra_src is None else extra_src[final_rows]
-        pi = _pointwise(phi_src[final_rows, :i], phi_dst[:, :j], fmap, ex_f, extra_dst)
+        loc_f = None if guess is None else (guess[final_rows], neighbours)
+        pi = _pointwise(phi_src[final_rows, :i], phi_dst[:, :j], fmap, ex_f, extra_dst, loc_f)
         rows = final_rows
         n_q += 1
     elif final_pointwise or n_q == 0 or src_sample is not None:
-        if dense is not None and src_sample is None and dst_sample is None:
-            pi = dense(i, j, fmap)
+        if src_sample is None and dst_sample is None:  # the levels' search covers every row
+            pi = search(i, j, fmap, pi if n_q and table is not None else None)
         else:
-            pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst)
+            local = None if guess is None else (guess, neighbours)
+            pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, local)
         n_q += 1
     return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q, rows)
 

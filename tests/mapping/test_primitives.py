@@ -5,9 +5,17 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from tcmap_cli.mapping.nn import build_tree, knn_3d, nn_3d, nn_brute
+from tcmap_cli.mapping.nn import (
+    augmented,
+    build_tree,
+    knn_3d,
+    local_argmax,
+    nn_3d,
+    nn_brute,
+    nn_local,
+)
 from tcmap_cli.mapping.rigid import affine_fit, icp, kabsch
-from tcmap_cli.mapping.surface import project_to_surface, vertex_faces
+from tcmap_cli.mapping.surface import mesh_neighbours, project_to_surface, vertex_faces
 from tcmap_cli.mesh import Mesh
 from tests.conftest import make_grid
 
@@ -142,3 +150,65 @@ def test_oriented_normals_outward_when_closed_towards_camera_when_open():
     for faces in (f, f[:, ::-1]):
         n = oriented_normals(g, faces)
         assert np.all(n[:, 2] < -0.99)  # a view: towards the camera (−z)
+
+
+def _by_distance(xyz, k):
+    """(n, k) table: every point's k nearest points in 3-D, itself first."""
+    _, idx = cKDTree(xyz).query(xyz, k)
+    return np.ascontiguousarray(idx.astype(np.int64))
+
+
+@pytest.mark.parametrize(("m", "n", "d"), [(40, 30, 3), (300, 200, 24)])
+def test_local_search_over_the_whole_set_is_brute_force(m, n, d):
+    # K = n: the first neighbourhood holds every point, so the best is the global best, and the
+    # second search (centred there, itself first) stops. Any guess will do.
+    rng = np.random.default_rng(m)
+    q, p = rng.standard_normal((m, d)), rng.standard_normal((n, d))
+    table = _by_distance(rng.random((n, 3)), n)
+    guess = rng.integers(0, n, m)
+    _, ref = cKDTree(p).query(q)
+    assert np.mean(nn_local(q, p, guess, table) == ref) > 0.999  # float32 distances: ties only
+    qa, pa = augmented(q, p)
+    idx, fell_back = local_argmax(qa, pa, d + 1, guess, table)
+    assert fell_back == 0
+    np.testing.assert_array_equal(idx, nn_local(q, p, guess, table))
+
+
+def test_local_search_walks_to_the_nearest_point_from_a_far_guess():
+    # Points on a bent sheet; features = the positions: the descent over the 16 nearest must end
+    # at the true nearest point even when it starts half the sheet away.
+    v, _ = make_grid(30, 30, 1.0)
+    xyz = v + np.c_[np.zeros((len(v), 2)), 0.2 * v[:, :1] ** 2]
+    rng = np.random.default_rng(5)
+    queries = xyz[rng.integers(0, len(xyz), 400)] + 0.01 * rng.standard_normal((400, 3))
+    guess = rng.integers(0, len(xyz), 400)
+    table = _by_distance(xyz, 16)
+    np.testing.assert_array_equal(nn_local(queries, xyz, guess, table), nn_brute(queries, xyz))
+
+
+def test_local_search_falls_back_to_brute_force():
+    # One search per row from a far guess: every row whose best is not its guess is unresolved
+    # and searched among all points, so the result is still the nearest point.
+    xyz, _ = make_grid(20, 20, 1.0)
+    rng = np.random.default_rng(6)
+    queries = xyz[rng.integers(0, len(xyz), 200)] + 0.01 * rng.standard_normal((200, 3))
+    qa, pa = augmented(queries, xyz)
+    guess = np.zeros(200, dtype=np.int64)
+    idx, fell_back = local_argmax(qa, pa, 4, guess, _by_distance(xyz, 8), rounds=1)
+    assert fell_back >= 190
+    np.testing.assert_array_equal(idx, nn_brute(queries, xyz))
+
+
+def test_mesh_neighbours_put_each_vertex_first():
+    v0, f0 = make_grid(6, 5, 1.0)
+    v = np.concatenate([v0, v0[[0, 1, 6]]])  # three duplicated vertices
+    f = np.concatenate([f0, [[30, 31, 32]]])
+    mesh = Mesh(v, f)
+    table = mesh_neighbours(mesh, 7)
+    assert table.shape == (33, 7) and table.dtype == np.int64
+    np.testing.assert_array_equal(table[:, 0], np.arange(33))
+    assert all(len(set(row)) == 7 for row in table)
+    assert table[30, 1] == 0 and table[0, 1] == 30  # the twin comes next
+    assert mesh_neighbours(mesh, 7) is table  # cached per mesh
+    ref, _ = cKDTree(v).query(v, 7)  # the same distances (the grid has ties)
+    np.testing.assert_allclose(np.linalg.norm(v[table] - v[:, None], axis=2), ref, atol=1e-12)

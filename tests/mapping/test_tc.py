@@ -55,6 +55,25 @@ def test_tc_meets_accuracy_on_bending_sheet(bend_seq, bend_run):
     assert np.isfinite(s_ntc["map_error"]).all()
 
 
+def test_local_search_maps_like_brute_force(bend_seq, bend_run):
+    # The default searches the pointwise steps locally; brute force on the same 30 frames.
+    results, _ = bend_run
+    brute, _ = run(bend_seq, MapperOptions(local_candidates=0))
+    s, s_brute = score_sequence(bend_seq, results), score_sequence(bend_seq, brute)
+    same = np.mean(
+        [np.mean(a.pi_cur_to_tgt == b.pi_cur_to_tgt) for a, b in zip(results, brute, strict=True)]
+    )
+    print(
+        f"\nmap error {s['map_error'].mean():.4f} / brute {s_brute['map_error'].mean():.4f}, "
+        f"drift {s['drift'][-1]:.4f} / {s_brute['drift'][-1]:.4f}, same matches {same:.4f}"
+    )
+    # Near-ties resolve differently in float32 and later frames carry that on: brute force with
+    # the extrinsic weights at 3.0001 instead of 3 kept 0.915 of the matches (measured).
+    assert same >= 0.85
+    assert abs(s["map_error"].mean() - s_brute["map_error"].mean()) <= 0.001
+    assert abs(s["drift"][-1] - s_brute["drift"][-1]) <= 0.002
+
+
 def test_literal_algorithm_drifts_and_smooth_tracking_does_not(bend_seq, bend_run):
     lit, _ = run(bend_seq, MapperOptions.literal())
     s_lit = score_sequence(bend_seq, lit)
@@ -167,6 +186,7 @@ def test_target_too_small():
         ({"extrinsic_fit": "x"}, "extrinsic_fit"),
         ({"extrinsic_weight": -1.0}, "extrinsic weights"),
         ({"track_start": 40}, "track_start"),
+        ({"local_candidates": -1}, "local_candidates"),
     ],
 )
 def test_bad_options(kwargs, match):

@@ -7,7 +7,8 @@ import scipy.sparse as sp
 from tcmap_cli.bench.synthetic import bent_copy
 from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping import zoomout
-from tcmap_cli.mapping.zoomout import fmap_from_pointwise
+from tcmap_cli.mapping.surface import mesh_neighbours
+from tcmap_cli.mapping.zoomout import fmap_from_pointwise, refine
 from tcmap_cli.spectral import laplacian_basis
 
 
@@ -65,3 +66,46 @@ def test_needs_enough_eigenvectors(bent_pair):
     _, _, _, b_src, b_dst = bent_pair
     with pytest.raises(MappingError, match="need ≥ 50 eigenvectors"):
         zoomout(b_src, b_dst, i_max=50)
+
+
+def test_local_search_refines_like_brute_force(bent_pair):
+    # The first step searches all dst rows, the later ones the 16 nearest (in 3-D) of the step
+    # before's match: from a start map with 20 % random matches, the same map as brute force.
+    # (Started from that map instead, 8 % of the rows stayed where it had put them.)
+    _, dst, gt, b_src, b_dst = bent_pair
+    rng = np.random.default_rng(2)
+    pi0 = gt.copy()
+    wrong = rng.random(len(pi0)) < 0.2
+    pi0[wrong] = rng.integers(0, dst.n_vertices, wrong.sum())
+    c0 = fmap_from_pointwise(b_src.evecs[:, :6], b_src.mass, b_dst.evecs[:, :6], pi0)
+    args = (b_src.evecs, b_src.mass, b_dst.evecs, c0, 36)
+    brute = refine(*args)
+    for k in (dst.n_vertices, 16):  # a table of every row: each step is a brute-force search
+        local = refine(*args, neighbours=mesh_neighbours(dst, k))
+        assert np.mean(local.pi_src_to_dst == brute.pi_src_to_dst) >= 0.998, k
+        np.testing.assert_allclose(local.fmap, brute.fmap, atol=1e-3)
+    with pytest.raises(MappingError, match="neighbour table"):
+        refine(*args, neighbours=mesh_neighbours(dst, 16)[:10])
+
+
+def test_local_final_step_of_a_subsampled_refinement(bent_pair):
+    # Steps on 200-row subsets (brute force), then the final step over all rows searched near
+    # each row's last match (sampled rows) or near the prior (the others).
+    _, dst, gt, b_src, b_dst = bent_pair
+    c0 = fmap_from_pointwise(b_src.evecs[:, :6], b_src.mass, b_dst.evecs[:, :6], gt)
+    rng = np.random.default_rng(3)
+    sample = {
+        "src_sample": np.sort(rng.choice(len(gt), 200, replace=False)),
+        "dst_sample": np.sort(rng.choice(dst.n_vertices, 200, replace=False)),
+    }
+    args = (b_src.evecs, b_src.mass, b_dst.evecs, c0, 30)
+    brute = refine(*args, **sample)
+    local = refine(*args, **sample, prior=gt, neighbours=mesh_neighbours(dst, 16))
+    np.testing.assert_array_equal(local.fmap, brute.fmap)  # the subsampled steps: brute force
+    assert np.mean(local.pi_src_to_dst == brute.pi_src_to_dst) >= 0.998
+    rows = np.arange(0, len(gt), 5)
+    brute_rows = refine(*args, **sample, final_rows=rows)
+    local_rows = refine(
+        *args, **sample, final_rows=rows, prior=gt, neighbours=mesh_neighbours(dst, 16)
+    )
+    assert np.mean(local_rows.pi_src_to_dst == brute_rows.pi_src_to_dst) >= 0.99

@@ -31,6 +31,7 @@ except ImportError:  # pragma: no cover - an optional speed-up
 
 __all__ = [
     "KdTree",
+    "argmax_rows",
     "augmented",
     "build_tree",
     "knn_3d",
@@ -169,6 +170,22 @@ _local_kernel = lazy_kernel(_local_search, reassociate=True)
 LOCAL_ROUNDS = 32
 #: A neighbourhood's best at this rank or beyond moves the search (1: unless it is the centre).
 LOCAL_RIM = 1
+#: Every this many rows one is also searched among all points, to check the local search.
+CHECK_EVERY = 16
+#: A score short of the best by more than this (relative) is a wrong match, not a float32 tie.
+TIE_TOL = 1e-5
+
+
+def argmax_rows(
+    q: NDArray[np.float32], p: NDArray[np.float32], d: int, rows: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """Brute force for some rows: the best row of ``p`` for each of ``q[rows]``, in blocks."""
+    out = np.empty(len(rows), dtype=np.int64)
+    p_t = p[:, :d].T
+    for start in range(0, len(rows), CHUNK):
+        block = rows[start : start + CHUNK]
+        out[start : start + len(block)] = np.argmax(q[block, :d] @ p_t, axis=1)
+    return out
 
 
 def local_argmax(
@@ -180,8 +197,18 @@ def local_argmax(
     *,
     rim: int | None = None,
     rounds: int = LOCAL_ROUNDS,
-) -> tuple[NDArray[np.int64], int]:
+    check_every: int = CHECK_EVERY,
+) -> tuple[NDArray[np.int64], bool]:
     """Row of ``p`` with the largest score ``q[m, :d] · p[:, :d]``, searched near a guess.
+
+    Each row is scored against the neighbourhood ``table[c]`` of c = ``prior[m]``; while the
+    best of it is not c itself (rank ≥ ``rim``), c moves there and the search repeats (at
+    most ``rounds`` times, then brute force for that row). The result is the true best
+    wherever the score has no other, higher, maximum away from the path, which holds when the
+    guess is close and the score smooth over the points; it is checked: every
+    ``check_every``-th row is also searched among all points, and if the local search got one
+    of them wrong (short of the best by more than ``TIE_TOL``, relative: not a float32
+    near-tie), every row is searched among all points (``check_every`` ≤ 0: no check).
 
     Parameters
     ----------
@@ -190,15 +217,11 @@ def local_argmax(
     d : number of leading columns scored.
     prior : (m,) int64, a guess of each row's best point (e.g. the previous level's match).
     table : (n, K) int64, each point's neighbourhood, nearest first (``table[c, 0] = c``).
-    rim : a best candidate at rank ≥ ``rim`` of its neighbourhood (the outer part) moves the
-        search there; default K // 2. After ``rounds`` searches without a best in the inner part
-        the row is searched among all points.
 
     Returns
     -------
-    (m,) int64 indices into ``p`` and the number of rows that fell back to the full search.
-    The best of a neighbourhood whose inner part holds it is accepted without looking further:
-    a point scoring higher outside the neighbourhood, past a worse rim, is not seen.
+    (m,) int64 indices into ``p``, and whether the local search passed the check (False: the
+    indices are brute force's).
     """
     m = q.shape[0]
     out = np.empty(m, dtype=np.int64)
@@ -207,10 +230,17 @@ def local_argmax(
         q, p, d, prior, table, LOCAL_RIM if rim is None else rim, rounds, out, unresolved
     )
     rows = np.flatnonzero(unresolved)
-    for start in range(0, len(rows), CHUNK):
-        block = rows[start : start + CHUNK]
-        out[block] = np.argmax(q[block, :d] @ p[:, :d].T, axis=1)
-    return out, len(rows)
+    out[rows] = argmax_rows(q, p, d, rows)
+    if check_every <= 0:
+        return out, True
+    check = np.arange(d % check_every, m, check_every)  # other rows at each level
+    ref = argmax_rows(q, p, d, check)
+    qc = q[check, :d]
+    s_ref = np.einsum("md,md->m", qc, p[ref, :d])
+    s_out = np.einsum("md,md->m", qc, p[out[check], :d])
+    if np.any(s_out < s_ref - TIE_TOL * np.abs(s_ref)):
+        return argmax_rows(q, p, d, np.arange(m)), False
+    return out, True
 
 
 def nn_local(

@@ -117,13 +117,15 @@ class MapperOptions:
         full 5000 × 5000 search cost ≈ 20 ms. 0 = all points. Measured (bench, 2000 nodes,
         seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average, hence a
         subset that leaves meshes up to 2000 points as they were.
-    local_candidates : K of the local search in the pointwise ZoomOut steps (later frames):
-        each row is scored against the K nearest vertices (in 3-D) of its latest match, and the
-        search moves to the best of them until that best is the centre itself, instead of
-        scoring all points (brute force for a row still moving after 32 moves; see
+    local_candidates : K of the local search in the pointwise steps of the map refinement
+        (later frames): after the first step, each row is scored against the K nearest target
+        vertices (in 3-D) of its previous match, moving to the best until that is the centre
+        itself, instead of against every vertex; every 16th row is also searched among all
+        vertices and one wrong match makes the step brute force (see
         :func:`tcmap_cli.mapping.nn.local_argmax`). Measured on the bench sheets (seeds 0–2):
-        at 16 no row's match differs from brute force at 500 nodes and 0.005 % at 2000–5000
-        (at 8: 0.03 % and 0.3–0.4 %). 0 = brute force always.
+        no match differs from brute force beyond float32 near-ties at 500 nodes, 0.005 % at
+        2000–5000 (at 8: 0.03 % and 0.3–0.4 %). The tracking refinement stays brute force.
+        0 = brute force always.
     """
 
     i_initial: int = 4

@@ -472,8 +472,9 @@ def map_next_frame(
         final_rows=None
         if opts.tracking == "vertex"
         else _subset(len(x_prev), opts.track_fit_points, prev.k + 1),
-        prior=pim0,
-        neighbours=_neighbours(mesh, opts),
+        # Brute force (no neighbour table): where material goes out of sight the tracking's
+        # matches jump between levels, and a local search changed 3.4 % of them (occluded
+        # sheet: map error 0.033 → 0.037–0.041); see docs/speed.md.
     )
     pim = track.pi_src_to_dst
     fit_rows = prev.visible_mask

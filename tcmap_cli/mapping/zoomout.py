@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError
-from tcmap_cli.mapping.nn import CHUNK, local_argmax, nn_brute, nn_local
+from tcmap_cli.mapping.nn import argmax_rows, local_argmax, nn_brute, nn_local
 from tcmap_cli.spectral import SpectralBasis
 
 __all__ = ["Slant", "ZoomOutResult", "fmap_from_pointwise", "refine", "slant_j", "zoomout"]
@@ -187,7 +187,7 @@ class _LocalSteps:
             ed = self.p[:, 1 : self.lead]
             self.half_ed2 = 0.5 * np.einsum("ni,ni->n", ed, ed)
         self.table = table
-        self.fallbacks = 0
+        self.brute = False
 
     def __call__(
         self, i: int, j: int, fmap: NDArray[np.float64], guess: NDArray[np.int64] | None
@@ -203,14 +203,12 @@ class _LocalSteps:
         head -= self.half_ed2
         self.p[:, 0] = head
         d = self.lead + i
-        if guess is None:
-            out = np.empty(len(self.q), dtype=np.int64)
-            p_t = self.p[:, :d].T
-            for start in range(0, len(out), CHUNK):
-                out[start : start + CHUNK] = np.argmax(self.q[start : start + CHUNK, :d] @ p_t, 1)
-            return out
-        pi, fell_back = local_argmax(self.q, self.p, d, guess, self.table)
-        self.fallbacks += fell_back
+        if guess is None or self.brute:
+            return argmax_rows(self.q, self.p, d, np.arange(len(self.q)))
+        pi, passed = local_argmax(self.q, self.p, d, guess, self.table)
+        # A failed check (brute force's matches returned) means the matches jump between
+        # levels here: the later levels search all rows too.
+        self.brute = not passed
         return pi
 
 

@@ -169,8 +169,8 @@ def test_local_search_over_the_whole_set_is_brute_force(m, n, d):
     _, ref = cKDTree(p).query(q)
     assert np.mean(nn_local(q, p, guess, table) == ref) > 0.999  # float32 distances: ties only
     qa, pa = augmented(q, p)
-    idx, fell_back = local_argmax(qa, pa, d + 1, guess, table)
-    assert fell_back == 0
+    idx, passed = local_argmax(qa, pa, d + 1, guess, table)
+    assert passed
     np.testing.assert_array_equal(idx, nn_local(q, p, guess, table))
 
 
@@ -187,16 +187,33 @@ def test_local_search_walks_to_the_nearest_point_from_a_far_guess():
 
 
 def test_local_search_falls_back_to_brute_force():
-    # One search per row from a far guess: every row whose best is not its guess is unresolved
-    # and searched among all points, so the result is still the nearest point.
+    # One search per row from a far guess: every row whose best is not its guess is searched
+    # among all points, so the result is still the nearest point.
     xyz, _ = make_grid(20, 20, 1.0)
     rng = np.random.default_rng(6)
     queries = xyz[rng.integers(0, len(xyz), 200)] + 0.01 * rng.standard_normal((200, 3))
     qa, pa = augmented(queries, xyz)
     guess = np.zeros(200, dtype=np.int64)
-    idx, fell_back = local_argmax(qa, pa, 4, guess, _by_distance(xyz, 8), rounds=1)
-    assert fell_back >= 190
+    idx, passed = local_argmax(qa, pa, 4, guess, _by_distance(xyz, 8), rounds=1)
+    assert passed
     np.testing.assert_array_equal(idx, nn_brute(queries, xyz))
+
+
+def test_checked_rows_catch_a_search_stuck_in_the_wrong_part():
+    # Two sheets 1 m apart: a neighbourhood never reaches the other one, so rows guessed on
+    # the wrong sheet stay there; the rows searched among all points too reveal it.
+    xyz, _ = make_grid(10, 10, 1.0)
+    pts = np.concatenate([xyz, xyz + [0.0, 0.0, 1.0]])
+    rng = np.random.default_rng(7)
+    queries = pts[100 + rng.integers(0, 100, 64)] + 0.01 * rng.standard_normal((64, 3))
+    qa, pa = augmented(queries, pts)
+    guess = rng.integers(0, 100, 64)  # all on the first sheet
+    table = _by_distance(pts, 8)
+    stuck, passed = local_argmax(qa, pa, 4, guess, table, check_every=0)
+    assert passed and np.all(stuck < 100)  # unchecked: wrong, and nothing says so
+    idx, passed = local_argmax(qa, pa, 4, guess, table)
+    assert not passed
+    np.testing.assert_array_equal(idx, nn_brute(queries, pts))
 
 
 def test_mesh_neighbours_put_each_vertex_first():

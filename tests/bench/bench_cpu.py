@@ -7,6 +7,11 @@ switched to ``time.process_time``, so a stage's figure is the CPU time it used, 
 wall-clock time on an idle machine. Accuracy is printed beside it, as in the bench.
 
     OMP_NUM_THREADS=1 python tests/bench/bench_cpu.py [--nodes 500,1000,2000,5000]
+    OMP_NUM_THREADS=1 python tests/bench/bench_cpu.py --against local_candidates=0 --seeds 0 1 2
+
+``--set key=value`` changes mapper options; ``--against key=value`` also runs a second mapper
+with those changes on top, stepped alternately with the first through the same frames in one
+process (an A/B that the machine's load affects alike), and prints both and their ratio.
 
 Not collected by pytest (no ``test_`` prefix).
 """
@@ -19,6 +24,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import ast
 import sys
 import time
 import types
@@ -37,29 +43,70 @@ from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
 tc_module.time = types.SimpleNamespace(perf_counter=time.process_time)  # type: ignore[assignment]
 
 
+def _parse_set(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
+
+
+def _run(n: int, frames: int, seed: int, variants: list[MapperOptions]) -> list[dict]:
+    """Step one mapper per option set alternately through one sequence; stage CPU medians."""
+    seq = make_sequence(SheetMotion(kind="bend"), n_frames=frames, n_nodes=n, seed=seed)
+    with single_thread_blas():
+        target = TargetModel.from_mesh(seq.target, variants[0])
+        mappers = [TimeConsistentMapper(target, o) for o in variants]
+        res: list[list] = [[] for _ in variants]
+        for k, mesh in enumerate(seq.frames):
+            order = range(len(mappers)) if k % 2 else reversed(range(len(mappers)))
+            for v in order:
+                res[v].append(mappers[v].step(mesh))
+    rows = []
+    for r in res:
+        later = r[1:]
+        ms = {s: float(np.median([x.timings_ms[s] for x in later])) for s in STAGES}
+        sc = score_sequence(seq, r)
+        fallbacks = sum(x.retrieved_basis.solver != "warm" for x in later)
+        rows.append({"ms": ms, "err": float(sc["map_error"].mean()), "drift": float(sc["drift"][-1]),
+                     "jumps": float(sc["jump_frac"].max()), "fallbacks": fallbacks})  # fmt: skip
+    return rows
+
+
+STAGES = ("basis", "track", "map", "total")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", default="500,1000,2000,5000")
     ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--set", nargs="*", default=[], help="mapper option overrides key=value")
+    ap.add_argument("--against", nargs="*", default=None, help="a second option set, A/B")
     args = ap.parse_args()
-    print(f"{'nodes':>6} {'basis':>7} {'track':>7} {'map':>7} {'TC step':>8}  (CPU ms)"
-          f"  {'TC err':>6} {'drift':>6} {'jumps':>6} {'ARPACK':>6}")  # fmt: skip
+    base = _parse_set(args.set)
+    variants = [MapperOptions(**base)]
+    if args.against is not None:
+        variants.append(MapperOptions(**{**base, **_parse_set(args.against)}))
+    print(f"load {os.getloadavg()[0]:.1f}")
+    print(f"{'nodes':>6} {'seed':>4} {'run':>4} {'basis':>7} {'track':>7} {'map':>7} {'TC step':>8}"
+          f"  (CPU ms)  {'TC err':>6} {'drift':>6} {'jumps':>6} {'ARPACK':>6}")  # fmt: skip
     for n in (int(x) for x in args.nodes.split(",")):
-        seq = make_sequence(SheetMotion(kind="bend"), n_frames=args.frames, n_nodes=n, seed=0)
-        opts = MapperOptions()
-        with single_thread_blas():
-            mapper = TimeConsistentMapper(TargetModel.from_mesh(seq.target, opts), opts)
-            res = [mapper.step(m) for m in seq.frames]
-        later = res[1:]
-        ms = {s: float(np.median([r.timings_ms[s] for r in later])) for s in ("basis", "track",
-                                                                             "map", "total")}  # fmt: skip
-        sc = score_sequence(seq, res)
-        fallbacks = sum(r.retrieved_basis.solver != "warm" for r in later)
-        print(
-            f"{n:>6} {ms['basis']:>7.2f} {ms['track']:>7.2f} {ms['map']:>7.2f} {ms['total']:>8.2f}"
-            f"            {sc['map_error'].mean():>6.3f} {sc['drift'][-1]:>6.3f}"
-            f" {sc['jump_frac'].max():>6.3f} {fallbacks:>6d}"
-        )
+        for seed in args.seeds:
+            rows = _run(n, args.frames, seed, variants)
+            for name, r in zip(("A", "B"), rows, strict=False):
+                ms = r["ms"]
+                print(
+                    f"{n:>6} {seed:>4} {name:>4} {ms['basis']:>7.2f} {ms['track']:>7.2f}"
+                    f" {ms['map']:>7.2f} {ms['total']:>8.2f}            {r['err']:>6.3f}"
+                    f" {r['drift']:>6.3f} {r['jumps']:>6.3f} {r['fallbacks']:>6d}"
+                )
+            if len(rows) == 2:
+                ratio = rows[1]["ms"]["total"] / rows[0]["ms"]["total"]
+                print(f"{n:>6} {seed:>4}  B/A step {ratio:.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -187,6 +187,7 @@ def test_target_too_small():
         ({"extrinsic_weight": -1.0}, "extrinsic weights"),
         ({"track_start": 40}, "track_start"),
         ({"local_candidates": -1}, "local_candidates"),
+        ({"hidden_max_move": -0.1}, "hidden_max_move -0.1: must be >= 0"),
     ],
 )
 def test_bad_options(kwargs, match):

@@ -7,10 +7,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["JUMP_THRESHOLD", "jump_mask", "method_metrics", "rate_stats", "total_variation"]
+__all__ = [
+    "JUMP_THRESHOLD",
+    "UNSTABLE_FRAME",
+    "MapStability",
+    "jump_mask",
+    "method_metrics",
+    "rate_stats",
+    "total_variation",
+]
 
 #: A matched target point moving more than this many √(target area) between frames is a jump.
 JUMP_THRESHOLD = 0.1
+
+#: A frame where more than this share of the points jump is "unstable": the map there is likely
+#: wrong. Measured on the stress scenarios (seeds 0–2, 15 runs): in every run whose map held
+#: (map error ≤ 0.06 √area in every frame) no frame had more than 1.5 % of its points jump;
+#: the three runs of the U that lost their map had 2–4 frames above 5 % (up to 19 %), with a
+#: map error of 0.063–0.118 there.
+UNSTABLE_FRAME = 0.05
 
 
 def jump_mask(
@@ -93,3 +108,59 @@ def method_metrics(
         "ms_median": rates["ms_median"],
         "ms_p95": rates["ms_p95"],
     }
+
+
+class MapStability:
+    """Jumps of one method's map, frame by frame, without ground truth.
+
+    Call :meth:`add` with each mapped frame's Π(k) in order; :meth:`summary` is the
+    ``map_stability`` block of ``summary.json``. A skipped frame is skipped: the next mapped
+    frame is compared with the last mapped one.
+    """
+
+    def __init__(self, target_vertices: NDArray[np.float64], scale: float) -> None:
+        self._y = np.asarray(target_vertices, dtype=np.float64)
+        self._limit = JUMP_THRESHOLD * scale
+        self._prev: NDArray[np.int64] | None = None
+        self.jumps = 0
+        self.pairs = 0
+        self.unstable: list[tuple[int, float]] = []  # (frame k, share of points that jumped)
+        self.max_share = 0.0
+
+    def add(self, k: int, pi_cur_to_tgt: NDArray[np.int64]) -> None:
+        """Π(k) (M,) int64 of mapped frame ``k`` (recording frame number)."""
+        pi = np.asarray(pi_cur_to_tgt)
+        if self._prev is not None and len(self._prev) == len(pi):
+            moved = np.linalg.norm(self._y[pi] - self._y[self._prev], axis=1) > self._limit
+            n = int(moved.sum())
+            share = n / len(pi) if len(pi) else 0.0
+            self.jumps += n
+            self.pairs += len(pi)
+            self.max_share = max(self.max_share, share)
+            if share > UNSTABLE_FRAME:
+                self.unstable.append((k, share))
+        self._prev = pi.copy()
+
+    def summary(self) -> dict[str, Any]:
+        """Jump share over all point-frames, the unstable frames and the largest share."""
+        return {
+            "jump_fraction": self.jumps / self.pairs if self.pairs else 0.0,
+            "max_frame_jump_fraction": self.max_share,
+            "unstable_threshold": UNSTABLE_FRAME,
+            "unstable_frames": [k for k, _ in self.unstable],
+        }
+
+    def warning(self) -> str:
+        """One line for the user when some frames are unstable, else ''."""
+        if not self.unstable:
+            return ""
+        k, share = max(self.unstable, key=lambda u: u[1])
+        frames = ", ".join(str(u[0]) for u in self.unstable[:5])
+        more = f" and {len(self.unstable) - 5} more" if len(self.unstable) > 5 else ""
+        first = self.unstable[0][0]
+        return (
+            f"the map is unstable in {len(self.unstable)} frame(s) ({frames}{more}): up to "
+            f"{100 * share:.0f} % of the points' target images jumped more than "
+            f"{JUMP_THRESHOLD} √(target area) at once (frame {k}); the maps from frame {first} "
+            "on are likely wrong"
+        )

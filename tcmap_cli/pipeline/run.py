@@ -43,7 +43,7 @@ from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
-from tcmap_cli.pipeline.metrics import rate_stats
+from tcmap_cli.pipeline.metrics import MapStability, rate_stats
 from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.producer import bases_ahead, can_fork, process_prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
@@ -134,6 +134,7 @@ class _MethodSink:
         self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
         self.hidden = [0, 0]  # hidden point-frames, point-frames
+        self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -151,6 +152,7 @@ class _MethodSink:
         frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
                             res.visible_mask)  # fmt: skip
         self.hidden[0] += int((~res.visible_mask).sum())
+        self.stability.add(src.k, pi)
         self.hidden[1] += len(pi)
         if self.out.ply:
             from scipy.spatial import cKDTree
@@ -254,6 +256,7 @@ def _summary(
             "tracked_points": exp.n_points,
         },
         "hidden_fraction": _hidden_fraction(sink),
+        "map_stability": sink.stability.summary(),
         "timing": {
             **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
@@ -469,4 +472,7 @@ def run_map(
                     else:
                         raise
                 write_json(sink.out.out_dir / "summary.json", summaries[name])
+        warning = sinks["tc"].stability.warning() if "tc" in sinks else ""
+        if warning:  # plain ZoomOut (ntc) jumps by design: only the TC map is checked
+            log.warning("%s", warning)
     return RunResult(summaries, status)

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from tcmap_cli.pipeline.metrics import jump_mask, method_metrics, rate_stats, total_variation
+from tcmap_cli.pipeline.metrics import (
+    MapStability,
+    jump_mask,
+    method_metrics,
+    rate_stats,
+    total_variation,
+)
 
 
 def test_jump_mask_threshold():
@@ -40,3 +46,33 @@ def test_jump_mask_in_blocks_equals_the_direct_formula():
     pi = rng.integers(0, 50, (1300, 40))  # K crosses two block boundaries
     direct = np.linalg.norm(y[pi[1:]] - y[pi[:-1]], axis=2) > 0.1 * 1.5
     np.testing.assert_array_equal(jump_mask(y, pi, 1.5), direct)
+
+
+def test_map_stability_flags_frames_where_many_points_jump():
+    y = np.column_stack([np.linspace(0.0, 1.0, 11), np.zeros(11), np.zeros(11)])  # 0.1 m apart
+    st = MapStability(y, scale=1.0)  # a jump: > 0.1 m
+    calm = np.arange(20) % 11
+    st.add(0, calm)
+    st.add(1, calm)
+    moved = calm.copy()
+    moved[:1] = (calm[:1] + 5) % 11  # 1 of 20 points jumps: 5 %, not above the threshold
+    st.add(3, moved)  # (frame 2 was skipped: compared with frame 1)
+    bad = moved.copy()
+    bad[:4] = (moved[:4] + 3) % 11  # 4 of 20: 20 %
+    st.add(4, bad)
+    s = st.summary()
+    assert s["unstable_frames"] == [4]
+    assert s["max_frame_jump_fraction"] == pytest.approx(0.2)
+    assert s["jump_fraction"] == pytest.approx(5 / 60)
+    assert st.warning() == (
+        "the map is unstable in 1 frame(s) (4): up to 20 % of the points' target images jumped "
+        "more than 0.1 √(target area) at once (frame 4); the maps from frame 4 on are likely wrong"
+    )
+
+
+def test_a_stable_map_has_no_warning():
+    st = MapStability(np.eye(3), scale=1.0)
+    for k in range(5):
+        st.add(k, np.array([0, 1, 2]))
+    assert st.warning() == "" and st.summary()["unstable_frames"] == []
+    assert MapStability(np.eye(3), 1.0).summary()["jump_fraction"] == 0.0

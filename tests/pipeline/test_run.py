@@ -85,6 +85,9 @@ def test_both_methods_same_points(both):
         }  # fmt: skip
         assert s["timing"]["mapping"]["hz_median"] > 0
         assert set(s["versions"]) >= {"tcmap", "numpy", "python"}
+        assert set(s["map_stability"]) >= {"jump_fraction", "unstable_frames"}
+    tc = json.loads((out / "tc" / "summary.json").read_text())["map_stability"]
+    assert tc["unstable_frames"] == [] and tc["max_frame_jump_fraction"] < 0.05
     df = pd.read_csv(out / "ntc" / "frames.csv")
     assert df.loc[df.status == "mapped", "track_ms"].isna().all()
 

@@ -201,12 +201,21 @@ class ColorTable:
         return out.view(bool)
 
     def _fill(self, blocks: NDArray[np.intp]) -> None:
-        base = np.stack([blocks >> 8, (blocks >> 4) & 15, blocks & 15], axis=1) * 16
-        rgb = (base[:, None, :] + _block_offsets()[None]).astype(np.uint8).reshape(1, -1, 3)
         lab, weight, tol = self.key
-        hit = color_match(_lab8(rgb), lab, weight, tol)  # type: ignore[arg-type]
-        self._table.reshape(1 << 12, 1 << 12)[blocks] = hit.reshape(len(blocks), -1)
-        self._done[blocks] = True
+        offsets = _block_offsets()
+        for i in range(0, len(blocks), _FILL_BATCH):  # bounded temporaries (≈ 3 MB each)
+            part = blocks[i : i + _FILL_BATCH]
+            base = (np.stack([part >> 8, (part >> 4) & 15, part & 15], axis=1) * 16).astype(
+                np.uint8
+            )
+            rgb = (base[:, None, :] + offsets[None]).reshape(1, -1, 3)  # uint8: at most 255
+            hit = color_match(_lab8(rgb), lab, weight, tol)  # type: ignore[arg-type]
+            self._table.reshape(1 << 12, 1 << 12)[part] = hit.reshape(len(part), -1)
+            self._done[part] = True
+
+
+#: Blocks converted per OpenCV call when a table is filled in.
+_FILL_BATCH = 256
 
 
 def _kernel(d: int) -> NDArray[np.uint8]:

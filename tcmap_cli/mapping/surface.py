@@ -31,6 +31,7 @@ from tcmap_cli.mesh import Mesh
 __all__ = [
     "SurfacePoints",
     "load_compiled",
+    "mesh_neighbours",
     "mesh_tree",
     "prepare_queries",
     "project_to_surface",
@@ -107,6 +108,26 @@ def prepare_queries(mesh: Mesh) -> None:
 def mesh_tree(mesh: Mesh) -> KdTree:
     """``build_tree(mesh.vertices)``, built once per mesh object."""
     return _query_data(mesh).tree
+
+
+_NEIGHBOURS: weakref.WeakKeyDictionary[Mesh, dict[int, NDArray[np.int64]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def mesh_neighbours(mesh: Mesh, k: int) -> NDArray[np.int64]:
+    """(n, min(k, n)) int64: each vertex's k nearest vertices in 3-D, itself first (cached)."""
+    tables = _NEIGHBOURS.setdefault(mesh, {})
+    table = tables.get(k)
+    if table is None:
+        _, table = knn_3d(mesh.vertices, mesh.vertices, k, mesh_tree(mesh))
+        # A duplicate vertex may come first in its twin's row: every vertex first in its own.
+        for v in np.flatnonzero(table[:, 0] != np.arange(len(table))):
+            others = table[v][table[v] != v]
+            table[v] = np.concatenate([[v], others])[: table.shape[1]]
+        table = np.ascontiguousarray(table)
+        tables[k] = table
+    return table
 
 
 def project_to_surface(

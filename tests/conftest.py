@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 
 # The per-frame linear algebra is small; two BLAS threads make it much slower (docs/mapper.md).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -13,6 +14,16 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for a child process a test sends Ctrl-C (SIGINT) to.
+
+    A shell starts a background job with SIGINT ignored, and a child inherits that: Python then
+    installs no KeyboardInterrupt handler and the child runs on as if no Ctrl-C came. Restored
+    to the default, the child's Python handles it as under a terminal.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")

@@ -26,12 +26,12 @@ from tcmap_cli.control.loop import (
     ShapeSource,
     run_control,
 )
+from tcmap_cli.control.mapper import loop_mapper_options
 from tcmap_cli.control.refine import MatchRefiner
 from tcmap_cli.control.shapes import ShapeRecorder
 from tcmap_cli.control.sources import (
     LinearSheetSource,
     PipelineShapeSource,
-    loop_mapper_options,
     realsense_frames,
 )
 from tcmap_cli.errors import ConfigError

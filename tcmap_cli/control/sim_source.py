@@ -36,8 +36,8 @@ from numpy.typing import NDArray
 
 from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation, PoseProvider
+from tcmap_cli.control.mapper import loop_mapper_options
 from tcmap_cli.control.refine import MatchRefiner
-from tcmap_cli.control.sources import loop_mapper_options
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
@@ -74,7 +74,7 @@ class SimShapeSource:
     resolution : (width, height) of the simulated D415-like camera.
     render_options : the renderer's sensor model (``tcmap_cli.sim.RenderOptions``).
     mapper_options, segment_options, mesh_options : the pipeline's options (defaults if None;
-        the mapper's are :func:`~tcmap_cli.control.sources.loop_mapper_options`).
+        the mapper's are :func:`~tcmap_cli.control.mapper.loop_mapper_options`).
     seed : seed of the sensor noise (frame k, attempt a use the stream ``[seed, k, a]``).
     retries : renders tried again (fresh noise) for a frame that cannot be perceived or mapped.
     arap_iterations : ARAP local/global iterations per observation.

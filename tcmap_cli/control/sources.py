@@ -27,21 +27,8 @@ from tcmap_cli.robot.config import RobotConfig
 __all__ = [
     "LinearSheetSource",
     "PipelineShapeSource",
-    "loop_mapper_options",
     "realsense_frames",
 ]
-
-
-def loop_mapper_options() -> Any:
-    """The mapper's options inside the control loop: hidden points' images move freely.
-
-    The defaults with ``hidden_max_move = 0``. The limit keeps exported maps consistent (the occluded stress sheet: jumps 0.6–0.8 →
-    0.1–0.2 %), but in the closed loop it cost the hat 14 points of true-error reduction over
-    eight seeds (−79.7 → −65.7 %; sheet −85.2 → −87.9, beam −76.3 → −74.4): see the README.
-    """
-    from tcmap_cli.mapping import MapperOptions
-
-    return MapperOptions(hidden_max_move=0.0)
 
 
 class LinearSheetSource:

@@ -80,7 +80,7 @@ class MapperOptions:
         occluded stress sheet the jumps went 0.65/0.62/0.79 → 0.14/0.11/0.23 % (seeds 0–2),
         map error 0.033/0.033/0.034 → 0.035/0.034/0.035; the U's 2.6/1.5/1.7 → 1.9/0.8/1.2 %,
         map 0.047/0.039/0.053 → 0.056/0.041/0.049 (docs/mapper.md). The control loop keeps
-        it off (``control.sources.loop_mapper_options``).
+        it off (``control.mapper.loop_mapper_options``).
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the

@@ -20,6 +20,7 @@ from click.testing import CliRunner
 from tcmap_cli.batch.tasks import BATCH_FIELDS
 from tcmap_cli.cli.main import cli
 from tests.batch.conftest import MAP_ARGS, N_FRAMES, copy_recordings
+from tests.conftest import default_sigint
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
@@ -85,7 +86,8 @@ def test_ctrl_c_keeps_the_finished_and_marks_the_rest(recordings, tmp_path):
            "--workers", "2", *MAP_ARGS]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+                            stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=default_sigint)  # fmt: skip
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and proc.poll() is None:

@@ -7,6 +7,7 @@ from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
 from tcmap_cli.control.config import example_config_text, load_config
+from tests.conftest import default_sigint
 
 
 @pytest.fixture
@@ -119,6 +120,7 @@ def test_ctrl_c_stops_and_keeps_logs(robots_yaml, tmp_path, repo_root):
         [sys.executable, "-m", "tcmap_cli", "control", "--robots", str(robots_yaml),
          "-o", str(out), "--motion-time-scale", "1.0"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path,
+        preexec_fn=default_sigint,
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 20

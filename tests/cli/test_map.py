@@ -17,6 +17,7 @@ from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
 from tests.cli.conftest import short_recording
+from tests.conftest import default_sigint
 
 SHORT = 8
 
@@ -246,6 +247,7 @@ def test_ctrl_c_keeps_the_frames_done(long_rec, tmp_path, repo_root):
     proc = subprocess.Popen(
         [sys.executable, "-m", "tcmap_cli", "-vv", "map", long_rec, "-o", out],
         stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path, start_new_session=True,
+        preexec_fn=default_sigint,
     )  # fmt: skip
     assert proc.stderr is not None
     for line in proc.stderr:

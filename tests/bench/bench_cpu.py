@@ -24,7 +24,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import ast
 import sys
 import time
 import types
@@ -39,19 +38,11 @@ from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.bench.synthetic import SheetMotion, make_sequence, score_sequence
 from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_accuracy import _parse_set  # the same key=value overrides
+
 # The mapper times its stages with time.perf_counter; give it the process clock instead.
 tc_module.time = types.SimpleNamespace(perf_counter=time.process_time)  # type: ignore[assignment]
-
-
-def _parse_set(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        try:
-            out[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            out[key] = value
-    return out
 
 
 def _run(n: int, frames: int, seed: int, variants: list[MapperOptions]) -> list[dict]:

@@ -11,13 +11,19 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: hidden points' images move freely.
+    """The mapper's options inside the control loop: the defaults with two changes.
 
-    The defaults with ``hidden_max_move = 0``. The limit keeps exported maps consistent (the
-    occluded stress sheet: jumps 0.6–0.8 → 0.1–0.2 %), but in the closed loop it cost the hat
-    14 points of true-error reduction over eight seeds (−79.7 → −65.7 %; sheet −85.2 → −87.9,
-    beam −76.3 → −74.4): see the README.
+    Both were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
+    mean true-error reduction, sheet / hat / beam; see the README):
+
+    - ``hidden_max_move = 0``: hidden points' images move freely. The limit keeps exported maps
+      consistent (the occluded stress sheet: jumps 0.6–0.8 → 0.1–0.2 %), but in the loop it
+      cost the hat 14 points (−79.7 → −65.7 %; sheet −85.2 → −87.9, beam −76.3 → −74.4).
+    - ``local_candidates = 0``: the map steps search all target points. With the local search
+      the loop gave −80.9 / −75.6 / −72.5 % against −85.2 / −79.7 / −76.3 % (no damping) and
+      −87.5 / −79.5 / −72.1 % against −84.8 / −83.5 / −76.0 % (damping 0.1): worse in five of
+      six comparisons, for ≈ 1 ms of a 40–60 ms iteration.
     """
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
-    return MapperOptions(hidden_max_move=0.0)
+    return MapperOptions(hidden_max_move=0.0, local_candidates=0)

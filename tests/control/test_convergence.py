@@ -5,8 +5,8 @@ the TRUE error (the simulated mesh against the target configuration, ``sim.jsonl
 Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
 ``tests/bench/bench_control_sim.py`` runs every seed. Neither scenario reaches its goal (−95 %
 hat-lift, −90 % beam-stretch), so these are guards at the measured level, not goal tests: the
-floors sit below the measured seed-0 reductions (hat-lift −88.1 %, beam-stretch −66.6 %, with
-the sample's damping) by a margin for the loop's chaos: the seed-0 runs ranged over −58 to
+floors sit below the measured seed-0 reductions (hat-lift −92.5 %, beam-stretch −68.0 %, with
+the sample's damping and the loop's brute-force map steps) by a margin for the loop's chaos: the seed-0 runs ranged over −58 to
 −95 % on the hat and −44 to −83 % on the beam across the mapper, renderer and law variants
 measured, so these only catch a loop that no longer converges. The hat's floor rose from 0.60
 with the damping (its seed-0 run −81.2 % without it on the same mapper, −88.1 % with it).

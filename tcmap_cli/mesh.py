@@ -152,25 +152,33 @@ class Mesh:
         return areas
 
     @cached_property
-    def edges(self) -> NDArray[np.int64]:
-        """(e, 2) int64: unique undirected edges, each row sorted (i < j)."""
+    def _edge_counts(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Unique undirected edges as keys i·n + j (i < j), and how many faces hold each."""
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
         # Unique on a 1-D key is ~10× faster than np.unique(axis=0).
-        key = np.unique(e[:, 0] * np.int64(self.n_vertices) + e[:, 1])
-        return np.column_stack([key // self.n_vertices, key % self.n_vertices])
+        keys, counts = np.unique(e[:, 0] * np.int64(self.n_vertices) + e[:, 1], return_counts=True)
+        return keys, counts
+
+    def _edges_of(self, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+        return np.column_stack([keys // self.n_vertices, keys % self.n_vertices])
+
+    @cached_property
+    def edges(self) -> NDArray[np.int64]:
+        """(e, 2) int64: unique undirected edges, each row sorted (i < j)."""
+        return self._edges_of(self._edge_counts[0])
 
     @cached_property
     def boundary_edges(self) -> NDArray[np.int64]:
         """(b, 2) int64: the edges with one incident face, each row sorted (i < j)."""
-        f = self.faces
-        n = self.n_vertices
-        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-        e.sort(axis=1)
-        uniq, counts = np.unique(e[:, 0] * np.int64(n) + e[:, 1], return_counts=True)
-        once = uniq[counts == 1]
-        return np.column_stack([once // n, once % n])
+        keys, counts = self._edge_counts
+        return self._edges_of(keys[counts == 1])
+
+    @property
+    def is_closed(self) -> bool:
+        """Every edge is shared by exactly two faces (a watertight surface)."""
+        return bool(np.all(self._edge_counts[1] == 2))
 
     @cached_property
     def boundary_vertices(self) -> NDArray[np.bool_]:

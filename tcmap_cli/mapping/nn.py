@@ -68,15 +68,9 @@ def nn_brute(queries: NDArray[np.floating], points: NDArray[np.floating]) -> NDA
 
     Exact up to float32 rounding of the distances (ties may resolve differently from float64).
     """
-    # argmin ‖q−p‖² = argmax (q·p − ½‖p‖²) (‖q‖² is constant per row), one product per block:
-    # the queries get a leading column of ones and the points the row −½‖p‖².
-    d = queries.shape[1]
-    q = np.empty((queries.shape[0], d + 1), dtype=np.float32)
-    q[:, 0] = 1.0
-    q[:, 1:] = queries
-    pt = np.empty((d + 1, points.shape[0]), dtype=np.float32)
-    pt[1:] = points.T
-    pt[0] = -0.5 * np.einsum("ij,ij->i", pt[1:].T, pt[1:].T)
+    # argmin ‖q−p‖² = argmax (q·p − ½‖p‖²) (‖q‖² is constant per row), one product per block.
+    q, p = augmented(queries, points)
+    pt = p.T  # a transposed view: BLAS reads it as is
     out = np.empty(q.shape[0], dtype=np.int64)
     block = np.empty((min(CHUNK, q.shape[0]), pt.shape[1]), dtype=np.float32)
     for start in range(0, q.shape[0], CHUNK):

@@ -12,6 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from tcmap_cli.mesh import Mesh
+
 __all__ = ["RigidFit", "affine_fit", "compatible_nn", "icp", "kabsch", "oriented_normals"]
 
 
@@ -98,27 +100,20 @@ def compatible_nn(
     return near[np.arange(len(points)), first].astype(np.int64)
 
 
-def oriented_normals(
-    vertices: NDArray[np.float64], faces: NDArray[np.int64]
-) -> NDArray[np.float64]:
+def oriented_normals(mesh: Mesh) -> NDArray[np.float64]:
     """(n, 3) unit vertex normals of a mesh in the camera frame, consistently oriented.
 
-    Area-weighted face normals summed at the vertices. A closed mesh (every edge shared by two
-    faces) is oriented outwards (positive signed volume); an open one (a view from the camera
-    at the origin) towards the camera.
+    ``mesh.vertex_normals`` (area-weighted, in the faces' winding), flipped where needed: a
+    closed mesh is oriented outwards (positive signed volume), an open one (a view from the
+    camera at the origin) towards the camera.
     """
-    v0, v1, v2 = (vertices[faces[:, i]] for i in range(3))
-    fn = np.cross(v1 - v0, v2 - v0)
-    n = np.zeros_like(vertices)
-    for i in range(3):
-        np.add.at(n, faces[:, i], fn)
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e[:, 0] * np.int64(len(vertices)) + e[:, 1], return_counts=True)
-    if np.all(counts == 2):
-        flip = np.einsum("fi,fi->", v0, np.cross(v1, v2)) < 0  # 6 × signed volume
-    else:
-        flip = np.einsum("fi,fi->", fn, -(v0 + v1 + v2)) < 0  # most area faces away
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    v = mesh.vertices
+    f = mesh.faces
+    if mesh.is_closed:
+        flip = np.einsum("fi,fi->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) < 0  # 6 × volume
+    else:  # most area faces away from the camera
+        flip = np.einsum("fi,fi->", mesh.face_normals_scaled, -v[f].sum(axis=1)) < 0
+    n = mesh.vertex_normals
     return -n if flip else n
 
 

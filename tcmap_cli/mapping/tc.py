@@ -210,8 +210,8 @@ def map_first_frame(
     # Only a closed target has a far side for a partial view to slide onto; on an open one
     # the normal test only rejects good pairs where the shapes still differ (steep parts).
     if opts.icp_normals and not target.mesh.boundary_vertices.any():
-        n_x = oriented_normals(x, mesh.faces)
-        n_y = oriented_normals(y, target.mesh.faces)
+        n_x = oriented_normals(mesh)
+        n_y = oriented_normals(target.mesh)
         fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))
         x_icp = fit.apply(x)
         pi0 = compatible_nn(mesh_tree(target.mesh), x_icp, n_x @ fit.rotation.T, n_y, 0.5)

@@ -91,7 +91,7 @@ def _pointwise(
     fmap: NDArray[np.float64],
     extra_src: NDArray[np.float64] | None,
     extra_dst: NDArray[np.float64] | None,
-    local: tuple[NDArray[np.int64], NDArray[np.int64] | None] | None = None,
+    local: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
 ) -> NDArray[np.int64]:
     """Nearest row of ``Φ_dst Cᵀ`` (with the extrinsic columns); near ``local`` = (guess, table)."""
     q = phi_src_i
@@ -99,8 +99,8 @@ def _pointwise(
     if extra_src is not None and extra_dst is not None:
         q = np.concatenate([q, extra_src], axis=1)
         p = np.concatenate([p, extra_dst], axis=1)
-    if local is not None and local[1] is not None:
-        return nn_local(q, p, local[0], local[1])
+    if local is not None:
+        return nn_local(q, p, *local)
     return nn_brute(q, p)
 
 
@@ -333,7 +333,7 @@ def refine(
     rows = None
     if final_rows is not None:
         ex_f = None if extra_src is None else extra_src[final_rows]
-        loc_f = None if guess is None else (guess[final_rows], neighbours)
+        loc_f = None if guess is None or neighbours is None else (guess[final_rows], neighbours)
         pi = _pointwise(phi_src[final_rows, :i], phi_dst[:, :j], fmap, ex_f, extra_dst, loc_f)
         rows = final_rows
         n_q += 1
@@ -341,7 +341,7 @@ def refine(
         if src_sample is None and dst_sample is None:  # the levels' search covers every row
             pi = search(i, j, fmap, pi if n_q and table is not None else None)
         else:
-            local = None if guess is None else (guess, neighbours)
+            local = None if guess is None or neighbours is None else (guess, neighbours)
             pi = _pointwise(phi_src[:, :i], phi_dst[:, :j], fmap, extra_src, extra_dst, local)
         n_q += 1
     return ZoomOutResult(pi, fmap, np.asarray(js, dtype=np.int64), n_q, rows)

@@ -120,7 +120,7 @@ class MapStability:
 
     def __init__(self, target_vertices: NDArray[np.float64], scale: float) -> None:
         self._y = np.asarray(target_vertices, dtype=np.float64)
-        self._limit = JUMP_THRESHOLD * scale
+        self._scale = scale
         self._prev: NDArray[np.int64] | None = None
         self.jumps = 0
         self.pairs = 0
@@ -131,7 +131,7 @@ class MapStability:
         """Π(k) (M,) int64 of mapped frame ``k`` (recording frame number)."""
         pi = np.asarray(pi_cur_to_tgt)
         if self._prev is not None and len(self._prev) == len(pi):
-            moved = np.linalg.norm(self._y[pi] - self._y[self._prev], axis=1) > self._limit
+            moved = jump_mask(self._y, np.stack([self._prev, pi]), self._scale)[0]
             n = int(moved.sum())
             share = n / len(pi) if len(pi) else 0.0
             self.jumps += n

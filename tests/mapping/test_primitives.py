@@ -143,12 +143,12 @@ def test_oriented_normals_outward_when_closed_towards_camera_when_open():
     b = beam(0.2, 0.04, 0.03, 0.01)
     v = b.vertices + [0.0, 0.0, 0.5]  # in front of a camera at the origin
     for faces in (b.faces, b.faces[:, ::-1]):  # either winding
-        n = oriented_normals(v, faces)
+        n = oriented_normals(Mesh(v, faces))
         assert np.mean(np.einsum("pd,pd->p", n, v - v.mean(axis=0)) > 0) > 0.95  # outwards
     g, f = make_grid(10, 8, 0.2, 0.1)
     g = g + [0.0, 0.0, 0.5]
     for faces in (f, f[:, ::-1]):
-        n = oriented_normals(g, faces)
+        n = oriented_normals(Mesh(g, faces))
         assert np.all(n[:, 2] < -0.99)  # a view: towards the camera (−z)
 
 

@@ -44,6 +44,8 @@ class ControlOptions:
     alpha_min: float = 0.0
     dither_follows_gain: bool = False
     damping: float = 0.0
+    forgetting: float = 1.0
+    adaptive_step: float = 0.0
     match_correction: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
@@ -119,6 +121,8 @@ def _options(cn: ConfigNode) -> ControlOptions:
         alpha_min=cn.num("alpha_min", d.alpha_min, ge=0),
         dither_follows_gain=_flag(cn, "dither_follows_gain", d.dither_follows_gain),
         damping=cn.num("damping", d.damping, ge=0),
+        forgetting=cn.num("forgetting", d.forgetting, gt=0),
+        adaptive_step=cn.num("adaptive_step", d.adaptive_step, ge=0),
         match_correction=cn.num("match_correction", d.match_correction, ge=0),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
@@ -136,8 +140,13 @@ def _options(cn: ConfigNode) -> ControlOptions:
         raise cn.err("alpha", f"must be in (0, 1], got {opts.alpha:g}")
     if opts.alpha_min > opts.alpha:
         raise cn.err("alpha_min", f"must be <= alpha ({opts.alpha:g}), got {opts.alpha_min:g}")
-    if opts.damping > 0 and opts.explore_rotation_deg <= 0:
-        raise cn.err("damping", "needs explore_rotation_deg > 0 (it scales the rotations)")
+    for key in ("damping", "adaptive_step"):
+        if getattr(opts, key) > 0 and opts.explore_rotation_deg <= 0:
+            raise cn.err(key, "needs explore_rotation_deg > 0 (it scales the rotations)")
+    if opts.forgetting > 1:
+        raise cn.err(
+            "forgetting", f"must be in (0, 1] (1 = equal weights), got {opts.forgetting:g}"
+        )
     if opts.plateau_improvement >= 1:
         raise cn.err(
             "plateau_improvement",

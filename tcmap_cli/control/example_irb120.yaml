@@ -66,6 +66,11 @@ control:                         # paper section IV-A
                                  # paper): an action direction whose response is weaker than
                                  # this x the strongest (sizes in exploration steps) is damped,
                                  # so e's noise along it is not amplified (0.1 in the sample)
+  forgetting: 1.0                # < 1: buffer column i (0 the newest) weighs forgetting^i in L
+                                 # (least squares with forgetting; not in the paper; 1 = equal)
+  adaptive_step: 0.0             # > 0: a control action moves at most this x ||e|| / ||e||
+                                 # at the first control action, in exploration steps (a step
+                                 # limit that shrinks near the target; not in the paper; 0 = off)
   match_correction: 0.0          # > 0: move each matched target point towards the target
                                  # surface point closest to its tracked point, by at most this
                                  # x sqrt(target area) (not in the paper; README: measured)

@@ -41,6 +41,7 @@ __all__ = [
     "estimate_interaction",
     "excited_directions",
     "exploratory_actions",
+    "limit_step",
     "stop_reason",
 ]
 
@@ -111,8 +112,22 @@ class GripperBuffer:
         return GripperBuffer(actions, deltas, min(self.filled + 1, self.size))
 
 
-def estimate_interaction(buffer: GripperBuffer, gamma: float) -> NDArray[np.float64]:
+def _weights(buffer: GripperBuffer, forgetting: float) -> NDArray[np.float64]:
+    """(B,) column weights ``λ^i`` (column 0 the newest); all 1 for ``forgetting`` = 1."""
+    if not 0 < forgetting <= 1:
+        msg = f"the forgetting factor must be in (0, 1], got {forgetting}"
+        raise ControlError(msg)
+    return np.asarray(forgetting ** np.arange(buffer.size), dtype=np.float64)
+
+
+def estimate_interaction(
+    buffer: GripperBuffer, gamma: float, forgetting: float = 1.0
+) -> NDArray[np.float64]:
     """Eq. (24) with + γ: ``L̂ = ΔX Uᵀ (U Uᵀ + γ I₆)⁻¹``.
+
+    ``forgetting`` λ (not in the paper; 1 = the paper's equal weights) weighs column i (0 the
+    newest) by ``λ^i``: the exponentially weighted least squares of recursive least squares
+    with forgetting, truncated to the buffer, ``L̂ = ΔX W Uᵀ (U W Uᵀ + γ I₆)⁻¹``.
 
     Returns
     -------
@@ -121,18 +136,25 @@ def estimate_interaction(buffer: GripperBuffer, gamma: float) -> NDArray[np.floa
     if gamma <= 0:
         msg = f"γ must be > 0, got {gamma}"
         raise ControlError(msg)
+    w = _weights(buffer, forgetting)
     u, dx = buffer.actions, buffer.deltas
-    gram = u @ u.T + gamma * np.eye(6)  # (6, 6), symmetric positive definite
-    # L̂ᵀ = gram⁻¹ U ΔXᵀ (gram is symmetric): one 6×6 solve, no explicit inverse.
-    return np.asarray(np.linalg.solve(gram, u @ dx.T).T, dtype=np.float64)
+    uw = u * w  # (6, B)
+    gram = uw @ u.T + gamma * np.eye(6)  # (6, 6), symmetric positive definite
+    # L̂ᵀ = gram⁻¹ U W ΔXᵀ (gram is symmetric): one 6×6 solve, no explicit inverse.
+    return np.asarray(np.linalg.solve(gram, uw @ dx.T).T, dtype=np.float64)
 
 
 def excited_directions(
-    buffer: GripperBuffer, gamma: float, rel: float = 1e-6, kappa: float = 10.0
+    buffer: GripperBuffer,
+    gamma: float,
+    rel: float = 1e-6,
+    kappa: float = 10.0,
+    forgetting: float = 1.0,
 ) -> NDArray[np.float64]:
     """Orthonormal basis of the action directions the buffer has excited.
 
-    Eigenvectors of ``U Uᵀ`` whose eigenvalue λ is ≥ ``rel``·λ_max and ≥ ``kappa``·γ. In the
+    Eigenvectors of ``U W Uᵀ`` (W the ``forgetting`` weights of :func:`estimate_interaction`,
+    the identity by default) whose eigenvalue λ is ≥ ``rel``·λ_max and ≥ ``kappa``·γ. In the
     other directions eq. (24) only returns the Tikhonov-shrunk ``L·λ/(λ+γ)``; inverting that
     in eq. (25) inflates the action by ``(λ+γ)/λ`` (measured on a linear system: single actions
     30–900× too large once the buffer holds near-collinear actions, which it does as the error
@@ -143,7 +165,8 @@ def excited_directions(
     -------
     (6, r) float64, r ≤ 6 orthonormal columns (r = 0 when nothing is excited yet).
     """
-    lam, vec = np.linalg.eigh(buffer.actions @ buffer.actions.T)
+    u = buffer.actions
+    lam, vec = np.linalg.eigh((u * _weights(buffer, forgetting)) @ u.T)
     if lam[-1] <= 0:
         return np.zeros((6, 0))
     keep = lam >= max(rel * lam[-1], kappa * gamma)
@@ -198,6 +221,29 @@ def control_action(
         e = np.concatenate([e, np.zeros(6)])
     sol, *_ = np.linalg.lstsq(a, e, rcond=None)
     return np.asarray(-alpha * (basis @ sol), dtype=np.float64)
+
+
+def limit_step(u: ArrayLike, unit: ArrayLike, cap: float) -> NDArray[np.float64]:
+    """``u`` scaled down, direction kept, to at most ``cap`` units of translation and rotation.
+
+    ``unit`` (6,): one unit per component (m, rad); the larger of the translation's and the
+    rotation's sizes in units is what is capped.
+
+    Not in the paper: the loop gives ``cap`` proportional to ‖e‖ (``control.adaptive_step``),
+    a step limit that shrinks with the error, so near the target an action much larger than
+    the error asks for (noise along a weak response) is cut.
+
+    Returns
+    -------
+    (6,) float64, ``(Δt m, Δr rad)``.
+    """
+    a = np.asarray(u, dtype=np.float64).reshape(6)
+    s = a / np.asarray(unit, dtype=np.float64).reshape(6)
+    size = max(float(np.linalg.norm(s[:3])), float(np.linalg.norm(s[3:])))
+    if not cap > 0:
+        msg = f"the step cap must be > 0, got {cap}"
+        raise ControlError(msg)
+    return a * min(1.0, cap / size) if size > 0 else a.copy()
 
 
 def exploratory_actions(

@@ -35,6 +35,7 @@ from tcmap_cli.control.law import (
     estimate_interaction,
     excited_directions,
     exploratory_actions,
+    limit_step,
     stop_reason,
 )
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
@@ -398,11 +399,16 @@ class _Run:
 
     def action(self, g: str, scale: float, dither_rng: np.random.Generator) -> NDArray[np.float64]:
         """Eq. (25) for gripper ``g`` with the gain scaled by ``scale``, plus the dither."""
-        opts, buf = self.opts, self.buffers[g]
+        opts, buf, lam = self.opts, self.buffers[g], self.opts.forgetting
         u = control_action(
-            estimate_interaction(buf, opts.gamma), self.e, scale * opts.alpha,
-            excited_directions(buf, opts.gamma), unit=self.unit, damping=opts.damping,
+            estimate_interaction(buf, opts.gamma, lam), self.e, scale * opts.alpha,
+            excited_directions(buf, opts.gamma, forgetting=lam), unit=self.unit,
+            damping=opts.damping,
         )  # fmt: skip
+        if opts.adaptive_step > 0 and self.norms[0] > 0:
+            # a step limit that shrinks with ‖e‖ (law.limit_step), in exploration steps
+            cap = opts.adaptive_step * float(np.linalg.norm(self.e)) / self.norms[0]
+            u = limit_step(u, self.unit, max(cap, 1e-12))
         if opts.dither <= 0:
             return u
         # persistent excitation (law.dither_action)

@@ -80,6 +80,9 @@ def mutate(example, keys, value):
         (["control", "alpha_min"], 0.9, r"control\.alpha_min: must be <= alpha \(0\.3\)"),
         (["control", "dither_follows_gain"], "yes", "must be true or false, got 'yes'"),
         (["control", "damping"], -0.1, "damping: must be >= 0"),
+        (["control", "forgetting"], 0, r"control\.forgetting: must be > 0"),
+        (["control", "forgetting"], 1.5, r"control\.forgetting: must be in \(0, 1\]"),
+        (["control", "adaptive_step"], -1, r"control\.adaptive_step: must be >= 0"),
         (["control", "plateau_improvement"], 1.0, r"plateau_improvement: must be in \[0, 1\)"),
         (["control", "plateau_iterations"], -1, "plateau_iterations: must be >= 0"),
         (["control", "divergence_ratio"], 0, "divergence_ratio: must be > 0"),
@@ -94,11 +97,12 @@ def test_config_errors_name_file_and_key(example, keys, value, match):
         parse_config(mutate(example, keys, value), "cell/irb120.yaml")
 
 
-def test_damping_needs_rotations_to_scale(example):
-    data = mutate(example, ["control", "damping"], 0.1)
-    assert parse_config(data).control.damping == 0.1
+@pytest.mark.parametrize("key", ["damping", "adaptive_step"])
+def test_action_scaling_options_need_rotations_to_scale(example, key):
+    data = mutate(example, ["control", key], 0.1)
+    assert getattr(parse_config(data).control, key) == 0.1
     data["control"]["explore_rotation_deg"] = 0
-    with pytest.raises(ConfigError, match=r"control\.damping: needs explore_rotation_deg > 0"):
+    with pytest.raises(ConfigError, match=rf"control\.{key}: needs explore_rotation_deg > 0"):
         parse_config(data, "cell/irb120.yaml")
 
 

@@ -12,6 +12,7 @@ from tcmap_cli.control.law import (
     estimate_interaction,
     excited_directions,
     exploratory_actions,
+    limit_step,
     stop_reason,
 )
 from tcmap_cli.errors import ControlError
@@ -229,3 +230,36 @@ def test_damping_limits_the_action_along_a_weak_response_not_the_fixed_point():
     for _ in range(1000):
         x += L @ control_action(L, x, 0.5, unit=unit, damping=0.1)
     assert np.linalg.norm(x) < 1e-6 * np.linalg.norm(e)
+
+
+def test_forgetting_weighs_the_newest_actions_and_is_exact_on_a_linear_system():
+    L_old, L_new = linear_system(0), linear_system(1)
+    u = exploratory_actions(10, 0.002, 0.01, seed=2)
+    buf = GripperBuffer.empty(10, M)
+    for a in u:
+        buf = buf.push(a, L_new @ a)
+    for lam in (1.0, 0.8, 0.3):  # any weights: exact on a linear system
+        np.testing.assert_allclose(
+            estimate_interaction(buf, 1e-15, lam), L_new, rtol=1e-4, atol=1e-7
+        )
+        assert excited_directions(buf, 1e-15, forgetting=lam).shape == (6, 6)
+    # the Jacobian changed: the 4 oldest columns saw L_old, the 6 newest L_new
+    buf = GripperBuffer.empty(10, M)
+    for i, a in enumerate(u):
+        buf = buf.push(a, (L_old if i < 4 else L_new) @ a)
+    err = [np.linalg.norm(estimate_interaction(buf, 1e-12, lam) - L_new) for lam in (1, 0.8, 0.3)]
+    assert err[0] > err[1] > err[2] > 0
+    with pytest.raises(ControlError, match=r"forgetting factor must be in \(0, 1\]"):
+        estimate_interaction(buf, 1e-9, 1.5)
+
+
+def test_limit_step_keeps_the_direction_and_caps_the_larger_part():
+    unit = np.array([0.003] * 3 + [np.radians(1.0)] * 3)
+    u = np.r_[0.006, 0.0, 0.0, 0.0, np.radians(0.5), 0.0]  # 2 steps of translation, 0.5 turn
+    np.testing.assert_allclose(limit_step(u, unit, 4.0), u)  # below the cap: unchanged
+    np.testing.assert_allclose(limit_step(u, unit, 1.0), u / 2)  # translation 1 step
+    u2 = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, np.radians(3.0)]
+    np.testing.assert_allclose(limit_step(u2, unit, 0.5), u2 / 6)
+    np.testing.assert_array_equal(limit_step(np.zeros(6), unit, 1.0), np.zeros(6))
+    with pytest.raises(ControlError, match="step cap must be > 0"):
+        limit_step(u, unit, 0.0)

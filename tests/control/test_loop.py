@@ -276,3 +276,20 @@ def test_plateau_stops_with_its_reason(config, tmp_path):
     norms = result.control_norms
     assert len(norms) - 1 == 8 + 1 or min(norms[-8:]) > 0.98 * min(norms[:-8])
     assert len(norms) - 1 < config.control.max_iterations
+
+
+@pytest.mark.parametrize("forgetting", [1.0, 0.8])
+def test_adaptive_step_caps_actions_by_the_error_and_still_converges(config, tmp_path, forgetting):
+    c = 1.5
+    opts = dataclasses.replace(config.control, adaptive_step=c, forgetting=forgetting)
+    result, _, _ = run(dataclasses.replace(config, control=opts), tmp_path)
+    assert result.reason is StopReason.MAX_ITERATIONS and result.reduction >= 0.6
+    t, r = opts.explore_translation_mm / 1000, math.radians(opts.explore_rotation_deg)
+    ctrl = [rec for rec in result.iterations if rec.phase == "control"]
+    norms = result.control_norms  # ‖e‖ before each control action, then after the last
+    bound = 0
+    for rec, before in zip(ctrl, norms, strict=False):
+        size = max(np.linalg.norm(rec.u[:3]) / t, np.linalg.norm(rec.u[3:]) / r)
+        assert size <= c * before / norms[0] + 1e-9  # the example has no dither
+        bound += size > 0.99 * c * before / norms[0]
+    assert bound >= 3  # the cap did act

@@ -195,7 +195,7 @@ def mapper_options(fn: F) -> F:
         "--i-update",
         type=pos,
         default=None,
-        help="Basis size later frames' map refinement starts at [I_max − 10; paper 5].",
+        help="Basis size later frames' map refinement starts at [I_max − 7; paper 5].",
     )
     @click.option(
         "--i-max",

@@ -11,9 +11,13 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with two changes.
+    """The mapper's options inside the control loop: the defaults with three changes.
 
-    Both were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
+    ``i_update = 20`` (I_max − 10): the map refinement starts where it did when the loop's
+    figures were measured; the pipeline's default start, I_max − 7, saves ≈ 0.7 ms of a
+    40–60 ms iteration, and any mapper change rolls new closed-loop trajectories.
+
+    The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
 
     - ``hidden_max_move = 0``: hidden points' images move freely. The limit keeps exported maps
@@ -26,4 +30,4 @@ def loop_mapper_options() -> MapperOptions:
     """
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
-    return MapperOptions(hidden_max_move=0.0, local_candidates=0)
+    return MapperOptions(i_update=20, hidden_max_move=0.0, local_candidates=0)

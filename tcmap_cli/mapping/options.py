@@ -21,10 +21,13 @@ class MapperOptions:
     ----------
     i_initial : basis size at which the first frame's map starts (paper: 4).
     i_update : basis size at which later frames' map refinement (17)–(18) starts (paper: 5);
-        None = i_max − 10 (at least i_initial; see :attr:`map_start`). The pointwise warm
+        None = i_max − 7 (at least i_initial; see :attr:`map_start`). The pointwise warm
         start already carries the previous map's low modes: measured on the synthetic sheets
         (also at 3–5× their speed) and the rendered recordings, starting at 20 of 30 changes
-        neither map error nor drift and saves 15 of the 26 pointwise steps.
+        neither map error nor drift and saves 15 of the 26 pointwise steps; at 23 the bench
+        sheets' map error, drift and jumps are unchanged and the stress scenarios within
+        0.002 (docs/speed.md), three steps fewer again (≈ 0.7 ms of a 14 ms step at 500
+        nodes); at 25 the hat's map error rose 0.030 → 0.036 on one seed.
     i_max : final basis size (paper: 30).
     j_max : eigenvectors computed on the target; None = 2·i_max (room for the slanted J).
     step : increment of I per ZoomOut iteration (paper: 1).
@@ -218,7 +221,7 @@ class MapperOptions:
         """Basis size at which later frames' map refinement starts (``i_update`` resolved)."""
         if self.i_update is not None:
             return self.i_update
-        return max(self.i_initial, self.i_max - 10)
+        return max(self.i_initial, self.i_max - 7)
 
     @property
     def track_from(self) -> int:

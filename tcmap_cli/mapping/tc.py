@@ -34,6 +34,7 @@ from tcmap_cli.mapping.track import carry_points
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
+from tcmap_cli.spectral.basis import load_compiled as load_solve_kernel
 
 log = logging.getLogger(__name__)
 
@@ -522,6 +523,7 @@ class TimeConsistentMapper:
         self.last: FrameResult | None = None
         load_compiled()  # once per process, before the first frame rather than in the second
         load_nn_kernel()
+        load_solve_kernel()
 
     def step(
         self, mesh: Mesh, basis_ahead: tuple[SpectralBasis, float] | None = None

@@ -122,8 +122,10 @@ class MapperOptions:
         tracking, whose matches only feed the low-pass displacement fit) is done for a random
         subset of this size (among all retrieved vertices) instead of all: at 5000 nodes the
         full 5000 × 5000 search cost ≈ 20 ms. 0 = all points. Measured (bench, 2000 nodes,
-        seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average, hence a
-        subset that leaves meshes up to 2000 points as they were.
+        seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average; 1000
+        points (instead of all 2000): drift 0.0105 → 0.0107, map error 0.0120 → 0.0119; at
+        5000 nodes, seeds 0–2, 2000 → 1000 points: drift 0.0117 → 0.0113, map error 0.0109 →
+        0.0108, and the step ≈ 6 ms shorter.
     local_candidates : K of the local search in the pointwise steps of the map refinement
         (later frames): after the first step, each row is scored against the K nearest target
         vertices (in 3-D) of its previous match, moving to the best until that is the centre
@@ -168,7 +170,7 @@ class MapperOptions:
     icp_iterations: int = 30
     icp_normals: bool = True
     max_points: int = 600
-    track_fit_points: int = 2000
+    track_fit_points: int = 1000
     local_candidates: int = 16
 
     def __post_init__(self) -> None:

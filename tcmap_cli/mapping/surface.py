@@ -56,7 +56,28 @@ class SurfacePoints:
 
     def interpolate(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
         """Barycentric interpolation of per-vertex ``values`` (n, ...) at the points."""
+        if values.ndim == 2 and values.dtype == np.float64:
+            # A compiled loop: no (P, 3, c) gather (1.0 → 0.3 ms at 5000 points × 41).
+            return _interpolate_kernel()(
+                self.weights, self.vertex_ids, np.ascontiguousarray(values)
+            )
         return np.einsum("pk,pk...->p...", self.weights, values[self.vertex_ids])
+
+
+def _interpolate_rows(
+    weights: NDArray[np.float64], ids: NDArray[np.int64], values: NDArray[np.float64]
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """Row p: Σ_k weights[p, k] values[ids[p, k]], summed in the order k = 0, 1, 2."""
+    out = np.empty((weights.shape[0], values.shape[1]))
+    for p in range(weights.shape[0]):
+        a, b, c = ids[p, 0], ids[p, 1], ids[p, 2]
+        wa, wb, wc = weights[p, 0], weights[p, 1], weights[p, 2]
+        for j in range(values.shape[1]):
+            out[p, j] = wa * values[a, j] + wb * values[b, j] + wc * values[c, j]
+    return out
+
+
+_interpolate_kernel = lazy_kernel(_interpolate_rows)
 
 
 def vertex_faces(mesh: Mesh) -> NDArray[np.int64]:
@@ -157,6 +178,7 @@ def load_compiled() -> Any:
     The mapper calls this when it is created, so that the ≈ 0.5 s of loading the kernel (numba
     compiles per signature on the first call) is not spent on its second frame.
     """
+    _interpolate_kernel()(np.ones((1, 3)), np.zeros((1, 3), np.int64), np.ones((1, 1)))
     kernel = _closest_kernel()
     q = np.zeros((1, 3))
     one = np.zeros((1, 3))

@@ -75,8 +75,9 @@ def _finish(
     op: LaplaceOperator, evals: NDArray[np.float64], evecs: NDArray[np.float64], k: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     order = np.argsort(evals)
-    evals = evals[order]
-    evecs = evecs[:, order]
+    if np.any(order != np.arange(len(order))):  # Rayleigh–Ritz values come sorted: no copy
+        evals = evals[order]
+        evecs = evecs[:, order]
     scale = max(float(evals[-1]), 1e-300)
     if evals[1] < 1e-8 * scale:
         n_zero = int((evals < 1e-8 * scale).sum())
@@ -158,6 +159,32 @@ def _lu_solve(
 _solve_kernel = lazy_kernel(_lu_solve)
 
 
+def _csr_times(
+    indptr: NDArray[np.int32],
+    indices: NDArray[np.int32],
+    data: NDArray[np.float64],
+    x: NDArray[np.float64],
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """CSR matrix (n, n) times a C-ordered block x (n, r), row by row (scipy's order of sums)."""
+    out = np.zeros((indptr.shape[0] - 1, x.shape[1]))
+    for i in range(indptr.shape[0] - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            v = data[p]
+            for c in range(x.shape[1]):
+                out[i, c] += v * x[j, c]
+    return out
+
+
+_times_kernel = lazy_kernel(_csr_times)
+
+
+def _sparse_times(w: sp.csr_matrix, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``w @ x`` for a block x (n, r): 1.3 → 0.4 ms at 5000 × 41 (scipy's loop is not vectorised)."""
+    xc = np.ascontiguousarray(x, dtype=np.float64)
+    return _times_kernel()(w.indptr, w.indices, w.data, xc)
+
+
 class _Factors:
     """SuperLU's factors of a matrix, solved for a block of right-hand sides at once.
 
@@ -181,6 +208,7 @@ def load_compiled() -> None:
     zero = np.zeros(1, dtype=np.int32)
     ptr = np.array([0, 1], dtype=np.int32)
     _solve_kernel()(ptr, zero, np.ones(1), ptr, zero, np.ones(1), zero, zero, np.ones((1, 1)))
+    _times_kernel()(ptr, zero, np.ones(1), np.ones((1, 1)))
 
 
 def _factor(op: LaplaceOperator, sigma: float) -> _Factors:
@@ -216,7 +244,7 @@ def _rayleigh_ritz(
     taken from projected matrices: with ``X = x z``, ``‖r_i‖² = z_iᵀ (xᵀ W A⁻¹ W x) z_i − θ_i²``,
     so no (n, p) residual block and no ``W X`` rotation are formed.
     """
-    wx = w @ x
+    wx = _sparse_times(w, x)
     gram_m = x.T @ (m[:, None] * x)
     # Unit A-norm columns (a diagonal scaling of both projected matrices): the solved block's
     # columns differ in scale by λ_p / |σ|, which would otherwise make the projected mass
@@ -230,7 +258,7 @@ def _rayleigh_ritz(
         sqrt_m = np.sqrt(m)
         q, _ = la.qr(sqrt_m[:, None] * x, mode="economic", check_finite=False)
         x = q / sqrt_m[:, None]
-        wx = w @ x
+        wx = _sparse_times(w, x)
         theta, y = la.eigh(x.T @ wx, check_finite=False)
     yk = y[:, : k + 1]
     gram_r = wx.T @ (wx / m[:, None])

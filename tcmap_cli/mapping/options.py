@@ -21,10 +21,13 @@ class MapperOptions:
     ----------
     i_initial : basis size at which the first frame's map starts (paper: 4).
     i_update : basis size at which later frames' map refinement (17)–(18) starts (paper: 5);
-        None = i_max − 10 (at least i_initial; see :attr:`map_start`). The pointwise warm
+        None = i_max − 7 (at least i_initial; see :attr:`map_start`). The pointwise warm
         start already carries the previous map's low modes: measured on the synthetic sheets
         (also at 3–5× their speed) and the rendered recordings, starting at 20 of 30 changes
-        neither map error nor drift and saves 15 of the 26 pointwise steps.
+        neither map error nor drift and saves 15 of the 26 pointwise steps; at 23 the bench
+        sheets' map error, drift and jumps are unchanged and the stress scenarios within
+        0.002 (docs/speed.md), three steps fewer again (≈ 0.7 ms of a 14 ms step at 500
+        nodes); at 25 the hat's map error rose 0.030 → 0.036 on one seed.
     i_max : final basis size (paper: 30).
     j_max : eigenvectors computed on the target; None = 2·i_max (room for the slanted J).
     step : increment of I per ZoomOut iteration (paper: 1).
@@ -122,8 +125,10 @@ class MapperOptions:
         tracking, whose matches only feed the low-pass displacement fit) is done for a random
         subset of this size (among all retrieved vertices) instead of all: at 5000 nodes the
         full 5000 × 5000 search cost ≈ 20 ms. 0 = all points. Measured (bench, 2000 nodes,
-        seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average, hence a
-        subset that leaves meshes up to 2000 points as they were.
+        seeds 0–3): a 600-point subset raised the drift 0.0103 → 0.0108 on average; 1000
+        points (instead of all 2000): drift 0.0105 → 0.0107, map error 0.0120 → 0.0119; at
+        5000 nodes, seeds 0–2, 2000 → 1000 points: drift 0.0117 → 0.0113, map error 0.0109 →
+        0.0108, and the step ≈ 6 ms shorter.
     local_candidates : K of the local search in the pointwise steps of the map refinement
         (later frames): after the first step, each row is scored against the K nearest target
         vertices (in 3-D) of its previous match, moving to the best until that is the centre
@@ -168,7 +173,7 @@ class MapperOptions:
     icp_iterations: int = 30
     icp_normals: bool = True
     max_points: int = 600
-    track_fit_points: int = 2000
+    track_fit_points: int = 1000
     local_candidates: int = 16
 
     def __post_init__(self) -> None:
@@ -218,7 +223,7 @@ class MapperOptions:
         """Basis size at which later frames' map refinement starts (``i_update`` resolved)."""
         if self.i_update is not None:
             return self.i_update
-        return max(self.i_initial, self.i_max - 10)
+        return max(self.i_initial, self.i_max - 7)
 
     @property
     def track_from(self) -> int:

@@ -31,6 +31,7 @@ from tcmap_cli.mapping.rigid import affine_fit, compatible_nn, icp, kabsch, orie
 from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
 from tcmap_cli.mapping.track import carry_points
+from tcmap_cli.mapping.track import load_compiled as load_track_kernel
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -524,6 +525,7 @@ class TimeConsistentMapper:
         load_compiled()  # once per process, before the first frame rather than in the second
         load_nn_kernel()
         load_solve_kernel()
+        load_track_kernel()
 
     def step(
         self, mesh: Mesh, basis_ahead: tuple[SpectralBasis, float] | None = None

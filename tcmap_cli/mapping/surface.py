@@ -190,7 +190,9 @@ def load_compiled() -> Any:
     compiles per signature on the first call) is not spent on its second frame.
     """
     _interpolate_kernel()(np.ones((1, 3)), np.zeros((1, 3), np.int64), np.ones((1, 1)))
-    _vertex_faces_kernel()(np.zeros((1, 3), np.int64), 1)
+    faces = np.zeros((1, 3), np.int64)
+    faces.flags.writeable = False  # as a Mesh's faces (numba types read-only arrays apart)
+    _vertex_faces_kernel()(faces, 1)
     kernel = _closest_kernel()
     q = np.zeros((1, 3))
     one = np.zeros((1, 3))

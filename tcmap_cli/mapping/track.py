@@ -125,7 +125,9 @@ _edge_lengths_kernel = lazy_kernel(_face_edge_lengths)
 
 def load_compiled() -> None:
     """Load (or compile) the edge-length kernel and run it once on a tiny input."""
-    _edge_lengths_kernel()(np.zeros((3, 3)), np.arange(3, dtype=np.int64)[None, :])
+    v, f = np.zeros((3, 3)), np.arange(3, dtype=np.int64)[None, :]
+    v.flags.writeable = f.flags.writeable = False  # as a Mesh's arrays (numba types them apart)
+    _edge_lengths_kernel()(v, f)
 
 
 def _edge_directions(mesh: Mesh) -> NDArray[np.float64]:

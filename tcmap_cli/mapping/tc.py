@@ -24,13 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError, SpectralError
+from tcmap_cli.mapping.basis_tracking import extrinsic_scale, sample_rows, track_frame
 from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import affine_fit, compatible_nn, icp, kabsch, oriented_normals
 from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
-from tcmap_cli.mapping.track import carry_points
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
@@ -49,19 +49,6 @@ __all__ = [
 ]
 
 
-def _sample(n: int, opts: MapperOptions, seed: int) -> NDArray[np.int64] | None:
-    """Rows for the intermediate ZoomOut steps: all (None) or a fixed-seed random subset."""
-    return _subset(n, opts.max_points, seed)
-
-
-def _subset(n: int, size: int, seed: int) -> NDArray[np.int64] | None:
-    """All of n rows (None) when n ≤ size or size ≤ 0, else a sorted fixed-seed random subset."""
-    if size <= 0 or n <= size:
-        return None
-    rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(n, size, replace=False)).astype(np.int64)
-
-
 def _ms(t0: float) -> float:
     return (time.perf_counter() - t0) * 1e3
 
@@ -73,11 +60,6 @@ def _check_frame(mesh: Mesh, opts: MapperOptions) -> None:
     if mesh.n_components > 1:
         msg = f"frame mesh has {mesh.n_components} connected components; mesh one component"
         raise MappingError(msg)
-
-
-def _extrinsic_scale(phi: NDArray[np.float64], area: float) -> float:
-    """S = RMS norm of a spectral row / √area: puts positions on the scale of spectral rows."""
-    return float(np.sqrt(np.mean(np.einsum("ij,ij->i", phi, phi)))) / np.sqrt(area)
 
 
 def _slant(
@@ -120,7 +102,7 @@ def _map_to_target(
             aligned = fit(points, y[pi_prev]).apply(points)
         else:
             aligned = points
-        s = weight * _extrinsic_scale(phi, area)
+        s = weight * extrinsic_scale(phi, area)
         extra_src, extra_dst = s * aligned, s * y
     return refine(
         phi,
@@ -132,8 +114,8 @@ def _map_to_target(
         slant=_slant(opts, evals, target, rho),
         extra_src=extra_src,
         extra_dst=extra_dst,
-        src_sample=_sample(len(points), opts, seed),
-        dst_sample=_sample(len(target.vertices), opts, 0),
+        src_sample=sample_rows(len(points), opts, seed),
+        dst_sample=sample_rows(len(target.vertices), opts, 0),
         prior=guess,
         neighbours=_neighbours(target.mesh, opts),
     )
@@ -291,16 +273,6 @@ def map_first_frame(
     )
 
 
-def _align(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
-    """Q with Φ_ret Q ≈ Φ(k−1) on matched rows, from C^M = Φ(k−1)ᵀ A Φ_ret[Π^M] ≈ Qᵀ."""
-    if how == "sign":
-        s = np.sign(np.diag(cm))
-        s[s == 0] = 1.0
-        return np.diag(s)  # eq. (13)
-    u, _, vt = np.linalg.svd(cm)
-    return (u @ vt).T  # nearest orthogonal matrix to C^Mᵀ
-
-
 def _limit_hidden_moves(
     pi: NDArray[np.int64],
     pi_prev: NDArray[np.int64],
@@ -345,89 +317,16 @@ def map_next_frame(
         If the mesh is too small or not connected (the caller may skip the frame).
     """
     t_all = time.perf_counter()
-    i_max, i_up = opts.i_max, opts.map_start
-    x_ret = mesh.vertices
+    i_up = opts.map_start
 
     # --- basis of the retrieved mesh, warm-started from the previous retrieved subspace.
     prev_ret = (prev.retrieved, prev.retrieved_basis)
     basis_ret, t_basis = _basis_of(mesh, opts, prev_ret, basis_ahead)
-    phi_ret = basis_ret.evecs
 
     # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
     t0 = time.perf_counter()
-    x_prev = prev.tracked_points
-    tree_ret = mesh_tree(mesh)  # shared by the initialisation, the projection and frame k+1
-    pim0 = nn_3d(x_prev, x_ret, tree_ret)
-    i_tr = opts.track_from
-    cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
-    extra_src = extra_dst = None
-    if opts.track_extrinsic_weight > 0:
-        s = opts.track_extrinsic_weight * _extrinsic_scale(prev.basis, mesh.area)
-        extra_src, extra_dst = s * x_prev, s * x_ret
-    track = refine(
-        prev.basis,
-        prev.point_areas,
-        phi_ret,
-        cm0,
-        i_max,
-        step=opts.track_step,
-        extra_src=extra_src,
-        extra_dst=extra_dst,
-        src_sample=_sample(len(x_prev), opts, prev.k + 1),
-        dst_sample=_sample(len(x_ret), opts, prev.k + 1),
-        # Smooth tracking only fits a low-pass field to the matches: on a large mesh a subset
-        # of the rows is enough and the full-size final search is skipped.
-        final_rows=None
-        if opts.tracking == "vertex"
-        else _subset(len(x_prev), opts.track_fit_points, prev.k + 1),
-        # Brute force (no neighbour table): where material goes out of sight the tracking's
-        # matches jump between levels, and a local search changed 3.4 % of them (occluded
-        # sheet: map error 0.033 → 0.037–0.041); see docs/speed.md.
-    )
-    pim = track.pi_src_to_dst
-    fit_rows = prev.visible_mask
-    if track.rows is not None:  # matched rows only: the others keep their 3-D match, unfitted
-        pim = pim0.copy()
-        pim[track.rows] = track.pi_src_to_dst
-        fit_rows = np.zeros_like(fit_rows)
-        fit_rows[track.rows] = prev.visible_mask[track.rows]
-    q = _align(track.fmap, opts.align)  # applied to the M picked rows, not all M_ret
-    visible = np.ones(len(pim), dtype=bool)
-    if opts.tracking == "vertex":
-        x = x_ret[pim]
-        phi = phi_ret[pim] @ q
-        areas = basis_ret.mass[pim]
-        track_ids = np.repeat(pim[:, None], 3, axis=1)
-        track_w = np.zeros((len(pim), 3))
-        track_w[:, 0] = 1.0
-    else:
-        carried = carry_points(
-            x_prev,
-            prev.basis,
-            prev.point_areas,
-            fit_rows,  # the rows whose match the displacement fit may use
-            mesh,
-            pim,
-            phi_ret,
-            q,
-            smooth_modes=opts.smooth_modes,
-            boundary_weight=opts.boundary_weight,
-            hidden_edge=opts.hidden_edge,
-            hidden_far=opts.hidden_far,
-            occlusion_weight=opts.occlusion_weight,
-            occlusion_hide=opts.occlusion_hide,
-            strain_weight=opts.strain_weight,
-            strain_tangential=opts.strain_tangential,
-            edges=prev.tracked_edges,
-            own_boundary=prev.tracked_boundary,
-            always_strain=prev.isometric,
-            tree=tree_ret,
-        )
-        x, phi, visible = carried.points, carried.basis, carried.visible
-        areas = prev.point_areas
-        track_ids, track_w = carried.vertex_ids, carried.weights
-    # The visible points stand for the retrieved surface; hidden ones keep their share.
-    areas = areas * (mesh.area / areas[visible].sum())
+    tracked = track_frame(prev, mesh, basis_ret, opts)
+    x, phi, areas, visible = tracked.points, tracked.basis, tracked.areas, tracked.visible
     t_track = _ms(t0)
 
     # --- III-C warm start (16) and refinement (17)–(18) with the slanted J (19)–(20).
@@ -476,8 +375,8 @@ def map_next_frame(
         basis=phi,
         evals=basis_ret.evals,
         point_areas=areas,
-        track_vertices=track_ids,
-        track_weights=track_w,
+        track_vertices=tracked.vertex_ids,
+        track_weights=tracked.weights,
         retrieved=mesh,
         retrieved_basis=basis_ret,
         rho=rho,
@@ -500,8 +399,8 @@ def ntc_map(result: FrameResult, target: TargetModel, opts: MapperOptions) -> ND
         np.eye(opts.i_initial),
         opts.i_max,
         step=opts.step,
-        src_sample=_sample(result.n_tracked, opts, result.k),
-        dst_sample=_sample(len(target.vertices), opts, 0),
+        src_sample=sample_rows(result.n_tracked, opts, result.k),
+        dst_sample=sample_rows(len(target.vertices), opts, 0),
     )
     return res.pi_src_to_dst
 

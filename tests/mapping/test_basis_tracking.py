@@ -1,0 +1,73 @@
+"""Basis tracking (III-B) on its own: the tracked points carried onto the next retrieved mesh."""
+
+import numpy as np
+import pytest
+
+from tcmap_cli.mapping import MapperOptions, TargetModel
+from tcmap_cli.mapping.basis_tracking import align_basis, subset, track_frame
+from tcmap_cli.mapping.tc import frame_basis, map_first_frame
+from tcmap_cli.mesh import Mesh
+from tests.conftest import make_grid
+
+
+def _first(opts):
+    v, f = make_grid(22, 16, 0.3, 0.2)
+    v[:, 2] = 0.6 + 0.03 * np.sin(6 * v[:, 0])  # a gently curved sheet 0.6 m from the camera
+    mesh = Mesh(v, f)
+    return mesh, map_first_frame(mesh, TargetModel.from_mesh(mesh, opts), opts)
+
+
+@pytest.mark.parametrize("tracking", ["smooth", "vertex"])
+def test_a_translated_sheet_is_tracked_by_the_translation(tracking):
+    opts = MapperOptions(tracking=tracking)
+    mesh, prev = _first(opts)
+    shift = np.array([0.004, -0.003, 0.002])  # 5 mm: less than half an edge (≈ 14 mm)
+    moved = Mesh(mesh.vertices + shift, mesh.faces)
+    basis = frame_basis(moved, opts, (prev.retrieved, prev.retrieved_basis))
+    tr = track_frame(prev, moved, basis, opts)
+    err = np.linalg.norm(tr.points - (prev.tracked_points + shift), axis=1)
+    assert np.median(err) < 1e-3 and err.max() < 5e-3, (np.median(err), err.max())
+    assert tr.visible.all()
+    assert tr.areas.sum() == pytest.approx(moved.area)
+    # The aligned basis reproduces the tracked one at the same material (same mesh, moved).
+    assert np.abs(tr.basis[:, :10] - prev.basis[:, :10]).max() < 0.05 * np.abs(prev.basis).max()
+
+
+def test_points_carried_off_the_retrieved_surface_are_hidden():
+    opts = MapperOptions()
+    mesh, prev = _first(opts)
+    # The next frame shows only the left 60 % of the sheet, cut by an occluder (perception marks
+    # the cut as an occlusion edge): the right part's material left the view, so its points
+    # are carried by the smooth field and flagged instead of being pulled onto the new edge.
+    x_cut = 0.6 * 0.3 + 1e-9
+    keep_v = mesh.vertices[:, 0] <= x_cut
+    keep_f = keep_v[mesh.faces].all(axis=1)
+    new_index = np.cumsum(keep_v) - 1
+    v_cut = mesh.vertices[keep_v]
+    cut = Mesh(v_cut, new_index[mesh.faces[keep_f]]).with_occlusion_boundary(
+        v_cut[:, 0] > x_cut - 0.01
+    )
+    basis = frame_basis(cut, opts)
+    tr = track_frame(prev, cut, basis, opts)
+    far = prev.tracked_points[:, 0] > 0.6 * 0.3 + 0.03  # more than two edges beyond the cut
+    assert (~tr.visible[far]).mean() > 0.9
+    assert tr.visible[prev.tracked_points[:, 0] < 0.1].all()
+    # Nothing moved: the visible points stay put, the hidden ones are carried by the field.
+    moved = np.linalg.norm(tr.points - prev.tracked_points, axis=1)
+    assert np.median(moved[tr.visible]) < 1e-3 and np.median(moved[~tr.visible]) < 5e-3
+
+
+def test_alignment_recovers_signs_and_rotations():
+    rng = np.random.default_rng(0)
+    q, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    assert np.allclose(align_basis(q.T, "procrustes"), q)
+    signs = np.diag([1.0, -1.0, 1.0, -1.0, 1.0, 1.0])
+    assert np.array_equal(align_basis(0.9 * signs, "sign"), signs)
+
+
+def test_subset_is_all_rows_below_its_size_and_fixed_by_its_seed():
+    assert subset(100, 200, 3) is None
+    assert subset(100, 0, 3) is None
+    a, b = subset(1000, 50, 7), subset(1000, 50, 7)
+    assert a is not None and b is not None and np.array_equal(a, b)
+    assert len(np.unique(a)) == 50 and np.all(np.diff(a) > 0)

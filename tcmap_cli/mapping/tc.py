@@ -169,6 +169,28 @@ def _basis_of(
     return frame_basis(mesh, opts, prev), _ms(t0)
 
 
+def _initial_match(
+    mesh: Mesh, target: TargetModel, opts: MapperOptions
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """ICP start of the first map (III-A).
+
+    Returns the first frame's points rigidly aligned to the target (M, 3) float64, m, and
+    their nearest target vertices (M,) int64.
+    """
+    x, y = mesh.vertices, target.vertices
+    # Only a closed target has a far side for a partial view to slide onto; on an open one
+    # the normal test only rejects good pairs where the shapes still differ (steep parts).
+    if opts.icp_normals and not target.mesh.boundary_vertices.any():
+        n_x = oriented_normals(mesh)
+        n_y = oriented_normals(target.mesh)
+        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))
+        x_icp = fit.apply(x)
+        return x_icp, compatible_nn(mesh_tree(target.mesh), x_icp, n_x @ fit.rotation.T, n_y, 0.5)
+    fit = icp(x, y, iterations=opts.icp_iterations)
+    x_icp = fit.apply(x)
+    return x_icp, nn_3d(x_icp, y)
+
+
 def map_first_frame(
     mesh: Mesh,
     target: TargetModel,
@@ -190,18 +212,7 @@ def map_first_frame(
     t0 = time.perf_counter()
     x = mesh.vertices
     y = target.vertices
-    # Only a closed target has a far side for a partial view to slide onto; on an open one
-    # the normal test only rejects good pairs where the shapes still differ (steep parts).
-    if opts.icp_normals and not target.mesh.boundary_vertices.any():
-        n_x = oriented_normals(mesh)
-        n_y = oriented_normals(target.mesh)
-        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))
-        x_icp = fit.apply(x)
-        pi0 = compatible_nn(mesh_tree(target.mesh), x_icp, n_x @ fit.rotation.T, n_y, 0.5)
-    else:
-        fit = icp(x, y, iterations=opts.icp_iterations)
-        x_icp = fit.apply(x)
-        pi0 = nn_3d(x_icp, y)
+    x_icp, pi0 = _initial_match(mesh, target, opts)
     t_icp = _ms(t0)
 
     t0 = time.perf_counter()

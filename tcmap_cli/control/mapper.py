@@ -11,11 +11,13 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with three changes.
+    """The mapper's options inside the control loop: the defaults with four changes.
 
-    ``i_update = 20`` (I_max − 10): the map refinement starts where it did when the loop's
-    figures were measured; the pipeline's default start, I_max − 7, saves ≈ 0.7 ms of a
-    40–60 ms iteration, and any mapper change rolls new closed-loop trajectories.
+    ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
+    hidden points move, as they did when the loop's figures were measured; the pipeline's
+    later defaults (a start at I_max − 7, ≈ 0.7 ms of a 40–60 ms iteration; hidden points'
+    moves limited by the visible ones') were measured on recordings, not in the loop, whose
+    trajectories any mapper change rolls anew.
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
@@ -30,4 +32,4 @@ def loop_mapper_options() -> MapperOptions:
     """
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
-    return MapperOptions(i_update=20, hidden_max_move=0.0, local_candidates=0)
+    return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0, local_candidates=0)

@@ -22,7 +22,15 @@ from tcmap_cli.mapping.zoomout import fmap_from_pointwise, refine
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis
 
-__all__ = ["Tracked", "align_basis", "extrinsic_scale", "sample_rows", "subset", "track_frame"]
+__all__ = [
+    "Tracked",
+    "align_basis",
+    "extrinsic_scale",
+    "limit_hidden_speed",
+    "sample_rows",
+    "subset",
+    "track_frame",
+]
 
 
 def sample_rows(n: int, opts: MapperOptions, seed: int) -> NDArray[np.int64] | None:
@@ -75,6 +83,32 @@ class Tracked:
     visible: NDArray[np.bool_]
     vertex_ids: NDArray[np.int64]
     weights: NDArray[np.float64]
+
+
+def limit_hidden_speed(
+    x_prev: NDArray[np.float64],
+    points: NDArray[np.float64],
+    visible: NDArray[np.bool_],
+    factor: float,
+) -> NDArray[np.float64]:
+    """Hidden points' moves from ``x_prev`` (M, 3) cut to ``factor`` × the visible ones' p95.
+
+    Returns ``points`` (M, 3) float64, m, with each such move shortened, its direction kept.
+    A hidden point's motion is extrapolated, not observed: a move much larger than any seen
+    is not evidence. Unchanged without a limit or with fewer than 10 visible points.
+    """
+    hidden = ~visible
+    if factor <= 0 or not hidden.any() or visible.sum() < 10:
+        return points
+    move = points - x_prev
+    dist = np.linalg.norm(move, axis=1)
+    limit = factor * float(np.percentile(dist[visible], 95))
+    far = hidden & (dist > limit)
+    if not far.any():
+        return points
+    out = points.copy()
+    out[far] = x_prev[far] + move[far] * (limit / dist[far])[:, None]
+    return out
 
 
 def track_frame(
@@ -158,7 +192,9 @@ def track_frame(
             always_strain=prev.isometric,
             tree=tree_ret,
         )
-        x, phi, visible = carried.points, carried.basis, carried.visible
+        visible = carried.visible
+        x = limit_hidden_speed(x_prev, carried.points, visible, opts.hidden_max_speed)
+        phi = carried.basis
         areas = prev.point_areas
         track_ids, track_w = carried.vertex_ids, carried.weights
     # The visible points stand for the retrieved surface; hidden ones keep their share.

@@ -84,6 +84,15 @@ class MapperOptions:
         map error 0.033/0.033/0.034 → 0.035/0.034/0.035; the U's 2.6/1.5/1.7 → 1.9/0.8/1.2 %,
         map 0.047/0.039/0.053 → 0.056/0.041/0.049 (docs/mapper.md). The control loop keeps
         it off (``control.mapper.loop_mapper_options``).
+    hidden_max_speed : a hidden point moves at most this many times the 95th percentile of
+        the visible points' motion in a frame (0 = no limit). Its motion is extrapolated by the
+        displacement fit, which can jump where the retrieved mesh's edges change: on the
+        occluded stress sheet (seed 2, frame 27) the arching sheet rose to within the occluder
+        margin of the plate, its occlusion edge lost 19 of 32 vertices and the hidden points
+        moved 5 cm while their material moved 5 mm. Seeds 0/1/2, tracking p90 and map error:
+        occluded 0.070/0.073/0.084 → 0.056/0.073/0.079, 0.035/0.034/0.035 →
+        0.034/0.034/0.035; U 0.055/0.042/0.050 → 0.047/0.039/0.052; beam, square and hat
+        within 0.002. At 2: occluded p90 0.063/0.070/0.082; at 1 seed 0 worse (0.092).
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
@@ -161,6 +170,7 @@ class MapperOptions:
     hidden_keep_map: bool = False
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
+    hidden_max_speed: float = 1.5
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0
@@ -203,6 +213,9 @@ class MapperOptions:
             raise InputError(msg)
         if self.tracking not in ("vertex", "smooth"):
             msg = f"tracking must be 'vertex' or 'smooth', got {self.tracking!r}"
+            raise InputError(msg)
+        if not self.hidden_max_speed >= 0:
+            msg = f"hidden_max_speed {self.hidden_max_speed}: must be >= 0 (0 = no limit)"
             raise InputError(msg)
         if not self.hidden_max_move >= 0:
             msg = f"hidden_max_move {self.hidden_max_move}: must be >= 0 (0 = no limit)"

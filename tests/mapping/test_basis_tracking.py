@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tcmap_cli.mapping import MapperOptions, TargetModel
-from tcmap_cli.mapping.basis_tracking import align_basis, subset, track_frame
+from tcmap_cli.mapping.basis_tracking import align_basis, limit_hidden_speed, subset, track_frame
 from tcmap_cli.mapping.tc import frame_basis, map_first_frame
 from tcmap_cli.mesh import Mesh
 from tests.conftest import make_grid
@@ -71,3 +71,30 @@ def test_subset_is_all_rows_below_its_size_and_fixed_by_its_seed():
     a, b = subset(1000, 50, 7), subset(1000, 50, 7)
     assert a is not None and b is not None and np.array_equal(a, b)
     assert len(np.unique(a)) == 50 and np.all(np.diff(a) > 0)
+
+
+def test_hidden_points_move_at_most_a_multiple_of_the_visible_ones():
+    rng = np.random.default_rng(1)
+    x_prev = rng.standard_normal((200, 3))
+    move = np.zeros((200, 3))
+    move[:, 0] = rng.uniform(0.001, 0.005, 200)  # visible: 1–5 mm along x
+    visible = np.ones(200, dtype=bool)
+    visible[:20] = False
+    move[:10] = [0.05, 0.02, 0.0]  # hidden and carried far: cut, direction kept
+    move[10:20] = [0.002, 0.0, 0.0]  # hidden, moved like the visible ones: kept
+    out = limit_hidden_speed(x_prev, x_prev + move, visible, 1.5)
+    limit = 1.5 * np.percentile(np.linalg.norm(move[visible], axis=1), 95)
+    cut = out[:10] - x_prev[:10]
+    assert np.allclose(np.linalg.norm(cut, axis=1), limit)
+    assert np.allclose(
+        cut / np.linalg.norm(cut, axis=1, keepdims=True), move[0] / np.linalg.norm(move[0])
+    )
+    assert np.array_equal(out[10:], x_prev[10:] + move[10:])
+    assert np.array_equal(limit_hidden_speed(x_prev, x_prev + move, visible, 0.0), x_prev + move)
+
+
+def test_hidden_max_speed_must_not_be_negative():
+    from tcmap_cli.errors import InputError
+
+    with pytest.raises(InputError, match=r"hidden_max_speed -1\.0: must be >= 0"):
+        MapperOptions(hidden_max_speed=-1.0)

@@ -28,8 +28,8 @@ GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL}
 REGRESSION_GUARDS = {
     # measured 0.053 / 0.031 / 0.147 / 0.04 %
     "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
-    # measured here 0.039 / 0.031 / 0.198 / 0.75 %; from the ingest folder 0.056 / 0.033 /
-    # 0.256 / 1.9 % (seeds 1–2: map 0.041–0.049, jumps 0.8–1.2 %); before hidden images were
+    # measured here 0.043 / 0.031 / 0.195 / 0.82 %; from the ingest folder 0.047 / 0.033 /
+    # 0.254 / 1.6 % (seeds 1–2: map 0.039–0.052, jumps 0.6–1.2 %); before hidden images were
     # limited to 0.05 √area per frame 2.4 % here; before the occlusion-aware fit
     # 0.043 / 0.034 / 0.242 / 2.2 %
     "sheet-u": {
@@ -38,10 +38,10 @@ REGRESSION_GUARDS = {
         "tracking_p90": 0.3,
         "jump_fraction": 0.02,
     },
-    # measured here (perceived on the fly) 0.047 / 0.024 / 0.122 / 0.29 %; from the ingest
-    # folder (bench_accuracy.py, float32 PLY vertices) 0.035 / 0.021 / 0.070 / 0.14 %, seeds
-    # 1–2 0.034–0.035 / 0.017–0.023 / 0.073–0.084 / 0.11–0.23 %: the sequence is that
-    # sensitive. Before hidden images were limited, 0.8 % jumps here; before the occlusion
+    # measured here (perceived on the fly) 0.049 / 0.024 / 0.126 / 0.48 %; from the ingest
+    # folder (bench_accuracy.py, float32 PLY vertices) 0.034 / 0.020 / 0.056 / 0.12 %, seeds
+    # 1–2 0.034–0.035 / 0.017–0.024 / 0.073–0.079 / 0.09–0.11 % (the goal): the sequence is
+    # that sensitive. Before hidden images were limited, 0.8 % jumps here; before the occlusion
     # edges 0.059 / 0.057 / 0.234 / 10.3 %.
     "sheet-occluded": {
         "map_error_mean": 0.06,

@@ -116,8 +116,8 @@ def test_vertex_faces_padding():
     mesh = Mesh(*make_grid(3, 3))
     inc = vertex_faces(mesh)
     for vid in range(mesh.n_vertices):
-        faces = set(inc[vid][inc[vid] >= 0])
-        assert faces == set(np.flatnonzero((mesh.faces == vid).any(axis=1)))
+        faces = inc[vid][inc[vid] >= 0]
+        np.testing.assert_array_equal(faces, np.flatnonzero((mesh.faces == vid).any(axis=1)))
 
 
 def test_kabsch_icp_and_affine_recover_motion():

@@ -16,8 +16,9 @@ def loop_mapper_options() -> MapperOptions:
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
     later defaults (a start at I_max − 7, ≈ 0.7 ms of a 40–60 ms iteration; hidden points'
-    moves limited by the visible ones') were measured on recordings, not in the loop, whose
-    trajectories any mapper change rolls anew.
+    moves limited by the visible ones') were measured on recordings; in the loop (as below,
+    against −84.8 / −83.4 / −76.0 %) they gave −85.3 / −80.1 / −71.7 % (``i_update = None``)
+    and −86.1 / −74.7 / −75.7 % (``hidden_max_speed = 1.5``), the beam or the hat worse.
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
@@ -29,6 +30,11 @@ def loop_mapper_options() -> MapperOptions:
       the loop gave −80.9 / −75.6 / −72.5 % against −85.2 / −79.7 / −76.3 % (no damping) and
       −87.5 / −79.5 / −72.1 % against −84.8 / −83.5 / −76.0 % (damping 0.1): worse in five of
       six comparisons, for ≈ 1 ms of a 40–60 ms iteration.
+
+    Kept at the defaults after measuring the same way against −84.8 / −83.4 / −76.0 %:
+    ``extrinsic_fit = "affine"`` (rigid: −81.7 / −76.7 / −48.4 %, the beam's stretch fought) and
+    ``extrinsic_weight = 3`` (1.5: −89.5 / −82.6 / −74.9 %, the sheet better in all eight seeds,
+    the others not; 6: −82.6 / −80.7 / −72.3 %).
     """
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 

@@ -136,6 +136,22 @@ def corner_pairs(
     return pair_c, pair_g
 
 
+def _dot3_columns(
+    col: NDArray[np.float64], i: NDArray[np.int64], j: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """(P,) the dot products of rows ``i`` and ``j`` of a (3, N) column-major array of vectors."""
+    x, y, z = col
+    return x[i] * x[j] + y[i] * y[j] + z[i] * z[j]
+
+
+def dot3(a: NDArray[np.floating], b: NDArray[np.floating]) -> NDArray[np.floating]:
+    """(…,) the dot products of the 3-vectors of ``a`` and ``b`` (…, 3).
+
+    Bit for bit ``(a * b).sum(axis=-1)`` (the same sum order), without the (…, 3) temporary.
+    """
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def corner_normals(
     vertices: NDArray[np.float64],
     faces: NDArray[np.int64],
@@ -155,10 +171,13 @@ def corner_normals(
     n_f = len(faces)
     pair_c, pair_g = pairs if pairs is not None else corner_pairs(faces, len(vertices))
     corner_f = pair_c // 3  # the face of each corner
-    keep = (unit[pair_g] * unit[corner_f]).sum(axis=1) >= np.cos(np.deg2rad(crease_deg))
+    # per component on contiguous columns: the same sums as (a * b).sum(axis=1), faster
+    u_col, fn_col = np.ascontiguousarray(unit.T), np.ascontiguousarray(fn.T)
+    keep = _dot3_columns(u_col, pair_g, corner_f) >= np.cos(np.deg2rad(crease_deg))
+    c_keep, g_keep = pair_c[keep], pair_g[keep]
     out = np.zeros((3 * n_f, 3))
     for d in range(3):  # three bincounts (x, y, z), not a loop over points
-        out[:, d] = np.bincount(pair_c[keep], weights=fn[pair_g[keep], d], minlength=3 * n_f)
+        out[:, d] = np.bincount(c_keep, weights=fn_col[d][g_keep], minlength=3 * n_f)
     out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
     return out.reshape(n_f, 3, 3)
 
@@ -310,7 +329,7 @@ class Renderer:
                 np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12
             )
         # Two-sided Lambert: flip normals that face away from the camera.
-        view = (normals * dir_unit).sum(axis=-1)
+        view = dot3(normals, dir_unit)
         lit = (normals @ self._light) * np.where(view > 0, -1.0, 1.0)
         diffuse = (1.0 - opts.ambient) * opts.light_intensity
         shade = opts.ambient + diffuse * np.clip(lit, 0.0, 1.0)
@@ -348,7 +367,7 @@ class Renderer:
         depth_true[~valid] = np.nan
         depth = depth_true.copy()
         if opts.noise > 0:
-            cos_inc = np.abs((n_geo * dir_unit).sum(axis=-1))
+            cos_inc = np.abs(dot3(n_geo, dir_unit))
             lo, hi = opts.dropout_cos
             p_drop = np.clip((hi - cos_inc) / max(hi - lo, 1e-9), 0.0, 1.0)
             p_drop = p_drop * min(opts.noise, 1.0) + opts.speckle_dropout * opts.noise

@@ -110,21 +110,28 @@ class StaticSceneRenderer:
             t_d = hit["t_hit"].numpy()
             near = t_d < self._t[rows, cols]  # the moving layer is in front (inf < inf is False)
             # only the pixels of the moving layer are shaded and get sensor noise; the others
-            # keep the static layer's (the same shading, per pixel)
-            t_n = t_d[near]
-            lab_n = np.where(hit["geometry_ids"].numpy()[near] == obj_id, 3, 1)
-            n_n = hit["primitive_normals"].numpy()[near]
+            # keep the static layer's (the same shading, per pixel). Gathers and scatters by
+            # flat pixel index: the same values as boolean indexing of the (h, w, c) arrays,
+            # several times faster.
+            idx = np.flatnonzero(near)  # into the box, row-major
+            width = cols.stop - cols.start
+            pix = (rows.start + idx // width) * r.camera.width + cols.start + idx % width
+            t_n = t_d.reshape(-1)[idx]
+            lab_n = np.where(hit["geometry_ids"].numpy().reshape(-1)[idx] == obj_id, 3, 1)
+            n_n = hit["primitive_normals"].numpy().reshape(-1, 3).take(idx, axis=0)
             m = lab_n == 3
-            dirs = r.view_dirs[rows, cols][near]
+            idx_obj = idx[m]
+            dirs = r.view_dirs.reshape(-1, 3).take(pix, axis=0)
             rgb = r.shade(
-                t_n, lab_n, n_n, obj, hit["primitive_ids"].numpy()[near][m],
-                hit["primitive_uvs"].numpy()[near][m], self.props, dirs,
+                t_n, lab_n, n_n, obj, hit["primitive_ids"].numpy().reshape(-1)[idx_obj],
+                hit["primitive_uvs"].numpy().reshape(-1, 2).take(idx_obj, axis=0), self.props,
+                dirs,
             )  # fmt: skip
             box = r.sensor(rgb, t_n, n_n, m, rng, dirs)
-            color[rows, cols][near] = box.color
-            depth[rows, cols][near] = box.depth
-            depth_true[rows, cols][near] = box.depth_true
-            mask[rows, cols][near] = box.mask
+            color.reshape(-1, 3)[pix] = box.color
+            depth.reshape(-1)[pix] = box.depth
+            depth_true.reshape(-1)[pix] = box.depth_true
+            mask.reshape(-1)[pix] = box.mask
         return Rendering(color=color, depth=depth, depth_true=depth_true, mask=mask)
 
     def box_fraction(self, obj: Mesh, occluders: Sequence[Mesh] = ()) -> float:

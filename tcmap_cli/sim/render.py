@@ -321,13 +321,14 @@ class Renderer:
         normals = n_geo.copy()
         if obj is not None and mask.any():
             cn = corner_normals(obj.vertices, obj.faces, pairs=self._pairs(obj))
-            cn = cn[prim.astype(np.int64)]  # (m, 3, 3)
+            cn = cn.reshape(-1, 9).take(prim, axis=0)  # (m, 9): the hit faces' corners
             # barycentric blend of the three corner normals (einsum was 10× slower here)
             u0, u1 = uv[:, 0:1], uv[:, 1:2]
-            smooth = (1.0 - u0 - u1) * cn[:, 0] + u0 * cn[:, 1] + u1 * cn[:, 2]
-            normals[mask] = smooth / np.maximum(
-                np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12
-            )
+            smooth = (1.0 - u0 - u1) * cn[:, 0:3]
+            smooth += u0 * cn[:, 3:6]
+            smooth += u1 * cn[:, 6:9]
+            smooth /= np.maximum(np.sqrt(dot3(smooth, smooth)), 1e-12)[:, None]
+            normals[mask] = smooth
         # Two-sided Lambert: flip normals that face away from the camera.
         view = dot3(normals, dir_unit)
         lit = (normals @ self._light) * np.where(view > 0, -1.0, 1.0)

@@ -16,6 +16,9 @@ Run from the repository root (recordings and perception are cached in ``--keep``
     OMP_NUM_THREADS=1 python tests/bench/bench_accuracy.py [--keep DIR] [--set key=value ...]
 
 ``--set`` overrides mapper options (e.g. ``--set tracking=vertex``) for A/B runs.
+``--on-the-fly`` maps the recording, perceiving each frame as ``tcmap map recording.mcap``
+does (float64 vertices), instead of the cached ingest folder (float32 PLY vertices): the
+occluded sheet's figures differ between the two by more than the seeds do.
 Not collected by pytest (the file name does not start with ``test_``).
 """
 
@@ -64,11 +67,16 @@ def prepare(scenario: str, seed: int, base: Path, frames: int, size: tuple[int, 
     return data
 
 
-def score(data: Path, out: Path, options: MapperOptions) -> dict:
-    """TC and NTC scores of one prepared recording."""
-    ing = data / "ingest"
-    target = resolve_target(data / "recording.mcap", data / "target.ply", None, open_frame_source)
-    with open_frame_source(ing) as src:
+def score(data: Path, out: Path, options: MapperOptions, on_the_fly: bool = False) -> dict:
+    """TC and NTC scores of one prepared recording (its ingest folder, or perceived anew)."""
+    rec = data / "recording.mcap"
+    target = resolve_target(rec, data / "target.ply", None, open_frame_source)
+    if on_the_fly:
+        seg = SegmentOptions(color_lab=rgb_to_lab(RenderOptions().object_rgb))
+        frames = open_frame_source(rec, seg_opts=seg)
+    else:
+        frames = open_frame_source(data / "ingest")
+    with frames as src:
         comp = run_compare(src, target, out, options,
                            groundtruth=GroundTruth.load(data / "groundtruth.npz"))  # fmt: skip
     tc, ntc = comp["methods"]["tc"], comp["methods"]["ntc"]
@@ -106,6 +114,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--size", type=int, nargs=2, default=(640, 480))
     ap.add_argument("--set", nargs="*", default=[], help="mapper option overrides key=value")
+    ap.add_argument("--on-the-fly", action="store_true",
+                    help="perceive each recording frame by frame instead of the ingest folder")  # fmt: skip
     args = ap.parse_args()
     options = MapperOptions(**_parse_set(args.set))
     cols = ("map", "trk med", "trk p90", "jumps", "hid", "ntc map", "ntc jumps", "ms")
@@ -117,7 +127,7 @@ def main() -> None:
         for scenario in args.scenarios:
             for seed in args.seeds:
                 data = prepare(scenario, seed, base, args.frames, tuple(args.size))
-                r = score(data, Path(tmp) / f"{scenario}-{seed}", options)
+                r = score(data, Path(tmp) / f"{scenario}-{seed}", options, args.on_the_fly)
                 ok = all(r[k] <= v for k, v in GOAL.items()) and r["map"] < r["ntc map"]
                 fails += not ok
                 cells = []

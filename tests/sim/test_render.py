@@ -188,3 +188,15 @@ def test_simulated_frames_are_rgbd_frames():
     f = next(simulate(load_scenario("hat-lift"), CAM, RenderOptions(noise=0.0), frames=2))
     assert isinstance(f, RgbdFrame) and isinstance(f.intrinsics, CameraIntrinsics)
     assert f.mask.shape == (CAM.height, CAM.width) and f.width == CAM.width
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_dot3_is_bit_for_bit_the_summed_product(dtype):
+    from tcmap_cli.sim.render import dot3
+
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((50, 40, 3)).astype(dtype)
+    b = rng.standard_normal((50, 40, 3)).astype(dtype)
+    got = dot3(a, b)
+    assert got.dtype == dtype
+    assert np.array_equal(got, (a * b).sum(axis=-1))

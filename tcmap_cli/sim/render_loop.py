@@ -9,8 +9,9 @@ in front are shaded and get sensor noise. Shading and the sensor model are
 :class:`~tcmap_cli.sim.render.Renderer`'s own: without sensor noise a frame equals
 ``Renderer.render`` of the whole scene (``tests/sim/test_render_loop.py``); with it, the pixels
 where the moving layer is not in front keep the static layer's noise from frame to frame (the
-object's and the occluders' pixels get fresh noise every frame). Measured (CPU time per 424×240 frame): about 3× faster
-than ``Renderer.render``; the box is 15–25 % of the frame in the built-in scenarios.
+object's and the occluders' pixels get fresh noise every frame). Measured (thread CPU time per
+424×240 frame of the built-in scenarios' objects): 6.4–7.8 ms, 2.4–2.7× faster than
+``Renderer.render``; the box is 15–25 % of the frame in the built-in scenarios.
 """
 
 from __future__ import annotations

@@ -9,8 +9,9 @@ in front are shaded and get sensor noise. Shading and the sensor model are
 :class:`~tcmap_cli.sim.render.Renderer`'s own: without sensor noise a frame equals
 ``Renderer.render`` of the whole scene (``tests/sim/test_render_loop.py``); with it, the pixels
 where the moving layer is not in front keep the static layer's noise from frame to frame (the
-object's and the occluders' pixels get fresh noise every frame). Measured (CPU time per 424×240 frame): about 3× faster
-than ``Renderer.render``; the box is 15–25 % of the frame in the built-in scenarios.
+object's and the occluders' pixels get fresh noise every frame). Measured (thread CPU time per
+424×240 frame of the built-in scenarios' objects): 6.4–7.8 ms, 2.4–2.7× faster than
+``Renderer.render``; the box is 15–25 % of the frame in the built-in scenarios.
 """
 
 from __future__ import annotations
@@ -110,21 +111,28 @@ class StaticSceneRenderer:
             t_d = hit["t_hit"].numpy()
             near = t_d < self._t[rows, cols]  # the moving layer is in front (inf < inf is False)
             # only the pixels of the moving layer are shaded and get sensor noise; the others
-            # keep the static layer's (the same shading, per pixel)
-            t_n = t_d[near]
-            lab_n = np.where(hit["geometry_ids"].numpy()[near] == obj_id, 3, 1)
-            n_n = hit["primitive_normals"].numpy()[near]
+            # keep the static layer's (the same shading, per pixel). Gathers and scatters by
+            # flat pixel index: the same values as boolean indexing of the (h, w, c) arrays,
+            # several times faster.
+            idx = np.flatnonzero(near)  # into the box, row-major
+            width = cols.stop - cols.start
+            pix = (rows.start + idx // width) * r.camera.width + cols.start + idx % width
+            t_n = t_d.reshape(-1)[idx]
+            lab_n = np.where(hit["geometry_ids"].numpy().reshape(-1)[idx] == obj_id, 3, 1)
+            n_n = hit["primitive_normals"].numpy().reshape(-1, 3).take(idx, axis=0)
             m = lab_n == 3
-            dirs = r.view_dirs[rows, cols][near]
+            idx_obj = idx[m]
+            dirs = r.view_dirs.reshape(-1, 3).take(pix, axis=0)
             rgb = r.shade(
-                t_n, lab_n, n_n, obj, hit["primitive_ids"].numpy()[near][m],
-                hit["primitive_uvs"].numpy()[near][m], self.props, dirs,
+                t_n, lab_n, n_n, obj, hit["primitive_ids"].numpy().reshape(-1)[idx_obj],
+                hit["primitive_uvs"].numpy().reshape(-1, 2).take(idx_obj, axis=0), self.props,
+                dirs,
             )  # fmt: skip
             box = r.sensor(rgb, t_n, n_n, m, rng, dirs)
-            color[rows, cols][near] = box.color
-            depth[rows, cols][near] = box.depth
-            depth_true[rows, cols][near] = box.depth_true
-            mask[rows, cols][near] = box.mask
+            color.reshape(-1, 3)[pix] = box.color
+            depth.reshape(-1)[pix] = box.depth
+            depth_true.reshape(-1)[pix] = box.depth_true
+            mask.reshape(-1)[pix] = box.mask
         return Rendering(color=color, depth=depth, depth_true=depth_true, mask=mask)
 
     def box_fraction(self, obj: Mesh, occluders: Sequence[Mesh] = ()) -> float:

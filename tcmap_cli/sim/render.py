@@ -328,7 +328,7 @@ class Renderer:
             smooth += u0 * cn[:, 3:6]
             smooth += u1 * cn[:, 6:9]
             smooth /= np.maximum(np.sqrt(dot3(smooth, smooth)), 1e-12)[:, None]
-            normals[mask] = smooth
+            normals.reshape(-1, 3)[np.flatnonzero(mask)] = smooth  # as normals[mask], faster
         # Two-sided Lambert: flip normals that face away from the camera.
         view = dot3(normals, dir_unit)
         lit = (normals @ self._light) * np.where(view > 0, -1.0, 1.0)
@@ -340,7 +340,8 @@ class Renderer:
             + [rgb for _, rgb in props],
             dtype=np.float32,
         )
-        return np.asarray(palette[label] * shade[..., None].astype(np.float32), dtype=np.float32)
+        rgb = palette.take(label, axis=0)  # palette[label], faster
+        return np.asarray(rgb * shade[..., None].astype(np.float32), dtype=np.float32)
 
     def sensor(
         self,

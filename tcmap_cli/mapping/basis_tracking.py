@@ -17,7 +17,7 @@ from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.state import FrameResult
 from tcmap_cli.mapping.surface import mesh_tree
-from tcmap_cli.mapping.track import carry_points
+from tcmap_cli.mapping.track import CarriedPoints, carry_points
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise, refine
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis
@@ -26,7 +26,6 @@ __all__ = [
     "Tracked",
     "align_basis",
     "extrinsic_scale",
-    "limit_hidden_speed",
     "sample_rows",
     "subset",
     "track_frame",
@@ -67,48 +66,13 @@ class Tracked:
 
     Attributes
     ----------
-    points : X(k) (M, 3) float64, m, camera optical frame: on the retrieved surface where
-        visible, the smoothly moved position where hidden.
-    basis : Φ^M(k) (M, I_max) float64, the retrieved basis at the points, aligned to Φ^M(k−1)
-        (hidden rows extrapolated).
+    carried : the points X(k) (on the retrieved surface where visible), their aligned basis
+        rows Φ^M(k), visibility and barycentric ids and weights (:class:`CarriedPoints`).
     areas : (M,) float64, m², the points' areas; the visible ones sum to the retrieved area.
-    visible : (M,) bool, whether each point's material is in view.
-    vertex_ids, weights : (M, 3) int64 and float64, each point's retrieved triangle and its
-        barycentric weights.
     """
 
-    points: NDArray[np.float64]
-    basis: NDArray[np.float64]
+    carried: CarriedPoints
     areas: NDArray[np.float64]
-    visible: NDArray[np.bool_]
-    vertex_ids: NDArray[np.int64]
-    weights: NDArray[np.float64]
-
-
-def limit_hidden_speed(
-    x_prev: NDArray[np.float64],
-    points: NDArray[np.float64],
-    visible: NDArray[np.bool_],
-    factor: float,
-) -> NDArray[np.float64]:
-    """Hidden points' moves from ``x_prev`` (M, 3) cut to ``factor`` × the visible ones' p95.
-
-    Returns ``points`` (M, 3) float64, m, with each such move shortened, its direction kept.
-    A hidden point's motion is extrapolated, not observed: a move much larger than any seen
-    is not evidence. Unchanged without a limit or with fewer than 10 visible points.
-    """
-    hidden = ~visible
-    if factor <= 0 or not hidden.any() or visible.sum() < 10:
-        return points
-    move = points - x_prev
-    dist = np.linalg.norm(move, axis=1)
-    limit = factor * float(np.percentile(dist[visible], 95))
-    far = hidden & (dist > limit)
-    if not far.any():
-        return points
-    out = points.copy()
-    out[far] = x_prev[far] + move[far] * (limit / dist[far])[:, None]
-    return out
 
 
 def track_frame(
@@ -161,14 +125,12 @@ def track_frame(
         fit_rows = np.zeros_like(fit_rows)
         fit_rows[track.rows] = prev.visible_mask[track.rows]
     q = align_basis(track.fmap, opts.align)  # applied to the M picked rows, not all M_ret
-    visible = np.ones(len(pim), dtype=bool)
     if opts.tracking == "vertex":
-        x = x_ret[pim]
-        phi = phi_ret[pim] @ q
+        w = np.zeros((len(pim), 3))
+        w[:, 0] = 1.0
+        ids = np.repeat(pim[:, None], 3, axis=1)
+        carried = CarriedPoints(x_ret[pim], phi_ret[pim] @ q, np.ones(len(pim), bool), ids, w)
         areas = basis_ret.mass[pim]
-        track_ids = np.repeat(pim[:, None], 3, axis=1)
-        track_w = np.zeros((len(pim), 3))
-        track_w[:, 0] = 1.0
     else:
         carried = carry_points(
             x_prev,
@@ -190,13 +152,9 @@ def track_frame(
             edges=prev.tracked_edges,
             own_boundary=prev.tracked_boundary,
             always_strain=prev.isometric,
+            hidden_max_speed=opts.hidden_max_speed,
             tree=tree_ret,
         )
-        visible = carried.visible
-        x = limit_hidden_speed(x_prev, carried.points, visible, opts.hidden_max_speed)
-        phi = carried.basis
         areas = prev.point_areas
-        track_ids, track_w = carried.vertex_ids, carried.weights
     # The visible points stand for the retrieved surface; hidden ones keep their share.
-    areas = areas * (mesh.area / areas[visible].sum())
-    return Tracked(x, phi, areas, visible, track_ids, track_w)
+    return Tracked(carried, areas * (mesh.area / areas[carried.visible].sum()))

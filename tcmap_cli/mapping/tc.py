@@ -338,7 +338,8 @@ def map_next_frame(
     # --- III-B: tracked points → retrieved points, eqs. (11)–(12), then (13)–(15).
     t0 = time.perf_counter()
     tracked = track_frame(prev, mesh, basis_ret, opts)
-    x, phi, areas, visible = tracked.points, tracked.basis, tracked.areas, tracked.visible
+    carried, areas = tracked.carried, tracked.areas
+    x, phi, visible = carried.points, carried.basis, carried.visible
     t_track = _ms(t0)
 
     # --- III-C warm start (16) and refinement (17)–(18) with the slanted J (19)–(20).
@@ -387,8 +388,8 @@ def map_next_frame(
         basis=phi,
         evals=basis_ret.evals,
         point_areas=areas,
-        track_vertices=tracked.vertex_ids,
-        track_weights=tracked.weights,
+        track_vertices=carried.vertex_ids,
+        track_weights=carried.weights,
         retrieved=mesh,
         retrieved_basis=basis_ret,
         rho=rho,

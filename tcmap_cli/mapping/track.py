@@ -48,7 +48,7 @@ from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping.surface import project_to_surface
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["CarriedPoints", "carry_points", "load_compiled", "low_pass"]
+__all__ = ["CarriedPoints", "carry_points", "limit_hidden_speed", "load_compiled", "low_pass"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,6 +229,32 @@ def _occluded_fit(
     return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight)
 
 
+def limit_hidden_speed(
+    x_prev: NDArray[np.float64],
+    points: NDArray[np.float64],
+    visible: NDArray[np.bool_],
+    factor: float,
+) -> NDArray[np.float64]:
+    """Hidden points' moves from ``x_prev`` (M, 3) cut to ``factor`` × the visible ones' p95.
+
+    Returns ``points`` (M, 3) float64, m, with each such move shortened, its direction kept.
+    A hidden point's motion is extrapolated, not observed: a move much larger than any seen
+    is not evidence. Unchanged without a limit or with fewer than 10 visible points.
+    """
+    hidden = ~visible
+    if factor <= 0 or not hidden.any() or visible.sum() < 10:
+        return points
+    move = points - x_prev
+    dist = np.linalg.norm(move, axis=1)
+    limit = factor * float(np.percentile(dist[visible], 95))
+    far = hidden & (dist > limit)
+    if not far.any():
+        return points
+    out = points.copy()
+    out[far] = x_prev[far] + move[far] * (limit / dist[far])[:, None]
+    return out
+
+
 def carry_points(
     x_prev: NDArray[np.float64],
     basis_prev: NDArray[np.float64],
@@ -250,6 +276,7 @@ def carry_points(
     edges: NDArray[np.int64] | None = None,
     own_boundary: NDArray[np.bool_] | None = None,
     always_strain: bool = False,
+    hidden_max_speed: float = 0.0,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
@@ -279,6 +306,8 @@ def carry_points(
     own_boundary : (M,) bool, tracked points on that mesh's boundary (None = all may be).
     always_strain : use that fit in every frame (an isometric sequence), not only in frames
         with an occlusion edge.
+    hidden_max_speed : a hidden point moves at most this many times the visible points'
+        95th-percentile move (:func:`limit_hidden_speed`; 0 = no limit).
     tree : ``cKDTree(mesh.vertices)``, if already built.
 
     Raises
@@ -329,7 +358,8 @@ def carry_points(
         # singular): the frame cannot be mapped; the caller skips it with the state unchanged.
         msg = f"every tracked point ({len(hidden)}) is out of view in this frame"
         raise MappingError(msg)
-    points = np.where(hidden[:, None], moved, surf.points)
+    points = limit_hidden_speed(x_prev, np.where(hidden[:, None], moved, surf.points), ~hidden,
+                                hidden_max_speed)  # fmt: skip
     basis = surf.interpolate(phi_ret) @ align
     if hidden.any():
         fit_w = areas_prev * ~hidden

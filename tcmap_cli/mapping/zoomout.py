@@ -108,6 +108,22 @@ def _pointwise(
 DENSE_BLOCK = 1_500_000
 
 
+def _query_block(
+    phi_src: NDArray[np.float64], extra_src: NDArray[np.float64] | None
+) -> tuple[NDArray[np.float32], int]:
+    """Augmented query rows [1 | q_e | Φ_src] (M, lead + I_max) float32, and lead = 1 + e.
+
+    Level I scores the first ``lead + I`` columns (a view), in both step classes below.
+    """
+    lead = 1 + (0 if extra_src is None else extra_src.shape[1])
+    q = np.empty((phi_src.shape[0], lead + phi_src.shape[1]), dtype=np.float32)
+    q[:, 0] = 1.0
+    if extra_src is not None:
+        q[:, 1:lead] = extra_src
+    q[:, lead:] = phi_src
+    return q, lead
+
+
 class _DenseSteps:
     """Intermediate pointwise steps as one augmented matrix product each.
 
@@ -128,17 +144,12 @@ class _DenseSteps:
     ) -> None:
         m, n = phi_src.shape[0], phi_dst.shape[0]
         extras = None if extra_src is None or extra_dst is None else (extra_src, extra_dst)
-        # Query block [1 | q_e | Φ_src]: level I uses the first 1 + e + I columns (a view).
-        self.lead = 1 + (0 if extras is None else extras[0].shape[1])
-        self.q = np.empty((m, self.lead + phi_src.shape[1]), dtype=np.float32)
-        self.q[:, 0] = 1.0
-        self.q[:, self.lead :] = phi_src
+        self.q, self.lead = _query_block(phi_src, None if extras is None else extras[0])
         # Point block, transposed: row 0 = −½(‖p‖² + ‖p_e‖²), then p_eᵀ, then (C Φ_dstᵀ).
         self.phi_dst_t = np.ascontiguousarray(phi_dst.T, dtype=np.float32)  # (J_max, N)
         self.pt = np.empty((self.lead + phi_src.shape[1], n), dtype=np.float32)
         self.half_ed2: NDArray[np.float32] | float = 0.0
         if extras is not None:
-            self.q[:, 1 : self.lead] = extras[0]
             self.pt[1 : self.lead] = extras[1].T
             ed = self.pt[1 : self.lead]
             self.half_ed2 = 0.5 * np.einsum("in,in->n", ed, ed)
@@ -172,17 +183,13 @@ class _LocalSteps:
         extra_dst: NDArray[np.float64] | None,
         table: NDArray[np.int64],
     ) -> None:
-        m, n = phi_src.shape[0], phi_dst.shape[0]
+        n = phi_dst.shape[0]
         e = 0 if extra_src is None or extra_dst is None else extra_src.shape[1]
-        self.lead = 1 + e
-        self.q = np.empty((m, self.lead + phi_src.shape[1]), dtype=np.float32)
-        self.q[:, 0] = 1.0
-        self.q[:, self.lead :] = phi_src
+        self.q, self.lead = _query_block(phi_src, extra_src if e else None)
         self.phi_dst = np.ascontiguousarray(phi_dst, dtype=np.float32)  # (N, J_max)
         self.p = np.empty((n, self.lead + phi_src.shape[1]), dtype=np.float32)
         self.half_ed2: NDArray[np.float32] | float = 0.0
-        if e and extra_src is not None and extra_dst is not None:
-            self.q[:, 1 : self.lead] = extra_src
+        if e and extra_dst is not None:
             self.p[:, 1 : self.lead] = extra_dst
             ed = self.p[:, 1 : self.lead]
             self.half_ed2 = 0.5 * np.einsum("ni,ni->n", ed, ed)

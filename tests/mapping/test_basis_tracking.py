@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from tcmap_cli.mapping import MapperOptions, TargetModel
-from tcmap_cli.mapping.basis_tracking import align_basis, limit_hidden_speed, subset, track_frame
+from tcmap_cli.mapping.basis_tracking import align_basis, subset, track_frame
 from tcmap_cli.mapping.tc import frame_basis, map_first_frame
+from tcmap_cli.mapping.track import limit_hidden_speed
 from tcmap_cli.mesh import Mesh
 from tests.conftest import make_grid
 
@@ -25,12 +26,15 @@ def test_a_translated_sheet_is_tracked_by_the_translation(tracking):
     moved = Mesh(mesh.vertices + shift, mesh.faces)
     basis = frame_basis(moved, opts, (prev.retrieved, prev.retrieved_basis))
     tr = track_frame(prev, moved, basis, opts)
-    err = np.linalg.norm(tr.points - (prev.tracked_points + shift), axis=1)
+    err = np.linalg.norm(tr.carried.points - (prev.tracked_points + shift), axis=1)
     assert np.median(err) < 1e-3 and err.max() < 5e-3, (np.median(err), err.max())
-    assert tr.visible.all()
+    assert tr.carried.visible.all()
     assert tr.areas.sum() == pytest.approx(moved.area)
     # The aligned basis reproduces the tracked one at the same material (same mesh, moved).
-    assert np.abs(tr.basis[:, :10] - prev.basis[:, :10]).max() < 0.05 * np.abs(prev.basis).max()
+    assert (
+        np.abs(tr.carried.basis[:, :10] - prev.basis[:, :10]).max()
+        < 0.05 * np.abs(prev.basis).max()
+    )
 
 
 def test_points_carried_off_the_retrieved_surface_are_hidden():
@@ -50,11 +54,13 @@ def test_points_carried_off_the_retrieved_surface_are_hidden():
     basis = frame_basis(cut, opts)
     tr = track_frame(prev, cut, basis, opts)
     far = prev.tracked_points[:, 0] > 0.6 * 0.3 + 0.03  # more than two edges beyond the cut
-    assert (~tr.visible[far]).mean() > 0.9
-    assert tr.visible[prev.tracked_points[:, 0] < 0.1].all()
+    assert (~tr.carried.visible[far]).mean() > 0.9
+    assert tr.carried.visible[prev.tracked_points[:, 0] < 0.1].all()
     # Nothing moved: the visible points stay put, the hidden ones are carried by the field.
-    moved = np.linalg.norm(tr.points - prev.tracked_points, axis=1)
-    assert np.median(moved[tr.visible]) < 1e-3 and np.median(moved[~tr.visible]) < 5e-3
+    moved = np.linalg.norm(tr.carried.points - prev.tracked_points, axis=1)
+    assert (
+        np.median(moved[tr.carried.visible]) < 1e-3 and np.median(moved[~tr.carried.visible]) < 5e-3
+    )
 
 
 def test_alignment_recovers_signs_and_rotations():

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from tcmap_cli._threads import single_thread_blas
+from tcmap_cli.bench.overlap import bench_two_cores
 from tcmap_cli.bench.synthetic import SheetMotion, bent_copy, make_sequence, score_sequence
 from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper, ntc_map, zoomout
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
@@ -27,9 +28,19 @@ def _median(values: Sequence[float]) -> float:
 
 
 def bench_mapper(
-    n_nodes: int, *, n_frames: int = 20, options: MapperOptions | None = None, seed: int = 0
+    n_nodes: int,
+    *,
+    n_frames: int = 20,
+    options: MapperOptions | None = None,
+    seed: int = 0,
+    two_cores: bool = True,
 ) -> dict[str, Any]:
-    """Time the TC mapper (per stage) and the NTC baseline on a bending sheet of ``n_nodes``."""
+    """Time the TC mapper (per stage) and the NTC baseline on a bending sheet of ``n_nodes``.
+
+    With ``two_cores`` the sequence is mapped a second time with the bases solved ahead in a
+    producer process, as ``tcmap map`` does (:func:`~tcmap_cli.bench.overlap.bench_two_cores`;
+    ``two_cores`` in the result, None where no process can be forked).
+    """
     opts = options or MapperOptions()
     seq = make_sequence(SheetMotion(kind="bend"), n_frames=n_frames, n_nodes=n_nodes, seed=seed)
     with single_thread_blas():
@@ -46,6 +57,7 @@ def bench_mapper(
             t0 = time.perf_counter()
             pis_ntc.append(ntc_map(res, target, opts))
             ntc_ms.append((time.perf_counter() - t0) * 1e3)
+    two = bench_two_cores(seq.frames, target, opts, results) if two_cores else None
     later = results[1:]
     stages = ("basis", "track", "map", "total")
     tc_ms = {s: _median([r.timings_ms[s] for r in later]) for s in stages}
@@ -71,6 +83,7 @@ def bench_mapper(
         "tc_jump_frac_max": float(score["jump_frac"].max()),
         "ntc_map_error_mean": float(score_ntc["map_error"].mean()),
         "ntc_jump_frac_max": float(score_ntc["jump_frac"].max()),
+        "two_cores": two,
     }
 
 

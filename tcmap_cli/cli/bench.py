@@ -17,13 +17,14 @@ __all__ = ["bench"]
 
 def _format(result: dict) -> str:
     lines = [
-        "Time-consistent mapper on a bending synthetic sheet (one BLAS thread, medians, ms;",
-        "accuracy in units of √area of the target; ARPACK = frames whose warm eigensolver",
-        "fell back to ARPACK)",
+        "Time-consistent mapper on a bending synthetic sheet (one core, one BLAS thread,",
+        "medians, ms; accuracy in units of √area of the target; ARPACK = frames whose warm",
+        "eigensolver fell back to ARPACK)",
         f"{'nodes':>6} {'basis':>7} {'track':>7} {'map':>7} {'TC step':>8} {'p95':>7} {'Hz':>6}"
         f" {'NTC':>7} {'1st frame':>9}  {'TC err':>6} {'drift':>6} {'jumps':>6}  {'NTC err':>7}"
         f" {'jumps':>6} {'ARPACK':>6}",
     ]
+    two = [r for r in result["mapper"] if r.get("two_cores")]
     for r in result["mapper"]:
         t = r["tc_ms"]
         lines.append(
@@ -34,6 +35,20 @@ def _format(result: dict) -> str:
             f"  {r['ntc_map_error_mean']:>7.3f} {r['ntc_jump_frac_max']:>6.3f}"
             f" {r['eig_fallbacks']:>6d}"
         )
+    if two:
+        lines += [
+            "",
+            "Two cores, as tcmap map runs: each frame's eigenbasis solved ahead in a producer",
+            "process (median ms between mapped frames; mapper = its step without the basis)",
+            f"{'nodes':>6} {'interval':>9} {'Hz':>6} {'mapper':>7}  maps",
+        ]
+        for r in two:
+            t = r["two_cores"]
+            same = "same as one core" if t["identical"] else "DIFFER from one core"
+            lines.append(
+                f"{r['nodes']:>6} {t['interval_ms']:>9.2f} {t['hz']:>6.1f} {t['mapper_ms']:>7.2f}"
+                f"  {same}"
+            )
     if result["zoomout"]:
         lines += ["", "Plain ZoomOut k 10 → 50 from the same noisy initial map (ms, accuracy)"]
         lines.append(

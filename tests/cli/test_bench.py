@@ -16,6 +16,11 @@ def test_bench_small_json():
     assert set(row["tc_ms"]) == {"basis", "track", "map", "total"}
     assert row["tc_map_error_max"] < 0.05
     assert out["zoomout"] == []
+    # The two-core run (bases solved ahead in a producer process) maps every frame the same.
+    two = row["two_cores"]
+    assert two["identical"] is True
+    assert two["interval_ms"] > 0
+    assert two["mapper_ms"] < row["tc_ms"]["total"] * 1.5
 
 
 def test_bench_text_table():
@@ -24,6 +29,7 @@ def test_bench_text_table():
     )
     assert res.exit_code == 0, res.output
     assert "TC step" in res.output
+    assert "same as one core" in res.output
     assert "pyFM" in res.output
 
 

@@ -166,7 +166,8 @@ def _format_segmentation(seg: dict[str, Any]) -> list[str]:
         lab = ",".join(f"{x:g}" for x in seg["color_lab"])
         lines.append(
             f"object colour: {seg['color_hex']} (L,a,b = {lab}; {seg['source']}), "
-            f"ΔE <= {seg['tolerance']:g}: {seg['first_frame_mask_pixels']} pixels in frame 0"
+            f"ΔE <= {seg['tolerance']:g} (L* weight {seg['lightness_weight']:g}): "
+            f"{seg['first_frame_mask_pixels']} pixels in frame 0"
         )
     else:
         lines.append("object colour: none chosen")
@@ -174,14 +175,19 @@ def _format_segmentation(seg: dict[str, Any]) -> list[str]:
         lines.append(f"WARNING: {seg['warning']}")
     cands = choice["candidates"]
     if cands:
-        chosen = (choice["chosen"] or {}).get("color_hex")
+        chosen = choice["chosen"] or {}
+        key = ("color_hex", "tolerance", "lightness_weight")
         lines.append(
             f"candidates ({choice['dominant_planes']} dominant plane(s)):\n"
             "      hex       L*     a*     b*  share  borders  on-plane  solidity    score  note"
         )
         for c in cands:
-            mark = "->" if c["color_hex"] == chosen else "  "
+            mark = "->" if chosen and all(c.get(k) == chosen.get(k) for k in key) else "  "
             note = "; ".join(c["background"]) or ("object-like" if c["score"] > 0 else "small")
+            if c.get("tolerance") is not None:
+                note += (
+                    f" (fitted test: ΔE <= {c['tolerance']:g}, L* weight {c['lightness_weight']:g})"
+                )
             lab = c["color_lab"]
             lines.append(
                 f"  {mark} {c['color_hex']}  {lab[0]:5.1f} {lab[1]:6.1f} {lab[2]:6.1f} "

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import PerceptionError
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
+from tcmap_cli.perception.adapt import achromatic_colors, fitted_test
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
     color_match,
@@ -82,6 +83,8 @@ class Candidate:
     solidity : float, mask area / area of its convex hull (1 = convex).
     score : float, object-likeness (0 when background-like or too small).
     background : tuple of str, why the mask looks like background (empty: it does not).
+    tolerance, lightness_weight : float or None, the colour test this mask was made with when
+        it was fitted to the scene (:mod:`tcmap_cli.perception.adapt`); None: the options'.
     mask : (h, w) bool or None, the mask on the frame the choice looked at (every
         ``stride``-th pixel, see :func:`choose_object`), for previews.
     """
@@ -96,12 +99,25 @@ class Candidate:
     solidity: float
     score: float
     background: tuple[str, ...]
+    tolerance: float | None = None
+    lightness_weight: float | None = None
     mask: NDArray[np.bool_] | None = field(default=None, repr=False, compare=False)
 
     @property
     def object_like(self) -> bool:
         """True when the candidate may be the manipulated object (its score is positive)."""
         return self.score > 0
+
+    def segment_options(self, opts: SegmentOptions) -> SegmentOptions:
+        """``opts`` with this candidate's colour and colour test (fitted, else the options')."""
+        if self.tolerance is None or self.lightness_weight is None:
+            return replace(opts, color_lab=self.color_lab)
+        return replace(
+            opts,
+            color_lab=self.color_lab,
+            tolerance=self.tolerance,
+            lightness_weight=self.lightness_weight,
+        )
 
     def as_dict(self) -> dict[str, object]:
         """JSON-able description (rounded), as written to ``summary.json``/``ingest.json``."""
@@ -116,6 +132,8 @@ class Candidate:
             "solidity": round(self.solidity, 3),
             "score": round(self.score, 1),
             "background": list(self.background),
+            "tolerance": None if self.tolerance is None else round(self.tolerance, 1),
+            "lightness_weight": self.lightness_weight,
         }
 
 
@@ -393,6 +411,53 @@ def _peel_colors(
     return colors
 
 
+class _Fitter:
+    """Candidates with the colour test fitted to the scene (:mod:`~tcmap_cli.perception.adapt`).
+
+    Used only where the plain test finds nothing object-like (or refuses a ``--color``).
+    """
+
+    def __init__(
+        self,
+        frame: RgbdFrame,
+        lab8: NDArray[np.uint8],
+        valid: NDArray[np.bool_],
+        planes: list[NDArray[np.bool_]],
+        opts: SegmentOptions,
+        scale: int,
+    ) -> None:
+        self.frame, self.lab8, self.valid, self.planes = frame, lab8, valid, planes
+        self.opts, self.scale = opts, scale
+        self.pixels = lab8[valid]  # (N, 3) uint8 Lab of the valid-depth pixels
+
+    def _describe(self, lab: tuple[float, float, float], tol: float, weight: float) -> Candidate:
+        test = replace(self.opts, tolerance=tol, lightness_weight=weight)
+        mask = mask_from_match(self.frame, self.lab8, lab, test)
+        cand = describe_mask(mask, lab, self.valid, self.planes, scale=self.scale)
+        return replace(cand, tolerance=tol, lightness_weight=weight)
+
+    def fitted(self, lab: tuple[float, float, float]) -> Candidate | None:
+        """The candidate of ``lab`` with a fitted test, or None when no test separates it."""
+        o = self.opts
+        test = fitted_test(self.pixels, lab, o.lightness_weight, o.tolerance, o.min_chroma)
+        return None if test is None else self._describe(lab, *test)
+
+    def alternatives(self, plain: list[Candidate]) -> list[Candidate]:
+        """Fitted versions of the background-like candidates, else colours without chroma.
+
+        A colour without chroma gets a fitted test, else plain ΔE at the options' tolerance.
+        """
+        out = [f for c in plain if c.background and (f := self.fitted(c.color_lab)) is not None]
+        out = [c for c in out if c.object_like]
+        if out:
+            return out
+        n_min = max(20, int(0.001 * self.valid.size))
+        for lab in achromatic_colors(self.pixels, self.opts.min_chroma, n_min):
+            f = self.fitted(lab)
+            out.append(f if f is not None else self._describe(lab, self.opts.tolerance, 1.0))
+        return out
+
+
 #: a*b* units per bin of the candidate histogram.
 _AB_BIN = 4
 
@@ -446,11 +511,17 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
     for lab in _peel_colors(lab8, sat, opts):
         mask = mask_from_match(frame, lab8, lab, opts)
         cands.append(describe_mask(mask, lab, valid, planes, scale=scale))
-    # Merge duplicates (two peaks that segment to the same region): keep the larger.
+    fit = _Fitter(frame, lab8, valid, planes, opts, scale)
+    if opts.color_lab is None and not any(c.object_like for c in cands):
+        cands += fit.alternatives(cands)
     cands.sort(key=lambda c: (c.score, c.pixels), reverse=True)
     if opts.color_lab is not None:
         mask = mask_from_match(frame, lab8, opts.color_lab, opts)
-        chosen: Candidate | None = describe_mask(mask, opts.color_lab, valid, planes, scale=scale)
+        given = describe_mask(mask, opts.color_lab, valid, planes, scale=scale)
+        if given.background:  # the given colour, tested more tightly, may still be the object
+            fitted = fit.fitted(opts.color_lab)
+            given = fitted if fitted is not None and not fitted.background else given
+        chosen: Candidate | None = given
         source = "--color"
     else:
         chosen = cands[0] if cands and cands[0].object_like else None

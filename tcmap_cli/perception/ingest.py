@@ -247,15 +247,19 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
         seg["intrinsics"] = asdict(frame.intrinsics)
         seg["first_frame_stamp"] = frame.stamp
         seg["tolerance"] = seg_opts.tolerance
+        seg["lightness_weight"] = seg_opts.lightness_weight
         if choice.problem:
             seg["warning"] = f"{choice.problem}; {choice.suggestions()}"
         if choice.chosen is not None:
+            test = choice.chosen.segment_options(seg_opts)  # the test ingest would segment with
             lab = choice.chosen.color_lab
             lab8 = np.asarray(cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8)
             seg.update(
                 color_lab=[round(x, 2) for x in lab],
                 color_hex=lab_to_hex(lab),
-                first_frame_mask_pixels=int(mask_from_match(frame, lab8, lab, seg_opts).sum()),
+                tolerance=test.tolerance,
+                lightness_weight=test.lightness_weight,
+                first_frame_mask_pixels=int(mask_from_match(frame, lab8, lab, test).sum()),
             )
     desc["segmentation"] = seg
     return desc

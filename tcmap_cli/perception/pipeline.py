@@ -8,7 +8,7 @@ background-like choice is refused in the same way everywhere.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import cv2
@@ -121,7 +121,7 @@ class Perceiver:
             )
             raise ObjectChoiceError(msg)
         self.choice = choice
-        self.seg_opts = replace(self.seg_opts, color_lab=chosen.color_lab)
+        self.seg_opts = chosen.segment_options(self.seg_opts)
         return choice
 
     def segment(self, frame: RgbdFrame) -> NDArray[np.bool_]:

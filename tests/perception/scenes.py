@@ -117,6 +117,45 @@ SCENES: dict[str, dict[str, Any]] = {
     },
 }
 
+#: Scenes the plain colour test cannot separate: objects without chroma, and a dim scene whose
+#: object and table are only ≈ 24 ΔE apart (the object lies on the table where not said).
+PLAIN_SCENES: dict[str, dict[str, Any]] = {
+    # A white sheet lying on a dark grey table.
+    "white-on-dark": {
+        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
+        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#e6e6e0"},
+        "table": {"color": "#3a3a3c"},
+        "grippers": _two_grippers(0.13),
+    },
+    # A black hat held above a wood table (the only saturated colour is the table's).
+    "black-on-wood": {
+        "shape": {"type": "hat", "radius": 0.12, "bump_height": 0.04, "bump_radius": 0.05},
+        "lift": 0.03,
+        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#2a2a2e"},
+        "table": {"color": "#b08050"},
+        "grippers": _two_grippers(0.12),
+    },
+    # A yellow cloth on a dark brown table under dim light.
+    "dim-yellow": {
+        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
+        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#d2be28"},
+        "table": {"color": "#785a3c"},
+        "light": {"direction": [0.3, -1.0, 0.5], "intensity": 0.6, "ambient": 0.15},
+        "grippers": _two_grippers(0.13),
+    },
+    # A light grey sheet on a darker grey table: 16 L* apart, no chroma at all.
+    "grey-on-grey": {
+        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
+        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": "#9a9a9a"},
+        "table": {"color": "#6e6e70"},
+        "grippers": _two_grippers(0.13),
+    },
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -130,9 +169,8 @@ def simulated_scene(name: str, base: Path) -> Path:
     from tcmap_cli.sim import parse_scenario, write_simulation
 
     out = base / "scenes" / name
-    write_simulation(
-        out, parse_scenario({"name": name, **SCENES[name]}), seed=1, frames=SCENE_FRAMES
-    )
+    scene = SCENES[name] if name in SCENES else PLAIN_SCENES[name]
+    write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out
 
 

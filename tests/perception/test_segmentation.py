@@ -97,7 +97,8 @@ def test_depth_range_cuts_the_mask():
 def test_no_object_colour():
     frame = make_frame(0)
     grey = replace(frame, color=np.full_like(frame.color, 128))
-    with pytest.raises(PerceptionError, match=r"no saturated colour to segment .*--color"):
+    # A uniform grey image: its one colour without chroma covers everything (background-like).
+    with pytest.raises(PerceptionError, match=r"nothing object-like is visible; .*--color"):
         Perceiver().segment(grey)
     assert not segment(grey, SegmentOptions(color_lab=rgb_to_lab(OBJECT_RGB))).any()
 

@@ -1,0 +1,147 @@
+"""Colour tests fitted to the scene: a tighter tolerance, and candidates without chroma.
+
+The default colour test (ΔE ≤ 30 with the L* difference weighted 0.2) is wide on purpose: on
+a bending object shading moves lightness far more than hue. Two kinds of scene defeat it:
+
+- **A dim scene or a dull table.** Under weak light a yellow cloth on a dark brown table is
+  (L*, a*, b*) ≈ (30, −4, 32) on (14, 3, 9): 24 ΔE apart in the weighted distance, inside the
+  tolerance, so the cloth's mask floods the table and is rightly refused as background.
+- **An object without chroma** (white, black or grey cloth): it gives no saturated pixels,
+  hence no candidate; and with L* weighted 0.2 a white cloth (84) and a dark table (22) are
+  only 13 apart.
+
+Both are separable in the distance to the object's colour: its own pixels form a mode near 0
+and the table another mode further out. :func:`fitted_test` puts the tolerance in the empty
+valley between the two (never above the one asked for); for colours without chroma the L*
+difference counts in full (lightness is then the only cue). :func:`achromatic_colors` finds the
+candidate colours among the pixels without chroma by the peaks of their L* histogram. The
+choice (:mod:`tcmap_cli.perception.choice`) uses them only when the plain test finds nothing
+object-like, so every scene the plain test handles keeps its answer.
+
+Hand-written: a 1-D valley search on a histogram of distances; no library does this choice.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ACHROMATIC_CANDIDATES", "achromatic_colors", "fitted_test", "weighted_distance"]
+
+#: At most this many candidates are taken from the pixels without chroma.
+ACHROMATIC_CANDIDATES = 3
+#: A valley is empty enough when its density is at most this fraction of the lower of the two
+#: modes beside it (the object's and the background's).
+VALLEY_DEPTH = 0.15
+#: Where in the empty valley the tolerance goes, from the object's side (0) to the
+#: background's (1).
+FIT_AT = 0.75
+#: A mode of the distance histogram counts when it reaches this fraction of the highest one.
+SIGNIFICANT = 0.1
+#: The tolerance is never fitted below this (ΔE): sensor noise alone spreads a colour by a few.
+MIN_TOLERANCE = 6.0
+
+
+def weighted_distance(
+    lab8: NDArray[np.uint8], lab: tuple[float, float, float], lightness_weight: float
+) -> NDArray[np.float32]:
+    """(N,) float32 ΔE of ``lab8`` (N, 3) uint8 OpenCV Lab pixels to ``lab``, L* weighted.
+
+    The distance of :func:`~tcmap_cli.perception.segmentation.color_match`, unthresholded.
+    """
+    px = lab8.astype(np.float32)
+    d_l = lightness_weight * (px[:, 0] * np.float32(100.0 / 255.0) - np.float32(lab[0]))
+    d_a = px[:, 1] - np.float32(128.0 + lab[1])
+    d_b = px[:, 2] - np.float32(128.0 + lab[2])
+    return np.sqrt(d_l * d_l + d_a * d_a + d_b * d_b)
+
+
+def fitted_test(
+    lab8: NDArray[np.uint8],
+    lab: tuple[float, float, float],
+    lightness_weight: float,
+    tolerance: float,
+    chroma_min: float,
+) -> tuple[float, float] | None:
+    """(tolerance, lightness weight) that separate ``lab``'s pixels from the next colour out.
+
+    ``lab8`` (N, 3) uint8: the Lab pixels with valid depth. For a colour without chroma (below
+    ``chroma_min``) the lightness weight is 1. The tolerance is the middle of the emptiest
+    stretch of the distance histogram between the mode near ``lab`` and the largest mode
+    beyond it, at most ``tolerance``. None when there is no such empty valley (the colours
+    overlap: no test tells them apart) or it would not change the test.
+    """
+    weight = lightness_weight if np.hypot(lab[1], lab[2]) >= chroma_min else 1.0
+    d = weighted_distance(lab8, lab, weight)
+    top = 2.0 * tolerance  # look beyond the tolerance too, where the background's mode may be
+    hist = np.bincount(np.minimum(d, top).astype(np.int64), minlength=int(top) + 1)[: int(top)]
+    smooth = cv2.GaussianBlur(hist.astype(np.float32).reshape(1, -1), (7, 1), 1.5).ravel()
+    near = _first_mode(smooth[: int(tolerance) + 1])  # the object's own pixels
+    if near is None:
+        return None
+    peak = float(smooth[near])
+    below = np.flatnonzero(smooth[near:] < SIGNIFICANT * peak)
+    if not len(below):  # the object's mode runs into the next colour's: no gap
+        return None
+    end = near + int(below[0])  # where the object's mode has died down
+    far = end + int(np.argmax(smooth[end:]))  # the background's mode
+    if smooth[far] < SIGNIFICANT * peak:  # nothing else within twice the tolerance
+        return None if weight == lightness_weight else (tolerance, weight)
+    valley = smooth[near:far]
+    floor = float(valley.min())
+    if floor > VALLEY_DEPTH * min(peak, float(smooth[far])):
+        return None
+    flat = np.flatnonzero(valley <= floor + 0.05 * (float(smooth[far]) - floor))
+    lo = near
+    fitted = float(lo + flat[0] + FIT_AT * (flat[-1] - flat[0]) + 0.5)
+    fitted = min(max(fitted, MIN_TOLERANCE), tolerance)
+    if fitted >= tolerance and weight == lightness_weight:
+        return None
+    return fitted, weight
+
+
+def _first_mode(smooth: NDArray[np.float32]) -> int | None:
+    """Index of the first local maximum of at least :data:`SIGNIFICANT` × the highest one.
+
+    The object's pixels lie nearest to its colour (a candidate's colour is their median; a
+    colour given with ``--color`` is within the tolerance of them), so their mode comes first
+    even where the background's pixels outnumber them.
+    """
+    if not len(smooth) or float(smooth.max()) <= 0:
+        return None
+    floor = SIGNIFICANT * float(smooth.max())
+    for i in range(len(smooth)):
+        left = smooth[i - 1] if i else -1.0
+        right = smooth[i + 1] if i + 1 < len(smooth) else -1.0
+        if smooth[i] >= floor and smooth[i] >= left and smooth[i] >= right:
+            return i
+    return None
+
+
+def achromatic_colors(
+    lab8: NDArray[np.uint8], chroma_min: float, n_min: int
+) -> list[tuple[float, float, float]]:
+    """Candidate colours (L*, a*, b*) among pixels without chroma: peaks of their L* histogram.
+
+    ``lab8`` (N, 3) uint8 OpenCV Lab pixels with valid depth. Repeatedly the highest peak of
+    the L* histogram (2-unit bins) of the pixels left gives a colour (their median Lab within
+    ±6 L* of it) and the pixels within ±12 L* are removed, up to
+    :data:`ACHROMATIC_CANDIDATES`; a peak needs ``n_min`` pixels.
+    """
+    a = lab8[:, 1].astype(np.float32) - 128.0
+    b = lab8[:, 2].astype(np.float32) - 128.0
+    pix = lab8[np.hypot(a, b) < chroma_min]
+    light = pix[:, 0].astype(np.float32) * np.float32(100.0 / 255.0)
+    left = np.ones(len(pix), dtype=bool)
+    colors: list[tuple[float, float, float]] = []
+    while len(colors) < ACHROMATIC_CANDIDATES and int(left.sum()) >= n_min:
+        hist = np.bincount((light[left] / 2).astype(np.int64), minlength=51).astype(np.float32)
+        peak = 2.0 * float(np.argmax(cv2.GaussianBlur(hist.reshape(1, -1), (5, 1), 1.0))) + 1.0
+        near = left & (np.abs(light - peak) <= 6.0)
+        if int(near.sum()) < n_min:
+            break
+        med = np.median(pix[near][:: max(1, int(near.sum()) // 4000)], axis=0)
+        colors.append((float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)))
+        left &= np.abs(light - peak) > 12.0
+    return colors

@@ -163,6 +163,8 @@ class ObjectChoice:
             return (
                 f"the {self.source} mask looks like background: {'; '.join(self.chosen.background)}"
             )
+        if self.chosen.pixels == 0:  # e.g. the colour under other light than the scene's
+            return f"the {self.source} matches no pixel with depth"
         return ""
 
     def suggestions(self) -> str:

@@ -126,3 +126,12 @@ def test_map_of_a_white_sheet_without_color(plain_scenes, tmp_path):
     assert summary["groundtruth"]["map_error_mean"] < 0.06
     seg = summary["inputs"]["source"]["segmentation"]
     assert seg["lightness_weight"] == 1.0 and seg["choice"]["chosen"]["tolerance"] == 30.0
+
+
+def test_a_given_colour_that_matches_nothing_is_refused(plain_scenes):
+    # The cloth's nominal colour: under the scene's dim light no pixel is within ΔE 30 of it.
+    frame, _ = first_frame(plain_scenes["dim-yellow"])
+    given = SegmentOptions(color_lab=parse_color("#d2be28"))
+    with pytest.raises(ObjectChoiceError, match=r"the --color matches no pixel with depth; .*#"):
+        Perceiver(given).segment(frame)
+    assert not Perceiver(given, force=True).segment(frame).any()  # --force goes on

@@ -25,7 +25,10 @@ the image. The choice is made once, on the first frame, in four steps:
    0.4–40 % of the valid-depth pixels, at most two borders touched, solidity ≥ 0.65. The largest
    ``pixels × solidity × (1 − on-plane fraction / 2) × (1 − share)`` wins.
 
-The same check runs on a colour given with ``--color``, so a wrong choice never passes silently.
+Where no candidate is object-like (a dim scene, an object without chroma), the colour test is
+fitted to the scene (:mod:`tcmap_cli.perception.adapt`) and the candidates scored again. The same
+check runs on a colour given with ``--color`` (fitted too before it is refused, and refused when
+it matches no pixel), so a wrong choice never passes silently.
 """
 
 from __future__ import annotations

@@ -152,6 +152,7 @@ def track_frame(
             edges=prev.tracked_edges,
             own_boundary=prev.tracked_boundary,
             always_strain=prev.isometric,
+            isometric_tangential=opts.isometric_tangential,
             hidden_max_speed=opts.hidden_max_speed,
             tree=tree_ret,
         )

@@ -68,9 +68,21 @@ class MapperOptions:
         strain fit runs in every frame, not only in frames with an occlusion edge (a sheet's
         steep sides turn away from the camera at its own silhouette and slide like occluded
         material). Measured ratios: isometric sheets 1.07–1.11 (the first view misses steep
-        parts), a beam stretched 17.5 % 1.22, a closed beam seen from one side 3.0.
-        0 (default) = only in frames with an occlusion edge: at 0.15 the U's tracking met
-        the goal but the sample's closed loop fell from −91 % to −71 % (docs/mapper.md).
+        parts), a beam stretched 17.5 % 1.22, a closed beam seen from one side 3.0. At 0.15,
+        with ``isometric_tangential`` (stress scenarios, seeds 0–2): the U's map error
+        0.047/0.039/0.052 → 0.038/0.040/0.043, tracking median 0.032–0.036 → 0.020–0.024,
+        p90 0.22–0.25 → 0.09–0.12, jumps 0.6–1.6 → 0.03–0.12 %; square 0.029–0.030 →
+        0.024–0.026; hat within 0.002; beam and occluded sheet unchanged (not taken as
+        isometric). 0 = only in frames with an occlusion edge (the control loop: at 0.15 the
+        sample's closed loop fell from −91 % to −71 %, ``control.mapper.loop_mapper_options``).
+    isometric_tangential : τ of the strain fit in the frames where it runs only because the
+        sequence is taken as isometric (no occlusion edge in view). With τ = 0 a slide of the
+        surface along itself that keeps every edge length (a U turning about its own axis)
+        costs nothing and is seen by the object's own edges alone: on the U, seed 1, the
+        tracked points slid 7 cm along it from frame 25, when the steep sides' shaded pixels
+        left the mask (map error 0.077, 70 % of the points hidden by the end). 0.01–0.1 all
+        anchor it (U map 0.038–0.047); 0.3 lets the silhouette's pull back in (0.041–0.050,
+        p90 0.14–0.17).
     strain_tangential : τ, the weight (relative to the normal part) of the tangential part
         of an interior match, and of the along-edge part of an own-edge match, in that fit.
     hidden_keep_map : a hidden point keeps its previous target vertex instead of the one its
@@ -165,8 +177,9 @@ class MapperOptions:
     occlusion_weight: float = 0.0
     occlusion_hide: float = -1.0
     strain_weight: float = 10.0
-    isometric_tol: float = 0.0
+    isometric_tol: float = 0.15
     strain_tangential: float = 0.0
+    isometric_tangential: float = 0.03
     hidden_keep_map: bool = False
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05

@@ -276,6 +276,7 @@ def carry_points(
     edges: NDArray[np.int64] | None = None,
     own_boundary: NDArray[np.bool_] | None = None,
     always_strain: bool = False,
+    isometric_tangential: float = 0.0,
     hidden_max_speed: float = 0.0,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
@@ -320,8 +321,12 @@ def carry_points(
     w = areas_prev * visible_prev
     if strain_weight > 0 and edges is not None and (occ.any() or always_strain):
         own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
+        # Without an occlusion edge nothing drags the matches along the surface but the
+        # silhouette; a little of their tangential part anchors the slides that keep every
+        # edge length (a U turning about its own axis), which nothing else sees.
+        tau = strain_tangential if occ.any() else max(strain_tangential, isometric_tangential)
         disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
-                             edges, strain_weight, strain_tangential)  # fmt: skip
+                             edges, strain_weight, tau)  # fmt: skip
     else:
         if boundary_weight < 1.0:
             w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)

@@ -28,15 +28,15 @@ GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL}
 REGRESSION_GUARDS = {
     # measured 0.053 / 0.031 / 0.147 / 0.04 %
     "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
-    # measured here 0.043 / 0.031 / 0.195 / 0.82 %; from the ingest folder 0.047 / 0.033 /
-    # 0.254 / 1.6 % (seeds 1–2: map 0.039–0.052, jumps 0.6–1.2 %); before hidden images were
-    # limited to 0.05 √area per frame 2.4 % here; before the occlusion-aware fit
-    # 0.043 / 0.034 / 0.242 / 2.2 %
+    # measured here 0.039 / 0.020 / 0.100 / 0.15 % (seeds 1–2 0.040–0.043 / 0.020–0.022 /
+    # 0.092–0.110 / 0.03–0.11 %); from the ingest folder 0.038 / 0.021 / 0.096 / 0.08 %.
+    # Before the strain fit ran in every frame of an isometric sequence 0.043 / 0.031 /
+    # 0.195 / 0.82 % here; with it but without its tangential anchor seed 1 slid (0.077)
     "sheet-u": {
-        "map_error_mean": 0.06,
-        "tracking_median": 0.045,
-        "tracking_p90": 0.3,
-        "jump_fraction": 0.02,
+        "map_error_mean": 0.05,
+        "tracking_median": 0.03,
+        "tracking_p90": 0.14,
+        "jump_fraction": 0.003,
     },
     # measured here (perceived on the fly) 0.049 / 0.024 / 0.126 / 0.48 %; from the ingest
     # folder (bench_accuracy.py, float32 PLY vertices) 0.034 / 0.020 / 0.056 / 0.12 %, seeds

@@ -153,6 +153,7 @@ def track_frame(
             own_boundary=prev.tracked_boundary,
             always_strain=prev.isometric,
             isometric_tangential=opts.isometric_tangential,
+            isometric_closest=opts.isometric_closest,
             hidden_max_speed=opts.hidden_max_speed,
             tree=tree_ret,
         )

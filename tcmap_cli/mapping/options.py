@@ -69,12 +69,13 @@ class MapperOptions:
         steep sides turn away from the camera at its own silhouette and slide like occluded
         material). Measured ratios: isometric sheets 1.07–1.11 (the first view misses steep
         parts), a beam stretched 17.5 % 1.22, a closed beam seen from one side 3.0. At 0.15,
-        with ``isometric_tangential`` (stress scenarios, seeds 0–2): the U's map error
-        0.047/0.039/0.052 → 0.038/0.040/0.043, tracking median 0.032–0.036 → 0.020–0.024,
-        p90 0.22–0.25 → 0.09–0.12, jumps 0.6–1.6 → 0.03–0.12 %; square 0.029–0.030 →
-        0.024–0.026; hat within 0.002; beam and occluded sheet unchanged (not taken as
-        isometric). 0 = only in frames with an occlusion edge (the control loop: at 0.15 the
-        sample's closed loop fell from −91 % to −71 %, ``control.mapper.loop_mapper_options``).
+        with ``isometric_tangential`` and ``isometric_closest`` (stress scenarios, seeds 0–2):
+        the U's map error 0.047/0.039/0.052 → 0.037/0.034/0.034, tracking median 0.032–0.036
+        → 0.019–0.022, p90 0.22–0.25 → 0.058–0.065, jumps 0.6–1.6 → 0.04–0.14 %; square
+        0.029–0.030 → 0.024–0.026; hat within 0.002; beam and occluded sheet unchanged (not
+        taken as isometric). 0 = only in frames with an occlusion edge (the control loop: at
+        0.15 the sample's closed loop fell from −91 % to −71 %,
+        ``control.mapper.loop_mapper_options``).
     isometric_tangential : τ of the strain fit in the frames where it runs only because the
         sequence is taken as isometric (no occlusion edge in view). With τ = 0 a slide of the
         surface along itself that keeps every edge length (a U turning about its own axis)
@@ -83,6 +84,16 @@ class MapperOptions:
         left the mask (map error 0.077, 70 % of the points hidden by the end). 0.01–0.1 all
         anchor it (U map 0.038–0.047); 0.3 lets the silhouette's pull back in (0.041–0.050,
         p90 0.14–0.17).
+    isometric_closest : in those frames, the normal part of an interior point's data is where
+        the retrieved surface is under X(k−1) (its closest point there, with that point's
+        normal), not its spectral match's normal part: where the mesh loses material at once
+        the matches jump along the surface (the U, seed 2, frame 25: the visible points moved
+        9 mm against their material's 4.6 mm, the hidden ones 16–23 mm against 3.9 mm), and on
+        a curved surface a match slid along it has a wrong normal part too. The U, seeds 0–2:
+        map error 0.038/0.040/0.043 → 0.037/0.034/0.034, tracking p90 0.096/0.092/0.119 →
+        0.065/0.058/0.061 (the goal on every seed); square and hat within 0.002. In frames
+        with an occlusion edge it was worse (occluded sheet jumps 0.09–0.12 → 0.23–0.58 %)
+        and is not used there.
     strain_tangential : τ, the weight (relative to the normal part) of the tangential part
         of an interior match, and of the along-edge part of an own-edge match, in that fit.
     hidden_keep_map : a hidden point keeps its previous target vertex instead of the one its
@@ -180,6 +191,7 @@ class MapperOptions:
     isometric_tol: float = 0.15
     strain_tangential: float = 0.0
     isometric_tangential: float = 0.03
+    isometric_closest: bool = True
     hidden_keep_map: bool = False
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05

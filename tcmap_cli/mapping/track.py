@@ -207,16 +207,31 @@ def _occluded_fit(
     edges: NDArray[np.int64],
     strain_weight: float,
     tangential: float,
+    closest: bool = False,
+    tree: cKDTree | None = None,
 ) -> NDArray[np.float64]:
     """The displacement field of a frame with occlusion edges (see the module docstring).
 
     Trust per match: none on an occlusion edge; on an own edge of the retrieved mesh, for a
     point that was on the tracked points' own boundary, everything but the along-edge part
-    (τ of it); elsewhere the normal part (and τ of the tangential part).
+    (τ of it); elsewhere the normal part (and τ of the tangential part). With ``closest`` the
+    normal part of the latter is where the surface is under X(k−1) (its closest point on the
+    retrieved mesh, with the normal there) instead of the match's: the match can jump along
+    the surface where the mesh loses material, and then its normal part is off too.
     """
     occ = mesh.occlusion_mask[pim]
     own = mesh.boundary_vertices[pim] & ~occ & own_prev
+    values = mesh.vertices[pim] - x_prev
     n = mesh.vertex_normals[pim]
+    if closest:
+        surf = project_to_surface(mesh, x_prev, tree=tree)
+        n_surf = surf.interpolate(mesh.vertex_normals)
+        n_surf /= np.maximum(np.linalg.norm(n_surf, axis=1, keepdims=True), 1e-30)
+        n = np.where(own[:, None], n, n_surf)
+        off = surf.points - x_prev
+        # normal part from the surface, tangential part (weight τ) from the match
+        normal_part = np.einsum("md,md->m", off - values, n)[:, None] * n
+        values = np.where(own[:, None], values, values + normal_part)
     nn = n[:, :, None] * n[:, None, :]
     eye = np.eye(3)
     metric = np.where(
@@ -225,7 +240,6 @@ def _occluded_fit(
         nn + tangential * (eye - nn),
     )
     w = weights * ~occ
-    values = mesh.vertices[pim] - x_prev
     return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight)
 
 
@@ -277,6 +291,7 @@ def carry_points(
     own_boundary: NDArray[np.bool_] | None = None,
     always_strain: bool = False,
     isometric_tangential: float = 0.0,
+    isometric_closest: bool = False,
     hidden_max_speed: float = 0.0,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
@@ -326,7 +341,8 @@ def carry_points(
         # edge length (a U turning about its own axis), which nothing else sees.
         tau = strain_tangential if occ.any() else max(strain_tangential, isometric_tangential)
         disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
-                             edges, strain_weight, tau)  # fmt: skip
+                             edges, strain_weight, tau, isometric_closest and not occ.any(),
+                             tree)  # fmt: skip
     else:
         if boundary_weight < 1.0:
             w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)

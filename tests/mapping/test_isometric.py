@@ -4,7 +4,9 @@ Interior matches count along the surface normal, and the strain term costs nothi
 motion that keeps every edge length: a slide of the surface along itself (a flat sheet moving
 in its plane, a U turning about its own axis) is seen only by the object's own edges. When no
 tracked point can pin it there (here: none is known to be on the tracked boundary), the
-matches' tangential part, weighted ``isometric_tangential``, is what anchors the slide.
+matches' tangential part, weighted ``isometric_tangential``, is what anchors the slide. And
+there the surface's position comes from the closest point of each tracked point on the new
+surface (``isometric_closest``), not from its match, which may have slid along it.
 """
 
 import numpy as np
@@ -52,3 +54,41 @@ def test_without_the_tangential_part_the_slide_is_not_seen():
 def test_a_little_of_the_tangential_part_anchors_the_slide(tau):
     move = _carry(tau)
     np.testing.assert_allclose(move, SHIFT, atol=0.1 * SHIFT[0])
+
+
+def _arc(nx=21, ny=9, h=0.01, radius=0.1, depth=0.5):
+    """A cylinder arc (axis along y), convex towards the camera, on an h-spaced grid."""
+    u, y = np.meshgrid((np.arange(nx) - nx // 2) * h, np.arange(ny) * h)
+    v = np.column_stack([radius * np.sin(u.ravel() / radius), y.ravel(),
+                         depth + radius * (1 - np.cos(u.ravel() / radius))])  # fmt: skip
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    return Mesh(v, np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, d, c])])), nx
+
+
+@pytest.mark.parametrize("closest", [False, True])
+def test_the_surface_under_a_point_not_its_slid_match_says_where_the_surface_is(closest):
+    """The arc moves 2 mm away from the camera; every match slid 3 cm along it.
+
+    The match's normal part is then off by the arc's sagitta over 3 cm (≈ 4.5 mm); the closest
+    point of X(k−1) on the new surface gives the 2 mm.
+    """
+    from tcmap_cli.mapping.track import _occluded_fit
+
+    prev, nx = _arc()
+    depth_move = np.array([0.0, 0.0, 0.002])
+    moved = Mesh(prev.vertices + depth_move, prev.faces)
+    m = prev.n_vertices
+    col = np.arange(m) % nx
+    pim = np.where(col + 3 < nx, np.arange(m) + 3, np.arange(m))  # slid 3 columns along the arc
+    basis = laplacian_basis(prev, 12)
+    disp = _occluded_fit(prev.vertices, basis.evecs[:, :10], basis.mass, moved, pim,
+                         np.zeros(m, bool), prev.edges, 10.0, 0.03, closest)  # fmt: skip
+    n = prev.vertex_normals
+    inner = ~prev.boundary_vertices & (col + 3 < nx)
+    normal_err = np.abs(np.einsum("md,md->m", disp - depth_move, n))[inner]
+    if closest:  # measured 0.3 mm (the 10-mode field of the slide and the move)
+        assert np.median(normal_err) < 6e-4
+    else:  # measured 2.9 mm
+        assert np.median(normal_err) > 2e-3

@@ -82,8 +82,10 @@ class MapperOptions:
         costs nothing and is seen by the object's own edges alone: on the U, seed 1, the
         tracked points slid 7 cm along it from frame 25, when the steep sides' shaded pixels
         left the mask (map error 0.077, 70 % of the points hidden by the end). 0.01–0.1 all
-        anchor it (U map 0.038–0.047); 0.3 lets the silhouette's pull back in (0.041–0.050,
-        p90 0.14–0.17).
+        anchor it (U map 0.038–0.047 before ``isometric_closest``); 0.3 lets the silhouette's
+        pull back in (0.041–0.050, p90 0.14–0.17). With ``isometric_closest`` the U meets
+        the goal at 0.03 on seeds 0–5, at 0.01 on two of seeds 0–2, at 0.1 on none (p90
+        up to 0.11).
     isometric_closest : in those frames, the normal part of an interior point's data is where
         the retrieved surface is under X(k−1) (its closest point there, with that point's
         normal), not its spectral match's normal part: where the mesh loses material at once

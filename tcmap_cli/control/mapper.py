@@ -11,7 +11,7 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with five changes.
+    """The mapper's options inside the control loop: the defaults with four changes.
 
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
@@ -20,7 +20,7 @@ def loop_mapper_options() -> MapperOptions:
     against −84.8 / −83.4 / −76.0 %) they gave −85.3 / −80.1 / −71.7 % (``i_update = None``)
     and −86.1 / −74.7 / −75.7 % (``hidden_max_speed = 1.5``), the beam or the hat worse.
 
-    The other three were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
+    The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
 
     - ``hidden_max_move = 0``: hidden points' images move freely. The limit keeps exported maps
@@ -30,12 +30,17 @@ def loop_mapper_options() -> MapperOptions:
       the loop gave −80.9 / −75.6 / −72.5 % against −85.2 / −79.7 / −76.3 % (no damping) and
       −87.5 / −79.5 / −72.1 % against −84.8 / −83.5 / −76.0 % (damping 0.1): worse in five of
       six comparisons, for ≈ 1 ms of a 40–60 ms iteration.
-    - ``isometric_tol = 0``: the strain fit only in frames with an occlusion edge, as when the
-      loop's figures were measured. Measured in the loop before the fit got its tangential
-      anchor (``isometric_tangential``), at 0.15 the sample's closed loop fell from −91 % to
-      −71 % of its true error; the pipeline's default (0.15) was measured on recordings.
 
-    Kept at the defaults after measuring the same way against −84.8 / −83.4 / −76.0 %:
+    The loop keeps the pipeline's ``isometric_tol`` (0.15: the strain fit in every frame of a
+    bending sequence, with its tangential anchor and closest-point data). Before the anchor it
+    cost the sample's loop −91 → −71 %, so the loop ran with it off; with both, over seeds 0–7
+    against it off: −90.7 / −85.4 / −75.9 % against −84.8 / −83.4 / −76.0 % (the sheet better
+    in 6 seeds of 8, seed 2 −62.0 → −94.0 %; the hat better in 6 of 8 but seed 0 −92.5 → −73.0 %;
+    the beam, whose target is not within 15 % of its first view's area, the same but seed 3,
+    −80.8 → −80.4 %).
+
+    Kept at the defaults after measuring the same way (with ``isometric_tol = 0``) against
+    −84.8 / −83.4 / −76.0 %:
     ``extrinsic_fit = "affine"`` (rigid: −81.7 / −76.7 / −48.4 %, the beam's stretch fought) and
     ``extrinsic_weight = 3`` (1.5: −89.5 / −82.6 / −74.9 %, the sheet better in all eight seeds,
     the others not; 6: −82.6 / −80.7 / −72.3 %).
@@ -43,4 +48,4 @@ def loop_mapper_options() -> MapperOptions:
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
     return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
-                         local_candidates=0, isometric_tol=0.0)  # fmt: skip
+                         local_candidates=0)  # fmt: skip

@@ -5,11 +5,12 @@ the TRUE error (the simulated mesh against the target configuration, ``sim.jsonl
 Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
 ``tests/bench/bench_control_sim.py`` runs every seed. Neither scenario reaches its goal (−95 %
 hat-lift, −90 % beam-stretch), so these are guards at the measured level, not goal tests: the
-floors sit below the measured seed-0 reductions (hat-lift −92.5 %, beam-stretch −68.0 %, with
-the sample's damping and the loop's brute-force map steps) by a margin for the loop's chaos: the seed-0 runs ranged over −58 to
-−95 % on the hat and −44 to −83 % on the beam across the mapper, renderer and law variants
-measured, so these only catch a loop that no longer converges. The hat's floor rose from 0.60
-with the damping (its seed-0 run −81.2 % without it on the same mapper, −88.1 % with it).
+floors sit below the measured seed-0 reductions (hat-lift −73.0 %, beam-stretch −68.0 %, with
+the sample's damping, the loop's brute-force map steps and the strain fit in every frame of a
+bending sequence) by a margin for the loop's chaos: the seed-0 runs ranged over −58 to −95 % on
+the hat and −44 to −83 % on the beam across the mapper, renderer and law variants measured, so
+these only catch a loop that no longer converges. (The hat's seed 0 was −92.5 % before the
+strain fit ran in every frame; its eight-seed mean went −83.4 → −85.4 %.)
 """
 
 import json
@@ -28,7 +29,7 @@ HONEST = {StopReason.CONVERGED, StopReason.PLATEAU, StopReason.MAX_ITERATIONS, S
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("scenario", "min_true_reduction"),
-    [("hat-lift", 0.70), ("beam-stretch", 0.45)],
+    [("hat-lift", 0.60), ("beam-stretch", 0.45)],
 )
 def test_regression_guard_simulated_loop_true_error(tmp_path, scenario, min_true_reduction):
     config = load_config(YAML)

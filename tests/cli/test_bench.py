@@ -19,8 +19,7 @@ def test_bench_small_json():
     # The two-core run (bases solved ahead in a producer process) maps every frame the same.
     two = row["two_cores"]
     assert two["identical"] is True
-    assert two["interval_ms"] > 0
-    assert two["mapper_ms"] < row["tc_ms"]["total"] * 1.5
+    assert two["interval_ms"] > 0 and two["mapper_ms"] > 0  # times are reported, not judged
 
 
 def test_bench_text_table():

@@ -45,6 +45,7 @@ from scipy.spatial import cKDTree
 
 from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.errors import MappingError
+from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.surface import project_to_surface
 from tcmap_cli.mesh import Mesh
 
@@ -278,21 +279,11 @@ def carry_points(
     pim: NDArray[np.int64],
     phi_ret: NDArray[np.float64],
     align: NDArray[np.float64],
+    opts: MapperOptions,
     *,
-    smooth_modes: int,
-    boundary_weight: float,
-    hidden_edge: float,
-    hidden_far: float,
-    occlusion_weight: float = 0.0,
-    occlusion_hide: float = -1.0,
-    strain_weight: float = 0.0,
-    strain_tangential: float = 0.0,
     edges: NDArray[np.int64] | None = None,
     own_boundary: NDArray[np.bool_] | None = None,
     always_strain: bool = False,
-    isometric_tangential: float = 0.0,
-    isometric_closest: bool = False,
-    hidden_max_speed: float = 0.0,
     tree: cKDTree | None = None,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
@@ -308,22 +299,18 @@ def carry_points(
     phi_ret : (M_ret, I) float64, the retrieved basis.
     align : (I, I) float64, Q with Φ_ret Q ≈ Φ^M(k−1) on matched rows (applied to the M
         interpolated rows only).
-    smooth_modes : basis vectors (besides the constant) of the displacement fit.
-    boundary_weight : weight in that fit of points matched to a boundary vertex.
-    hidden_edge, hidden_far : visibility thresholds in median edge lengths of ``mesh``
-        (a value ≤ 0 disables the test: every point is projected and visible).
-    occlusion_weight : weight in the fit of points matched to an occlusion-edge vertex
-        (``mesh.occlusion_boundary``).
-    occlusion_hide : points matched to an occlusion-edge vertex, or carried beyond an
-        occlusion edge by more than this many median edges, are hidden (< 0: not).
-    strain_weight, strain_tangential : β and τ of :func:`aperture_fit`, used when ``mesh``
-        has an occlusion edge and ``edges`` are given (β = 0: never).
+    opts : the mapper's options; this uses ``smooth_modes`` (basis vectors besides the constant
+        in the displacement fit), ``boundary_weight`` and ``occlusion_weight`` (weights there of
+        points matched to a boundary or an occlusion-edge vertex), ``hidden_edge`` and
+        ``hidden_far`` (visibility thresholds in median edge lengths of ``mesh``; ≤ 0 disables
+        the test), ``occlusion_hide``, ``strain_weight`` and ``strain_tangential`` (β and τ of
+        :func:`aperture_fit`, used when ``mesh`` has an occlusion edge and ``edges`` are given),
+        ``isometric_tangential`` and ``isometric_closest`` (with ``always_strain``) and
+        ``hidden_max_speed`` (:func:`limit_hidden_speed`). See :class:`MapperOptions`.
     edges : (E, 2) int64, the tracked points' edges (their first frame's mesh).
     own_boundary : (M,) bool, tracked points on that mesh's boundary (None = all may be).
     always_strain : use that fit in every frame (an isometric sequence), not only in frames
         with an occlusion edge.
-    hidden_max_speed : a hidden point moves at most this many times the visible points'
-        95th-percentile move (:func:`limit_hidden_speed`; 0 = no limit).
     tree : ``cKDTree(mesh.vertices)``, if already built.
 
     Raises
@@ -334,14 +321,19 @@ def carry_points(
     x_ret = mesh.vertices
     occ = mesh.occlusion_mask
     w = areas_prev * visible_prev
+    smooth_modes, strain_weight = opts.smooth_modes, opts.strain_weight
+    boundary_weight, occlusion_weight = opts.boundary_weight, opts.occlusion_weight
+    hidden_edge, hidden_far, occlusion_hide = opts.hidden_edge, opts.hidden_far, opts.occlusion_hide
     if strain_weight > 0 and edges is not None and (occ.any() or always_strain):
         own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
         # Without an occlusion edge nothing drags the matches along the surface but the
         # silhouette; a little of their tangential part anchors the slides that keep every
         # edge length (a U turning about its own axis), which nothing else sees.
-        tau = strain_tangential if occ.any() else max(strain_tangential, isometric_tangential)
+        tau = opts.strain_tangential
+        if not occ.any():
+            tau = max(tau, opts.isometric_tangential)
         disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
-                             edges, strain_weight, tau, isometric_closest and not occ.any(),
+                             edges, strain_weight, tau, opts.isometric_closest and not occ.any(),
                              tree)  # fmt: skip
     else:
         if boundary_weight < 1.0:
@@ -380,7 +372,7 @@ def carry_points(
         msg = f"every tracked point ({len(hidden)}) is out of view in this frame"
         raise MappingError(msg)
     points = limit_hidden_speed(x_prev, np.where(hidden[:, None], moved, surf.points), ~hidden,
-                                hidden_max_speed)  # fmt: skip
+                                opts.hidden_max_speed)  # fmt: skip
     basis = surf.interpolate(phi_ret) @ align
     if hidden.any():
         fit_w = areas_prev * ~hidden

@@ -9,9 +9,12 @@ there the surface's position comes from the closest point of each tracked point 
 surface (``isometric_closest``), not from its match, which may have slid along it.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.track import carry_points
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import laplacian_basis
@@ -37,9 +40,10 @@ def _carry(tau):
     out = carry_points(
         prev.vertices, basis.evecs, basis.mass, np.ones(m, bool), moved,
         np.arange(m, dtype=np.int64), basis.evecs, np.eye(12),
-        smooth_modes=10, boundary_weight=0.0, hidden_edge=0.5, hidden_far=2.0,
-        strain_weight=10.0, edges=prev.edges, own_boundary=np.zeros(m, bool),
-        always_strain=True, isometric_tangential=tau,
+        replace(MapperOptions(), smooth_modes=10, boundary_weight=0.0, hidden_edge=0.5,
+                hidden_far=2.0, strain_weight=10.0, isometric_tangential=tau,
+                isometric_closest=False, hidden_max_speed=0.0),
+        edges=prev.edges, own_boundary=np.zeros(m, bool), always_strain=True,
     )  # fmt: skip
     inner = ~prev.boundary_vertices
     return (out.points - prev.vertices)[inner].mean(axis=0)

@@ -1,10 +1,13 @@
 """Occlusion-aware tracking: hidden points are carried by the smooth field and flagged."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
 from tcmap_cli.errors import MappingError
+from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.track import carry_points, low_pass
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import laplacian_basis
@@ -34,12 +37,14 @@ def occluded_step():
 
 def _carry(step, **kw):
     prev, basis, cur, pim, _, _ = step
-    args = {"smooth_modes": 20, "boundary_weight": 0.0, "hidden_edge": 0.5, "hidden_far": 2.0}
+    # The plain low-pass fit (no strain term) and no speed limit: what these tests look at.
+    args = {"smooth_modes": 20, "boundary_weight": 0.0, "hidden_edge": 0.5, "hidden_far": 2.0,
+            "strain_weight": 0.0, "hidden_max_speed": 0.0}  # fmt: skip
     args.update(kw)
     n = prev.n_vertices
     phi_ret = laplacian_basis(cur, 30).evecs
     return carry_points(prev.vertices, basis.evecs, basis.mass, np.ones(n, dtype=bool), cur, pim,
-                        phi_ret, np.eye(30), **args)  # fmt: skip
+                        phi_ret, np.eye(30), replace(MapperOptions(), **args))  # fmt: skip
 
 
 def test_hidden_points_are_flagged_and_carried(occluded_step):

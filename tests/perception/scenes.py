@@ -117,43 +117,40 @@ SCENES: dict[str, dict[str, Any]] = {
     },
 }
 
+
+def _plain_scene(obj: str, table: str, **extra: Any) -> dict[str, Any]:
+    """A 26 × 18 cm sheet lying on a table, seen at 55°; ``extra`` overrides or adds keys."""
+    return {
+        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
+        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
+        "object": {"color": obj},
+        "table": {"color": table},
+        "grippers": _two_grippers(0.13),
+        **extra,
+    }
+
+
 #: Scenes the plain colour test cannot separate: objects without chroma, and a dim scene whose
-#: object and table are only ≈ 24 ΔE apart (the object lies on the table where not said).
+#: object and table are only ≈ 24 ΔE apart.
 PLAIN_SCENES: dict[str, dict[str, Any]] = {
-    # A white sheet lying on a dark grey table.
-    "white-on-dark": {
-        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
-        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
-        "object": {"color": "#e6e6e0"},
-        "table": {"color": "#3a3a3c"},
-        "grippers": _two_grippers(0.13),
-    },
+    # A white sheet on a dark grey table.
+    "white-on-dark": _plain_scene("#e6e6e0", "#3a3a3c"),
     # A black hat held above a wood table (the only saturated colour is the table's).
-    "black-on-wood": {
-        "shape": {"type": "hat", "radius": 0.12, "bump_height": 0.04, "bump_radius": 0.05},
-        "lift": 0.03,
-        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
-        "object": {"color": "#2a2a2e"},
-        "table": {"color": "#b08050"},
-        "grippers": _two_grippers(0.12),
-    },
+    "black-on-wood": _plain_scene(
+        "#2a2a2e",
+        "#b08050",
+        shape={"type": "hat", "radius": 0.12, "bump_height": 0.04, "bump_radius": 0.05},
+        lift=0.03,
+        grippers=_two_grippers(0.12),
+    ),
     # A yellow cloth on a dark brown table under dim light.
-    "dim-yellow": {
-        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
-        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
-        "object": {"color": "#d2be28"},
-        "table": {"color": "#785a3c"},
-        "light": {"direction": [0.3, -1.0, 0.5], "intensity": 0.6, "ambient": 0.15},
-        "grippers": _two_grippers(0.13),
-    },
+    "dim-yellow": _plain_scene(
+        "#d2be28",
+        "#785a3c",
+        light={"direction": [0.3, -1.0, 0.5], "intensity": 0.6, "ambient": 0.15},
+    ),
     # A light grey sheet on a darker grey table: 16 L* apart, no chroma at all.
-    "grey-on-grey": {
-        "shape": {"type": "sheet", "width": 0.26, "height": 0.18, "spacing": 0.011},
-        "camera": {"distance": 0.55, "elevation_deg": 55.0, "target": [0.0, 0.0, 0.03]},
-        "object": {"color": "#9a9a9a"},
-        "table": {"color": "#6e6e70"},
-        "grippers": _two_grippers(0.13),
-    },
+    "grey-on-grey": _plain_scene("#9a9a9a", "#6e6e70"),
 }
 
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).

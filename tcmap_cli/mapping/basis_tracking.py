@@ -146,6 +146,8 @@ def track_frame(
             own_boundary=prev.tracked_boundary,
             always_strain=prev.isometric,
             tree=tree_ret,
+            motion=prev.motion,
+            prev_move=float(np.median(prev.recent_moves)) if prev.recent_moves else None,
         )
         areas = prev.point_areas
     # The visible points stand for the retrieved surface; hidden ones keep their share.

@@ -118,6 +118,15 @@ class MapperOptions:
         occluded 0.070/0.073/0.084 → 0.056/0.073/0.079, 0.035/0.034/0.035 →
         0.034/0.034/0.035; U 0.055/0.042/0.050 → 0.047/0.039/0.052; beam, square and hat
         within 0.002. At 2: occluded p90 0.063/0.070/0.082; at 1 seed 0 worse (0.092).
+    max_speedup : a frame's displacement fit is rejected when the points it was fitted on
+        move, in the median, more than this many times as far as the fit moved them in the
+        last three frames (the median of those, rejected fits included) plus half a median
+        edge; the points then move as they did in the previous frame (0 = never). On the
+        occluded stress sheet perceived on the fly (seed 0, frame 27) the arching sheet rose to
+        within the occluder margin of the plate, two thirds of the occlusion edge became the
+        sheet's own edge for the fit, and the visible points moved 25 mm while their material
+        moved 4 mm; the tracking never recovered (p90 0.126 → 0.070 with the check).
+        Measured in docs/mapper.md.
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
@@ -198,6 +207,7 @@ class MapperOptions:
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
     hidden_max_speed: float = 1.5
+    max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0
@@ -243,6 +253,9 @@ class MapperOptions:
             raise InputError(msg)
         if not self.hidden_max_speed >= 0:
             msg = f"hidden_max_speed {self.hidden_max_speed}: must be >= 0 (0 = no limit)"
+            raise InputError(msg)
+        if not self.max_speedup >= 0:
+            msg = f"max_speedup {self.max_speedup}: must be >= 0 (0 = no check)"
             raise InputError(msg)
         if not self.hidden_max_move >= 0:
             msg = f"hidden_max_move {self.hidden_max_move}: must be >= 0 (0 = no limit)"

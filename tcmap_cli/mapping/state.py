@@ -95,6 +95,12 @@ class FrameResult:
     tracked_boundary : (M,) bool, tracked points on that mesh's boundary.
     isometric : the target's area is within ``isometric_tol`` of the first retrieved area: the
         deformation is taken as bending without stretch, and the strain fit runs every frame.
+    motion : (M, 3) float64, metres, X(k) − X(k−1): how far each tracked point moved in this
+        frame (None at k = 1). A frame whose displacement fit is rejected repeats it.
+    recent_moves : metres, the median move the displacement fit gave the points it was
+        fitted on, in each of the last (up to) three frames, rejected or not, oldest first
+        (empty at k = 1); the next frame's fit is checked against their median
+        (``MapperOptions.max_speedup``).
     """
 
     k: int
@@ -117,6 +123,8 @@ class FrameResult:
     tracked_edges: NDArray[np.int64] | None = field(default=None, repr=False)
     tracked_boundary: NDArray[np.bool_] | None = field(default=None, repr=False)
     isometric: bool = False
+    motion: NDArray[np.float64] | None = field(default=None, repr=False)
+    recent_moves: tuple[float, ...] = ()
 
     @property
     def visible_mask(self) -> NDArray[np.bool_]:

@@ -310,6 +310,11 @@ def _limit_hidden_moves(
     return out
 
 
+def _recent(moves: tuple[float, ...], move: float | None, keep: int = 3) -> tuple[float, ...]:
+    """The last ``keep`` fitted moves, with this frame's (if known) appended."""
+    return moves[-keep:] if move is None else (*moves, move)[-keep:]
+
+
 def map_next_frame(
     prev: FrameResult,
     mesh: Mesh,
@@ -397,6 +402,8 @@ def map_next_frame(
         tracked_edges=prev.tracked_edges,
         tracked_boundary=prev.tracked_boundary,
         isometric=prev.isometric,
+        motion=x - prev.tracked_points,
+        recent_moves=_recent(prev.recent_moves, carried.fitted_move),
     )
 
 

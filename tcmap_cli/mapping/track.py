@@ -49,7 +49,14 @@ from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.surface import project_to_surface
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["CarriedPoints", "carry_points", "limit_hidden_speed", "load_compiled", "low_pass"]
+__all__ = [
+    "CarriedPoints",
+    "carry_points",
+    "check_motion",
+    "limit_hidden_speed",
+    "load_compiled",
+    "low_pass",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +71,9 @@ class CarriedPoints:
     vertex_ids : (M, 3) int64, retrieved vertices a visible point is interpolated from (a
         hidden point: those of its closest surface point).
     weights : (M, 3) float64, the barycentric weights.
+    fitted_move : metres, the median move the displacement fit gave the points it was fitted
+        on (None: not known, e.g. vertex tracking or no such point).
+    held : the fit was rejected and the points moved as in the previous frame.
     """
 
     points: NDArray[np.float64]
@@ -71,6 +81,8 @@ class CarriedPoints:
     visible: NDArray[np.bool_]
     vertex_ids: NDArray[np.int64]
     weights: NDArray[np.float64]
+    fitted_move: float | None = None
+    held: bool = False
 
 
 def low_pass(
@@ -244,6 +256,50 @@ def _occluded_fit(
     return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight)
 
 
+def check_motion(
+    disp: NDArray[np.float64],
+    fit_rows: NDArray[np.bool_],
+    motion: NDArray[np.float64] | None,
+    prev_move: float | None,
+    edge: float,
+    factor: float,
+) -> tuple[NDArray[np.float64], float | None, bool]:
+    """The frame's displacement field, or the previous frame's motion if the fit has failed.
+
+    The fit fails when the points it was fitted on (``fit_rows``) move, in the median, more
+    than ``factor`` × ``prev_move`` (the median of the last frames' fitted median moves) +
+    ``edge`` / 2.
+    A deforming object's material does not speed up that much from one frame to the next;
+    a fit does where the retrieved mesh's edges change their kind (an occlusion edge taken
+    for the object's own edge pins the points to it). The reference is made of the *fitted*
+    moves even where a fit was rejected, so that a true change of speed is taken a frame or
+    two late instead of never; the median of three lets one bad frame neither hide the next
+    nor reject a good one.
+
+    Parameters
+    ----------
+    disp : (M, 3) float64, m, the fitted displacement of every tracked point.
+    fit_rows : (M,) bool, the points the fit used.
+    motion : (M, 3) float64, m, X(k−1) − X(k−2), or None (no previous frame: no check).
+    prev_move : m, the median of the last frames' fitted median moves, or None.
+    edge : m, the retrieved mesh's median edge length.
+    factor : the speed-up allowed (≤ 0: no check).
+
+    Returns
+    -------
+    (M, 3) float64 displacement, this frame's fitted median move (None without fit rows),
+    and whether the fit was rejected.
+    """
+    if not fit_rows.any():
+        return disp, None, False
+    move = float(np.median(np.linalg.norm(disp[fit_rows], axis=1)))
+    if factor <= 0 or motion is None or prev_move is None or len(motion) != len(disp):
+        return disp, move, False
+    if move > factor * prev_move + 0.5 * edge:
+        return motion, move, True
+    return disp, move, False
+
+
 def limit_hidden_speed(
     x_prev: NDArray[np.float64],
     points: NDArray[np.float64],
@@ -285,6 +341,8 @@ def carry_points(
     own_boundary: NDArray[np.bool_] | None = None,
     always_strain: bool = False,
     tree: cKDTree | None = None,
+    motion: NDArray[np.float64] | None = None,
+    prev_move: float | None = None,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
 
@@ -312,6 +370,9 @@ def carry_points(
     always_strain : use that fit in every frame (an isometric sequence), not only in frames
         with an occlusion edge.
     tree : ``cKDTree(mesh.vertices)``, if already built.
+    motion, prev_move : the previous frame's motion X(k−1) − X(k−2) (M, 3) and the median of
+        the last frames' fitted median moves (m), for :func:`check_motion` (``max_speedup``);
+        None = no check.
 
     Raises
     ------
@@ -343,13 +404,15 @@ def carry_points(
         if not np.any(w > 0):  # nothing reliable: fall back to every match
             w = areas_prev
         disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
+    # Median edge length over the faces' edges (interior edges counted twice: same median
+    # for practical purposes, and no per-frame unique over the edges).
+    h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
+    disp, fitted_move, held = check_motion(disp, visible_prev, motion, prev_move, h,
+                                           opts.max_speedup)  # fmt: skip
     moved = x_prev + disp
     surf = project_to_surface(mesh, moved, tree=tree)
     hidden = np.zeros(len(moved), dtype=bool)
     if hidden_edge > 0 or hidden_far > 0:
-        # Median edge length over the faces' edges (interior edges counted twice: same median
-        # for practical purposes, and no per-frame unique over the edges).
-        h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
         off = moved - surf.points
         tri = x_ret[surf.vertex_ids]  # (M, 3, 3)
         normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -377,4 +440,4 @@ def carry_points(
     if hidden.any():
         fit_w = areas_prev * ~hidden
         basis[hidden] = _extend_rows(basis_prev, basis, fit_w, hidden)
-    return CarriedPoints(points, basis, ~hidden, surf.vertex_ids, surf.weights)
+    return CarriedPoints(points, basis, ~hidden, surf.vertex_ids, surf.weights, fitted_move, held)

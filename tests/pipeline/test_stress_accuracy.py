@@ -21,28 +21,22 @@ from tcmap_cli.pipeline.target import resolve_target
 SCENARIOS = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
 GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
         "jump_fraction": 0.003}  # fmt: skip
-#: Scenarios that meet the goal on every seed: the goal itself is asserted.
+#: Scenarios whose seed 0 meets the goal (the U on every seed): the goal itself is asserted.
 #: The U, measured here 0.035 / 0.021 / 0.069 / 0.05 % (seeds 1–2 0.035–0.036 / 0.019–0.022 /
 #: 0.066–0.071 / 0.05–0.11 %); before the strain fit ran in every frame of an isometric
 #: sequence 0.043 / 0.031 / 0.195 / 0.82 %, and before its surface came from the closest point
 #: 0.039 / 0.020 / 0.100 / 0.15 %.
-GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL, "sheet-u": GOAL}
+#: The sheet under the plate, measured here (perceived on the fly) 0.034 / 0.022 / 0.070 / 0.24 %;
+#: before a displacement fit much faster than the last frames' was rejected 0.049 / 0.024 /
+#: 0.126 / 0.48 % (frame 27: the plate's edge lost its occlusion flag and pinned the sheet).
+#: From the ingest folder 0.034 / 0.020 / 0.056 / 0.12 %; seed 2 on the fly still misses the
+#: jumps (0.40 %), see docs/mapper.md.
+GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL, "sheet-u": GOAL, "sheet-occluded": GOAL}
 #: Regression guards, NOT the goal: scenarios that miss it (bench_accuracy.py, seeds 0–2), with
 #: the measured seed-0 figure plus a margin for the seed-to-seed spread, so a regression fails.
 REGRESSION_GUARDS = {
     # measured 0.053 / 0.031 / 0.147 / 0.04 %
     "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
-    # measured here (perceived on the fly) 0.049 / 0.024 / 0.126 / 0.48 %; from the ingest
-    # folder (bench_accuracy.py, float32 PLY vertices) 0.034 / 0.020 / 0.056 / 0.12 %, seeds
-    # 1–2 0.034–0.035 / 0.017–0.024 / 0.073–0.079 / 0.09–0.11 % (the goal): the sequence is
-    # that sensitive. Before hidden images were limited, 0.8 % jumps here; before the occlusion
-    # edges 0.059 / 0.057 / 0.234 / 10.3 %.
-    "sheet-occluded": {
-        "map_error_mean": 0.06,
-        "tracking_median": 0.035,
-        "tracking_p90": 0.16,
-        "jump_fraction": 0.006,
-    },
 }
 CEILINGS = {**GOAL_MET, **REGRESSION_GUARDS}
 

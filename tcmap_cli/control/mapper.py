@@ -11,7 +11,7 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with four changes.
+    """The mapper's options inside the control loop: the defaults with five changes.
 
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
@@ -19,6 +19,9 @@ def loop_mapper_options() -> MapperOptions:
     moves limited by the visible ones') were measured on recordings; in the loop (as below,
     against −84.8 / −83.4 / −76.0 %) they gave −85.3 / −80.1 / −71.7 % (``i_update = None``)
     and −86.1 / −74.7 / −75.7 % (``hidden_max_speed = 1.5``), the beam or the hat worse.
+    ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
+    frames' (measured on the recordings, where it fires only on the occluded stress sheet)
+    was not measured in the loop, where a commanded start from rest is a true speed-up.
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
@@ -48,4 +51,4 @@ def loop_mapper_options() -> MapperOptions:
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
     return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
-                         local_candidates=0)  # fmt: skip
+                         max_speedup=0.0, local_candidates=0)  # fmt: skip

@@ -146,6 +146,7 @@ def track_frame(
             own_boundary=prev.tracked_boundary,
             always_strain=prev.isometric,
             tree=tree_ret,
+            seed=prev.k + 1,
         )
         areas = prev.point_areas
     # The visible points stand for the retrieved surface; hidden ones keep their share.

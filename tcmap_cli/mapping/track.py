@@ -152,6 +152,7 @@ def aperture_fit(
     points: NDArray[np.float64],
     edges: NDArray[np.int64],
     strain_weight: float,
+    rows: NDArray[np.int64] | None = None,
 ) -> NDArray[np.float64]:
     """Displacement field in span{1, phi} from matches trusted along some directions only.
 
@@ -165,18 +166,20 @@ def aperture_fit(
     Parameters
     ----------
     phi : (M, S) float64, the tracked basis.
-    weights : (M,) float64, w_m (m²; 0 = no data).
-    values : (M, 3) float64, m, the matched displacements v_m.
-    metric : (M, 3, 3) float64, G_m, symmetric positive semi-definite.
+    weights : (R,) float64, w_m (m²; 0 = no data) of the data rows.
+    values : (R, 3) float64, m, the matched displacements v_m of the data rows.
+    metric : (R, 3, 3) float64, G_m of the data rows, symmetric positive semi-definite.
     points : (M, 3) float64, m, the tracked points X(k−1).
     edges : (E, 2) int64, pairs of tracked points that keep their distance.
     strain_weight : β.
+    rows : (R,) int64, the tracked points the data rows belong to (None: all M, R = M).
 
     Returns
     -------
     (M, 3) float64, m: the fitted displacement of every tracked point.
     """
     b = np.concatenate([np.ones((len(phi), 1)), phi], axis=1)
+    b_data = b if rows is None else b[rows]  # (R, S + 1)
     size = b.shape[1]
     edge = points[edges[:, 1]] - points[edges[:, 0]]
     edge /= np.maximum(np.linalg.norm(edge, axis=1, keepdims=True), 1e-30)
@@ -186,9 +189,9 @@ def aperture_fit(
     gram = np.empty((3, size, 3, size))
     rhs = np.empty((3, size))
     for d in range(3):
-        rhs[d] = b.T @ np.einsum("me,me->m", wg[:, d, :], values)
+        rhs[d] = b_data.T @ np.einsum("me,me->m", wg[:, d, :], values)
         for e in range(d, 3):
-            block = b.T @ (wg[:, d, e, None] * b)
+            block = b_data.T @ (wg[:, d, e, None] * b_data)
             block += beta * (db.T @ ((edge[:, d] * edge[:, e])[:, None] * db))
             gram[d, :, e, :] = block
             gram[e, :, d, :] = block.T
@@ -210,6 +213,7 @@ def _occluded_fit(
     tangential: float,
     closest: bool = False,
     tree: cKDTree | None = None,
+    rows: NDArray[np.int64] | None = None,
 ) -> NDArray[np.float64]:
     """The displacement field of a frame with occlusion edges (see the module docstring).
 
@@ -219,17 +223,22 @@ def _occluded_fit(
     normal part of the latter is where the surface is under X(k−1) (its closest point on the
     retrieved mesh, with the normal there) instead of the match's: the match can jump along
     the surface where the mesh loses material, and then its normal part is off too.
+    ``rows`` (int64 indices): the tracked points whose data enter the fit (None: all); every
+    point is moved by the fitted field.
     """
+    x_data = x_prev
+    if rows is not None:
+        x_data, weights, pim, own_prev = x_prev[rows], weights[rows], pim[rows], own_prev[rows]
     occ = mesh.occlusion_mask[pim]
     own = mesh.boundary_vertices[pim] & ~occ & own_prev
-    values = mesh.vertices[pim] - x_prev
+    values = mesh.vertices[pim] - x_data
     n = mesh.vertex_normals[pim]
     if closest:
-        surf = project_to_surface(mesh, x_prev, tree=tree)
+        surf = project_to_surface(mesh, x_data, tree=tree)
         n_surf = surf.interpolate(mesh.vertex_normals)
         n_surf /= np.maximum(np.linalg.norm(n_surf, axis=1, keepdims=True), 1e-30)
         n = np.where(own[:, None], n, n_surf)
-        off = surf.points - x_prev
+        off = surf.points - x_data
         # normal part from the surface, tangential part (weight τ) from the match
         normal_part = np.einsum("md,md->m", off - values, n)[:, None] * n
         values = np.where(own[:, None], values, values + normal_part)
@@ -241,7 +250,30 @@ def _occluded_fit(
         nn + tangential * (eye - nn),
     )
     w = weights * ~occ
-    return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight)
+    return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight, rows)
+
+
+def _fit_subset(
+    weights: NDArray[np.float64], edges: NDArray[np.int64], max_points: int, seed: int
+) -> tuple[NDArray[np.int64] | None, NDArray[np.int64]]:
+    """Data rows and edges of the strain fit on a large set of tracked points.
+
+    Up to ``max_points`` points (or ``max_points`` ≤ 0) everything is used. Above, the fit
+    takes the rows with data only (the tracking matched a subset of that size; the others have
+    weight 0) and a fixed-seed random subset of the edges in the same proportion, so that the
+    strain term keeps its weight against the data (β' is per edge, scaled by the data's
+    weight). The field has 3 (S + 1) coefficients, so a thousand rows determine it as well as
+    five thousand; at 5000 points the full fit took ≈ 25 ms of a ≈ 100 ms step.
+    """
+    m = len(weights)
+    if max_points <= 0 or m <= max_points:
+        return None, edges
+    rows = np.flatnonzero(weights > 0).astype(np.int64)
+    if rows.size == 0:
+        return None, edges
+    n_edges = max(1, round(len(edges) * rows.size / m))
+    pick = np.random.default_rng(seed).choice(len(edges), n_edges, replace=False)
+    return rows, edges[np.sort(pick)]
 
 
 def limit_hidden_speed(
@@ -285,6 +317,7 @@ def carry_points(
     own_boundary: NDArray[np.bool_] | None = None,
     always_strain: bool = False,
     tree: cKDTree | None = None,
+    seed: int = 0,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
 
@@ -312,6 +345,7 @@ def carry_points(
     always_strain : use that fit in every frame (an isometric sequence), not only in frames
         with an occlusion edge.
     tree : ``cKDTree(mesh.vertices)``, if already built.
+    seed : of the edge subset the strain fit uses above ``opts.track_fit_points`` points.
 
     Raises
     ------
@@ -332,9 +366,10 @@ def carry_points(
         tau = opts.strain_tangential
         if not occ.any():
             tau = max(tau, opts.isometric_tangential)
+        rows, fit_edges = _fit_subset(w, edges, opts.track_fit_points, seed)
         disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
-                             edges, strain_weight, tau, opts.isometric_closest and not occ.any(),
-                             tree)  # fmt: skip
+                             fit_edges, strain_weight, tau,
+                             opts.isometric_closest and not occ.any(), tree, rows)  # fmt: skip
     else:
         if boundary_weight < 1.0:
             w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)

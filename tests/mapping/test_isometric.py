@@ -96,3 +96,68 @@ def test_the_surface_under_a_point_not_its_slid_match_says_where_the_surface_is(
         assert np.median(normal_err) < 6e-4
     else:  # measured 2.9 mm
         assert np.median(normal_err) > 2e-3
+
+
+def _carry_subset(track_fit_points):
+    """Moves of the points carried by the strain fit, every third point with a match to fit.
+
+    The arc bends (radius 10 → 8 cm, edge lengths kept) and moves by SHIFT.
+    """
+    prev, _ = _arc()
+    bent, _ = _arc(radius=0.08)
+    moved = Mesh(bent.vertices + SHIFT, prev.faces)
+    basis = laplacian_basis(prev, 12)
+    m = prev.n_vertices
+    with_data = np.arange(m) % 3 == 0  # the tracking's matched subset (others: weight 0)
+    out = carry_points(
+        prev.vertices, basis.evecs, basis.mass, with_data, moved,
+        np.arange(m, dtype=np.int64), basis.evecs, np.eye(12),
+        replace(MapperOptions(), smooth_modes=10, hidden_max_speed=0.0,
+                track_fit_points=track_fit_points),
+        edges=prev.edges, own_boundary=prev.boundary_vertices, always_strain=True, seed=3,
+    )  # fmt: skip
+    truth = moved.vertices - prev.vertices
+    return out.points - prev.vertices, truth
+
+
+def test_the_fit_on_the_matched_rows_and_an_edge_subset_moves_points_as_the_full_fit():
+    """Above ``track_fit_points`` the fit uses the rows with data and a share of the edges."""
+    full, truth = _carry_subset(0)  # every row and edge
+    sub, _ = _carry_subset(50)  # 189 points: the 63 matched rows, a third of the edges
+    err_full = np.linalg.norm(full - truth, axis=1)
+    err_sub = np.linalg.norm(sub - truth, axis=1)
+    # measured: moves 4.1 mm (median), error of the full fit 0.46 mm, of the subset's 0.41 mm
+    assert np.median(err_full) < 0.2 * np.median(np.linalg.norm(truth, axis=1))
+    assert np.median(err_sub) < 1.2 * np.median(err_full) + 1e-4
+
+
+def test_the_fit_subset_keeps_the_rows_with_data_and_edges_in_proportion():
+    from tcmap_cli.mapping.track import _fit_subset
+
+    w = np.where(np.arange(1000) % 5 == 0, 1.0, 0.0)
+    i = np.arange(1000)
+    edges = np.concatenate([np.column_stack([i, (i + s) % 1000]) for s in (1, 2, 3)])
+    rows, sub = _fit_subset(w, edges, 500, seed=1)
+    assert rows is not None
+    np.testing.assert_array_equal(rows, np.flatnonzero(w))
+    assert len(sub) == 600 and len(np.unique(sub, axis=0)) == 600
+    assert _fit_subset(w, edges, 1000, seed=1)[0] is None  # small enough: everything
+    assert _fit_subset(np.zeros(1000), edges, 500, seed=1)[0] is None  # no data: everything
+
+
+def test_the_fit_on_the_rows_with_data_is_the_full_fit():
+    """Rows of weight 0 add nothing to the normal equations: dropping them is exact."""
+    from tcmap_cli.mapping.track import aperture_fit
+
+    prev, _ = _arc()
+    m = prev.n_vertices
+    rng = np.random.default_rng(0)
+    phi = laplacian_basis(prev, 8).evecs
+    w = np.where(np.arange(m) % 4 == 0, 1e-4, 0.0)
+    values = rng.normal(scale=1e-3, size=(m, 3))
+    metric = np.tile(np.eye(3), (m, 1, 1))
+    full = aperture_fit(phi, w, values, metric, prev.vertices, prev.edges, 10.0)
+    rows = np.flatnonzero(w > 0)
+    part = aperture_fit(phi, w[rows], values[rows], metric[rows], prev.vertices, prev.edges,
+                        10.0, rows)  # fmt: skip
+    np.testing.assert_allclose(part, full, rtol=1e-9, atol=1e-12)

@@ -148,6 +148,7 @@ def track_frame(
             tree=tree_ret,
             motion=prev.motion,
             prev_move=float(np.median(prev.recent_moves)) if prev.recent_moves else None,
+            seed=prev.k + 1,
         )
         areas = prev.point_areas
     # The visible points stand for the retrieved surface; hidden ones keep their share.

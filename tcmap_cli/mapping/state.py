@@ -101,6 +101,8 @@ class FrameResult:
         fitted on, in each of the last (up to) three frames, rejected or not, oldest first
         (empty at k = 1); the next frame's fit is checked against their median
         (``MapperOptions.max_speedup``).
+    fit_rejected : this frame's displacement fit was rejected as implausibly fast
+        (``max_speedup``): the tracked points moved as in the frame before.
     """
 
     k: int
@@ -125,6 +127,7 @@ class FrameResult:
     isometric: bool = False
     motion: NDArray[np.float64] | None = field(default=None, repr=False)
     recent_moves: tuple[float, ...] = ()
+    fit_rejected: bool = False
 
     @property
     def visible_mask(self) -> NDArray[np.bool_]:

@@ -404,6 +404,7 @@ def map_next_frame(
         isometric=prev.isometric,
         motion=x - prev.tracked_points,
         recent_moves=_recent(prev.recent_moves, carried.fitted_move),
+        fit_rejected=carried.held,
     )
 
 

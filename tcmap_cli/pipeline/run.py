@@ -134,6 +134,7 @@ class _MethodSink:
         self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
         self.hidden = [0, 0]  # hidden point-frames, point-frames
+        self.fits_rejected: list[int] = []  # frames whose displacement fit was rejected
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
@@ -152,6 +153,8 @@ class _MethodSink:
         frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
                             res.visible_mask)  # fmt: skip
         self.hidden[0] += int((~res.visible_mask).sum())
+        if res.fit_rejected:
+            self.fits_rejected.append(src.k)
         self.stability.add(src.k, pi)
         self.hidden[1] += len(pi)
         if self.out.ply:
@@ -214,6 +217,17 @@ def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
     }
 
 
+def _rejected_warning(frames: list[int]) -> str:
+    """One line for the user naming the frames whose displacement fit was rejected."""
+    shown = ", ".join(str(k) for k in frames[:5])
+    more = f" and {len(frames) - 5} more" if len(frames) > 5 else ""
+    return (
+        f"the tracking rejected its motion estimate in {len(frames)} frame(s) ({shown}{more}) "
+        "as much faster than the frames before (e.g. an occluder's edge taken for the object's "
+        "own edge); the tracked points there moved as in the frame before: check those frames"
+    )
+
+
 def _hidden_fraction(sink: _MethodSink) -> float:
     """Share of the tracked point-frames flagged hidden (carried, not measured)."""
     hidden, total = sink.hidden
@@ -256,6 +270,10 @@ def _summary(
             "tracked_points": exp.n_points,
         },
         "hidden_fraction": _hidden_fraction(sink),
+        "tracking": {
+            "fits_rejected": len(sink.fits_rejected),
+            "fits_rejected_frames": sink.fits_rejected[:100],
+        },
         "map_stability": sink.stability.summary(),
         "timing": {
             **_timing_summary(exp.timings_ms()),
@@ -475,4 +493,8 @@ def run_map(
         warning = sinks["tc"].stability.warning() if "tc" in sinks else ""
         if warning:  # plain ZoomOut (ntc) jumps by design: only the TC map is checked
             log.warning("%s", warning)
+        if sinks:  # the tracking is shared by both methods: one sink's count says it
+            rejected = next(iter(sinks.values())).fits_rejected
+            if rejected:
+                log.warning("%s", _rejected_warning(rejected))
     return RunResult(summaries, status)

@@ -250,21 +250,35 @@ def test_mapper_failure_after_the_basis_breaks_the_chain_safely(seq, tmp_path, m
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
-def test_a_rejected_motion_estimate_is_counted_and_reported(seq, tmp_path, caplog):
+def test_a_rejected_motion_estimate_is_counted_and_reported(seq, tmp_path):
     """The object jumps 4 cm in one frame: the fit is rejected, summary.json and a warning say so."""
+    import logging
+
+    from tcmap_cli.pipeline import run as run_module
+
     frames = []
     for k, mesh in enumerate(seq.frames):
         shift = np.array([0.04, 0.0, 0.0]) if k >= 5 else np.zeros(3)
         frames.append(SourceFrame(k, 10 + k / 30, Mesh(mesh.vertices + shift, mesh.faces)))
-    with caplog.at_level("WARNING", logger="tcmap"):
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler(logging.WARNING)
+    handler.emit = records.append  # type: ignore[method-assign]
+    # An earlier CLI test (-q) may have set the package's level to ERROR.
+    run_module.log.addHandler(handler)
+    level = run_module.log.level
+    run_module.log.setLevel(logging.WARNING)
+    try:
         res = run_map(ListSource(frames), TargetChoice(seq.target, tmp_path / "t.ply", "file"),
                       {"tc": MethodOutput(tmp_path / "tc")})  # fmt: skip
+    finally:
+        run_module.log.removeHandler(handler)
+        run_module.log.setLevel(level)
     tracking = res.summaries["tc"]["tracking"]
     assert tracking["fits_rejected"] >= 1 and 5 in tracking["fits_rejected_frames"]
     on_disk = json.loads((tmp_path / "tc" / "summary.json").read_text())
     assert on_disk["tracking"] == tracking
-    assert any("rejected its motion estimate" in r.message and "(5" in r.message
-               for r in caplog.records)  # fmt: skip
+    messages = [r.getMessage() for r in records]
+    assert any("rejected its motion estimate" in m and "(5" in m for m in messages), messages
 
 
 def test_a_smooth_sequence_rejects_no_motion_estimate(both):

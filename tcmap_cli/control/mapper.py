@@ -22,8 +22,6 @@ def loop_mapper_options() -> MapperOptions:
     ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
     frames' (measured on the recordings, where it fires only on the occluded stress sheet)
     was not measured in the loop, where a commanded start from rest is a true speed-up.
-    ``occluded_tangential = 0``: the tangential trust of interior matches far from an
-    occlusion edge was measured on the recordings only.
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
@@ -53,5 +51,4 @@ def loop_mapper_options() -> MapperOptions:
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
     return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
-                         max_speedup=0.0, occluded_tangential=0.0,
-                         local_candidates=0)  # fmt: skip
+                         max_speedup=0.0, local_candidates=0)  # fmt: skip

@@ -98,17 +98,6 @@ class MapperOptions:
         and is not used there.
     strain_tangential : τ, the weight (relative to the normal part) of the tangential part
         of an interior match, and of the along-edge part of an own-edge match, in that fit.
-    occluded_tangential : in frames with an occlusion edge, the least τ of an interior match
-        farther than ``occluded_tangential_cut`` median edges (3-D) from every occlusion-edge
-        vertex. Near the edge the matches follow it (a sheet sliding under a plate is matched
-        as a shrinking sheet) and get none; far from it a little of their tangential part
-        anchors the slide, which otherwise only the own-edge matches see (the fit lagged the
-        material by ≈ 0.5–1 mm a frame). Occluded stress sheet, seeds 0–4 on the fly and from
-        ingest (10 runs): map / tracking median / p90 means 0.0364 / 0.0223 / 0.075 →
-        0.0337 / 0.0204 / 0.064, goal on 6 → 7 runs; the pass count is chaotic (a nil
-        change, τ 1e-6–1e-4, gives 1–6 runs; τ 0.01–0.02 at 5–7 edges 4–7). Measured in
-        docs/mapper.md. 0 = off (as before).
-    occluded_tangential_cut : that distance, in median edge lengths of the retrieved mesh.
     hidden_keep_map : a hidden point keeps its previous target vertex instead of the one its
         extrapolated basis row maps to (its material is not observed). Off: on the occluded
         sheet it cut the jumps 0.65–0.79 → 0.13–0.24 % but raised the map error 0.033 →
@@ -214,8 +203,6 @@ class MapperOptions:
     strain_tangential: float = 0.0
     isometric_tangential: float = 0.03
     isometric_closest: bool = True
-    occluded_tangential: float = 0.01
-    occluded_tangential_cut: float = 5.0
     hidden_keep_map: bool = False
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
@@ -266,10 +253,6 @@ class MapperOptions:
             raise InputError(msg)
         if not self.hidden_max_speed >= 0:
             msg = f"hidden_max_speed {self.hidden_max_speed}: must be >= 0 (0 = no limit)"
-            raise InputError(msg)
-        if not (self.occluded_tangential >= 0 and self.occluded_tangential_cut >= 0):
-            msg = (f"occluded_tangential {self.occluded_tangential}, occluded_tangential_cut "
-                   f"{self.occluded_tangential_cut}: must be >= 0")  # fmt: skip
             raise InputError(msg)
         if not self.max_speedup >= 0:
             msg = f"max_speedup {self.max_speedup}: must be >= 0 (0 = no check)"

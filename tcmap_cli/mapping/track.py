@@ -226,7 +226,6 @@ def _occluded_fit(
     closest: bool = False,
     tree: cKDTree | None = None,
     rows: NDArray[np.int64] | None = None,
-    far_tangential: tuple[float, float] = (0.0, 0.0),
 ) -> NDArray[np.float64]:
     """The displacement field of a frame with occlusion edges (see the module docstring).
 
@@ -257,15 +256,10 @@ def _occluded_fit(
         values = np.where(own[:, None], values, values + normal_part)
     nn = n[:, :, None] * n[:, None, :]
     eye = np.eye(3)
-    tau = np.full(len(pim), tangential)
-    tau_far, cut = far_tangential
-    if tau_far > tangential and mesh.occlusion_mask.any():
-        dist, _ = cKDTree(mesh.vertices[mesh.occlusion_mask]).query(mesh.vertices[pim])
-        tau = np.where(dist > cut, tau_far, tau)
     metric = np.where(
         own[:, None, None],
         eye - (1.0 - tangential) * _edge_directions(mesh)[pim],
-        nn + tau[:, None, None] * (eye - nn),
+        nn + tangential * (eye - nn),
     )
     w = weights * ~occ
     return aperture_fit(basis, w, values, metric, x_prev, edges, strain_weight, rows)
@@ -425,9 +419,6 @@ def carry_points(
     smooth_modes, strain_weight = opts.smooth_modes, opts.strain_weight
     boundary_weight, occlusion_weight = opts.boundary_weight, opts.occlusion_weight
     hidden_edge, hidden_far, occlusion_hide = opts.hidden_edge, opts.hidden_far, opts.occlusion_hide
-    # Median edge length over the faces' edges (interior edges counted twice: same median
-    # for practical purposes, and no per-frame unique over the edges).
-    h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
     if strain_weight > 0 and edges is not None and (occ.any() or always_strain):
         own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
         # Without an occlusion edge nothing drags the matches along the surface but the
@@ -437,12 +428,9 @@ def carry_points(
         if not occ.any():
             tau = max(tau, opts.isometric_tangential)
         rows, fit_edges = _fit_subset(w, edges, opts.track_fit_points, seed)
-        # (not in an isometric sequence: on the U it cost p90 0.058–0.065 → 0.068–0.078)
-        far = (0.0 if always_strain else opts.occluded_tangential, opts.occluded_tangential_cut * h)
         disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
                              fit_edges, strain_weight, tau,
-                             opts.isometric_closest and not occ.any(), tree, rows,
-                             far)  # fmt: skip
+                             opts.isometric_closest and not occ.any(), tree, rows)  # fmt: skip
     else:
         if boundary_weight < 1.0:
             w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)
@@ -451,6 +439,9 @@ def carry_points(
         if not np.any(w > 0):  # nothing reliable: fall back to every match
             w = areas_prev
         disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
+    # Median edge length over the faces' edges (interior edges counted twice: same median
+    # for practical purposes, and no per-frame unique over the edges).
+    h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
     disp, fitted_move, held = check_motion(disp, visible_prev, motion, prev_move, h,
                                            opts.max_speedup)  # fmt: skip
     moved = x_prev + disp

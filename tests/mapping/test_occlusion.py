@@ -12,11 +12,10 @@ import itertools
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 from tcmap_cli.mapping import MapperOptions, TargetModel, TimeConsistentMapper
 from tcmap_cli.mapping.tc import _limit_hidden_moves
-from tcmap_cli.mapping.track import _occluded_fit, aperture_fit
+from tcmap_cli.mapping.track import aperture_fit
 from tcmap_cli.mesh import Mesh
 
 WIDTH, HEIGHT, WALL, STEP, DEPTH = 0.3, 0.2, 0.3, 0.006, 0.5
@@ -133,28 +132,3 @@ def test_the_limit_holds_over_a_sliding_sequence():
         hidden = ~cur.visible_mask
         moves = np.linalg.norm(y[cur.pi_cur_to_tgt] - y[prev.pi_cur_to_tgt], axis=1) / scale
         assert np.all(moves[hidden] <= 0.02 + 0.0095 / scale)  # the limit + one target edge
-
-
-def _window_fit(tau_far):
-    """One frame of the grid sliding through a window: both x-ends are occlusion edges.
-
-    The tracked points are frame 0's lattice and their true matches frame 1's (the lattice
-    moved by STEP), so only the interior matches and the top/bottom edges carry data; the
-    edges pin y, nothing but the interior's tangential part sees the slide along x.
-    """
-    prev = Mesh(*_lattice(0.0, 0.2))
-    v, f = _lattice(STEP, 0.2 + STEP)
-    ends = Mesh(v, f).boundary_vertices & ((v[:, 0] < STEP + 1e-9) | (v[:, 0] > 0.2 + STEP - 1e-9))
-    mesh = Mesh(v, f, ends)
-    x = prev.vertices
-    pim = cKDTree(v).query(x + [STEP, 0.0, 0.0])[1].astype(np.int64)
-    phi = np.column_stack([x[:, 0], x[:, 1], x[:, 0] * x[:, 1]])
-    own = prev.boundary_vertices
-    disp = _occluded_fit(x, phi, np.full(len(x), 1e-4), mesh, pim, own, prev.edges, 10.0,
-                         0.0, far_tangential=(tau_far, 0.05))  # fmt: skip
-    return np.median(STEP - disp[:, 0])  # lag along the slide, m
-
-
-def test_far_interior_matches_anchor_the_slide_through_a_window():
-    assert _window_fit(0.0) > 0.9 * STEP  # only the normal: the slide is not seen at all
-    assert abs(_window_fit(0.01)) < 0.05 * STEP  # matches 5+ cm from both ends carry it

@@ -26,12 +26,11 @@ GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
 #: 0.066–0.071 / 0.05–0.11 %); before the strain fit ran in every frame of an isometric
 #: sequence 0.043 / 0.031 / 0.195 / 0.82 %, and before its surface came from the closest point
 #: 0.039 / 0.020 / 0.100 / 0.15 %.
-#: The sheet under the plate, measured here (perceived on the fly) 0.031 / 0.017 / 0.054 / 0.10 %;
-#: before interior matches far from the occlusion edge kept a little tangential trust 0.034 /
-#: 0.022 / 0.070 / 0.24 %, and before a displacement fit much faster than the last frames' was
-#: rejected 0.049 / 0.024 / 0.126 / 0.48 % (frame 27: the plate's edge lost its occlusion flag
-#: and pinned the sheet). From the ingest folder 0.033 / 0.016 / 0.046 / 0.26 %; seed 2 from
-#: ingest misses the jumps (0.31 %), see docs/mapper.md.
+#: The sheet under the plate, measured here (perceived on the fly) 0.034 / 0.022 / 0.070 / 0.24 %;
+#: before a displacement fit much faster than the last frames' was rejected 0.049 / 0.024 /
+#: 0.126 / 0.48 % (frame 27: the plate's edge lost its occlusion flag and pinned the sheet).
+#: From the ingest folder 0.034 / 0.020 / 0.056 / 0.12 %; seed 2 on the fly still misses the
+#: jumps (0.40 %), see docs/mapper.md.
 GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL, "sheet-u": GOAL, "sheet-occluded": GOAL}
 #: Regression guards, NOT the goal: scenarios that miss it (bench_accuracy.py, seeds 0–2), with
 #: the measured seed-0 figure plus a margin for the seed-to-seed spread, so a regression fails.

@@ -147,7 +147,7 @@ def track_frame(
             always_strain=prev.isometric,
             tree=tree_ret,
             motion=prev.motion,
-            prev_move=float(np.median(prev.recent_moves)) if prev.recent_moves else None,
+            recent_moves=prev.recent_moves,
             seed=prev.k + 1,
         )
         areas = prev.point_areas

@@ -292,15 +292,15 @@ def check_motion(
     disp: NDArray[np.float64],
     fit_rows: NDArray[np.bool_],
     motion: NDArray[np.float64] | None,
-    prev_move: float | None,
+    recent_moves: tuple[float, ...],
     edge: float,
     factor: float,
 ) -> tuple[NDArray[np.float64], float | None, bool]:
     """The frame's displacement field, or the previous frame's motion if the fit has failed.
 
     The fit fails when the points it was fitted on (``fit_rows``) move, in the median, more
-    than ``factor`` × ``prev_move`` (the median of the last frames' fitted median moves) +
-    ``edge`` / 2.
+    than ``factor`` × the median of ``recent_moves`` (the last frames' fitted median moves)
+    + ``edge`` / 2.
     A deforming object's material does not speed up that much from one frame to the next;
     a fit does where the retrieved mesh's edges change their kind (an occlusion edge taken
     for the object's own edge pins the points to it). The reference is made of the *fitted*
@@ -313,7 +313,7 @@ def check_motion(
     disp : (M, 3) float64, m, the fitted displacement of every tracked point.
     fit_rows : (M,) bool, the points the fit used.
     motion : (M, 3) float64, m, X(k−1) − X(k−2), or None (no previous frame: no check).
-    prev_move : m, the median of the last frames' fitted median moves, or None.
+    recent_moves : m, the last frames' fitted median moves (empty: no check).
     edge : m, the retrieved mesh's median edge length.
     factor : the speed-up allowed (≤ 0: no check).
 
@@ -325,9 +325,9 @@ def check_motion(
     if not fit_rows.any():
         return disp, None, False
     move = float(np.median(np.linalg.norm(disp[fit_rows], axis=1)))
-    if factor <= 0 or motion is None or prev_move is None or len(motion) != len(disp):
+    if factor <= 0 or motion is None or not recent_moves:
         return disp, move, False
-    if move > factor * prev_move + 0.5 * edge:
+    if move > factor * float(np.median(recent_moves)) + 0.5 * edge:
         return motion, move, True
     return disp, move, False
 
@@ -374,7 +374,7 @@ def carry_points(
     always_strain: bool = False,
     tree: cKDTree | None = None,
     motion: NDArray[np.float64] | None = None,
-    prev_move: float | None = None,
+    recent_moves: tuple[float, ...] = (),
     seed: int = 0,
 ) -> CarriedPoints:
     """Move the tracked points by the smooth displacement field and decide their visibility.
@@ -403,9 +403,9 @@ def carry_points(
     always_strain : use that fit in every frame (an isometric sequence), not only in frames
         with an occlusion edge.
     tree : ``cKDTree(mesh.vertices)``, if already built.
-    motion, prev_move : the previous frame's motion X(k−1) − X(k−2) (M, 3) and the median of
-        the last frames' fitted median moves (m), for :func:`check_motion` (``max_speedup``);
-        None = no check.
+    motion, recent_moves : the previous frame's motion X(k−1) − X(k−2) (M, 3) and the last
+        frames' fitted median moves (m), for :func:`check_motion` (``max_speedup``); None or
+        empty = no check.
     seed : of the edge subset the strain fit uses above ``opts.track_fit_points`` points.
 
     Raises
@@ -439,10 +439,12 @@ def carry_points(
         if not np.any(w > 0):  # nothing reliable: fall back to every match
             w = areas_prev
         disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
-    # Median edge length over the faces' edges (interior edges counted twice: same median
-    # for practical purposes, and no per-frame unique over the edges).
-    h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
-    disp, fitted_move, held = check_motion(disp, visible_prev, motion, prev_move, h,
+    h = 0.0  # median edge length, for the checks below that need it
+    if hidden_edge > 0 or hidden_far > 0 or (opts.max_speedup > 0 and recent_moves):
+        # Over the faces' edges (interior edges counted twice: same median for practical
+        # purposes, and no per-frame unique over the edges).
+        h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
+    disp, fitted_move, held = check_motion(disp, visible_prev, motion, recent_moves, h,
                                            opts.max_speedup)  # fmt: skip
     moved = x_prev + disp
     surf = project_to_surface(mesh, moved, tree=tree)

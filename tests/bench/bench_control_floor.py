@@ -23,22 +23,23 @@ docs/control.md ("The map's floor near the target") has the figures.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+# the sibling bench script (run as a script, its folder is on sys.path)
+from bench_control_sim import _override
 
 from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.mapper import loop_mapper_options
 from tcmap_cli.control.sim_source import SimShapeSource
 from tcmap_cli.errors import FrameSkipped, MappingError, SpectralError
-from tcmap_cli.sim.arap import ArapModel
+from tcmap_cli.sim.arap import ArapModel, rigid_transform
 from tcmap_cli.sim.run import deform_along, to_camera
 from tcmap_cli.sim.scenario import load_scenario
 
@@ -86,10 +87,7 @@ class Placed:
         for g, spec in enumerate(self.scenario.grippers):
             t = transforms[g]
             centre = t[:3, :3] @ self.scenario.rest.vertices[spec.vertex_ids].mean(0) + t[:3, 3]
-            rot = Rotation.from_rotvec(du[6 * g + 3 : 6 * g + 6]).as_matrix()
-            d = np.eye(4)
-            d[:3, :3], d[:3, 3] = rot, centre - rot @ centre + du[6 * g : 6 * g + 3]
-            out[g] = d @ t
+            out[g] = rigid_transform(du[6 * g + 3 : 6 * g + 6], du[6 * g : 6 * g + 3], centre) @ t
         return out
 
     def newton_step(self, world, transforms):
@@ -178,13 +176,7 @@ def main() -> None:
     ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                     help="override the loop's mapper options, e.g. --set extrinsic_weight=6")  # fmt: skip
     args = ap.parse_args()
-    base = loop_mapper_options()
-    changes = {}
-    for pair in args.set:
-        key, _, text = pair.partition("=")
-        kind = type(getattr(base, key))
-        changes[key] = text.lower() in ("1", "true", "yes") if kind is bool else kind(text)
-    opts = dataclasses.replace(base, **changes)
+    opts = _override(loop_mapper_options(), args.set)
     with single_thread_blas():
         for scenario in args.scenarios:
             for seed in args.seeds:

@@ -110,15 +110,15 @@ def test_a_fit_much_faster_than_the_last_frames_is_rejected():
     rows = np.ones(50, dtype=bool)
     motion = np.tile([0.004, 0.0, 0.0], (50, 1))  # the last frame: 4 mm along x
     fast = np.tile([0.0, 0.025, 0.0], (50, 1))  # this fit: 25 mm along y
-    disp, move, held = check_motion(fast, rows, motion, 0.004, 0.01, 2.0)
+    disp, move, held = check_motion(fast, rows, motion, (0.004,), 0.01, 2.0)
     assert held and np.array_equal(disp, motion) and move == pytest.approx(0.025)
     # 2 × 4 mm + half a 1 cm edge = 13 mm: a fit of 12 mm is taken
     ok = np.tile([0.012, 0.0, 0.0], (50, 1))
-    disp, _, held = check_motion(ok, rows, motion, 0.004, 0.01, 2.0)
+    disp, _, held = check_motion(ok, rows, motion, (0.004,), 0.01, 2.0)
     assert not held and disp is ok
     # no previous frame, or the check off: the fit is taken
-    assert not check_motion(fast, rows, None, None, 0.01, 2.0)[2]
-    assert not check_motion(fast, rows, motion, 0.004, 0.01, 0.0)[2]
+    assert not check_motion(fast, rows, None, (), 0.01, 2.0)[2]
+    assert not check_motion(fast, rows, motion, (0.004,), 0.01, 0.0)[2]
 
 
 def test_a_true_speed_up_is_taken_two_frames_late_not_never():
@@ -132,7 +132,7 @@ def test_a_true_speed_up_is_taken_two_frames_late_not_never():
     recent: tuple[float, ...] = (0.002, 0.002, 0.002)
     held = []
     for _ in range(4):  # the object now really moves 30 mm a frame
-        _, move, h = check_motion(fast, rows, motion, float(np.median(recent)), 0.01, 2.0)
+        _, move, h = check_motion(fast, rows, motion, recent, 0.01, 2.0)
         held.append(h)
         recent = _recent(recent, move)
     assert held == [True, True, False, False]

@@ -31,6 +31,14 @@ __all__ = [
 ]
 
 
+#: how the loop estimates each gripper's interaction matrix L̂ (``control.jacobian_update``):
+#: ``buffer`` eq. (24) on the buffer at every action (the paper); ``broyden`` eq. (24) once after
+#: the exploration, then a rank-one correction per action (``law.broyden_update``), re-estimated
+#: from the buffer every ``broyden_refill`` actions of the gripper (0 = never); ``secant`` eq. (24)
+#: on the buffer, then the rank-one correction by its newest column.
+JACOBIAN_UPDATES = ("buffer", "broyden", "secant")
+
+
 @dataclass(frozen=True)
 class ControlOptions:
     """Control law and loop options (paper section IV-A)."""
@@ -46,6 +54,9 @@ class ControlOptions:
     damping: float = 0.0
     forgetting: float = 1.0
     adaptive_step: float = 0.0
+    jacobian_update: str = "buffer"
+    broyden_gain: float = 1.0
+    broyden_refill: int = 0
     match_correction: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
@@ -123,6 +134,9 @@ def _options(cn: ConfigNode) -> ControlOptions:
         damping=cn.num("damping", d.damping, ge=0),
         forgetting=cn.num("forgetting", d.forgetting, gt=0),
         adaptive_step=cn.num("adaptive_step", d.adaptive_step, ge=0),
+        jacobian_update=cn.choice("jacobian_update", list(JACOBIAN_UPDATES), d.jacobian_update),
+        broyden_gain=cn.num("broyden_gain", d.broyden_gain, gt=0),
+        broyden_refill=cn.integer("broyden_refill", d.broyden_refill, ge=0),
         match_correction=cn.num("match_correction", d.match_correction, ge=0),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
@@ -147,6 +161,10 @@ def _options(cn: ConfigNode) -> ControlOptions:
         raise cn.err(
             "forgetting", f"must be in (0, 1] (1 = equal weights), got {opts.forgetting:g}"
         )
+    if opts.broyden_gain > 1:
+        raise cn.err("broyden_gain", f"must be in (0, 1], got {opts.broyden_gain:g}")
+    if opts.jacobian_update != "buffer" and opts.explore_rotation_deg <= 0:
+        raise cn.err("jacobian_update", "needs explore_rotation_deg > 0 (it scales the rotations)")
     if opts.plateau_improvement >= 1:
         raise cn.err(
             "plateau_improvement",

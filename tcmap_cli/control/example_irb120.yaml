@@ -71,6 +71,12 @@ control:                         # paper section IV-A
   adaptive_step: 0.0             # > 0: a control action moves at most this x ||e|| / ||e||
                                  # at the first control action, in exploration steps (a step
                                  # limit that shrinks near the target; not in the paper; 0 = off)
+  jacobian_update: buffer         # L per gripper: buffer = eq. 24 on the buffer at every action;
+                                 # broyden = eq. 24 after the exploration, then a rank-one
+                                 # (Broyden) correction by each action; secant = eq. 24, then
+                                 # that correction by the newest column (not in the paper)
+  broyden_gain: 1.0              # the correction's gain, in (0, 1]
+  broyden_refill: 0              # broyden: eq. 24 again every this many actions (0 = never)
   match_correction: 0.0          # > 0: move each matched target point towards the target
                                  # surface point closest to its tracked point, by at most this
                                  # x sqrt(target area) (not in the paper; README: measured)

@@ -36,6 +36,7 @@ __all__ = [
     "GripperBuffer",
     "StopReason",
     "adapt_gain",
+    "broyden_update",
     "control_action",
     "dither_action",
     "estimate_interaction",
@@ -142,6 +143,62 @@ def estimate_interaction(
     gram = uw @ u.T + gamma * np.eye(6)  # (6, 6), symmetric positive definite
     # L̂ᵀ = gram⁻¹ U W ΔXᵀ (gram is symmetric): one 6×6 solve, no explicit inverse.
     return np.asarray(np.linalg.solve(gram, uw @ dx.T).T, dtype=np.float64)
+
+
+def broyden_update(
+    interaction: NDArray[np.float64],
+    u: ArrayLike,
+    dx: ArrayLike,
+    unit: ArrayLike,
+    gain: float = 1.0,
+) -> NDArray[np.float64]:
+    """A rank-one ("good" Broyden) correction of ``L̂`` by one action and the change it caused.
+
+    Not in the paper (eq. 24 re-estimates ``L̂`` from the whole buffer)::
+
+        L̂ ← L̂ + β (Δx − L̂ u) (W u)ᵀ / (uᵀ W u),   W = diag(1 / unit²)
+
+    With β = 1 the new ``L̂`` reproduces the newest secant exactly (``L̂ u = Δx``); along every
+    action direction W-orthogonal to u it is unchanged. W measures actions in exploration steps,
+    so a translation and a rotation of one step weigh alike.
+
+    Parameters
+    ----------
+    interaction : (3M, 6) L̂, metres of tracked-point motion per metre / radian of action.
+    u : (6,) the action applied, ``(Δt m, Δr rad)``.
+    dx : (3M,) the change of the tracked points it caused, metres.
+    unit : (6,) an action's size per component (metres, radians), > 0.
+    gain : β in (0, 1].
+
+    Returns
+    -------
+    (3M, 6) float64, the corrected L̂ (a new array; ``interaction`` is not modified). An action
+    of size zero returns L̂ unchanged.
+    """
+    lhat = np.asarray(interaction, dtype=np.float64)
+    a = np.asarray(u, dtype=np.float64).reshape(-1)
+    d = np.asarray(dx, dtype=np.float64).reshape(-1)
+    w = np.asarray(unit, dtype=np.float64).reshape(-1)
+    if lhat.ndim != 2 or lhat.shape[1] != 6 or a.shape != (6,) or d.shape != (lhat.shape[0],):
+        msg = (
+            f"a Broyden update needs L̂ (3M, 6), u (6,) and Δx (3M,), got "
+            f"{lhat.shape} {a.shape} {d.shape}"
+        )
+        raise ControlError(msg)
+    if w.shape != (6,) or not (w > 0).all():
+        msg = f"a Broyden update needs 6 action units > 0, got {w.tolist()}"
+        raise ControlError(msg)
+    if not 0 < gain <= 1:
+        msg = f"the Broyden gain must be in (0, 1], got {gain}"
+        raise ControlError(msg)
+    if not (np.isfinite(lhat).all() and np.isfinite(a).all() and np.isfinite(d).all()):
+        msg = "a Broyden update got NaN or infinite values"
+        raise ControlError(msg)
+    wu = a / w**2  # (6,) W u
+    size = float(a @ wu)  # uᵀ W u, squared exploration steps
+    if size <= 0:
+        return lhat.copy()
+    return np.asarray(lhat + np.outer(gain * (d - lhat @ a), wu / size), dtype=np.float64)
 
 
 def excited_directions(

@@ -83,6 +83,11 @@ def mutate(example, keys, value):
         (["control", "forgetting"], 0, r"control\.forgetting: must be > 0"),
         (["control", "forgetting"], 1.5, r"control\.forgetting: must be in \(0, 1\]"),
         (["control", "adaptive_step"], -1, r"control\.adaptive_step: must be >= 0"),
+        (["control", "jacobian_update"], "bfgs", "must be one of buffer, broyden, secant"),
+        (["control", "broyden_gain"], 0, r"control\.broyden_gain: must be > 0"),
+        (["control", "broyden_gain"], 1.5, r"control\.broyden_gain: must be in \(0, 1\]"),
+        (["control", "broyden_refill"], -1, r"control\.broyden_refill: must be >= 0"),
+        (["control", "broyden_refill"], 2.5, r"control\.broyden_refill: must be an integer"),
         (["control", "plateau_improvement"], 1.0, r"plateau_improvement: must be in \[0, 1\)"),
         (["control", "plateau_iterations"], -1, "plateau_iterations: must be >= 0"),
         (["control", "divergence_ratio"], 0, "divergence_ratio: must be > 0"),
@@ -103,6 +108,17 @@ def test_action_scaling_options_need_rotations_to_scale(example, key):
     assert getattr(parse_config(data).control, key) == 0.1
     data["control"]["explore_rotation_deg"] = 0
     with pytest.raises(ConfigError, match=rf"control\.{key}: needs explore_rotation_deg > 0"):
+        parse_config(data, "cell/irb120.yaml")
+
+
+def test_rank_one_jacobian_updates_parse_and_need_rotations_to_scale(example):
+    data = mutate(example, ["control", "jacobian_update"], "broyden")
+    data["control"].update(broyden_gain=0.5, broyden_refill=10)
+    opts = parse_config(data).control
+    assert (opts.jacobian_update, opts.broyden_gain, opts.broyden_refill) == ("broyden", 0.5, 10)
+    assert parse_config(example).control.jacobian_update == "buffer"  # the paper's default
+    data["control"]["explore_rotation_deg"] = 0
+    with pytest.raises(ConfigError, match=r"jacobian_update: needs explore_rotation_deg > 0"):
         parse_config(data, "cell/irb120.yaml")
 
 

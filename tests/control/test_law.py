@@ -7,6 +7,7 @@ from tcmap_cli.control.law import (
     GripperBuffer,
     StopReason,
     adapt_gain,
+    broyden_update,
     control_action,
     dither_action,
     estimate_interaction,
@@ -263,3 +264,50 @@ def test_limit_step_keeps_the_direction_and_caps_the_larger_part():
     np.testing.assert_array_equal(limit_step(np.zeros(6), unit, 1.0), np.zeros(6))
     with pytest.raises(ControlError, match="step cap must be > 0"):
         limit_step(u, unit, 0.0)
+
+
+UNIT = np.array([0.003] * 3 + [np.radians(1.0)] * 3)
+
+
+def test_broyden_update_holds_the_secant_and_converges_on_a_linear_system():
+    L = linear_system()
+    rng = np.random.default_rng(4)
+    lhat = np.zeros_like(L)
+    a = rng.standard_normal(6) * UNIT
+    one = broyden_update(lhat, a, L @ a, UNIT)
+    np.testing.assert_allclose(one @ a, L @ a, atol=1e-12)  # β = 1: the secant exactly
+    b = np.r_[rng.standard_normal(3) * UNIT[:3], 0, 0, 0]
+    b -= a * (a / UNIT**2 @ b) / (a / UNIT**2 @ a)  # W-orthogonal to a: L̂ b unchanged
+    np.testing.assert_allclose(one @ b, lhat @ b, atol=1e-12)
+    half = broyden_update(lhat, a, L @ a, UNIT, gain=0.5)
+    np.testing.assert_allclose(half @ a, 0.5 * (L @ a), atol=1e-12)
+    errors = []
+    for gain in (1.0, 0.5):
+        lhat = np.zeros_like(L)
+        for _ in range(300):  # noise-free Δx = L u, random actions of one exploration step
+            u = rng.standard_normal(6) * UNIT
+            lhat = broyden_update(lhat, u, L @ u, UNIT, gain)
+        errors.append(np.linalg.norm((lhat - L) * UNIT) / np.linalg.norm(L * UNIT))
+    assert max(errors) < 1e-6
+    # a zero action changes nothing
+    np.testing.assert_allclose(broyden_update(L, np.zeros(6), np.ones(3 * M), UNIT), L)
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        ((np.zeros((3 * M, 5)), np.zeros(6), np.zeros(3 * M), UNIT), r"needs L̂ \(3M, 6\)"),
+        ((np.zeros((3 * M, 6)), np.zeros(5), np.zeros(3 * M), UNIT), r"u \(6,\)"),
+        ((np.zeros((3 * M, 6)), np.zeros(6), np.zeros(3 * M + 1), UNIT), r"Δx \(3M,\)"),
+        ((np.zeros((3 * M, 6)), np.zeros(6), np.zeros(3 * M), np.zeros(6)), "units > 0"),
+        ((np.zeros((3 * M, 6)), np.full(6, np.nan), np.zeros(3 * M), UNIT), "NaN or infinite"),
+    ],
+)
+def test_broyden_update_refuses_bad_input(args, match):
+    with pytest.raises(ControlError, match=match):
+        broyden_update(*args)
+
+
+def test_broyden_update_refuses_a_gain_outside_0_1():
+    with pytest.raises(ControlError, match=r"Broyden gain must be in \(0, 1\]"):
+        broyden_update(np.zeros((3 * M, 6)), np.ones(6), np.zeros(3 * M), UNIT, gain=1.5)

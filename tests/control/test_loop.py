@@ -293,3 +293,19 @@ def test_adaptive_step_caps_actions_by_the_error_and_still_converges(config, tmp
         assert size <= c * before / norms[0] + 1e-9  # the example has no dither
         bound += size > 0.99 * c * before / norms[0]
     assert bound >= 3  # the cap did act
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"jacobian_update": "broyden"},
+        {"jacobian_update": "broyden", "broyden_gain": 0.5, "broyden_refill": 5},
+        {"jacobian_update": "secant", "broyden_gain": 0.5},
+    ],
+)
+def test_rank_one_jacobian_updates_converge_like_the_buffer(config, tmp_path, changes):
+    opts = dataclasses.replace(config.control, **changes)
+    result, bound, stubs = run(dataclasses.replace(config, control=opts), tmp_path)
+    assert result.reason is StopReason.MAX_ITERATIONS
+    assert result.reduction >= 0.6, result.summary()
+    check_motion_stayed_safe(bound, stubs)

@@ -57,6 +57,7 @@ class ControlOptions:
     jacobian_update: str = "buffer"
     broyden_gain: float = 1.0
     broyden_refill: int = 0
+    broyden_min_step: float = 0.0
     match_correction: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
@@ -137,6 +138,7 @@ def _options(cn: ConfigNode) -> ControlOptions:
         jacobian_update=cn.choice("jacobian_update", list(JACOBIAN_UPDATES), d.jacobian_update),
         broyden_gain=cn.num("broyden_gain", d.broyden_gain, gt=0),
         broyden_refill=cn.integer("broyden_refill", d.broyden_refill, ge=0),
+        broyden_min_step=cn.num("broyden_min_step", d.broyden_min_step, ge=0),
         match_correction=cn.num("match_correction", d.match_correction, ge=0),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),

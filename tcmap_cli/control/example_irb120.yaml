@@ -77,6 +77,8 @@ control:                         # paper section IV-A
                                  # that correction by the newest column (not in the paper)
   broyden_gain: 1.0              # the correction's gain, in (0, 1]
   broyden_refill: 0              # broyden: eq. 24 again every this many actions (0 = never)
+  broyden_min_step: 0.0          # broyden: actions under this many exploration steps leave L
+                                 # unchanged (their change is mostly perception noise)
   match_correction: 0.0          # > 0: move each matched target point towards the target
                                  # surface point closest to its tracked point, by at most this
                                  # x sqrt(target area) (not in the paper; README: measured)

@@ -151,6 +151,7 @@ def broyden_update(
     dx: ArrayLike,
     unit: ArrayLike,
     gain: float = 1.0,
+    min_size: float = 0.0,
 ) -> NDArray[np.float64]:
     """A rank-one ("good" Broyden) correction of ``L̂`` by one action and the change it caused.
 
@@ -169,6 +170,8 @@ def broyden_update(
     dx : (3M,) the change of the tracked points it caused, metres.
     unit : (6,) an action's size per component (metres, radians), > 0.
     gain : β in (0, 1].
+    min_size : an action smaller than this, in exploration steps (``√(uᵀ W u)``), leaves L̂
+        unchanged: its Δx is mostly perception noise and the matches' switching.
 
     Returns
     -------
@@ -196,7 +199,7 @@ def broyden_update(
         raise ControlError(msg)
     wu = a / w**2  # (6,) W u
     size = float(a @ wu)  # uᵀ W u, squared exploration steps
-    if size <= 0:
+    if size <= 0 or size < min_size**2:
         return lhat.copy()
     return np.asarray(lhat + np.outer(gain * (d - lhat @ a), wu / size), dtype=np.float64)
 

@@ -425,7 +425,7 @@ class _Run:
             self.estimates[g] = estimate_interaction(self.buffers[g], opts.gamma, opts.forgetting)
         else:
             self.estimates[g] = broyden_update(
-                self.estimates[g], u, dx, self.unit, opts.broyden_gain
+                self.estimates[g], u, dx, self.unit, opts.broyden_gain, opts.broyden_min_step
             )
 
     def action(self, g: str, scale: float, dither_rng: np.random.Generator) -> NDArray[np.float64]:

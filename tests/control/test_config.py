@@ -87,6 +87,7 @@ def mutate(example, keys, value):
         (["control", "broyden_gain"], 0, r"control\.broyden_gain: must be > 0"),
         (["control", "broyden_gain"], 1.5, r"control\.broyden_gain: must be in \(0, 1\]"),
         (["control", "broyden_refill"], -1, r"control\.broyden_refill: must be >= 0"),
+        (["control", "broyden_min_step"], -1, r"control\.broyden_min_step: must be >= 0"),
         (["control", "broyden_refill"], 2.5, r"control\.broyden_refill: must be an integer"),
         (["control", "plateau_improvement"], 1.0, r"plateau_improvement: must be in \[0, 1\)"),
         (["control", "plateau_iterations"], -1, "plateau_iterations: must be >= 0"),
@@ -113,9 +114,10 @@ def test_action_scaling_options_need_rotations_to_scale(example, key):
 
 def test_rank_one_jacobian_updates_parse_and_need_rotations_to_scale(example):
     data = mutate(example, ["control", "jacobian_update"], "broyden")
-    data["control"].update(broyden_gain=0.5, broyden_refill=10)
+    data["control"].update(broyden_gain=0.5, broyden_refill=10, broyden_min_step=1.0)
     opts = parse_config(data).control
-    assert (opts.jacobian_update, opts.broyden_gain, opts.broyden_refill) == ("broyden", 0.5, 10)
+    assert opts.jacobian_update == "broyden" and opts.broyden_min_step == 1.0
+    assert (opts.broyden_gain, opts.broyden_refill) == (0.5, 10)
     assert parse_config(example).control.jacobian_update == "buffer"  # the paper's default
     data["control"]["explore_rotation_deg"] = 0
     with pytest.raises(ConfigError, match=r"jacobian_update: needs explore_rotation_deg > 0"):

@@ -289,8 +289,11 @@ def test_broyden_update_holds_the_secant_and_converges_on_a_linear_system():
             lhat = broyden_update(lhat, u, L @ u, UNIT, gain)
         errors.append(np.linalg.norm((lhat - L) * UNIT) / np.linalg.norm(L * UNIT))
     assert max(errors) < 1e-6
-    # a zero action changes nothing
+    # a zero action changes nothing, nor does one below min_size (in exploration steps)
     np.testing.assert_allclose(broyden_update(L, np.zeros(6), np.ones(3 * M), UNIT), L)
+    small = 0.5 * UNIT * np.r_[1, 0, 0, 0, 0, 0]  # half a step
+    np.testing.assert_allclose(broyden_update(L, small, np.ones(3 * M), UNIT, min_size=0.6), L)
+    assert not np.allclose(broyden_update(L, small, np.ones(3 * M), UNIT, min_size=0.4), L)
 
 
 @pytest.mark.parametrize(

@@ -300,6 +300,7 @@ def test_adaptive_step_caps_actions_by_the_error_and_still_converges(config, tmp
     [
         {"jacobian_update": "broyden"},
         {"jacobian_update": "broyden", "broyden_gain": 0.5, "broyden_refill": 5},
+        {"jacobian_update": "broyden", "broyden_min_step": 1.0},
         {"jacobian_update": "secant", "broyden_gain": 0.5},
     ],
 )

@@ -26,14 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.control.config import ControlOptions
+from tcmap_cli.control.jacobian import InteractionEstimate
 from tcmap_cli.control.law import (
     GripperBuffer,
     StopReason,
     adapt_gain,
-    broyden_update,
     control_action,
     dither_action,
-    estimate_interaction,
     excited_directions,
     exploratory_actions,
     limit_step,
@@ -310,9 +309,8 @@ class _Run:
         # an action's size per component: the exploration's (m, rad), for the damping
         t, r = opts.explore_translation_mm / 1000.0, np.radians(opts.explore_rotation_deg)
         self.unit = np.array([t, t, t, r, r, r])
-        # control.jacobian_update = broyden: each gripper's L̂, and its control actions so far
-        self.estimates: dict[str, NDArray[np.float64]] = {}
-        self.n_updates: dict[str, int] = {}
+        # each gripper's L̂ as control.jacobian_update says
+        self.estimates = {g: InteractionEstimate(opts, self.unit) for g in self.grippers}
 
     def start(self) -> None:
         """First observation; empty buffers."""
@@ -334,8 +332,8 @@ class _Run:
         t2 = time.perf_counter()
         x_new = new.points.reshape(-1)
         self.buffers[g] = self.buffers[g].push(plan.u, x_new - self.x)
-        if phase == "control" and g in self.estimates:
-            self.track(g, plan.u, x_new - self.x)
+        if phase == "control":
+            self.estimates[g] = self.estimates[g].after(self.buffers[g], plan.u, x_new - self.x)
         self.x, self.e = x_new, new.error
         rec = IterationRecord(
             k=len(self.records), phase=phase, gripper=g, u=plan.u, clamped=plan.clamped,
@@ -403,36 +401,12 @@ class _Run:
             if reason is not None:
                 return reason
 
-    def interaction(self, g: str) -> NDArray[np.float64]:
-        """Gripper ``g``'s L̂ as ``control.jacobian_update`` says (config.JACOBIAN_UPDATES)."""
-        opts, buf = self.opts, self.buffers[g]
-        if opts.jacobian_update == "broyden":
-            if g not in self.estimates:  # the first control action: eq. (24) on the exploration
-                self.estimates[g] = estimate_interaction(buf, opts.gamma, opts.forgetting)
-            return self.estimates[g]
-        lhat = estimate_interaction(buf, opts.gamma, opts.forgetting)
-        if opts.jacobian_update == "secant":  # the newest column's secant held by L̂
-            lhat = broyden_update(
-                lhat, buf.actions[:, 0], buf.deltas[:, 0], self.unit, opts.broyden_gain
-            )
-        return lhat
-
-    def track(self, g: str, u: NDArray[np.float64], dx: NDArray[np.float64]) -> None:
-        """After a control action of ``g`` (broyden): the rank-one update, or a refill."""
-        opts = self.opts
-        n = self.n_updates[g] = self.n_updates.get(g, 0) + 1
-        if opts.broyden_refill > 0 and n % opts.broyden_refill == 0:
-            self.estimates[g] = estimate_interaction(self.buffers[g], opts.gamma, opts.forgetting)
-        else:
-            self.estimates[g] = broyden_update(
-                self.estimates[g], u, dx, self.unit, opts.broyden_gain, opts.broyden_min_step
-            )
-
     def action(self, g: str, scale: float, dither_rng: np.random.Generator) -> NDArray[np.float64]:
         """Eq. (25) for gripper ``g`` with the gain scaled by ``scale``, plus the dither."""
         opts, buf, lam = self.opts, self.buffers[g], self.opts.forgetting
+        lhat, self.estimates[g] = self.estimates[g].current(buf)
         u = control_action(
-            self.interaction(g), self.e, scale * opts.alpha,
+            lhat, self.e, scale * opts.alpha,
             excited_directions(buf, opts.gamma, forgetting=lam), unit=self.unit,
             damping=opts.damping,
         )  # fmt: skip

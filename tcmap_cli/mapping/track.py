@@ -46,7 +46,7 @@ from scipy.spatial import cKDTree
 from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping.options import MapperOptions
-from tcmap_cli.mapping.surface import project_to_surface
+from tcmap_cli.mapping.surface import SurfacePoints, project_to_surface
 from tcmap_cli.mesh import Mesh
 
 __all__ = [
@@ -358,6 +358,89 @@ def limit_hidden_speed(
     return out
 
 
+def _fitted_displacement(
+    x_prev: NDArray[np.float64],
+    basis_prev: NDArray[np.float64],
+    w: NDArray[np.float64],
+    areas_prev: NDArray[np.float64],
+    mesh: Mesh,
+    pim: NDArray[np.int64],
+    opts: MapperOptions,
+    edges: NDArray[np.int64] | None,
+    own_boundary: NDArray[np.bool_] | None,
+    always_strain: bool,
+    tree: cKDTree | None,
+    seed: int,
+) -> NDArray[np.float64]:
+    """(M, 3) float64, m: the smooth displacement of the tracked points from X(k−1).
+
+    The strain fit (:func:`aperture_fit`) where ``mesh`` has an occlusion edge or the sequence
+    is isometric (``always_strain``), else the low-pass fit of the matched displacements with
+    boundary and occlusion-edge matches down-weighted. ``w`` (M,) are the visible points'
+    areas (m²), the fit's weights; the other arguments as in :func:`carry_points`.
+    """
+    occ = mesh.occlusion_mask
+    smooth_modes = opts.smooth_modes
+    if opts.strain_weight > 0 and edges is not None and (occ.any() or always_strain):
+        own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
+        # Without an occlusion edge nothing drags the matches along the surface but the
+        # silhouette; a little of their tangential part anchors the slides that keep every
+        # edge length (a U turning about its own axis), which nothing else sees.
+        tau = opts.strain_tangential
+        if not occ.any():
+            tau = max(tau, opts.isometric_tangential)
+        rows, fit_edges = _fit_subset(w, edges, opts.track_fit_points, seed)
+        return _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
+                             fit_edges, opts.strain_weight, tau,
+                             opts.isometric_closest and not occ.any(), tree, rows)  # fmt: skip
+    seen = w
+    if opts.boundary_weight < 1.0:
+        w = w * np.where(mesh.boundary_vertices[pim], opts.boundary_weight, 1.0)
+    if opts.occlusion_weight != opts.boundary_weight:
+        w = np.where(occ[pim], seen * opts.occlusion_weight, w)
+    if not np.any(w > 0):  # nothing reliable: fall back to every match
+        w = areas_prev
+    return low_pass(basis_prev[:, :smooth_modes], w, mesh.vertices[pim] - x_prev)
+
+
+def _hidden(
+    mesh: Mesh,
+    moved: NDArray[np.float64],
+    surf: SurfacePoints,
+    pim: NDArray[np.int64],
+    h: float,
+    opts: MapperOptions,
+) -> NDArray[np.bool_]:
+    """(M,) bool: tracked points whose material is out of view in frame k.
+
+    ``moved`` (M, 3) m are the points carried by the fitted field, ``surf`` their closest
+    points on ``mesh``, ``h`` its median edge length (m). A point is hidden when it lies beyond
+    the retrieved surface (``hidden_edge``), far from it (``hidden_far``), or near an occlusion
+    edge and off it (``occlusion_hide``), or its match is an occlusion-edge vertex.
+    """
+    hidden = np.zeros(len(moved), dtype=bool)
+    if opts.hidden_edge <= 0 and opts.hidden_far <= 0:
+        return hidden
+    occ = mesh.occlusion_mask
+    off = moved - surf.points
+    tri = mesh.vertices[surf.vertex_ids]  # (M, 3, 3)
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+    # Beyond the boundary the offset to the closest point lies in the surface's plane;
+    # over the surface it is along the normal (noise, or a point carried off the surface).
+    along = np.einsum("pd,pd->p", off, normal)[:, None] * normal
+    tangential = np.linalg.norm(off - along, axis=1)
+    if opts.hidden_edge > 0:
+        hidden |= tangential > opts.hidden_edge * h
+    if opts.hidden_far > 0:
+        hidden |= np.linalg.norm(off, axis=1) > opts.hidden_far * h
+    if opts.occlusion_hide >= 0 and occ.any():
+        near_occ = (occ[surf.vertex_ids] & (surf.weights > 0)).any(axis=1)
+        hidden |= near_occ & (tangential > max(opts.occlusion_hide, 1e-3) * h)
+        hidden |= occ[pim]
+    return hidden
+
+
 def carry_points(
     x_prev: NDArray[np.float64],
     basis_prev: NDArray[np.float64],
@@ -414,33 +497,10 @@ def carry_points(
         Every point is hidden: no visible point to carry the basis rows from.
     """
     x_ret = mesh.vertices
-    occ = mesh.occlusion_mask
-    w = areas_prev * visible_prev
-    smooth_modes, strain_weight = opts.smooth_modes, opts.strain_weight
-    boundary_weight, occlusion_weight = opts.boundary_weight, opts.occlusion_weight
-    hidden_edge, hidden_far, occlusion_hide = opts.hidden_edge, opts.hidden_far, opts.occlusion_hide
-    if strain_weight > 0 and edges is not None and (occ.any() or always_strain):
-        own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
-        # Without an occlusion edge nothing drags the matches along the surface but the
-        # silhouette; a little of their tangential part anchors the slides that keep every
-        # edge length (a U turning about its own axis), which nothing else sees.
-        tau = opts.strain_tangential
-        if not occ.any():
-            tau = max(tau, opts.isometric_tangential)
-        rows, fit_edges = _fit_subset(w, edges, opts.track_fit_points, seed)
-        disp = _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
-                             fit_edges, strain_weight, tau,
-                             opts.isometric_closest and not occ.any(), tree, rows)  # fmt: skip
-    else:
-        if boundary_weight < 1.0:
-            w = w * np.where(mesh.boundary_vertices[pim], boundary_weight, 1.0)
-        if occlusion_weight != boundary_weight:
-            w = np.where(occ[pim], areas_prev * visible_prev * occlusion_weight, w)
-        if not np.any(w > 0):  # nothing reliable: fall back to every match
-            w = areas_prev
-        disp = low_pass(basis_prev[:, :smooth_modes], w, x_ret[pim] - x_prev)
+    disp = _fitted_displacement(x_prev, basis_prev, areas_prev * visible_prev, areas_prev, mesh,
+                                pim, opts, edges, own_boundary, always_strain, tree, seed)  # fmt: skip
     h = 0.0  # median edge length, for the checks below that need it
-    if hidden_edge > 0 or hidden_far > 0 or (opts.max_speedup > 0 and recent_moves):
+    if opts.hidden_edge > 0 or opts.hidden_far > 0 or (opts.max_speedup > 0 and recent_moves):
         # Over the faces' edges (interior edges counted twice: same median for practical
         # purposes, and no per-frame unique over the edges).
         h = float(np.median(_edge_lengths_kernel()(x_ret, mesh.faces)))
@@ -448,24 +508,7 @@ def carry_points(
                                            opts.max_speedup)  # fmt: skip
     moved = x_prev + disp
     surf = project_to_surface(mesh, moved, tree=tree)
-    hidden = np.zeros(len(moved), dtype=bool)
-    if hidden_edge > 0 or hidden_far > 0:
-        off = moved - surf.points
-        tri = x_ret[surf.vertex_ids]  # (M, 3, 3)
-        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
-        # Beyond the boundary the offset to the closest point lies in the surface's plane;
-        # over the surface it is along the normal (noise, or a point carried off the surface).
-        along = np.einsum("pd,pd->p", off, normal)[:, None] * normal
-        tangential = np.linalg.norm(off - along, axis=1)
-        if hidden_edge > 0:
-            hidden |= tangential > hidden_edge * h
-        if hidden_far > 0:
-            hidden |= np.linalg.norm(off, axis=1) > hidden_far * h
-        if occlusion_hide >= 0 and occ.any():
-            near_occ = (occ[surf.vertex_ids] & (surf.weights > 0)).any(axis=1)
-            hidden |= near_occ & (tangential > max(occlusion_hide, 1e-3) * h)
-            hidden |= occ[pim]
+    hidden = _hidden(mesh, moved, surf, pim, h, opts)
     if hidden.all():
         # Nothing left to fit the hidden rows' basis on (the least squares below would be
         # singular): the frame cannot be mapped; the caller skips it with the state unchanged.

@@ -241,6 +241,53 @@ def _level_search(
     )
 
 
+def _check_refine(
+    phi_src: NDArray[np.float64],
+    phi_dst: NDArray[np.float64],
+    i_max: int,
+    step: int,
+    neighbours: NDArray[np.int64] | None,
+) -> None:
+    """Raise :class:`MappingError` for arguments :func:`refine` cannot work with."""
+    if phi_src.shape[1] < i_max:
+        msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
+        raise MappingError(msg)
+    if step < 1:
+        msg = f"step must be ≥ 1, got {step}"
+        raise MappingError(msg)
+    if neighbours is not None and neighbours.shape[0] != phi_dst.shape[0]:
+        msg = f"neighbour table has {neighbours.shape[0]} rows for {phi_dst.shape[0]} dst rows"
+        raise MappingError(msg)
+
+
+def _sampled(
+    phi_src: NDArray[np.float64],
+    area_src: NDArray[np.float64],
+    phi_dst: NDArray[np.float64],
+    extra_src: NDArray[np.float64] | None,
+    extra_dst: NDArray[np.float64] | None,
+    src_sample: NDArray[np.int64] | None,
+    dst_sample: NDArray[np.int64] | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+           NDArray[np.float64] | None, NDArray[np.float64] | None]:  # fmt: skip
+    """The rows :func:`refine`'s intermediate steps use, on the samples.
+
+    Returns (Φ_src, areas, Φ_dst, extra_src, extra_dst) restricted to the sampled rows (all
+    rows where a sample is None); the sampled src areas are rescaled to the full area.
+    """
+    if src_sample is None:
+        ph_s, a_s = phi_src, area_src
+        ex_s = extra_src
+    else:
+        ph_s, a_s = phi_src[src_sample], area_src[src_sample]
+        a_s = a_s * (area_src.sum() / a_s.sum())
+        ex_s = None if extra_src is None else extra_src[src_sample]
+    if dst_sample is None:
+        return ph_s, a_s, phi_dst, ex_s, extra_dst
+    ex_d = None if extra_dst is None else extra_dst[dst_sample]
+    return ph_s, a_s, phi_dst[dst_sample], ex_s, ex_d
+
+
 def refine(
     phi_src: NDArray[np.float64],
     area_src: NDArray[np.float64],
@@ -290,15 +337,7 @@ def refine(
         the final step of a subsampled refinement: with ``neighbours`` it searches near the
         row's last match, or near this guess for rows outside the sample (None: brute force).
     """
-    if phi_src.shape[1] < i_max:
-        msg = f"src basis has {phi_src.shape[1]} vectors, fewer than I_max = {i_max}"
-        raise MappingError(msg)
-    if step < 1:
-        msg = f"step must be ≥ 1, got {step}"
-        raise MappingError(msg)
-    if neighbours is not None and neighbours.shape[0] != phi_dst.shape[0]:
-        msg = f"neighbour table has {neighbours.shape[0]} rows for {phi_dst.shape[0]} dst rows"
-        raise MappingError(msg)
+    _check_refine(phi_src, phi_dst, i_max, step, neighbours)
     fmap = np.asarray(fmap0, dtype=np.float64)
     i, j = fmap.shape
     j_max = phi_dst.shape[1]
@@ -306,16 +345,9 @@ def refine(
     n_q = 0
     # Rows the intermediate steps work on (all of them unless subsampled).
     s_rows = src_sample if src_sample is not None else slice(None)
-    d_rows = dst_sample if dst_sample is not None else None
-    ph_s = phi_src[s_rows]
-    a_s = area_src[s_rows]
-    if src_sample is not None:
-        a_s = a_s * (area_src.sum() / a_s.sum())
-    ph_d = phi_dst if d_rows is None else phi_dst[d_rows]
-    ex_s = None if extra_src is None else extra_src[s_rows]
-    ex_d = None if extra_dst is None or d_rows is None else extra_dst[d_rows]
-    if d_rows is None:
-        ex_d = extra_dst
+    d_rows = dst_sample
+    ph_s, a_s, ph_d, ex_s, ex_d = _sampled(phi_src, area_src, phi_dst, extra_src, extra_dst,
+                                           src_sample, dst_sample)  # fmt: skip
     # With a neighbour table, the first level searches all dst rows and every later one near
     # the level before's matches (started at the previous frame's map, the levels got stuck
     # where that map was wrong). ``guess``: each src row's latest match, for the final step of

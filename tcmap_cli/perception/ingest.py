@@ -106,6 +106,30 @@ def _vertex_colors(frame: RgbdFrame, mesh: Mesh) -> NDArray[np.uint8]:
     return frame.color[v, u]
 
 
+def _ingest_frame(
+    perceiver: Perceiver,
+    frame: RgbdFrame,
+    mesh_opts: MeshOptions,
+    tmp: Path,
+    save_masks: bool,
+) -> tuple[FrameRecord, float | None]:
+    """Segment and mesh one frame into ``tmp``: its record and its ms (None when skipped)."""
+    t0 = time.perf_counter()
+    n_mask = 0
+    try:
+        mask = perceiver.segment(frame)
+        n_mask = int(mask.sum())
+        if save_masks:
+            cv2.imwrite(str(tmp / f"mask_{frame.index:06d}.png"), mask.view("u1") * 255)
+        mesh = mesh_from_depth(frame, mask, mesh_opts)
+    except FrameSkipped as skip:
+        return FrameRecord(frame.index, frame.stamp, 0, 0, n_mask, "skipped", skip.reason), None
+    ms = 1e3 * (time.perf_counter() - t0)
+    save_mesh(tmp / f"frame_{frame.index:06d}.ply", mesh, vertex_colors=_vertex_colors(frame, mesh))
+    rec = FrameRecord(frame.index, frame.stamp, mesh.n_vertices, mesh.n_faces, n_mask, "ok", "")
+    return rec, ms
+
+
 def ingest_recording(
     recording: Recording,
     out_dir: str | os.PathLike[str],
@@ -160,26 +184,12 @@ def ingest_recording(
             writer.writerow(CSV_FIELDS)
             perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(recording.path))
             for frame in recording.frames(stats):
-                t0 = time.perf_counter()
-                n_mask = 0
-                try:
-                    mask = perceiver.segment(frame)
-                    n_mask = int(mask.sum())
-                    if save_masks:
-                        cv2.imwrite(str(tmp / f"mask_{frame.index:06d}.png"), mask.view("u1") * 255)
-                    mesh = mesh_from_depth(frame, mask, mesh_opts)
-                except FrameSkipped as skip:
-                    rec = FrameRecord(
-                        frame.index, frame.stamp, 0, 0, n_mask, "skipped", skip.reason
-                    )
-                    first_reason = first_reason or f"frame {frame.index}: {skip.reason}"
+                rec, ms = _ingest_frame(perceiver, frame, mesh_opts, tmp, save_masks)
+                if ms is None:
+                    first_reason = first_reason or f"frame {frame.index}: {rec.reason}"
                 else:
-                    times.append(1e3 * (time.perf_counter() - t0))
-                    save_mesh(tmp / f"frame_{frame.index:06d}.ply", mesh,
-                              vertex_colors=_vertex_colors(frame, mesh))  # fmt: skip
+                    times.append(ms)
                     n_ok += 1
-                    rec = FrameRecord(frame.index, frame.stamp, mesh.n_vertices, mesh.n_faces,
-                                      n_mask, "ok", "")  # fmt: skip
                 writer.writerow([rec.k, f"{rec.stamp:.9f}", rec.n_vertices, rec.n_faces,
                                  rec.mask_pixels, rec.status, rec.reason])  # fmt: skip
                 records += 1

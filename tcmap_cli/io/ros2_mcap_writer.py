@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -122,6 +123,43 @@ def _check_frame(path: Path, k: int, frame: RgbdFrame, last_stamp: float | None)
         raise RecordingError(msg)
 
 
+def _messages(
+    frame: RgbdFrame, depth_encoding: str
+) -> tuple[int, dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """One frame's log time (ns) and its Image (colour), Image (depth) and CameraInfo messages."""
+    intr = frame.intrinsics
+    h, w = int(intr.height), int(intr.width)
+    stamp, ns = _stamp(frame.stamp)
+    header = {"stamp": stamp, "frame_id": str(frame.frame_id)}
+    color = np.ascontiguousarray(frame.color, dtype=np.uint8)
+    image = {
+        "header": header,
+        "height": h,
+        "width": w,
+        "encoding": "rgb8",
+        "is_bigendian": 0,
+        "step": 3 * w,
+        "data": color.tobytes(),
+    }
+    payload, step = _depth_payload(frame.depth, depth_encoding)
+    depth = {**image, "encoding": depth_encoding, "step": step, "data": payload}
+    fx, fy, cx, cy = (float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy))
+    info = {
+        "header": header,
+        "height": h,
+        "width": w,
+        "distortion_model": "plumb_bob",
+        "d": [0.0] * 5,
+        "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "p": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
+    return ns, image, depth, info
+
+
 def write_rgbd_mcap(
     path: str | os.PathLike[str],
     frames: Iterable[RgbdFrame],
@@ -190,40 +228,7 @@ def write_rgbd_mcap(
                     msg = f"{path}: frame {count}: size {w}x{h} differs from the first frame's"
                     raise RecordingError(msg)
                 size = (h, w)
-                stamp, ns = _stamp(frame.stamp)
-                header = {"stamp": stamp, "frame_id": str(frame.frame_id)}
-                color = np.ascontiguousarray(frame.color, dtype=np.uint8)
-                image = {
-                    "header": header,
-                    "height": h,
-                    "width": w,
-                    "encoding": "rgb8",
-                    "is_bigendian": 0,
-                    "step": 3 * w,
-                    "data": color.tobytes(),
-                }
-                payload, step = _depth_payload(frame.depth, depth_encoding)
-                depth = {**image, "encoding": depth_encoding, "step": step, "data": payload}
-                fx, fy, cx, cy = (float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy))
-                info = {
-                    "header": header,
-                    "height": h,
-                    "width": w,
-                    "distortion_model": "plumb_bob",
-                    "d": [0.0] * 5,
-                    "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-                    "r": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                    "p": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
-                    "binning_x": 0,
-                    "binning_y": 0,
-                    "roi": {
-                        "x_offset": 0,
-                        "y_offset": 0,
-                        "height": 0,
-                        "width": 0,
-                        "do_rectify": False,
-                    },
-                }
+                ns, image, depth, info = _messages(frame, depth_encoding)
                 writer.write_message(color_topic, image_schema, image, log_time=ns, sequence=count)
                 writer.write_message(depth_topic, image_schema, depth, log_time=ns, sequence=count)
                 writer.write_message(info_topic, info_schema, info, log_time=ns, sequence=count)

@@ -63,16 +63,18 @@ def output_option(
     aliases: tuple[str, ...] = (),
 ) -> Callable[[F], F]:
     """``-o/--output PATH`` (plus ``aliases`` such as ``--out``), passed as ``dest``."""
+    # No ``default=None`` when there is none: click ≥ 8.3 takes an explicit None as a default
+    # and then no longer enforces ``required`` (a missing -o reached the command as None).
+    extra: dict[str, Any] = {} if default is None else {"default": default, "show_default": True}
     return click.option(
         "-o",
         "--output",
         *aliases,
         dest,
         required=required,
-        default=default,
-        show_default=default is not None,
         type=click.Path(path_type=Path),
         help=help,
+        **extra,
     )
 
 

@@ -95,3 +95,18 @@ def test_yaml_syntax_errors_give_line_and_column(tmp_path):
     spec.write_text("shape: {type: sheet}\ngrippers:\n  - name: a\n   point: [0, 0, 0]\n")
     r = run("simulate", spec, "-o", tmp_path / "o")
     one_line_error(r, f"{spec}: scenario is not valid YAML: line 4, column 4:")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["ingest", "rec.mcap"], ["simulate", "sheet-bend"], ["batch", "rec.mcap"]],
+)
+def test_a_missing_required_output_is_a_usage_error(args, tmp_path, monkeypatch):
+    # click ≥ 8.3 stops enforcing ``required`` on an option given ``default=None``: the
+    # commands then ran on with no output folder and crashed with a traceback.
+    monkeypatch.chdir(tmp_path)
+    r = run(*args)
+    assert r.exit_code == 2, r.output
+    assert "Missing option '-o' / '--output'" in r.output
+    assert not isinstance(r.exception, TypeError)
+    assert list(tmp_path.iterdir()) == []

@@ -331,9 +331,10 @@ class _Run:
         new = _observe(self.source, self.m)
         t2 = time.perf_counter()
         x_new = new.points.reshape(-1)
-        self.buffers[g] = self.buffers[g].push(plan.u, x_new - self.x)
+        dx = x_new - self.x
+        self.buffers[g] = self.buffers[g].push(plan.u, dx)
         if phase == "control":
-            self.estimates[g] = self.estimates[g].after(self.buffers[g], plan.u, x_new - self.x)
+            self.estimates[g] = self.estimates[g].after(self.buffers[g], plan.u, dx)
         self.x, self.e = x_new, new.error
         rec = IterationRecord(
             k=len(self.records), phase=phase, gripper=g, u=plan.u, clamped=plan.clamped,

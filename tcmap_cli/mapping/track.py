@@ -361,8 +361,8 @@ def limit_hidden_speed(
 def _fitted_displacement(
     x_prev: NDArray[np.float64],
     basis_prev: NDArray[np.float64],
-    w: NDArray[np.float64],
     areas_prev: NDArray[np.float64],
+    visible_prev: NDArray[np.bool_],
     mesh: Mesh,
     pim: NDArray[np.int64],
     opts: MapperOptions,
@@ -376,10 +376,11 @@ def _fitted_displacement(
 
     The strain fit (:func:`aperture_fit`) where ``mesh`` has an occlusion edge or the sequence
     is isometric (``always_strain``), else the low-pass fit of the matched displacements with
-    boundary and occlusion-edge matches down-weighted. ``w`` (M,) are the visible points'
-    areas (m²), the fit's weights; the other arguments as in :func:`carry_points`.
+    boundary and occlusion-edge matches down-weighted. The fit's weights are the visible
+    points' areas (m²); the arguments as in :func:`carry_points`.
     """
     occ = mesh.occlusion_mask
+    seen = areas_prev * visible_prev
     smooth_modes = opts.smooth_modes
     if opts.strain_weight > 0 and edges is not None and (occ.any() or always_strain):
         own_prev = np.ones(len(pim), dtype=bool) if own_boundary is None else own_boundary
@@ -389,11 +390,11 @@ def _fitted_displacement(
         tau = opts.strain_tangential
         if not occ.any():
             tau = max(tau, opts.isometric_tangential)
-        rows, fit_edges = _fit_subset(w, edges, opts.track_fit_points, seed)
-        return _occluded_fit(x_prev, basis_prev[:, :smooth_modes], w, mesh, pim, own_prev,
+        rows, fit_edges = _fit_subset(seen, edges, opts.track_fit_points, seed)
+        return _occluded_fit(x_prev, basis_prev[:, :smooth_modes], seen, mesh, pim, own_prev,
                              fit_edges, opts.strain_weight, tau,
                              opts.isometric_closest and not occ.any(), tree, rows)  # fmt: skip
-    seen = w
+    w = seen
     if opts.boundary_weight < 1.0:
         w = w * np.where(mesh.boundary_vertices[pim], opts.boundary_weight, 1.0)
     if opts.occlusion_weight != opts.boundary_weight:
@@ -497,8 +498,8 @@ def carry_points(
         Every point is hidden: no visible point to carry the basis rows from.
     """
     x_ret = mesh.vertices
-    disp = _fitted_displacement(x_prev, basis_prev, areas_prev * visible_prev, areas_prev, mesh,
-                                pim, opts, edges, own_boundary, always_strain, tree, seed)  # fmt: skip
+    disp = _fitted_displacement(x_prev, basis_prev, areas_prev, visible_prev, mesh, pim, opts,
+                                edges, own_boundary, always_strain, tree, seed)  # fmt: skip
     h = 0.0  # median edge length, for the checks below that need it
     if opts.hidden_edge > 0 or opts.hidden_far > 0 or (opts.max_speedup > 0 and recent_moves):
         # Over the faces' edges (interior edges counted twice: same median for practical

@@ -345,14 +345,13 @@ def refine(
     n_q = 0
     # Rows the intermediate steps work on (all of them unless subsampled).
     s_rows = src_sample if src_sample is not None else slice(None)
-    d_rows = dst_sample
     ph_s, a_s, ph_d, ex_s, ex_d = _sampled(phi_src, area_src, phi_dst, extra_src, extra_dst,
                                            src_sample, dst_sample)  # fmt: skip
     # With a neighbour table, the first level searches all dst rows and every later one near
     # the level before's matches (started at the previous frame's map, the levels got stuck
     # where that map was wrong). ``guess``: each src row's latest match, for the final step of
     # a subsampled refinement (rows outside the sample keep ``prior``).
-    table = neighbours if d_rows is None else None
+    table = neighbours if dst_sample is None else None
     search = _level_search(ph_s, ph_d, ex_s, ex_d, table)
     guess = None if prior is None or neighbours is None else np.array(prior, dtype=np.int64)
     # Eq. (9) per level as (Φ_srcᵀ diag(A))[:I] Φ_dst[Π, :J]: the weighted transpose once.
@@ -360,8 +359,8 @@ def refine(
     pi = np.zeros(ph_s.shape[0], dtype=np.int64)
     while i < i_max:
         pi = search(i, j, fmap, pi if n_q and table is not None else None)
-        if d_rows is not None:
-            pi = d_rows[pi]
+        if dst_sample is not None:
+            pi = dst_sample[pi]
         if guess is not None:
             guess[s_rows] = pi
         n_q += 1

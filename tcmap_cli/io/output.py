@@ -39,6 +39,7 @@ import os
 import shutil
 import tempfile
 import threading
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
@@ -160,6 +161,20 @@ def lock_path(output: str | os.PathLike[str]) -> Path:
     return output.parent / f".{name}.tcmap-lock"
 
 
+def _owner_pid(fd: int) -> str:
+    """The pid written in a lock file another run holds ("?" if it never appears).
+
+    The owner writes its pid just after it takes the lock, so a run that finds the lock taken
+    may read the file in between, empty: it reads again for up to 0.2 s.
+    """
+    for _ in range(40):
+        text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+        if text:
+            return text
+        time.sleep(0.005)
+    return "?"
+
+
 class OutputClaim:
     """An exclusive claim on one output folder or file, held until :meth:`release`.
 
@@ -192,7 +207,7 @@ class OutputClaim:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as err:
-                owner = os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+                owner = _owner_pid(fd)
                 os.close(fd)
                 if err.errno in (errno.EAGAIN, errno.EACCES):
                     msg = f"{self.path}: is in use by another tcmap run (pid {owner})"

@@ -34,6 +34,25 @@ def umask():
     os.umask(old)
 
 
+def test_a_claim_met_before_its_owner_wrote_its_pid_still_names_the_owner(tmp_path):
+    # The owner takes the lock, then writes its pid: a run in between reads an empty file.
+    import fcntl
+    import threading
+
+    out = tmp_path / "out"
+    lock = lock_path(out)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    writer = threading.Timer(0.05, lambda: os.write(fd, b"4242\n"))
+    writer.start()
+    try:
+        with pytest.raises(OutputError, match=r"out: is in use by another tcmap run \(pid 4242\)"):
+            claim_folder(out)
+    finally:
+        writer.join()
+        os.close(fd)
+
+
 def test_claim_is_exclusive_and_names_the_owner(tmp_path):
     out = tmp_path / "out"
     with claim_folder(out) as claim:

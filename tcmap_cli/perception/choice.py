@@ -23,7 +23,11 @@ the image. The choice is made once, on the first frame, in four steps:
    of the image along a border for more than √area; an object lying flat on a grey table
    covers a small part of that plane and at most grazes the image edge). Among the others, a candidate is **object-like** when it is compact:
    0.4–40 % of the valid-depth pixels, at most two borders touched, solidity ≥ 0.65. The largest
-   ``pixels × solidity × (1 − on-plane fraction / 2) × (1 − share)`` wins.
+   ``pixels × solidity × (1 − share)`` wins. Lying on the table does not count against a
+   candidate: a cloth lying flat is the usual object, and a smaller box standing beside it
+   must not win (it did while the on-plane fraction halved the score). When another
+   object-like candidate scores at least :data:`DOUBT_RATIO` of the winner's, the choice is
+   kept but :attr:`ObjectChoice.doubt` says which one (size alone told them apart).
 
 Where no candidate is object-like (a dim scene, an object without chroma), the colour test is
 fitted to the scene (:mod:`tcmap_cli.perception.adapt`) and the candidates scored again. The same
@@ -50,6 +54,7 @@ from tcmap_cli.perception.segmentation import (
 )
 
 __all__ = [
+    "DOUBT_RATIO",
     "MAX_CANDIDATES",
     "Candidate",
     "ObjectChoice",
@@ -66,6 +71,10 @@ MIN_OBJECT_SHARE = 0.004
 MIN_SOLIDITY = 0.65
 #: An object-like candidate covers at most this fraction of the valid-depth pixels.
 MAX_OBJECT_SHARE = 0.4
+#: A runner-up scoring at least this fraction of the chosen candidate's score is named as a
+#: doubt (:attr:`ObjectChoice.doubt`): the two differ by size only. The test scenes' distractors
+#: score 15–24 % of their objects; a box larger than a flat sheet beside it, 82 %.
+DOUBT_RATIO = 0.5
 
 
 @dataclass(frozen=True)
@@ -170,6 +179,29 @@ class ObjectChoice:
             return f"the {self.source} matches no pixel with depth"
         return ""
 
+    @property
+    def doubt(self) -> str:
+        """'' unless another object-like candidate scores nearly as well as the chosen one.
+
+        Only for an automatic choice: the message names the runner-up and how to choose it.
+        """
+        c = self.chosen
+        if self.source != "auto" or c is None or not c.object_like:
+            return ""
+        others = [o for o in self.candidates if o.object_like and o.color_hex != c.color_hex]
+        if not others:
+            return ""
+        o = max(others, key=lambda o: o.score)
+        ratio = o.score / c.score
+        if ratio < DOUBT_RATIO:
+            return ""
+        return (
+            f"the object choice is uncertain: {o.color_hex} ({100 * o.share:.1f} % of the "
+            f"pixels) is nearly as object-like as the chosen {c.color_hex} "
+            f"({100 * c.share:.1f} %; score {100 * ratio:.0f} % of it); if it is the object, "
+            f"pass --color '{o.color_hex}' (check with `tcmap info --preview`)"
+        )
+
     def suggestions(self) -> str:
         """The candidates to try as ``--color``, as one short phrase."""
         others = [
@@ -192,6 +224,7 @@ class ObjectChoice:
             "frame": self.frame_index,
             "chosen": self.chosen.as_dict() if self.chosen is not None else None,
             "problem": self.problem,
+            "doubt": self.doubt,
             "dominant_planes": self.n_planes,
             "candidates": [c.as_dict() for c in self.candidates],
         }
@@ -245,7 +278,7 @@ def describe_mask(
         solidity >= MIN_SOLIDITY and borders <= 2 and min_object_share <= share <= MAX_OBJECT_SHARE
     )
     if not why and compact:
-        score = n * scale**2 * solidity * (1.0 - 0.5 * on_plane) * (1.0 - share)
+        score = n * scale**2 * solidity * (1.0 - share)
     return Candidate(
         color_lab=tuple(round(float(x), 2) for x in color_lab),  # type: ignore[arg-type]
         color_hex=lab_to_hex(color_lab),

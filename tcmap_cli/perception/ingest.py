@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import os
 import shutil
 import tempfile
@@ -216,6 +217,8 @@ def ingest_recording(
         }
         (tmp / "ingest.json").write_text(json.dumps(meta, indent=2) + "\n")
         publish_folder(tmp, out_dir)
+        if perceiver.choice is not None and perceiver.choice.doubt:
+            logging.getLogger(__name__).warning("%s", perceiver.choice.doubt)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
@@ -245,7 +248,7 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
 
     ``segmentation`` holds the colour (``color_hex``, ``color_lab``), its first-frame mask
     size, the candidates with their scores (``choice``) and a ``warning`` when ingest would
-    refuse the colour; ``error`` says why there is no choice at all (no frame, depth problems).
+    refuse the colour or the choice is in doubt (``ObjectChoice.doubt``); ``error`` says why there is no choice at all (no frame, depth problems).
     """
     desc = recording.describe()
     seg: dict[str, Any] = {"source": "--color" if seg_opts.color_lab else "auto (first frame)"}
@@ -260,6 +263,8 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
         seg["lightness_weight"] = seg_opts.lightness_weight
         if choice.problem:
             seg["warning"] = f"{choice.problem}; {choice.suggestions()}"
+        elif choice.doubt:
+            seg["warning"] = choice.doubt
         if choice.chosen is not None:
             test = choice.chosen.segment_options(seg_opts)  # the test ingest would segment with
             lab = choice.chosen.color_lab

@@ -14,6 +14,8 @@ __all__ = [
     "jump_mask",
     "method_metrics",
     "rate_stats",
+    "rejected_warning",
+    "run_warnings",
     "total_variation",
 ]
 
@@ -164,3 +166,32 @@ class MapStability:
             f"{JUMP_THRESHOLD} √(target area) at once (frame {k}); the maps from frame {first} "
             "on are likely wrong"
         )
+
+
+def rejected_warning(frames: list[int]) -> str:
+    """One line for the user naming the frames whose displacement fit was rejected."""
+    shown = ", ".join(str(k) for k in frames[:5])
+    more = f" and {len(frames) - 5} more" if len(frames) > 5 else ""
+    return (
+        f"the tracking rejected its motion estimate in {len(frames)} frame(s) ({shown}{more}) "
+        "as much faster than the frames before (e.g. an occluder's edge taken for the object's "
+        "own edge); the tracked points there moved as in the frame before: check those frames"
+    )
+
+
+def run_warnings(
+    source: dict[str, Any], stability: MapStability | None, rejected: list[int]
+) -> list[str]:
+    """The lines a mapping run ends with on stderr ([] when nothing is in doubt).
+
+    ``source``: the source's description (its ``segmentation.choice.doubt``, when the object
+    choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
+    motion estimate was rejected.
+    """
+    choice = (source.get("segmentation") or {}).get("choice") or {}
+    lines = [choice["doubt"]] if choice.get("doubt") else []
+    if stability is not None and stability.warning():
+        lines.append(stability.warning())
+    if rejected:
+        lines.append(rejected_warning(rejected))
+    return lines

@@ -43,7 +43,7 @@ from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
-from tcmap_cli.pipeline.metrics import MapStability, rate_stats
+from tcmap_cli.pipeline.metrics import MapStability, rate_stats, run_warnings
 from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.producer import bases_ahead, can_fork, process_prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
@@ -215,17 +215,6 @@ def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
         "mapping": rate_stats(mapping[1:] if len(mapping) > 1 else mapping),
         "end_to_end": rate_stats(total[1:] if len(total) > 1 else total),
     }
-
-
-def _rejected_warning(frames: list[int]) -> str:
-    """One line for the user naming the frames whose displacement fit was rejected."""
-    shown = ", ".join(str(k) for k in frames[:5])
-    more = f" and {len(frames) - 5} more" if len(frames) > 5 else ""
-    return (
-        f"the tracking rejected its motion estimate in {len(frames)} frame(s) ({shown}{more}) "
-        "as much faster than the frames before (e.g. an occluder's edge taken for the object's "
-        "own edge); the tracked points there moved as in the frame before: check those frames"
-    )
 
 
 def _hidden_fraction(sink: _MethodSink) -> float:
@@ -490,11 +479,10 @@ def run_map(
                     else:
                         raise
                 write_json(sink.out.out_dir / "summary.json", summaries[name])
-        warning = sinks["tc"].stability.warning() if "tc" in sinks else ""
-        if warning:  # plain ZoomOut (ntc) jumps by design: only the TC map is checked
-            log.warning("%s", warning)
-        if sinks:  # the tracking is shared by both methods: one sink's count says it
-            rejected = next(iter(sinks.values())).fits_rejected
-            if rejected:
-                log.warning("%s", _rejected_warning(rejected))
+        # Plain ZoomOut (ntc) jumps by design: only the TC map is checked; the tracking is
+        # shared by both methods: one sink's count says it.
+        stability = sinks["tc"].stability if "tc" in sinks else None
+        rejected = next(iter(sinks.values())).fits_rejected if sinks else []
+        for line in run_warnings(source_desc, stability, rejected):
+            log.warning("%s", line)
     return RunResult(summaries, status)

@@ -153,6 +153,25 @@ PLAIN_SCENES: dict[str, dict[str, Any]] = {
     "grey-on-grey": _plain_scene("#9a9a9a", "#6e6e70"),
 }
 
+#: Scenes where size decides between the object and a distractor of another colour.
+SIZE_SCENES: dict[str, dict[str, Any]] = {
+    # An orange sheet lying flat on wood with a blue 26 × 12 × 12 cm box standing behind it: the
+    # box's image is smaller than the sheet's, but it stands off the table (the sheet lies on
+    # it), and the on-plane fraction once halved the sheet's score, so the box was chosen.
+    "wood-sheet-big-box": _plain_scene(
+        "#e6641e",
+        WOOD,
+        distractors=[
+            {
+                "type": "box",
+                "center": [0.0, 0.22, 0.06],
+                "size": [0.26, 0.12, 0.12],
+                "color": "#2050c0",
+            }
+        ],
+    ),
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -166,7 +185,7 @@ def simulated_scene(name: str, base: Path) -> Path:
     from tcmap_cli.sim import parse_scenario, write_simulation
 
     out = base / "scenes" / name
-    scene = SCENES[name] if name in SCENES else PLAIN_SCENES[name]
+    scene = {**SCENES, **PLAIN_SCENES, **SIZE_SCENES}[name]
     write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out
 

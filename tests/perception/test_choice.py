@@ -11,7 +11,7 @@ import pytest
 from tcmap_cli.errors import FrameSkipped, ObjectChoiceError, PerceptionError
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.perception import Perceiver, SegmentOptions, choose_object, parse_color
-from tests.perception.scenes import SCENES, first_frame, simulated_scene
+from tests.perception.scenes import SCENES, SIZE_SCENES, first_frame, simulated_scene
 
 TABLES = {"#456d50", "#a57346", "#3c7850"}
 
@@ -60,6 +60,27 @@ def test_automatic_choice_finds_the_object(scenes, name):
     table = [c for c in choice.candidates if c.share > 0.5]
     assert all(c.background for c in table)
     assert choice.chosen.share < 0.2
+
+
+def test_a_flat_sheet_beats_a_smaller_box_standing_behind_it_and_the_doubt_is_said(
+    tmp_path_factory, scenes
+):
+    frame, truth = first_frame(
+        simulated_scene("wood-sheet-big-box", tmp_path_factory.getbasetemp())
+    )
+    perceiver = Perceiver()
+    assert _iou(perceiver.segment(frame), truth) >= 0.9  # the sheet, not the box (IoU 0)
+    choice = perceiver.choice
+    box = [c for c in choice.candidates if c.object_like and c is not choice.chosen]
+    assert box and box[0].on_plane < 0.5 < choice.chosen.on_plane
+    # The two differ by size only: the choice says so and names the box's colour.
+    assert choice.doubt.startswith("the object choice is uncertain: " + box[0].color_hex)
+    assert f"--color '{box[0].color_hex}'" in choice.doubt
+    assert choice.as_dict()["doubt"] == choice.doubt
+    # A distractor well smaller than the object raises no doubt.
+    for name, (f, _) in scenes.items():
+        assert Perceiver().choose(f).doubt == "", name
+    assert SIZE_SCENES  # the scene above
 
 
 def test_off_centre_object_touches_an_image_border_and_is_still_chosen(scenes):

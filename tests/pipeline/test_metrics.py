@@ -8,6 +8,7 @@ from tcmap_cli.pipeline.metrics import (
     jump_mask,
     method_metrics,
     rate_stats,
+    run_warnings,
     total_variation,
 )
 
@@ -76,3 +77,15 @@ def test_a_stable_map_has_no_warning():
         st.add(k, np.array([0, 1, 2]))
     assert st.warning() == "" and st.summary()["unstable_frames"] == []
     assert MapStability(np.eye(3), 1.0).summary()["jump_fraction"] == 0.0
+
+
+def test_a_run_ends_with_the_choice_doubt_the_instability_and_the_rejected_fits():
+    doubt = "the object choice is uncertain: #153278 ..."
+    source = {"segmentation": {"choice": {"doubt": doubt}}}
+    st = MapStability(np.eye(3), 1.0)
+    assert run_warnings(source, st, []) == [doubt]
+    lines = run_warnings({"segmentation": {"choice": {"doubt": ""}}}, None, [3, 4])
+    assert len(lines) == 1 and lines[0].startswith("the tracking rejected its motion estimate in 2")
+    # An ingest folder written before the doubt existed, or a source without a choice.
+    assert run_warnings({"kind": "ingest"}, st, []) == []
+    assert run_warnings({"segmentation": {"choice": None}}, None, []) == []

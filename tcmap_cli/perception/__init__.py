@@ -7,7 +7,7 @@ from tcmap_cli.perception.ingest import (
     describe_recording,
     ingest_recording,
 )
-from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
+from tcmap_cli.perception.meshing import MeshOptions, mask_coverage, mesh_from_depth
 from tcmap_cli.perception.pipeline import Perceived, Perceiver, perceive
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
@@ -29,6 +29,7 @@ __all__ = [
     "describe_recording",
     "ingest_recording",
     "lab_to_hex",
+    "mask_coverage",
     "mesh_from_depth",
     "parse_color",
     "perceive",

@@ -49,6 +49,7 @@ __all__ = [
     "MIN_NODES",
     "MeshOptions",
     "grid_mesh",
+    "mask_coverage",
     "mesh_from_depth",
     "occlusion_edges",
 ]
@@ -313,6 +314,24 @@ def mesh_from_depth(frame: RgbdFrame, mask: NDArray[np.bool_], opts: MeshOptions
         )
         raise FrameSkipped(msg)
     return best.with_occlusion_boundary(occlusion_edges(frame, mask, best, best_stride, opts))
+
+
+def mask_coverage(mesh: Mesh, k: CameraIntrinsics, mask_pixels: int) -> float:
+    """Share of the object's mask the mesh covers: its triangles' image area / mask pixels.
+
+    About 0.9 when the mask has depth throughout (the grid stops half a stride inside the
+    silhouette); low when much of the mask has no depth or the mesh kept one piece of several
+    (a surface seen at a grazing angle). ``mask_pixels`` counts every mask pixel, with depth or
+    not; 0 gives 0.
+    """
+    if mask_pixels <= 0:
+        return 0.0
+    v = mesh.vertices
+    px = k.fx * v[:, 0] / v[:, 2] + k.cx
+    py = k.fy * v[:, 1] / v[:, 2] + k.cy
+    a, b, c = mesh.faces[:, 0], mesh.faces[:, 1], mesh.faces[:, 2]
+    cross = (px[b] - px[a]) * (py[c] - py[a]) - (px[c] - px[a]) * (py[b] - py[a])
+    return float(0.5 * np.abs(cross).sum() / mask_pixels)
 
 
 def _nearest_mesh_depth(

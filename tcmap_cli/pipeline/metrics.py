@@ -9,7 +9,9 @@ from numpy.typing import NDArray
 
 __all__ = [
     "JUMP_THRESHOLD",
+    "LOW_COVERAGE",
     "UNSTABLE_FRAME",
+    "CoverageCheck",
     "MapStability",
     "jump_mask",
     "method_metrics",
@@ -179,17 +181,70 @@ def rejected_warning(frames: list[int]) -> str:
     )
 
 
+#: A mapped frame whose mesh covers less than this share of the object's mask is reported:
+#: most of the object has no depth or the mesh kept one piece of it, so the map rests on a
+#: part. Measured (640×480, every frame): 0.76–0.93 on the stress scenarios, the built-in ones
+#: and a beam seen end-on; a sheet seen at 15° elevation fell to 0.38 → 0.01 as it bent (the
+#: sensor loses depth on surfaces that grazing), where its map error rose from 0.06 to 0.30.
+LOW_COVERAGE = 0.5
+
+
+class CoverageCheck:
+    """The mapped frames whose mesh covers less than :data:`LOW_COVERAGE` of the mask."""
+
+    def __init__(self) -> None:
+        self.low: list[tuple[int, float]] = []  # (k, coverage)
+        self.least: float | None = None
+
+    def add(self, k: int, coverage: float | None) -> None:
+        """Count frame ``k`` (``coverage`` None: unknown, e.g. read from an ingest folder)."""
+        if coverage is None:
+            return
+        self.least = coverage if self.least is None else min(self.least, coverage)
+        if coverage < LOW_COVERAGE:
+            self.low.append((k, coverage))
+
+    def summary(self) -> dict[str, Any]:
+        """The threshold, the smallest coverage seen and the low frames (first 100)."""
+        return {
+            "threshold": LOW_COVERAGE,
+            "min": None if self.least is None else round(self.least, 3),
+            "low_frames": [k for k, _ in self.low[:100]],
+            "low_count": len(self.low),
+        }
+
+    def warning(self) -> str:
+        """One line for the user when some frames are low, else ''."""
+        if not self.low:
+            return ""
+        k, c = min(self.low, key=lambda u: u[1])
+        frames = ", ".join(str(u[0]) for u in self.low[:5])
+        more = f" and {len(self.low) - 5} more" if len(self.low) > 5 else ""
+        return (
+            f"in {len(self.low)} mapped frame(s) ({frames}{more}) the mesh covers less than "
+            f"{100 * LOW_COVERAGE:.0f} % of the object's mask (frame {k}: {100 * c:.0f} %): "
+            "no depth on much of the mask, or the mask holds separate surfaces of which the "
+            "mesh kept one, so the maps of those frames rest on a part of the object and are "
+            "likely wrong"
+        )
+
+
 def run_warnings(
-    source: dict[str, Any], stability: MapStability | None, rejected: list[int]
+    source: dict[str, Any],
+    stability: MapStability | None,
+    rejected: list[int],
+    coverage: CoverageCheck | None = None,
 ) -> list[str]:
     """The lines a mapping run ends with on stderr ([] when nothing is in doubt).
 
     ``source``: the source's description (its ``segmentation.choice.doubt``, when the object
     choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
-    motion estimate was rejected.
+    motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask.
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
     lines = [choice["doubt"]] if choice.get("doubt") else []
+    if coverage is not None and coverage.warning():
+        lines.append(coverage.warning())
     if stability is not None and stability.warning():
         lines.append(stability.warning())
     if rejected:

@@ -43,7 +43,7 @@ from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
-from tcmap_cli.pipeline.metrics import MapStability, rate_stats, run_warnings
+from tcmap_cli.pipeline.metrics import CoverageCheck, MapStability, rate_stats, run_warnings
 from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.producer import bases_ahead, can_fork, process_prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
@@ -135,6 +135,7 @@ class _MethodSink:
         self.mcap: ResultsMcap | None = None
         self.hidden = [0, 0]  # hidden point-frames, point-frames
         self.fits_rejected: list[int] = []  # frames whose displacement fit was rejected
+        self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
@@ -155,6 +156,7 @@ class _MethodSink:
         self.hidden[0] += int((~res.visible_mask).sum())
         if res.fit_rejected:
             self.fits_rejected.append(src.k)
+        self.coverage.add(src.k, src.coverage)
         self.stability.add(src.k, pi)
         self.hidden[1] += len(pi)
         if self.out.ply:
@@ -264,6 +266,7 @@ def _summary(
             "fits_rejected_frames": sink.fits_rejected[:100],
         },
         "map_stability": sink.stability.summary(),
+        "mask_coverage": sink.coverage.summary(),
         "timing": {
             **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
@@ -482,7 +485,8 @@ def run_map(
         # Plain ZoomOut (ntc) jumps by design: only the TC map is checked; the tracking is
         # shared by both methods: one sink's count says it.
         stability = sinks["tc"].stability if "tc" in sinks else None
-        rejected = next(iter(sinks.values())).fits_rejected if sinks else []
-        for line in run_warnings(source_desc, stability, rejected):
+        first = next(iter(sinks.values()), None)
+        rejected, cover = (first.fits_rejected, first.coverage) if first else ([], None)
+        for line in run_warnings(source_desc, stability, rejected, cover):
             log.warning("%s", line)
     return RunResult(summaries, status)

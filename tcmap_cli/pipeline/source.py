@@ -64,6 +64,8 @@ class SourceFrame:
     timings_ms : stage -> ms ("read", "segment", "mesh").
     frame_id : the camera optical frame's name.
     basis : the mesh's eigenbasis if a producer solved it ahead, else None.
+    coverage : share of the object's mask the mesh covers
+        (:func:`~tcmap_cli.perception.mask_coverage`), None where unknown (an ingest folder).
     """
 
     k: int
@@ -73,6 +75,7 @@ class SourceFrame:
     timings_ms: dict[str, float] = field(default_factory=dict)
     frame_id: str = ""
     basis: FrameBasis | None = None
+    coverage: float | None = None
 
 
 @dataclass(frozen=True)
@@ -154,7 +157,9 @@ class RecordingSource(FrameSource):
 
     def frames(self) -> Iterator[SourceFrame]:
         """Decode, segment and mesh each frame (skipped frames carry the reason)."""
-        from tcmap_cli.perception import mesh_from_depth
+        import numpy as np
+
+        from tcmap_cli.perception import mask_coverage, mesh_from_depth
 
         it = iter(self.recording.frames())
         while True:
@@ -176,7 +181,9 @@ class RecordingSource(FrameSource):
                 )
                 continue
             times["mesh"] = 1e3 * (time.perf_counter() - t2)
-            yield SourceFrame(frame.index, frame.stamp, mesh, "", times, frame.frame_id)
+            cover = mask_coverage(mesh, frame.intrinsics, int(np.count_nonzero(mask)))
+            yield SourceFrame(frame.index, frame.stamp, mesh, "", times, frame.frame_id,
+                              coverage=cover)  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
         """The recording's description (streams, topics) and the perception options used."""

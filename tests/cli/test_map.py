@@ -18,6 +18,7 @@ from click.testing import CliRunner
 from tcmap_cli.cli.main import cli
 from tests.cli.conftest import short_recording
 from tests.conftest import default_sigint
+from tests.perception.scenes import simulated_scene
 
 SHORT = 8
 
@@ -290,3 +291,18 @@ def test_map_real_recordings(realdata_dir, tmp_path, name):
         assert z["tracked_points"].shape[0] == k
         assert np.isfinite(z["error"]).all()
         assert z["target_index"].min() >= 0 and z["target_index"].max() < len(z["target_vertices"])
+
+
+def test_a_mesh_covering_little_of_the_object_is_reported(tmp_path_factory, tmp_path, caplog):
+    """A sheet seen at 15° elevation: as it bends the sensor loses depth on most of it."""
+    folder = simulated_scene("grazing-sheet", tmp_path_factory.getbasetemp())
+    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
+            "-o", tmp_path / "m")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    cover = s["mask_coverage"]
+    assert cover["low_frames"][:2] == [3, 4] and cover["min"] < 0.1
+    # The frames said to be wrong are: the map error there, against the frames before.
+    errors = s["groundtruth"]["per_frame"]["map_error"]
+    assert max(errors[:3]) < 0.06 and errors[4] > 0.2
+    assert "(3, 4) the mesh covers less than 50 % of the object's mask" in caplog.text

@@ -48,6 +48,7 @@ def test_map_without_color_is_as_accurate_as_with_it(scene_dirs, tmp_path, name)
     assert choice["source"] == "auto" and choice["problem"] == ""
     assert choice["chosen"]["color_hex"] == auto["inputs"]["source"]["segmentation"]["color_hex"]
     assert any(c["background"] for c in choice["candidates"])  # the table, listed as such
+    assert choice["doubt"] == "" and auto["mask_coverage"]["low_count"] == 0
 
 
 def test_table_colour_is_refused_and_force_goes_on(scene_dirs, tmp_path):

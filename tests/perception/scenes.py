@@ -172,6 +172,18 @@ SIZE_SCENES: dict[str, dict[str, Any]] = {
     ),
 }
 
+#: Scenes whose views defeat the depth sensor on part of the object.
+VIEW_SCENES: dict[str, dict[str, Any]] = {
+    # The plain orange sheet seen at 15° elevation: as it bends, its surface turns to a grazing
+    # angle and the sensor loses depth on most of it; the mesh keeps a small piece (mask
+    # coverage 0.85 → 0.01) and the map error rises to 0.38 √area.
+    "grazing-sheet": _plain_scene(
+        "#e6641e",
+        "#646e78",
+        camera={"distance": 0.6, "elevation_deg": 15.0, "target": [0.0, 0.0, 0.03]},
+    ),
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -185,7 +197,7 @@ def simulated_scene(name: str, base: Path) -> Path:
     from tcmap_cli.sim import parse_scenario, write_simulation
 
     out = base / "scenes" / name
-    scene = {**SCENES, **PLAIN_SCENES, **SIZE_SCENES}[name]
+    scene = {**SCENES, **PLAIN_SCENES, **SIZE_SCENES, **VIEW_SCENES}[name]
     write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out
 

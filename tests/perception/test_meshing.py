@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tcmap_cli.errors import FrameSkipped, InputError
-from tcmap_cli.perception import MeshOptions, mesh_from_depth
+from tcmap_cli.perception import MeshOptions, mask_coverage, mesh_from_depth
 from tests.io.scene import WALL_DEPTH_M, make_frame
 
 
@@ -78,6 +78,23 @@ def test_depth_discontinuity_is_cut_and_largest_part_kept():
     z = mesh.vertices[:, 2]
     assert z.max() < 1.0  # only the near part survives, no triangle bridges the jump
     assert mesh.n_components == 1
+
+
+def test_mask_coverage_drops_where_the_mask_has_no_depth():
+    frame = make_frame(0, 320, 240)
+    mask = _truth_mask(frame)
+    n = int(mask.sum())
+    full = mesh_from_depth(frame, mask, MeshOptions(nodes=400))
+    assert 0.85 < mask_coverage(full, frame.intrinsics, n) <= 1.0
+    # Depth lost on the upper 70 % of the object's rows (a surface turned to a grazing angle):
+    # the mesh is a strip, its coverage of the whole mask about 0.3.
+    rows = np.flatnonzero(mask.any(axis=1))
+    cut = rows[0] + int(0.7 * (rows[-1] - rows[0]))
+    depth = frame.depth.copy()
+    depth[:cut] = np.nan
+    part = mesh_from_depth(replace(frame, depth=depth), mask, MeshOptions(nodes=400))
+    assert 0.2 < mask_coverage(part, frame.intrinsics, n) < 0.35
+    assert mask_coverage(part, frame.intrinsics, 0) == 0.0
 
 
 def test_small_object_gives_what_it_has():

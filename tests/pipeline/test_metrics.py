@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from tcmap_cli.pipeline.metrics import (
+    CoverageCheck,
     MapStability,
     jump_mask,
     method_metrics,
@@ -86,6 +87,18 @@ def test_a_run_ends_with_the_choice_doubt_the_instability_and_the_rejected_fits(
     assert run_warnings(source, st, []) == [doubt]
     lines = run_warnings({"segmentation": {"choice": {"doubt": ""}}}, None, [3, 4])
     assert len(lines) == 1 and lines[0].startswith("the tracking rejected its motion estimate in 2")
+    cover = CoverageCheck()
+    for k, c in enumerate([0.9, 0.85, None, 0.4, 0.03]):  # None: unknown (an ingest folder)
+        cover.add(k, c)
+    assert cover.summary() == {"threshold": 0.5, "min": 0.03, "low_frames": [3, 4], "low_count": 2}
+    lines = run_warnings({}, None, [], cover)
+    assert lines == [
+        "in 2 mapped frame(s) (3, 4) the mesh covers less than 50 % of the object's mask "
+        "(frame 4: 3 %): no depth on much of the mask, or the mask holds separate surfaces of "
+        "which the mesh kept one, so the maps of those frames rest on a part of the object and "
+        "are likely wrong"
+    ]
+    assert CoverageCheck().summary()["min"] is None and CoverageCheck().warning() == ""
     # An ingest folder written before the doubt existed, or a source without a choice.
     assert run_warnings({"kind": "ingest"}, st, []) == []
     assert run_warnings({"segmentation": {"choice": None}}, None, []) == []

@@ -218,8 +218,11 @@ def _require_mapped(rec: Path, out_dir: Path, summary: dict[str, Any]) -> None:
     if frames.get("mapped", 0) > 0 or summary.get("status") not in (None, "complete"):
         return
     kinds = frames.get("skipped_reasons", {})  # kind of reason -> count
+    examples = frames.get("skipped_examples", {})  # kind -> "frame K: the whole reason"
     top = sorted(kinds.items(), key=lambda kv: -kv[1])[:2]
-    why = "; ".join(f"{n} × {kind}" for kind, n in top) or "the recording has no frame"
+    # The whole reason of each kind's first frame: "mapping" alone does not say what failed.
+    whole = {k: examples.get(k, k).split(": ", 1)[-1] for k, _ in top}
+    why = "; ".join(f"{n} × {whole[kind]}" for kind, n in top) or "the recording has no frame"
     msg = (
         f"{rec}: none of the {frames.get('total', 0)} frames could be mapped ({why}); "
         f"details in {out_dir / 'frames.csv'}"

@@ -16,7 +16,7 @@ import trimesh
 from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
-from tests.cli.conftest import short_recording
+from tests.cli.conftest import one_line_error, short_recording
 from tests.conftest import default_sigint
 from tests.perception.scenes import simulated_scene
 
@@ -306,3 +306,14 @@ def test_a_mesh_covering_little_of_the_object_is_reported(tmp_path_factory, tmp_
     errors = s["groundtruth"]["per_frame"]["map_error"]
     assert max(errors[:3]) < 0.06 and errors[4] > 0.2
     assert "(3, 4) the mesh covers less than 50 % of the object's mask" in caplog.text
+
+
+def test_a_target_in_millimetres_is_refused(sample, short, tmp_path):
+    """Once mapped as if in metres (exit 0, map error 0.52 √area, ‖e‖ 10⁴ m); now exit 2."""
+    target = trimesh.load(sample / "target.ply", process=False)
+    target.apply_scale(1000.0)
+    target.export(tmp_path / "goal_mm.ply")
+    r = run("map", short, "--target", tmp_path / "goal_mm.ply", "-o", tmp_path / "m", "-q")
+    one_line_error(r, f"none of the {SHORT} frames could be mapped ({SHORT} × mapping: the "
+                      "target's size is 10")  # fmt: skip
+    assert "× the object's (√area 24" in r.stderr and "both must be in metres" in r.stderr

@@ -27,7 +27,9 @@ the image. The choice is made once, on the first frame, in four steps:
    candidate: a cloth lying flat is the usual object, and a smaller box standing beside it
    must not win (it did while the on-plane fraction halved the score). When another
    object-like candidate scores at least :data:`DOUBT_RATIO` of the winner's, the choice is
-   kept but :attr:`ObjectChoice.doubt` says which one (size alone told them apart).
+   kept but :attr:`ObjectChoice.doubt` says which one (size alone told them apart). The same
+   when the chosen colour matches two separate regions, the second at least that fraction of
+   the first (a box of the object's colour; the mask is the larger region).
 
 Where no candidate is object-like (a dim scene, an object without chroma), the colour test is
 fitted to the scene (:mod:`tcmap_cli.perception.adapt`) and the candidates scored again. The same
@@ -51,6 +53,7 @@ from tcmap_cli.perception.segmentation import (
     color_match,
     lab_to_hex,
     mask_from_match,
+    region_sizes,
 )
 
 __all__ = [
@@ -158,6 +161,8 @@ class ObjectChoice:
     candidates : tuple of Candidate, best first (object-like ones before background-like).
     n_planes : int, dominant (support-like) planes found.
     frame_index : int, the frame the choice was made on.
+    regions : shares of the valid-depth pixels of the two largest separate regions the chosen
+        colour matches (the mask is the first), when there are two; () otherwise.
     """
 
     source: str
@@ -165,6 +170,7 @@ class ObjectChoice:
     candidates: tuple[Candidate, ...]
     n_planes: int
     frame_index: int
+    regions: tuple[float, ...] = ()
 
     @property
     def problem(self) -> str:
@@ -186,7 +192,17 @@ class ObjectChoice:
         Only for an automatic choice: the message names the runner-up and how to choose it.
         """
         c = self.chosen
-        if self.source != "auto" or c is None or not c.object_like:
+        if c is None:
+            return ""
+        if len(self.regions) == 2 and self.regions[1] >= DOUBT_RATIO * self.regions[0]:
+            big, second = (100 * r for r in self.regions)
+            return (
+                f"the object choice is uncertain: the colour {c.color_hex} matches two separate "
+                f"regions of similar size ({big:.1f} % and {second:.1f} % of the pixels) and "
+                "the larger is taken as the object; if the object is the other one, or both "
+                "are parts of it, check with `tcmap info --preview`"
+            )
+        if self.source != "auto" or not c.object_like:
             return ""
         others = [o for o in self.candidates if o.object_like and o.color_hex != c.color_hex]
         if not others:
@@ -225,6 +241,7 @@ class ObjectChoice:
             "chosen": self.chosen.as_dict() if self.chosen is not None else None,
             "problem": self.problem,
             "doubt": self.doubt,
+            "regions": [round(r, 4) for r in self.regions],
             "dominant_planes": self.n_planes,
             "candidates": [c.as_dict() for c in self.candidates],
         }
@@ -440,4 +457,9 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
     else:
         chosen = cands[0] if cands and cands[0].object_like else None
         source = "auto"
-    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index)
+    regions: tuple[float, ...] = ()
+    if chosen is not None:
+        sizes = region_sizes(frame, lab8, chosen.color_lab, chosen.segment_options(opts), valid)
+        if len(sizes) >= 2:
+            regions = tuple(x / max(1, int(valid.sum())) for x in sizes[:2])
+    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index, regions)

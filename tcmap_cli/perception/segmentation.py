@@ -297,6 +297,13 @@ def _clean(
     raw: NDArray[np.bool_], depth: NDArray[np.float32], opts: SegmentOptions
 ) -> NDArray[np.bool_]:
     """Depth range, opening, closing and the largest component of a raw colour match."""
+    return _largest_component(_opened_closed(raw, depth, opts))
+
+
+def _opened_closed(
+    raw: NDArray[np.bool_], depth: NDArray[np.float32], opts: SegmentOptions
+) -> NDArray[np.uint8]:
+    """Depth range, opening and closing of a raw colour match, as a 0/1 uint8 mask."""
     if opts.depth_range is not None:
         near, far = opts.depth_range
         with np.errstate(invalid="ignore"):
@@ -306,7 +313,26 @@ def _clean(
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _kernel(opts.open_px))
     if opts.close_px > 1:
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, _kernel(opts.close_px))
-    return _largest_component(m)
+    return m
+
+
+def region_sizes(
+    frame: RgbdFrame,
+    lab8: NDArray[np.uint8],
+    color_lab: tuple[float, float, float],
+    opts: SegmentOptions,
+    valid: NDArray[np.bool_],
+) -> list[int]:
+    """Pixels with ``valid`` depth of each separate region the colour matches, largest first.
+
+    :func:`segment` keeps the first; a second of similar size (a box of the object's colour,
+    an object cut in two by an occluder) is a doubt about which one is the object.
+    """
+    raw = color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance)
+    m = _opened_closed(raw, frame.depth, opts)
+    n, labels = cv2.connectedComponents(m, connectivity=8)
+    sizes = np.bincount(labels[valid].ravel(), minlength=n)[1:]
+    return sorted((int(x) for x in sizes if x > 0), reverse=True)
 
 
 def _largest_component(m: NDArray[np.uint8]) -> NDArray[np.bool_]:

@@ -170,6 +170,20 @@ SIZE_SCENES: dict[str, dict[str, Any]] = {
             }
         ],
     ),
+    # The same with a larger box of the sheet's own colour: one colour, two separate regions
+    # of similar size; the larger (the box) is taken, and the choice says it is in doubt.
+    "wood-sheet-same-colour-box": _plain_scene(
+        "#e6641e",
+        WOOD,
+        distractors=[
+            {
+                "type": "box",
+                "center": [0.0, 0.26, 0.08],
+                "size": [0.36, 0.18, 0.16],
+                "color": "#e6641e",
+            }
+        ],
+    ),
 }
 
 #: Scenes whose views defeat the depth sensor on part of the object.

@@ -77,10 +77,25 @@ def test_a_flat_sheet_beats_a_smaller_box_standing_behind_it_and_the_doubt_is_sa
     assert choice.doubt.startswith("the object choice is uncertain: " + box[0].color_hex)
     assert f"--color '{box[0].color_hex}'" in choice.doubt
     assert choice.as_dict()["doubt"] == choice.doubt
-    # A distractor well smaller than the object raises no doubt.
+    # A distractor well smaller than the object raises no doubt, nor one of its colour.
     for name, (f, _) in scenes.items():
-        assert Perceiver().choose(f).doubt == "", name
+        choice = Perceiver().choose(f)
+        assert choice.doubt == "" and choice.regions == (), name
     assert SIZE_SCENES  # the scene above
+
+
+def test_two_regions_of_the_chosen_colour_are_a_doubt(tmp_path_factory):
+    frame, _ = first_frame(
+        simulated_scene("wood-sheet-same-colour-box", tmp_path_factory.getbasetemp())
+    )
+    choice = Perceiver().choose(frame)
+    big, second = choice.regions
+    assert second >= 0.9 * big  # the box and the sheet, nearly equal in the image
+    assert choice.doubt.startswith(
+        f"the object choice is uncertain: the colour {choice.chosen.color_hex} matches two "
+        "separate regions of similar size"
+    )
+    assert choice.as_dict()["regions"] == [round(big, 4), round(second, 4)]
 
 
 def test_off_centre_object_touches_an_image_border_and_is_still_chosen(scenes):

@@ -10,9 +10,11 @@ from numpy.typing import NDArray
 __all__ = [
     "JUMP_THRESHOLD",
     "LOW_COVERAGE",
+    "STATIC_MOTION",
     "UNSTABLE_FRAME",
     "CoverageCheck",
     "MapStability",
+    "MotionCheck",
     "jump_mask",
     "method_metrics",
     "rate_stats",
@@ -229,20 +231,76 @@ class CoverageCheck:
         )
 
 
+#: An automatically chosen object whose tracked points moved less than this (median over
+#: the points, largest over the frames, in √(target area)) stood still: with another
+#: object-like colour in view it is likely a static distractor, not the manipulated object.
+#: Measured: a blue box chosen beside an orange sheet 0.015 (mesh jitter); every manipulated
+#: object of the sweep and the stress scenarios ≥ 0.09 (a beam seen end-on), most 0.23–0.7.
+STATIC_MOTION = 0.04
+
+
+class MotionCheck:
+    """How far the tracked points got from where they were on the first mapped frame."""
+
+    def __init__(self, scale: float) -> None:
+        self.scale = scale  # √(target area), m
+        self.first: NDArray[np.float64] | None = None
+        self.most = 0.0  # m
+        self.frames = 0
+
+    def add(self, points: NDArray[np.float64]) -> None:
+        """The tracked points X(k) (M, 3) m of the next mapped frame."""
+        self.frames += 1
+        if self.first is None:
+            self.first = points.copy()
+            return
+        moved = float(np.median(np.linalg.norm(points - self.first, axis=1)))
+        self.most = max(self.most, moved)
+
+    def summary(self) -> dict[str, Any]:
+        """The largest per-frame median displacement from the first frame, in √(target area)."""
+        return {"max_median_displacement": self.most / self.scale if self.scale > 0 else 0.0}
+
+    def warning(self, choice: dict[str, Any]) -> str:
+        """One line when an automatically chosen object stood still beside other candidates."""
+        chosen = choice.get("chosen") or {}
+        if choice.get("source") != "auto" or self.frames < 2 or not chosen:
+            return ""
+        moved = self.summary()["max_median_displacement"]
+        others = [
+            c["color_hex"]
+            for c in choice.get("candidates", [])
+            if c.get("score", 0) > 0 and c.get("color_hex") != chosen.get("color_hex")
+        ]
+        if moved >= STATIC_MOTION or not others:
+            return ""
+        return (
+            f"the object ({chosen.get('color_hex')}) neither moved nor deformed over the "
+            f"{self.frames} mapped frames (its tracked points moved {moved:.3f} √(target area) "
+            f"at most) while other object-like colours are in view ({', '.join(others[:3])}): "
+            "if one of those is the manipulated object, pass it as --color (check with "
+            "`tcmap info --preview`)"
+        )
+
+
 def run_warnings(
     source: dict[str, Any],
     stability: MapStability | None,
     rejected: list[int],
     coverage: CoverageCheck | None = None,
+    motion: MotionCheck | None = None,
 ) -> list[str]:
     """The lines a mapping run ends with on stderr ([] when nothing is in doubt).
 
     ``source``: the source's description (its ``segmentation.choice.doubt``, when the object
     choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
-    motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask.
+    motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask;
+    ``motion``: whether the chosen object moved at all.
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
     lines = [choice["doubt"]] if choice.get("doubt") else []
+    if motion is not None and motion.warning(choice):
+        lines.append(motion.warning(choice))
     if coverage is not None and coverage.warning():
         lines.append(coverage.warning())
     if stability is not None and stability.warning():

@@ -43,7 +43,13 @@ from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
-from tcmap_cli.pipeline.metrics import CoverageCheck, MapStability, rate_stats, run_warnings
+from tcmap_cli.pipeline.metrics import (
+    CoverageCheck,
+    MapStability,
+    MotionCheck,
+    rate_stats,
+    run_warnings,
+)
 from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.producer import bases_ahead, can_fork, process_prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
@@ -136,6 +142,7 @@ class _MethodSink:
         self.hidden = [0, 0]  # hidden point-frames, point-frames
         self.fits_rejected: list[int] = []  # frames whose displacement fit was rejected
         self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
+        self.motion = MotionCheck(float(np.sqrt(target.area)))  # did the object move at all
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
@@ -157,6 +164,7 @@ class _MethodSink:
         if res.fit_rejected:
             self.fits_rejected.append(src.k)
         self.coverage.add(src.k, src.coverage)
+        self.motion.add(x)
         self.stability.add(src.k, pi)
         self.hidden[1] += len(pi)
         if self.out.ply:
@@ -267,6 +275,7 @@ def _summary(
         },
         "map_stability": sink.stability.summary(),
         "mask_coverage": sink.coverage.summary(),
+        "motion": sink.motion.summary(),
         "timing": {
             **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
@@ -484,11 +493,10 @@ def run_map(
                     else:
                         raise
                 write_json(sink.out.out_dir / "summary.json", summaries[name])
-        # Plain ZoomOut (ntc) jumps by design: only the TC map is checked; the tracking is
-        # shared by both methods: one sink's count says it.
+        # Plain ZoomOut (ntc) jumps by design: only the TC map's jumps are checked; the rest
+        # is shared by both methods: one sink says it.
         stability = sinks["tc"].stability if "tc" in sinks else None
-        first = next(iter(sinks.values()), None)
-        rejected, cover = (first.fits_rejected, first.coverage) if first else ([], None)
-        for line in run_warnings(source_desc, stability, rejected, cover):
-            log.warning("%s", line)
+        for s in list(sinks.values())[:1]:
+            for line in run_warnings(source_desc, stability, s.fits_rejected, s.coverage, s.motion):
+                log.warning("%s", line)
     return RunResult(summaries, status)

@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
-from tests.perception.scenes import SCENE_FRAMES, SCENES, simulated_scene
+from tests.perception.scenes import SCENE_FRAMES, SCENES, SIZE_SCENES, simulated_scene
 
 
 def run(*args):
@@ -49,6 +49,27 @@ def test_map_without_color_is_as_accurate_as_with_it(scene_dirs, tmp_path, name)
     assert choice["chosen"]["color_hex"] == auto["inputs"]["source"]["segmentation"]["color_hex"]
     assert any(c["background"] for c in choice["candidates"])  # the table, listed as such
     assert choice["doubt"] == "" and auto["mask_coverage"]["low_count"] == 0
+    assert auto["motion"]["max_median_displacement"] > 0.1  # it moved: no static-object doubt
+
+
+def test_a_static_object_chosen_beside_another_candidate_is_reported(tmp_path_factory, caplog):
+    """A box 2.7× the sheet's score is chosen without a doubt; it never moves, and that is said."""
+    assert "wood-small-sheet-big-box" in SIZE_SCENES
+    folder = simulated_scene("wood-small-sheet-big-box", tmp_path_factory.getbasetemp())
+    out = tmp_path_factory.mktemp("static") / "m"
+    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
+            "-o", out)  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    choice = s["inputs"]["source"]["segmentation"]["choice"]
+    assert choice["doubt"] == ""  # size alone did not hint at it
+    assert s["motion"]["max_median_displacement"] < 0.04
+    sheet = [c["color_hex"] for c in choice["candidates"] if c["score"] > 0][1]
+    assert (
+        f"({choice['chosen']['color_hex']}) neither moved nor deformed over the {SCENE_FRAMES} "
+        f"mapped frames" in caplog.text
+    )
+    assert f"in view ({sheet})" in caplog.text and "pass it as --color" in caplog.text
 
 
 def test_table_colour_is_refused_and_force_goes_on(scene_dirs, tmp_path):

@@ -184,6 +184,22 @@ SIZE_SCENES: dict[str, dict[str, Any]] = {
             }
         ],
     ),
+    # A 14 × 10 cm sheet beside a blue 26 × 12 × 12 cm box: the box scores 2.7× the sheet, is
+    # chosen and raises no doubt; it stands still while the sheet bends.
+    "wood-small-sheet-big-box": _plain_scene(
+        "#e6641e",
+        WOOD,
+        shape={"type": "sheet", "width": 0.14, "height": 0.1, "spacing": 0.008},
+        grippers=_two_grippers(0.07),
+        distractors=[
+            {
+                "type": "box",
+                "center": [0.0, 0.2, 0.06],
+                "size": [0.26, 0.12, 0.12],
+                "color": "#2050c0",
+            }
+        ],
+    ),
 }
 
 #: Scenes whose views defeat the depth sensor on part of the object.

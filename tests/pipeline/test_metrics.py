@@ -6,6 +6,7 @@ import pytest
 from tcmap_cli.pipeline.metrics import (
     CoverageCheck,
     MapStability,
+    MotionCheck,
     jump_mask,
     method_metrics,
     rate_stats,
@@ -102,3 +103,29 @@ def test_a_run_ends_with_the_choice_doubt_the_instability_and_the_rejected_fits(
     # An ingest folder written before the doubt existed, or a source without a choice.
     assert run_warnings({"kind": "ingest"}, st, []) == []
     assert run_warnings({"segmentation": {"choice": None}}, None, []) == []
+
+
+def test_a_static_object_beside_other_candidates_is_a_doubt():
+    choice = {
+        "source": "auto",
+        "chosen": {"color_hex": "#153278", "score": 3.0},
+        "candidates": [{"color_hex": "#153278", "score": 3.0}, {"color_hex": "#d25b1d", "score": 1.0},
+                       {"color_hex": "#976940", "score": 0.0}],
+    }  # fmt: skip
+    still = MotionCheck(scale=0.2)
+    pts = np.zeros((10, 3))
+    for k in range(5):
+        still.add(pts + 0.001 * k)  # 4 mm at most: 0.02 √area
+    assert still.summary()["max_median_displacement"] == pytest.approx(0.004 * np.sqrt(3) / 0.2)
+    line = still.warning(choice)
+    assert line.startswith("the object (#153278) neither moved nor deformed over the 5 mapped")
+    assert "in view (#d25b1d)" in line and "#976940" not in line  # background is no candidate
+    assert run_warnings({"segmentation": {"choice": choice}}, None, [], None, still) == [line]
+    # Not when it moved, when it was the only candidate, or when the colour was given.
+    moved = MotionCheck(scale=0.2)
+    moved.add(pts)
+    moved.add(pts + 0.02)
+    assert moved.warning(choice) == ""
+    alone = {**choice, "candidates": choice["candidates"][:1]}
+    given = {**choice, "source": "--color"}
+    assert still.warning(alone) == still.warning(given) == ""

@@ -9,7 +9,12 @@ Distances are in units of √(target area). Columns:
 - ``trk med`` / ``trk p90``: tracking error (distance between the material point a tracked
   point sits on now and at the first frame) over every point-frame after the first;
 - ``jumps``: share of point-frames whose matched target point moves > 0.1 √area;
+- ``drift end``: median tracking error at the last frame (a tracking that fails late shows
+  here long before it moves the medians over all frames);
 - ``hid``: share of point-frames flagged hidden; ``ms``: median TC mapping time per frame.
+
+``--validation`` runs the held-out scenarios of ``tests/fixtures/validation`` instead (other
+shapes, a faster bend, a far camera, an occluder that moves with a gripper; never tuned on).
 
 Run from the repository root (recordings and perception are cached in ``--keep``)::
 
@@ -50,6 +55,10 @@ from tcmap_cli.sim import RenderOptions, d415_camera, load_scenario, write_simul
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
 SCENARIOS = ("beam-twist", "sheet-occluded", "square-twist", "sheet-u", "hat-fold")
+#: Held-out scenarios (``--validation``): never tuned on; a change of the mapper's defaults is
+#: checked on them too, so that the stress scenarios' figures do not come from fitting those five.
+VALIDATION_DIR = SCENARIO_DIR.parent / "validation"
+VALIDATION = tuple(sorted(p.stem for p in VALIDATION_DIR.glob("*.yaml")))
 GOAL = {"map": 0.04, "trk med": 0.03, "trk p90": 0.08, "jumps": 0.003}
 
 
@@ -57,7 +66,10 @@ def prepare(scenario: str, seed: int, base: Path, frames: int, size: tuple[int, 
     """Simulate and ingest once (cached); return the simulation folder."""
     data = base / f"{scenario}-s{seed}-{frames}f-{size[0]}x{size[1]}"
     if not (data / "groundtruth.npz").is_file():
-        write_simulation(data, load_scenario(SCENARIO_DIR / f"{scenario}.yaml"),
+        yaml = SCENARIO_DIR / f"{scenario}.yaml"
+        if not yaml.is_file():
+            yaml = VALIDATION_DIR / f"{scenario}.yaml"
+        write_simulation(data, load_scenario(yaml),
                          d415_camera(*size), RenderOptions(), seed=seed, frames=frames)  # fmt: skip
     meta = data / "ingest" / "ingest.json"
     if not meta.is_file() or json.loads(meta.read_text()).get("meshing") != asdict(MeshOptions()):
@@ -88,6 +100,7 @@ def score(data: Path, out: Path, options: MapperOptions, on_the_fly: bool = Fals
         "trk med": g["tracking_median"],
         "trk p90": g["tracking_p90"],
         "jumps": g["jump_fraction"],
+        "drift end": g["drift_median_last"],
         "hid": hidden,
         "ntc map": gn["map_error_mean"],
         "ntc jumps": gn["jump_fraction"],
@@ -110,7 +123,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--keep", type=Path, help="cache recordings and outputs in this folder")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--scenarios", nargs="+", help="default: the stress scenarios (or the held-out"
+                    " ones with --validation)")  # fmt: skip
+    ap.add_argument("--validation", action="store_true",
+                    help=f"the held-out scenarios: {', '.join(VALIDATION)}")  # fmt: skip
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--size", type=int, nargs=2, default=(640, 480))
     ap.add_argument("--set", nargs="*", default=[], help="mapper option overrides key=value")
@@ -118,13 +134,14 @@ def main() -> None:
                     help="perceive each recording frame by frame instead of the ingest folder")  # fmt: skip
     args = ap.parse_args()
     options = MapperOptions(**_parse_set(args.set))
-    cols = ("map", "trk med", "trk p90", "jumps", "hid", "ntc map", "ntc jumps", "ms")
+    scenarios = args.scenarios or list(VALIDATION if args.validation else SCENARIOS)
+    cols = ("map", "trk med", "trk p90", "jumps", "drift end", "hid", "ntc map", "ntc jumps", "ms")
     print(f"{'scenario':15s} seed " + " ".join(f"{c:>9s}" for c in cols) + "  goal")
     fails = 0
     with tempfile.TemporaryDirectory() as tmp:
         base = args.keep or Path(tmp)
         base.mkdir(parents=True, exist_ok=True)
-        for scenario in args.scenarios:
+        for scenario in scenarios:
             for seed in args.seeds:
                 data = prepare(scenario, seed, base, args.frames, tuple(args.size))
                 r = score(data, Path(tmp) / f"{scenario}-{seed}", options, args.on_the_fly)

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -30,6 +32,23 @@ def test_builtin_scenarios_start_at_rest_and_end_at_their_waypoints(name):
         )
     assert sc.rest.vertices[:, 2].min() > 0  # above the table
     # Camera optical axis points at the object and down at the table.
+    assert sc.camera_pose[2, 2] < -0.5
+
+
+_FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+_SCENARIO_FILES = sorted((_FIXTURES / "scenarios").glob("*.yaml")) + sorted(
+    (_FIXTURES / "validation").glob("*.yaml")
+)
+
+
+@pytest.mark.parametrize("path", _SCENARIO_FILES, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_accuracy_scenarios_load_with_grippers_on_the_object(path):
+    # The accuracy bench's scenario files (stress and held-out): a broken file would only show
+    # when someone runs the bench.
+    sc = load_scenario(path)
+    assert len(sc.grippers) == 2 and sc.frames >= 16
+    assert all(len(g.vertex_ids) > 0 for g in sc.grippers)
+    assert sc.rest.vertices[:, 2].min() > 0
     assert sc.camera_pose[2, 2] < -0.5
 
 

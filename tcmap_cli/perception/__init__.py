@@ -1,6 +1,7 @@
 """Segmentation of the object in RGB-D frames and meshing of its visible surface."""
 
 from tcmap_cli.perception.choice import Candidate, ObjectChoice, choose_object
+from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck, frame_coverage
 from tcmap_cli.perception.ingest import (
     FrameRecord,
     IngestSummary,
@@ -17,7 +18,9 @@ from tcmap_cli.perception.segmentation import (
 )
 
 __all__ = [
+    "LOW_COVERAGE",
     "Candidate",
+    "CoverageCheck",
     "FrameRecord",
     "IngestSummary",
     "MeshOptions",
@@ -27,6 +30,7 @@ __all__ = [
     "SegmentOptions",
     "choose_object",
     "describe_recording",
+    "frame_coverage",
     "ingest_recording",
     "lab_to_hex",
     "mask_coverage",

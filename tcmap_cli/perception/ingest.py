@@ -5,8 +5,11 @@ Output folder layout::
     DIR/frame_000000.ply   mesh of frame k (metres, camera optical frame; vertex colours from the
                            image), for frames that meshed
     DIR/mask_000000.png    with save_masks: the segmentation mask (255 = object), every frame
-    DIR/frames.csv         k, stamp, n_vertices, n_faces, mask_pixels, status, reason
-    DIR/ingest.json        the recording description, options, object colour and pairing counts
+    DIR/frames.csv         k, stamp, n_vertices, n_faces, mask_pixels, status, reason,
+                           mask_coverage (the share of the mask the mesh covers, empty for a
+                           skipped frame; folders written before it have no such column)
+    DIR/ingest.json        the recording description, options, object colour, pairing counts
+                           and ``mask_coverage`` (:meth:`CoverageCheck.summary`)
 
 The folder is written as a temporary sibling and renamed into place at the end, so an
 interrupted or failed run never leaves a half-written result, and an existing folder is
@@ -39,6 +42,7 @@ from tcmap_cli.io.pairing import PairingStats
 from tcmap_cli.io.recording import Recording
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.choice import ObjectChoice, choose_object
+from tcmap_cli.perception.coverage import CoverageCheck, frame_coverage
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
 from tcmap_cli.perception.pipeline import Perceiver
 from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, mask_from_match
@@ -52,12 +56,19 @@ __all__ = [
     "ingest_recording",
 ]
 
-CSV_FIELDS = ("k", "stamp", "n_vertices", "n_faces", "mask_pixels", "status", "reason")
+#: ``mask_coverage`` last: readers of the older seven columns by position keep working.
+CSV_FIELDS = (
+    "k", "stamp", "n_vertices", "n_faces", "mask_pixels", "status", "reason", "mask_coverage",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
 class FrameRecord:
-    """One row of ``frames.csv``: frame index, stamp (s), mesh size, mask pixels, ok/skipped."""
+    """One row of ``frames.csv``: frame index, stamp (s), mesh size, mask pixels, ok/skipped.
+
+    ``mask_coverage``: share of the mask the mesh covers
+    (:func:`~tcmap_cli.perception.coverage.frame_coverage`), None for a skipped frame.
+    """
 
     k: int
     stamp: float
@@ -66,6 +77,13 @@ class FrameRecord:
     mask_pixels: int
     status: str
     reason: str
+    mask_coverage: float | None = None
+
+    def row(self) -> list[str | int]:
+        """The ``frames.csv`` cells, in :data:`CSV_FIELDS` order."""
+        cover = "" if self.mask_coverage is None else f"{self.mask_coverage:.6f}"
+        return [self.k, f"{self.stamp:.9f}", self.n_vertices, self.n_faces, self.mask_pixels,
+                self.status, self.reason, cover]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -127,7 +145,9 @@ def _ingest_frame(
         return FrameRecord(frame.index, frame.stamp, 0, 0, n_mask, "skipped", skip.reason), None
     ms = 1e3 * (time.perf_counter() - t0)
     save_mesh(tmp / f"frame_{frame.index:06d}.ply", mesh, vertex_colors=_vertex_colors(frame, mesh))
-    rec = FrameRecord(frame.index, frame.stamp, mesh.n_vertices, mesh.n_faces, n_mask, "ok", "")
+    cover = frame_coverage(mesh, frame, mask)
+    rec = FrameRecord(frame.index, frame.stamp, mesh.n_vertices, mesh.n_faces, n_mask, "ok", "",
+                      cover)  # fmt: skip
     return rec, ms
 
 
@@ -146,7 +166,10 @@ def ingest_recording(
 
     The object colour is chosen (or, given, checked) on the first frame with depth by a
     :class:`~tcmap_cli.perception.pipeline.Perceiver` and kept for all frames; the choice, its
-    score and the candidates go into ``ingest.json``.
+    score and the candidates go into ``ingest.json``. Each meshed frame's mask coverage goes into
+    ``frames.csv`` (a later ``tcmap map`` of the folder reports it as when perceiving the
+    recording); frames below :data:`~tcmap_cli.perception.coverage.LOW_COVERAGE` end the run
+    with one warning line, after the object choice's doubt, in map's words.
 
     Parameters
     ----------
@@ -179,6 +202,7 @@ def ingest_recording(
     times: list[float] = []
     first_reason = ""
     records = 0
+    coverage = CoverageCheck()
     try:
         with (tmp / "frames.csv").open("w", newline="") as fcsv:
             writer = csv.writer(fcsv)
@@ -191,8 +215,8 @@ def ingest_recording(
                 else:
                     times.append(ms)
                     n_ok += 1
-                writer.writerow([rec.k, f"{rec.stamp:.9f}", rec.n_vertices, rec.n_faces,
-                                 rec.mask_pixels, rec.status, rec.reason])  # fmt: skip
+                coverage.add(rec.k, rec.mask_coverage)
+                writer.writerow(rec.row())
                 records += 1
                 if on_frame is not None:
                     on_frame(rec)
@@ -214,11 +238,14 @@ def ingest_recording(
             "pairing": asdict(stats),
             "frames": records,
             "meshed": n_ok,
+            "mask_coverage": coverage.summary(),
         }
         (tmp / "ingest.json").write_text(json.dumps(meta, indent=2) + "\n")
         publish_folder(tmp, out_dir)
-        if perceiver.choice is not None and perceiver.choice.doubt:
-            logging.getLogger(__name__).warning("%s", perceiver.choice.doubt)
+        doubt = perceiver.choice.doubt if perceiver.choice is not None else ""
+        for line in (doubt, coverage.warning()):  # as map/compare end (run_warnings)
+            if line:
+                logging.getLogger(__name__).warning("%s", line)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -19,6 +19,7 @@ from tcmap_cli.errors import FrameSkipped, ObjectChoiceError, PerceptionError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.choice import ObjectChoice, choose_object
+from tcmap_cli.perception.coverage import frame_coverage
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
 from tcmap_cli.perception.segmentation import ColorTable, Roi, SegmentOptions, lab_to_hex, segment
 
@@ -36,12 +37,15 @@ class Perceived:
     color_lab : (L*, a*, b*) the object colour used.
     timings_ms : dict, milliseconds: ``segment``, ``mesh``, ``total`` (and ``choose`` on the
         frame the colour was chosen on).
+    coverage : float, share of the mask the mesh covers
+        (:func:`~tcmap_cli.perception.coverage.frame_coverage`).
     """
 
     mesh: Mesh
     mask: NDArray[np.bool_]
     color_lab: tuple[float, float, float]
     timings_ms: dict[str, float]
+    coverage: float
 
 
 class Perceiver:
@@ -194,7 +198,8 @@ class Perceiver:
         if first:
             times["choose"] = self.choose_ms
         assert self.seg_opts.color_lab is not None
-        return Perceived(mesh, mask, self.seg_opts.color_lab, times)
+        cover = frame_coverage(mesh, frame, mask)
+        return Perceived(mesh, mask, self.seg_opts.color_lab, times, cover)
 
     def describe(self) -> dict[str, Any]:
         """JSON-able: the segmentation options, the colour in use and the choice."""

@@ -7,6 +7,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
+
 __all__ = [
     "JUMP_THRESHOLD",
     "LOW_COVERAGE",
@@ -181,54 +183,6 @@ def rejected_warning(frames: list[int]) -> str:
         "as much faster than the frames before (e.g. an occluder's edge taken for the object's "
         "own edge); the tracked points there moved as in the frame before: check those frames"
     )
-
-
-#: A mapped frame whose mesh covers less than this share of the object's mask is reported:
-#: most of the object has no depth or the mesh kept one piece of it, so the map rests on a
-#: part. Measured (640×480, every frame): 0.76–0.93 on the stress scenarios, the built-in ones
-#: and a beam seen end-on; a sheet seen at 15° elevation fell to 0.38 → 0.01 as it bent (the
-#: sensor loses depth on surfaces that grazing), where its map error rose from 0.06 to 0.30.
-LOW_COVERAGE = 0.5
-
-
-class CoverageCheck:
-    """The mapped frames whose mesh covers less than :data:`LOW_COVERAGE` of the mask."""
-
-    def __init__(self) -> None:
-        self.low: list[tuple[int, float]] = []  # (k, coverage)
-        self.least: float | None = None
-
-    def add(self, k: int, coverage: float | None) -> None:
-        """Count frame ``k`` (``coverage`` None: unknown, e.g. read from an ingest folder)."""
-        if coverage is None:
-            return
-        self.least = coverage if self.least is None else min(self.least, coverage)
-        if coverage < LOW_COVERAGE:
-            self.low.append((k, coverage))
-
-    def summary(self) -> dict[str, Any]:
-        """The threshold, the smallest coverage seen and the low frames (first 100)."""
-        return {
-            "threshold": LOW_COVERAGE,
-            "min": None if self.least is None else round(self.least, 3),
-            "low_frames": [k for k, _ in self.low[:100]],
-            "low_count": len(self.low),
-        }
-
-    def warning(self) -> str:
-        """One line for the user when some frames are low, else ''."""
-        if not self.low:
-            return ""
-        k, c = min(self.low, key=lambda u: u[1])
-        frames = ", ".join(str(u[0]) for u in self.low[:5])
-        more = f" and {len(self.low) - 5} more" if len(self.low) > 5 else ""
-        return (
-            f"in {len(self.low)} mapped frame(s) ({frames}{more}) the mesh covers less than "
-            f"{100 * LOW_COVERAGE:.0f} % of the object's mask (frame {k}: {100 * c:.0f} %): "
-            "no depth on much of the mask, or the mask holds separate surfaces of which the "
-            "mesh kept one, so the maps of those frames rest on a part of the object and are "
-            "likely wrong"
-        )
 
 
 #: An automatically chosen object whose tracked points moved less than this (median over

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import time
 from collections.abc import Iterator
@@ -65,7 +66,8 @@ class SourceFrame:
     frame_id : the camera optical frame's name.
     basis : the mesh's eigenbasis if a producer solved it ahead, else None.
     coverage : share of the object's mask the mesh covers
-        (:func:`~tcmap_cli.perception.mask_coverage`), None where unknown (an ingest folder).
+        (:func:`~tcmap_cli.perception.frame_coverage`), None where unknown (an ingest folder
+        written before ingest recorded it in frames.csv).
     """
 
     k: int
@@ -157,9 +159,7 @@ class RecordingSource(FrameSource):
 
     def frames(self) -> Iterator[SourceFrame]:
         """Decode, segment and mesh each frame (skipped frames carry the reason)."""
-        import numpy as np
-
-        from tcmap_cli.perception import mask_coverage, mesh_from_depth
+        from tcmap_cli.perception import frame_coverage, mesh_from_depth
 
         it = iter(self.recording.frames())
         while True:
@@ -181,7 +181,7 @@ class RecordingSource(FrameSource):
                 )
                 continue
             times["mesh"] = 1e3 * (time.perf_counter() - t2)
-            cover = mask_coverage(mesh, frame.intrinsics, int(np.count_nonzero(mask)))
+            cover = frame_coverage(mesh, frame, mask)
             yield SourceFrame(frame.index, frame.stamp, mesh, "", times, frame.frame_id,
                               coverage=cover)  # fmt: skip
 
@@ -235,7 +235,15 @@ class IngestFolderSource(FrameSource):
         return len(self.rows)
 
     def frames(self) -> Iterator[SourceFrame]:
-        """Load each meshed frame's PLY; skipped frames carry ingest's reason."""
+        """Load each meshed frame's PLY; skipped frames carry ingest's reason.
+
+        Each frame's mask coverage is the one ingest recorded (None in an older folder).
+
+        Raises
+        ------
+        RecordingError
+            A row's ``k``, ``stamp`` or ``mask_coverage`` is not a number.
+        """
         from tcmap_cli.io import load_mesh
 
         for row in self.rows:
@@ -247,9 +255,28 @@ class IngestFolderSource(FrameSource):
             if row["status"] != "ok":
                 yield SourceFrame(k, stamp, None, row["reason"] or row["status"])
                 continue
+            cover = self._coverage(row)
             t0 = time.perf_counter()
             mesh = load_mesh(self.path / f"frame_{k:06d}.ply")
-            yield SourceFrame(k, stamp, mesh, "", {"read": 1e3 * (time.perf_counter() - t0)})
+            yield SourceFrame(k, stamp, mesh, "", {"read": 1e3 * (time.perf_counter() - t0)},
+                              coverage=cover)  # fmt: skip
+
+    def _coverage(self, row: dict[str, str]) -> float | None:
+        """The row's ``mask_coverage`` (None: a folder written before ingest recorded it)."""
+        cell = (row.get("mask_coverage") or "").strip()
+        if not cell:
+            return None
+        try:
+            cover = float(cell)
+        except ValueError:
+            cover = math.nan
+        if not 0.0 <= cover < math.inf:
+            msg = (
+                f"{self.path / 'frames.csv'}: frame {row['k']}: mask_coverage {cell!r} is not "
+                "a number >= 0"
+            )
+            raise RecordingError(msg)
+        return cover
 
     def describe(self) -> dict[str, Any]:
         """The ingest folder and the recording description ingest stored."""

@@ -38,12 +38,14 @@ def test_ingest_writes_per_frame_meshes(rec, tmp_path):
         "mask_pixels",
         "status",
         "reason",
+        "mask_coverage",
     ]
     for row in rows:
         mesh = load_mesh(out / f"frame_{int(row['k']):06d}.ply")
         assert mesh.n_vertices == int(row["n_vertices"])
         assert abs(mesh.n_vertices - 200) <= 30
         assert mesh.n_faces == int(row["n_faces"])
+        assert 0.8 < float(row["mask_coverage"]) <= 1.0  # depth on the whole mask
         assert mesh.vertices[:, 2].min() > 0.6 and mesh.vertices[:, 2].max() < 0.9
     assert sorted(p.name for p in out.glob("mask_*.png")) == [
         f"mask_00000{k}.png" for k in range(3)

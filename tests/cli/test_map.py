@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -313,7 +314,91 @@ def test_a_target_in_millimetres_is_refused(sample, short, tmp_path):
     target = trimesh.load(sample / "target.ply", process=False)
     target.apply_scale(1000.0)
     target.export(tmp_path / "goal_mm.ply")
-    r = run("map", short, "--target", tmp_path / "goal_mm.ply", "-o", tmp_path / "m", "-q")
+    r = run("map", short, "--target", tmp_path / "goal_mm.ply", "-o", tmp_path / "m")
     one_line_error(r, f"none of the {SHORT} frames could be mapped ({SHORT} × mapping: the "
                       "target's size is 10")  # fmt: skip
     assert "× the object's (√area 24" in r.stderr and "both must be in metres" in r.stderr
+
+
+@pytest.fixture(scope="module")
+def grazing_ingest(tmp_path_factory):
+    """The grazing-sheet scene, its ingest folder and the ingest run's stderr lines."""
+    folder = simulated_scene("grazing-sheet", tmp_path_factory.getbasetemp())
+    ing = tmp_path_factory.mktemp("grazing") / "ing"
+    r = run("ingest", folder / "recording.mcap", "-o", ing)
+    assert r.exit_code == 0, r.output
+    return folder, ing, r.stderr.splitlines()
+
+
+def test_ingest_records_the_mask_coverage_and_warns_as_map_does(grazing_ingest):
+    _, ing, warnings = grazing_ingest
+    rows = list(csv.DictReader((ing / "frames.csv").open()))
+    cover = [float(row["mask_coverage"]) for row in rows]
+    assert min(cover[:3]) > 0.7 and max(cover[3:]) < 0.15  # the sheet turns to grazing
+    meta = json.loads((ing / "ingest.json").read_text())
+    assert meta["mask_coverage"]["low_frames"] == [3, 4, 5]
+    assert [w for w in warnings if "of the object's mask" in w] == [
+        "tcmap: warning: in 3 mapped frame(s) (3, 4, 5) the mesh covers less than 50 % of the object's mask "
+        f"(frame 5: {100 * cover[5]:.0f} %): no depth on much of the mask, or the mask holds "
+        "separate surfaces of which the mesh kept one, so the maps of those frames rest on a "
+        "part of the object and are likely wrong"
+    ]
+
+
+def test_map_and_compare_of_an_ingest_folder_report_the_recorded_coverage(
+    grazing_ingest, tmp_path, caplog
+):
+    folder, ing, _ = grazing_ingest
+    r = run("map", folder / "recording.mcap", "-o", tmp_path / "rec")
+    assert r.exit_code == 0, r.output
+    want = json.loads((tmp_path / "rec" / "summary.json").read_text())["mask_coverage"]
+    assert want["low_frames"] == [3, 4]  # frame 5 is meshed but not mapped
+    caplog.clear()
+    r = run("map", ing, "--target", folder / "target.ply", "-o", tmp_path / "m")
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "m" / "summary.json").read_text())["mask_coverage"] == want
+    assert "in 2 mapped frame(s) (3, 4) the mesh covers less than 50 %" in caplog.text
+    caplog.clear()
+    r = run("compare", ing, "--target", folder / "target.ply", "-o", tmp_path / "c")
+    assert r.exit_code == 0, r.output
+    for m in ("tc", "ntc"):
+        s = json.loads((tmp_path / "c" / m / "summary.json").read_text())
+        assert s["mask_coverage"] == want
+    assert caplog.text.count("in 2 mapped frame(s) (3, 4) the mesh covers less than 50 %") == 1
+
+
+def test_an_ingest_folder_without_coverage_still_maps(grazing_ingest, tmp_path, caplog):
+    """A folder written before ingest recorded the coverage: mapped, coverage unknown."""
+    folder, ing, _ = grazing_ingest
+    old = tmp_path / "old"
+    shutil.copytree(ing, old)
+    rows = list(csv.DictReader((ing / "frames.csv").open()))
+    with (old / "frames.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, [f for f in rows[0] if f != "mask_coverage"], extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    meta = json.loads((old / "ingest.json").read_text())
+    meta.pop("mask_coverage", None)  # absent before ingest recorded it
+    (old / "ingest.json").write_text(json.dumps(meta))
+    caplog.clear()
+    r = run("map", old, "--target", folder / "target.ply", "-o", tmp_path / "m")
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert s["frames"]["mapped"] == 5
+    assert s["mask_coverage"] == {"threshold": 0.5, "min": None, "low_frames": [], "low_count": 0}
+    assert "of the object's mask" not in caplog.text
+
+
+@pytest.mark.parametrize("cell", ["x", "-0.1", "nan"])
+def test_a_bad_recorded_coverage_is_refused(grazing_ingest, tmp_path, cell):
+    from tcmap_cli.errors import RecordingError
+    from tcmap_cli.pipeline.source import IngestFolderSource
+
+    _, ing, _ = grazing_ingest
+    bad = tmp_path / "bad"
+    shutil.copytree(ing, bad)
+    text = (bad / "frames.csv").read_text().splitlines()
+    text[2] = text[2].rsplit(",", 1)[0] + f",{cell}"
+    (bad / "frames.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(RecordingError, match=rf"frames.csv: frame 1: mask_coverage '{cell}' is "):
+        list(IngestFolderSource(bad).frames())

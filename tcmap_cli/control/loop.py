@@ -40,6 +40,7 @@ from tcmap_cli.control.law import (
 )
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
 from tcmap_cli.io.output import atomic_path
+from tcmap_cli.perception.coverage import CoverageCheck
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.pose import Pose
 
@@ -72,12 +73,15 @@ class Observation:
     error : (3M,) float64, metres: e(k) = vec(X(k) − Π(k) Y), row-major (eq. 21–22).
     stamp : float, seconds (the frame's time stamp).
     timings_ms : per-stage durations of producing this observation (e.g. render, perceive, map).
+    coverage : share of the object's mask the perceived mesh covers
+        (:func:`~tcmap_cli.perception.frame_coverage`); None for a source without a camera.
     """
 
     points: NDArray[np.float64]
     error: NDArray[np.float64]
     stamp: float = 0.0
     timings_ms: Mapping[str, float] = field(default_factory=dict)
+    coverage: float | None = None
 
     def __post_init__(self) -> None:
         p = np.asarray(self.points, dtype=np.float64)
@@ -170,6 +174,8 @@ class RunResult:
     duration_s : wall time of the whole run.
     control_rate_hz : control iterations per second (control phase only).
     increment_frame : the frame the actions are given in (``wobj`` or ``tool``).
+    mask_coverage : :meth:`CoverageCheck.summary` of the observations, numbered as
+        ``shapes.npz``'s ``iteration`` (0 = before any move, i = after move i); None if unknown.
     """
 
     reason: StopReason
@@ -181,6 +187,7 @@ class RunResult:
     duration_s: float
     control_rate_hz: float
     increment_frame: str = "wobj"
+    mask_coverage: Mapping[str, Any] | None = None
 
     @property
     def final_norm(self) -> float:
@@ -202,6 +209,7 @@ class RunResult:
             "n_control_iterations": max(len(self.control_norms) - 1, 0),
             "n_moves_sent": self.n_moves_sent, "duration_s": self.duration_s,
             "control_rate_hz": self.control_rate_hz, "increment_frame": self.increment_frame,
+            "mask_coverage": self.mask_coverage,
         }  # fmt: skip
 
 
@@ -311,10 +319,13 @@ class _Run:
         self.unit = np.array([t, t, t, r, r, r])
         # each gripper's L̂ as control.jacobian_update says
         self.estimates = {g: InteractionEstimate(opts, self.unit) for g in self.grippers}
+        # the observations whose mesh covers little of the object's mask (reported, not acted on)
+        self.coverage = CoverageCheck()
 
     def start(self) -> None:
         """First observation; empty buffers."""
         obs = _observe(self.source, None)
+        self.coverage.add(0, obs.coverage)
         self.initial = float(np.linalg.norm(obs.error))
         self.m = obs.points.shape[0]
         self.buffers = {
@@ -330,6 +341,7 @@ class _Run:
         t1 = time.perf_counter()
         new = _observe(self.source, self.m)
         t2 = time.perf_counter()
+        self.coverage.add(len(self.records) + 1, new.coverage)  # shapes.npz's iteration
         x_new = new.points.reshape(-1)
         dx = x_new - self.x
         self.buffers[g] = self.buffers[g].push(plan.u, dx)
@@ -439,6 +451,7 @@ class _Run:
             iterations=tuple(self.records), n_moves_sent=self.cell.n_moves_sent,
             duration_s=time.monotonic() - self.t_start, control_rate_hz=self.rate_hz(),
             increment_frame=self.cell.increment_frame.value,
+            mask_coverage=self.coverage.summary(),
         )  # fmt: skip
 
 
@@ -492,6 +505,8 @@ def run_control(
         cell.halt(f"run ended ({reason.value}) {message}".strip())
         if message:
             log.warning("control stopped (%s): %s", reason.value, message)
+        if run.coverage.warning():
+            log.warning("%s", run.coverage.warning())
         result = run.result(reason, message)
         if log_ is not None:
             with contextlib.suppress(KeyboardInterrupt):

@@ -147,9 +147,7 @@ def _pipeline_source(
     mapper = TimeConsistentMapper(TargetModel.from_mesh(mesh, opts), opts)
     perceiver = Perceiver(segment_options, MeshOptions(), where=what)
     refine = MatchRefiner(mesh, correction) if correction > 0 else None
-    return PipelineShapeSource(
-        frames(), lambda f: perceiver.perceive(f).mesh, mapper, refine=refine
-    )
+    return PipelineShapeSource(frames(), perceiver.perceive, mapper, refine=refine)
 
 
 def _recording_frames(path: Path) -> Iterator[object]:

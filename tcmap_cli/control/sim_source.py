@@ -269,7 +269,7 @@ class SimShapeSource:
                 continue
             timings["map"] = timings.get("map", 0.0) + 1000 * (time.perf_counter() - t3)
             self.n_retried += attempt
-            return self._observation(result, frame.stamp, timings, attempt)
+            return self._observation(result, frame.stamp, timings, attempt, seen.coverage)
         assert last is not None
         msg = f"simulated frame {self._k}: {self.retries + 1} renders failed (last: {last})"
         self._k += 1
@@ -278,7 +278,7 @@ class SimShapeSource:
         raise MappingError(msg) from last
 
     def _observation(
-        self, result: Any, stamp: float, timings: dict[str, float], attempt: int
+        self, result: Any, stamp: float, timings: dict[str, float], attempt: int, coverage: float
     ) -> Observation:
         true_norm = float("nan")
         if self.true_target is not None:
@@ -297,7 +297,7 @@ class SimShapeSource:
         error = result.error_vector
         if self.refiner is not None:
             error = self.refiner(result.tracked_points, error)
-        return Observation(result.tracked_points, error, stamp, timings)
+        return Observation(result.tracked_points, error, stamp, timings, coverage)
 
     def close(self) -> None:
         """Close ``sim.jsonl``."""

@@ -130,7 +130,9 @@ class PipelineShapeSource:
     Parameters
     ----------
     frames : iterator of ``tcmap_cli.io.frames.RgbdFrame``.
-    perceive : frame → mesh (raises FrameSkipped), e.g. ``lambda f: perceive(f, s, m).mesh``.
+    perceive : frame → :class:`~tcmap_cli.perception.Perceived` (its ``mesh`` and
+        ``coverage``) or a bare mesh (coverage unknown); raises FrameSkipped. E.g.
+        ``Perceiver(s, m).perceive``.
     mapper : object with ``step(mesh) -> FrameResult`` (``tracked_points`` (M, 3), ``error``
         (M, 3), ``timings_ms``), e.g. ``tcmap_cli.mapping.TimeConsistentMapper``.
     refine : (points (M, 3), error (3M,)) → error (3M,), applied to every observation, e.g.
@@ -163,7 +165,7 @@ class PipelineShapeSource:
                 raise SourceEnded
             t0 = time.perf_counter()
             try:
-                mesh = self._perceive(frame)
+                seen = self._perceive(frame)
             except FrameSkipped as err:
                 skipped.append(err.reason)
                 if len(skipped) > self.max_skipped:
@@ -171,12 +173,14 @@ class PipelineShapeSource:
                     raise FrameSkipped(msg) from err
                 continue
             t1 = time.perf_counter()
+            mesh = getattr(seen, "mesh", seen)
             result = self._mapper.step(mesh)
             timings = {"perceive": 1000 * (t1 - t0), **dict(result.timings_ms)}
             err_vec = np.asarray(result.error, dtype=np.float64).reshape(-1)
             if self._refine is not None:
                 err_vec = self._refine(result.tracked_points, err_vec)
-            return Observation(result.tracked_points, err_vec, float(frame.stamp), timings)
+            cover = getattr(seen, "coverage", None)
+            return Observation(result.tracked_points, err_vec, float(frame.stamp), timings, cover)
 
     def close(self) -> None:
         """Release the frame source."""

@@ -310,3 +310,32 @@ def test_rank_one_jacobian_updates_converge_like_the_buffer(config, tmp_path, ch
     assert result.reason is StopReason.MAX_ITERATIONS
     assert result.reduction >= 0.6, result.summary()
     check_motion_stayed_safe(bound, stubs)
+
+
+def test_observations_whose_mesh_covers_little_of_the_mask_are_reported_not_acted_on(
+    config, tmp_path, caplog
+):
+    class PartlySeen(LinearSheetSource):
+        """Observations 3 and 7 (shapes.npz's iteration) lost most of the object's depth."""
+
+        def observe(self):
+            obs = super().observe()
+            cover = 0.2 if self.n_observations - 1 in (3, 7) else 0.85
+            return dataclasses.replace(obs, coverage=cover)
+
+    plain, _, _ = run(config, tmp_path / "plain")
+    assert plain.summary()["mask_coverage"]["min"] is None  # no camera: unknown
+    assert "of the object's mask" not in caplog.text
+    result, _, _ = run(config, tmp_path, source_factory=PartlySeen)
+    np.testing.assert_array_equal(result.control_norms, plain.control_norms)
+    want = {"threshold": 0.5, "min": 0.2, "low_frames": [3, 7], "low_count": 2}
+    assert result.summary()["mask_coverage"] == want
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["mask_coverage"] == want
+    lines = [r.getMessage() for r in caplog.records if "of the object's mask" in r.getMessage()]
+    assert lines == [
+        "in 2 mapped frame(s) (3, 7) the mesh covers less than 50 % of the object's mask (frame "
+        "3: 20 %): no depth on much of the mask, or the mask holds separate surfaces of which "
+        "the mesh kept one, so the maps of those frames rest on a part of the object and are "
+        "likely wrong"
+    ]

@@ -109,3 +109,27 @@ def test_sim_source_renders_the_scenario_look_and_keeps_its_colour(tmp_path):
     chosen = src.perceiver.color_lab
     src.perceiver.segment(src._frame(1))
     assert src.perceiver.color_lab == chosen
+
+
+def test_replay_reports_the_observations_whose_mesh_covers_little_of_the_mask(
+    tmp_path_factory, tmp_path
+):
+    """The grazing sheet replayed: its frames 3-4 keep 11 % and 3 % of the mask, frame 5 none.
+
+    The loop goes on as before (it stops at frame 5, which the mapper cannot map) and says so.
+    """
+    import json
+
+    folder = simulated_scene("grazing-sheet", tmp_path_factory.getbasetemp())
+    r = CliRunner().invoke(cli, ["control", "--robots", str(_yaml(tmp_path)), "--replay",
+                                 str(folder / "recording.mcap"), "--target",
+                                 str(folder / "target.ply"), "--stub", "-o", str(tmp_path / "o")])  # fmt: skip
+    assert r.exit_code == 1, r.output
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["reason"] == "fault" and "out of view" in summary["message"]
+    assert summary["n_iterations"] == 4  # observations 0-4: the frames 0-4
+    assert summary["mask_coverage"]["low_frames"] == [3, 4]
+    assert summary["mask_coverage"]["min"] < 0.05
+    warned = [ln for ln in r.stderr.splitlines() if "of the object's mask" in ln]
+    assert len(warned) == 1
+    assert warned[0].startswith("tcmap: warning: in 2 mapped frame(s) (3, 4) the mesh covers")

@@ -64,6 +64,7 @@ def test_observation_matches_ground_truth_and_robot_motion(config, scenario):
     first = src.observe()
     m = first.points.shape[0]
     assert 400 <= m <= 600 and first.error.shape == (3 * m,)
+    assert 0.76 < first.coverage <= 1.0  # the mesh holds the sheet (its mask coverage)
     # the mapper's ‖e‖ is the true shape error up to the map's own error (measured 12 % on
     # the first frame with occlusion-aware tracking)
     assert abs(np.linalg.norm(first.error) / src.true_error_norms[0] - 1) < 0.15

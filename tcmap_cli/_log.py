@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import logging
 
-__all__ = ["NOTE"]
+__all__ = ["NOTE", "quiet_level"]
 
 NOTE = 25
 logging.addLevelName(NOTE, "NOTE")
+
+
+def quiet_level(quiet: int) -> int:
+    """The log threshold for ``quiet`` × ``-q``: WARNING for one, ERROR for two or more.
+
+    One ``-q`` keeps the warnings: a quiet script must not get a likely wrong result silently.
+    """
+    return logging.ERROR if quiet >= 2 else logging.WARNING

@@ -86,14 +86,15 @@ class ProgressLine:
     "--print-example-config", is_flag=True,
     help="Print a documented example irb120.yaml and exit.",
 )  # fmt: skip
-@click.option("-q", "--quiet", is_flag=True, help="No live progress or notes (as `tcmap -q`).")
+@click.option("-q", "--quiet", count=True,
+              help="No live progress or notes; warnings still print (-qq: errors only).")  # fmt: skip
 @seg_options
 @click.pass_context
 def control(
     ctx: click.Context, robots_yaml: Path | None, target: Path | None, sim: str | None,
     camera: str | None, replay: Path | None, stub: bool, out_dir: Path, overwrite: bool,
     max_iterations: int | None, motion_time_scale: float, print_example_config: bool,
-    quiet: bool, **seg_kw: Any,
+    quiet: int, **seg_kw: Any,
 ) -> None:  # fmt: skip
     """Deform the object into the target shape with the robots, closed loop.
 

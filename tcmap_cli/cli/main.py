@@ -23,7 +23,7 @@ from typing import Any  # noqa: E402
 import click  # noqa: E402
 
 from tcmap_cli import __version__  # noqa: E402
-from tcmap_cli._log import NOTE  # noqa: E402
+from tcmap_cli._log import NOTE, quiet_level  # noqa: E402
 from tcmap_cli.errors import TcmapError  # noqa: E402
 
 __all__ = ["cli", "main"]
@@ -93,9 +93,12 @@ class _Formatter(logging.Formatter):
         return text
 
 
-def configure_logging(verbose: int, quiet: bool) -> None:
-    """Logs go to stderr: notes and warnings by default, INFO with -v, DEBUG with -vv, -q errors."""
-    level = logging.ERROR if quiet else max(logging.DEBUG, NOTE - 15 * verbose)
+def configure_logging(verbose: int, quiet: int) -> None:
+    """Logs go to stderr: notes and warnings by default, INFO with -v, DEBUG with -vv.
+
+    ``quiet`` counts ``-q``: one drops the notes, two the warnings too (:func:`quiet_level`).
+    """
+    level = quiet_level(quiet) if quiet else max(logging.DEBUG, NOTE - 15 * verbose)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(_Formatter())
     pkg = logging.getLogger("tcmap_cli")
@@ -106,10 +109,11 @@ def configure_logging(verbose: int, quiet: bool) -> None:
 @click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)
 @click.version_option(__version__, "-V", "--version", prog_name="tcmap")
 @click.option("-v", "--verbose", count=True, help="More log output on stderr (-vv for debug).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr; no progress bars.")
+@click.option("-q", "--quiet", count=True,
+              help="No progress bars or notes; warnings and errors still print (-qq: errors only).")  # fmt: skip
 @click.option("--debug", is_flag=True, help="Show tracebacks for errors.")
 @click.pass_context
-def cli(ctx: click.Context, verbose: int, quiet: bool, debug: bool) -> None:
+def cli(ctx: click.Context, verbose: int, quiet: int, debug: bool) -> None:
     """tcmap: time-consistent surface maps from RGB-D recordings, for robot shape control.
 
     Run `tcmap COMMAND --help` for each command's options.

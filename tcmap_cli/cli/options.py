@@ -88,18 +88,22 @@ def overwrite_option(fn: F) -> F:
 
 
 def quiet_option(fn: F) -> F:
-    """``-q/--quiet`` on a command: no progress bar, no notes (as ``tcmap -q``)."""
+    """``-q/--quiet`` on a command, counted: as ``tcmap -q`` (``-qq``)."""
     return click.option(
-        "-q", "--quiet", is_flag=True, help="No progress bar or notes (as `tcmap -q`)."
-    )(fn)
+        "-q", "--quiet", count=True,
+        help="No progress bar or notes; warnings still print (-qq: errors only). As `tcmap -q`.",
+    )(fn)  # fmt: skip
 
 
 def is_quiet(ctx: click.Context, kw: dict[str, Any]) -> bool:
     """Pop ``quiet`` from ``kw``: the command's ``-q`` (also silences the notes) or the group's."""
     import logging
 
-    if kw.pop("quiet", False):
-        logging.getLogger("tcmap_cli").setLevel(logging.ERROR)
+    from tcmap_cli._log import quiet_level
+
+    quiet = int(kw.pop("quiet", 0) or 0)
+    if quiet:
+        logging.getLogger("tcmap_cli").setLevel(quiet_level(quiet))
         return True
     return bool(ctx.find_root().params.get("quiet") or (ctx.obj or {}).get("quiet"))
 

@@ -63,6 +63,33 @@ def test_debug_shows_the_exception(runner, failing_command):
     assert isinstance(res.exception, MeshError)
 
 
+@pytest.mark.parametrize(("flags", "lines"), [
+    ([], ["tcmap: output: out/", "tcmap: warning: map likely wrong"]),
+    (["-q"], ["tcmap: warning: map likely wrong"]),
+    (["-qq"], []),
+])  # fmt: skip
+def test_a_commands_own_quiet_keeps_warnings_unless_doubled(runner, monkeypatch, flags, lines):
+    import logging
+
+    from tcmap_cli._log import NOTE
+    from tcmap_cli.cli.options import is_quiet, quiet_option
+
+    @click.command()
+    @quiet_option
+    @click.pass_context
+    def talk(ctx: click.Context, **kw) -> None:
+        is_quiet(ctx, kw)
+        log = logging.getLogger("tcmap_cli.test")
+        log.log(NOTE, "output: out/")
+        log.warning("map likely wrong")
+
+    monkeypatch.setitem(main_mod.COMMANDS, "talk", ("main", "_talk", "talks"))
+    monkeypatch.setattr(main_mod, "_talk", talk, raising=False)
+    res = runner.invoke(main_mod.cli, ["talk", *flags])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.splitlines() == lines
+
+
 def test_notes_and_warnings_on_stderr(runner, monkeypatch):
     import logging
 
@@ -80,7 +107,11 @@ def test_notes_and_warnings_on_stderr(runner, monkeypatch):
     res = runner.invoke(main_mod.cli, ["talk"])
     assert res.exit_code == 0
     assert res.stderr.splitlines() == ["tcmap: output: out/", "tcmap: warning: a.mcap: truncated"]
+    # -q drops the notes, not the warnings (a quiet script must still hear that a result is
+    # likely wrong); -qq drops those too.
     res = runner.invoke(main_mod.cli, ["-q", "talk"])
+    assert res.stderr.splitlines() == ["tcmap: warning: a.mcap: truncated"]
+    res = runner.invoke(main_mod.cli, ["-qq", "talk"])
     assert res.stderr == ""
     res = runner.invoke(main_mod.cli, ["-v", "talk"])
     assert "tcmap: info: hidden by default" in res.stderr

@@ -320,7 +320,11 @@ class _Run:
         # each gripper's L̂ as control.jacobian_update says
         self.estimates = {g: InteractionEstimate(opts, self.unit) for g in self.grippers}
         # the observations whose mesh covers little of the object's mask (reported, not acted on)
-        self.coverage = CoverageCheck()
+        self.coverage = CoverageCheck(
+            "observation",
+            "the shape error of those observations rests on a part of the object"
+            " and the actions taken on it are likely wrong",
+        )
 
     def start(self) -> None:
         """First observation; empty buffers."""

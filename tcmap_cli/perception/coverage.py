@@ -42,7 +42,15 @@ class CoverageCheck:
     observations; each ends its run with :meth:`warning` when some were low.
     """
 
-    def __init__(self) -> None:
+    def __init__(
+        self,
+        unit: str = "mapped frame",
+        consequence: str = "the maps of those frames rest on a part of the object and are "
+        "likely wrong",
+    ) -> None:
+        #: What is counted ("mapped frame", "meshed frame", "observation") and what a low one
+        #: means for the command's results, both as the warning says them.
+        self.unit, self.consequence = unit, consequence
         self.low: list[tuple[int, float]] = []  # (k, coverage)
         self.least: float | None = None
 
@@ -75,9 +83,8 @@ class CoverageCheck:
         frames = ", ".join(str(u[0]) for u in self.low[:5])
         more = f" and {len(self.low) - 5} more" if len(self.low) > 5 else ""
         return (
-            f"in {len(self.low)} mapped frame(s) ({frames}{more}) the mesh covers less than "
-            f"{100 * LOW_COVERAGE:.0f} % of the object's mask (frame {k}: {100 * c:.0f} %): "
-            "no depth on much of the mask, or the mask holds separate surfaces of which the "
-            "mesh kept one, so the maps of those frames rest on a part of the object and are "
-            "likely wrong"
+            f"in {len(self.low)} {self.unit}(s) ({frames}{more}) the mesh covers less than "
+            f"{100 * LOW_COVERAGE:.0f} % of the object's mask ({self.unit.split()[-1]} {k}: "
+            f"{100 * c:.0f} %): no depth on much of the mask, or the mask holds separate "
+            f"surfaces of which the mesh kept one, so {self.consequence}"
         )

@@ -202,7 +202,10 @@ def ingest_recording(
     times: list[float] = []
     first_reason = ""
     records = 0
-    coverage = CoverageCheck()
+    coverage = CoverageCheck(
+        "meshed frame",
+        "those meshes hold a part of the object and maps made from them are likely wrong",
+    )
     try:
         with (tmp / "frames.csv").open("w", newline="") as fcsv:
             writer = csv.writer(fcsv)

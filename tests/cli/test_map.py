@@ -338,10 +338,10 @@ def test_ingest_records_the_mask_coverage_and_warns_as_map_does(grazing_ingest):
     meta = json.loads((ing / "ingest.json").read_text())
     assert meta["mask_coverage"]["low_frames"] == [3, 4, 5]
     assert [w for w in warnings if "of the object's mask" in w] == [
-        "tcmap: warning: in 3 mapped frame(s) (3, 4, 5) the mesh covers less than 50 % of the object's mask "
-        f"(frame 5: {100 * cover[5]:.0f} %): no depth on much of the mask, or the mask holds "
-        "separate surfaces of which the mesh kept one, so the maps of those frames rest on a "
-        "part of the object and are likely wrong"
+        "tcmap: warning: in 3 meshed frame(s) (3, 4, 5) the mesh covers less than 50 % of the "
+        f"object's mask (frame 5: {100 * cover[5]:.0f} %): no depth on much of the mask, or the "
+        "mask holds separate surfaces of which the mesh kept one, so those meshes hold a part "
+        "of the object and maps made from them are likely wrong"
     ]
 
 

@@ -334,8 +334,8 @@ def test_observations_whose_mesh_covers_little_of_the_mask_are_reported_not_acte
     assert summary["mask_coverage"] == want
     lines = [r.getMessage() for r in caplog.records if "of the object's mask" in r.getMessage()]
     assert lines == [
-        "in 2 mapped frame(s) (3, 7) the mesh covers less than 50 % of the object's mask (frame "
-        "3: 20 %): no depth on much of the mask, or the mask holds separate surfaces of which "
-        "the mesh kept one, so the maps of those frames rest on a part of the object and are "
-        "likely wrong"
+        "in 2 observation(s) (3, 7) the mesh covers less than 50 % of the object's mask "
+        "(observation 3: 20 %): no depth on much of the mask, or the mask holds separate "
+        "surfaces of which the mesh kept one, so the shape error of those observations rests "
+        "on a part of the object and the actions taken on it are likely wrong"
     ]

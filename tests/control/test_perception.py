@@ -132,4 +132,4 @@ def test_replay_reports_the_observations_whose_mesh_covers_little_of_the_mask(
     assert summary["mask_coverage"]["min"] < 0.05
     warned = [ln for ln in r.stderr.splitlines() if "of the object's mask" in ln]
     assert len(warned) == 1
-    assert warned[0].startswith("tcmap: warning: in 2 mapped frame(s) (3, 4) the mesh covers")
+    assert warned[0].startswith("tcmap: warning: in 2 observation(s) (3, 4) the mesh covers")

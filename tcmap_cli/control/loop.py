@@ -13,14 +13,12 @@ fault / refusal / Ctrl-C stops it. After a fault nothing more is sent to any rob
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,8 +36,8 @@ from tcmap_cli.control.law import (
     limit_step,
     stop_reason,
 )
+from tcmap_cli.control.records import IterationRecord, RunLog, RunResult
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
-from tcmap_cli.io.output import atomic_path
 from tcmap_cli.perception.coverage import CoverageCheck
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.pose import Pose
@@ -121,141 +119,6 @@ class ShapeSource(Protocol):
     def close(self) -> None:
         """Release the camera / simulator."""
         ...
-
-
-@dataclass(frozen=True, eq=False)
-class IterationRecord:
-    """One move and the observation after it.
-
-    Attributes
-    ----------
-    k : iteration index (0-based; exploration and control counted together).
-    phase : ``explore`` or ``control``.
-    gripper : robot name.
-    u : (6,) float64, the action applied (Δt m, Δr rad), after the per-step limit.
-    clamped : whether u was scaled down.
-    target : (7,) float64, the pose sent: x y z mm, q1..q4.
-    error_norm : ‖e‖ after the move, metres.
-    timings_ms : ``law``, ``move`` (MoveL + pose read back), ``observe``, ``total``.
-    """
-
-    k: int
-    phase: str
-    gripper: str
-    u: NDArray[np.float64]
-    clamped: bool
-    target: NDArray[np.float64]
-    error_norm: float
-    timings_ms: Mapping[str, float]
-
-    def as_json(self) -> dict[str, Any]:
-        """Return a JSON-ready dict."""
-        return {
-            "k": self.k, "phase": self.phase, "gripper": self.gripper,
-            "u": [round(float(v), 9) for v in self.u], "clamped": self.clamped,
-            "pose_sent": [round(float(v), 6) for v in self.target],
-            "error_norm": self.error_norm,
-            "timings_ms": {k: round(v, 3) for k, v in self.timings_ms.items()},
-        }  # fmt: skip
-
-
-@dataclass(frozen=True, eq=False)
-class RunResult:
-    """Outcome of a run.
-
-    Attributes
-    ----------
-    reason : why it stopped.
-    message : details (the fault or refusal message, if any).
-    initial_norm : ‖e‖ before any motion, metres.
-    control_norms : (K + 1,) float64: ‖e‖ before the first control action and after each.
-    iterations : every move, exploration included.
-    n_moves_sent : MoveL requests sent (all robots).
-    duration_s : wall time of the whole run.
-    control_rate_hz : control iterations per second (control phase only).
-    increment_frame : the frame the actions are given in (``wobj`` or ``tool``).
-    mask_coverage : :meth:`CoverageCheck.summary` of the observations, numbered as
-        ``shapes.npz``'s ``iteration`` (0 = before any move, i = after move i); None if unknown.
-    """
-
-    reason: StopReason
-    message: str
-    initial_norm: float
-    control_norms: NDArray[np.float64]
-    iterations: tuple[IterationRecord, ...]
-    n_moves_sent: int
-    duration_s: float
-    control_rate_hz: float
-    increment_frame: str = "wobj"
-    mask_coverage: Mapping[str, Any] | None = None
-
-    @property
-    def final_norm(self) -> float:
-        """‖e‖ after the last move."""
-        return float(self.iterations[-1].error_norm) if self.iterations else self.initial_norm
-
-    @property
-    def reduction(self) -> float:
-        """1 − final ‖e‖ / initial ‖e‖ (before exploration)."""
-        return 1.0 - self.final_norm / self.initial_norm if self.initial_norm > 0 else 0.0
-
-    def summary(self) -> dict[str, Any]:
-        """Return a JSON-ready summary."""
-        return {
-            "reason": self.reason.value, "message": self.message,
-            "initial_error_norm": self.initial_norm, "final_error_norm": self.final_norm,
-            "reduction": self.reduction,
-            "n_iterations": len(self.iterations),
-            "n_control_iterations": max(len(self.control_norms) - 1, 0),
-            "n_moves_sent": self.n_moves_sent, "duration_s": self.duration_s,
-            "control_rate_hz": self.control_rate_hz, "increment_frame": self.increment_frame,
-            "mask_coverage": self.mask_coverage,
-        }  # fmt: skip
-
-
-class RunLog:
-    """The files of a run in ``out_dir``.
-
-    ``trace.jsonl`` (every request/reply and link event) and ``iterations.jsonl`` (one line per
-    move) are appended and flushed line by line while the loop runs, so a crash or Ctrl-C keeps
-    them; ``summary.json``, ``error.png`` and ``actions.png`` are written atomically at the end.
-    """
-
-    def __init__(self, out_dir: str | Path) -> None:
-        self.out_dir = Path(out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self._lock = threading.Lock()
-        self._trace = (self.out_dir / "trace.jsonl").open("w", encoding="utf-8")
-        self._iters = (self.out_dir / "iterations.jsonl").open("w", encoding="utf-8")
-
-    def trace(self, event: Mapping[str, Any]) -> None:
-        """Sink for :class:`~tcmap_cli.robot.link.RobotLink` events (thread-safe)."""
-        with self._lock:
-            if not self._trace.closed:
-                self._trace.write(json.dumps(event) + "\n")
-                self._trace.flush()
-
-    def iteration(self, rec: IterationRecord) -> None:
-        """Append one iteration."""
-        with self._lock:
-            self._iters.write(json.dumps(rec.as_json()) + "\n")
-            self._iters.flush()
-
-    def finish(self, result: RunResult) -> None:
-        """Write the summary and the plots; close the streams."""
-        with atomic_path(self.out_dir / "summary.json") as tmp:
-            tmp.write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
-        if result.iterations:
-            from tcmap_cli.control.plots import write_plots
-
-            write_plots(result, self.out_dir)
-        self.close()
-
-    def close(self) -> None:
-        """Close the streams (idempotent)."""
-        with self._lock:
-            self._trace.close()
-            self._iters.close()
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from tcmap_cli.io.output import atomic_path
 
 if TYPE_CHECKING:
-    from tcmap_cli.control.loop import IterationRecord, RunResult
+    from tcmap_cli.control.records import IterationRecord, RunResult
 
 __all__ = ["write_plots"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 
-__all__ = ["NOTE", "quiet_level"]
+__all__ = ["NOTE", "listed", "quiet_level"]
 
 NOTE = 25
 logging.addLevelName(NOTE, "NOTE")
@@ -20,3 +20,9 @@ def quiet_level(quiet: int) -> int:
     One ``-q`` keeps the warnings: a quiet script must not get a likely wrong result silently.
     """
     return logging.ERROR if quiet >= 2 else logging.WARNING
+
+
+def listed(items: list[int], shown: int = 5) -> str:
+    """The first ``shown`` items for a message line: "3, 4, 7" or "3, 4, 7, 8, 9 and 12 more"."""
+    more = f" and {len(items) - shown} more" if len(items) > shown else ""
+    return ", ".join(str(k) for k in items[:shown]) + more

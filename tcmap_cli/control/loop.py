@@ -372,8 +372,8 @@ def run_control(
         cell.halt(f"run ended ({reason.value}) {message}".strip())
         if message:
             log.warning("control stopped (%s): %s", reason.value, message)
-        if run.coverage.warning():
-            log.warning("%s", run.coverage.warning())
+        if warning := run.coverage.warning():
+            log.warning("%s", warning)
         result = run.result(reason, message)
         if log_ is not None:
             with contextlib.suppress(KeyboardInterrupt):

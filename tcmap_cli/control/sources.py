@@ -15,7 +15,7 @@ from __future__ import annotations
 import importlib
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,9 @@ from numpy.typing import NDArray
 from tcmap_cli.control.loop import Observation, PoseProvider, SourceEnded
 from tcmap_cli.errors import ConfigError, FrameSkipped
 from tcmap_cli.robot.config import RobotConfig
+
+if TYPE_CHECKING:
+    from tcmap_cli.perception import Perceived
 
 __all__ = [
     "LinearSheetSource",
@@ -130,9 +133,8 @@ class PipelineShapeSource:
     Parameters
     ----------
     frames : iterator of ``tcmap_cli.io.frames.RgbdFrame``.
-    perceive : frame → :class:`~tcmap_cli.perception.Perceived` (its ``mesh`` and
-        ``coverage``) or a bare mesh (coverage unknown); raises FrameSkipped. E.g.
-        ``Perceiver(s, m).perceive``.
+    perceive : frame → :class:`~tcmap_cli.perception.Perceived` (its ``mesh`` is mapped, its
+        ``coverage`` reported); raises FrameSkipped. E.g. ``Perceiver(s, m).perceive``.
     mapper : object with ``step(mesh) -> FrameResult`` (``tracked_points`` (M, 3), ``error``
         (M, 3), ``timings_ms``), e.g. ``tcmap_cli.mapping.TimeConsistentMapper``.
     refine : (points (M, 3), error (3M,)) → error (3M,), applied to every observation, e.g.
@@ -142,7 +144,7 @@ class PipelineShapeSource:
     def __init__(
         self,
         frames: Iterator[Any],
-        perceive: Callable[[Any], Any],
+        perceive: Callable[[Any], Perceived],
         mapper: Any,
         *,
         max_skipped: int = 10,
@@ -173,14 +175,13 @@ class PipelineShapeSource:
                     raise FrameSkipped(msg) from err
                 continue
             t1 = time.perf_counter()
-            mesh = getattr(seen, "mesh", seen)
-            result = self._mapper.step(mesh)
+            result = self._mapper.step(seen.mesh)
             timings = {"perceive": 1000 * (t1 - t0), **dict(result.timings_ms)}
             err_vec = np.asarray(result.error, dtype=np.float64).reshape(-1)
             if self._refine is not None:
                 err_vec = self._refine(result.tracked_points, err_vec)
-            cover = getattr(seen, "coverage", None)
-            return Observation(result.tracked_points, err_vec, float(frame.stamp), timings, cover)
+            return Observation(result.tracked_points, err_vec, float(frame.stamp), timings,
+                               seen.coverage)  # fmt: skip
 
     def close(self) -> None:
         """Release the frame source."""

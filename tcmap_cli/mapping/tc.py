@@ -40,9 +40,11 @@ from tcmap_cli.spectral.basis import load_compiled as load_solve_kernel
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "MAX_SCALE_RATIO",
     "FrameResult",
     "TargetModel",
     "TimeConsistentMapper",
+    "check_scale",
     "frame_basis",
     "map_first_frame",
     "map_next_frame",
@@ -192,6 +194,34 @@ def _initial_match(
     return x_icp, nn_3d(x_icp, y)
 
 
+#: The target and the object's first mapped view may differ in linear size (√area) by less
+#: than this factor. Measured (√ of the target's area over the first frame mesh's): 0.96–1.2
+#: for sheets and hats, 1.6–2.1 for closed beams (one side seen), 1.2 for a sheet half out
+#: of view; a target in millimetres is 1000×, in centimetres 100×.
+MAX_SCALE_RATIO = 10.0
+
+
+def check_scale(mesh: Mesh, target: Mesh) -> float:
+    """ρ = √(area of ``mesh`` / area of ``target``), refused when the two are not one size.
+
+    Raises
+    ------
+    MappingError
+        When the √areas differ by :data:`MAX_SCALE_RATIO` or more (a target in other units).
+    """
+    rho = float(np.sqrt(mesh.area / target.area)) if target.area > 0 else float("inf")
+    if 1.0 / MAX_SCALE_RATIO < rho < MAX_SCALE_RATIO:
+        return rho
+    ratio = 1.0 / rho if rho > 0 else float("inf")
+    size = f"{ratio:.0f}× the object's" if ratio > 1 else f"1/{1 / ratio:.0f} of the object's"
+    msg = (
+        f"the target's size is {size} (√area {target.area**0.5:.3g} "
+        f"against {mesh.area**0.5:.3g} m on the first frame): both must be in metres "
+        "(a target in millimetres is 1000×), and the target the same object's shape"
+    )
+    raise MappingError(msg)
+
+
 def map_first_frame(
     mesh: Mesh,
     target: TargetModel,
@@ -205,9 +235,11 @@ def map_first_frame(
     Raises
     ------
     MappingError
-        If the mesh is too small or not connected (the caller may skip the frame).
+        If the mesh is too small or not connected, or not of the target's size
+        (:func:`check_scale`); the caller may skip the frame.
     """
     t_all = time.perf_counter()
+    rho = check_scale(mesh, target.mesh)  # before any work: a target in other units
     basis, t_basis = _basis_of(mesh, opts, None, basis_ahead)
 
     t0 = time.perf_counter()
@@ -217,7 +249,6 @@ def map_first_frame(
     t_icp = _ms(t0)
 
     t0 = time.perf_counter()
-    rho = float(np.sqrt(mesh.area / target.mesh.area))
     slant = _slant(opts, basis.evals, target, rho)
     j0 = slant_j(slant, opts.i_initial) if slant is not None else opts.i_initial
     c0 = fmap_from_pointwise(

@@ -187,9 +187,11 @@ class ObjectChoice:
 
     @property
     def doubt(self) -> str:
-        """'' unless another object-like candidate scores nearly as well as the chosen one.
+        """'' unless the choice is a close call, else one line saying why and what to check.
 
-        Only for an automatic choice: the message names the runner-up and how to choose it.
+        Two cases: the chosen colour matches two separate regions of similar size (the second
+        at least :data:`DOUBT_RATIO` of the first), or, for an automatic choice, another
+        object-like candidate scores at least that fraction of the chosen one's score.
         """
         c = self.chosen
         if c is None:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli._log import listed
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.meshing import mask_coverage
@@ -80,10 +81,9 @@ class CoverageCheck:
         if not self.low:
             return ""
         k, c = min(self.low, key=lambda u: u[1])
-        frames = ", ".join(str(u[0]) for u in self.low[:5])
-        more = f" and {len(self.low) - 5} more" if len(self.low) > 5 else ""
         return (
-            f"in {len(self.low)} {self.unit}(s) ({frames}{more}) the mesh covers less than "
+            f"in {len(self.low)} {self.unit}(s) ({listed([u[0] for u in self.low])}) the mesh "
+            "covers less than "
             f"{100 * LOW_COVERAGE:.0f} % of the object's mask ({self.unit.split()[-1]} {k}: "
             f"{100 * c:.0f} %): no depth on much of the mask, or the mask holds separate "
             f"surfaces of which the mesh kept one, so {self.consequence}"

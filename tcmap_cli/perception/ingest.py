@@ -169,7 +169,7 @@ def ingest_recording(
     score and the candidates go into ``ingest.json``. Each meshed frame's mask coverage goes into
     ``frames.csv`` (a later ``tcmap map`` of the folder reports it as when perceiving the
     recording); frames below :data:`~tcmap_cli.perception.coverage.LOW_COVERAGE` end the run
-    with one warning line, after the object choice's doubt, in map's words.
+    with one warning line (:meth:`CoverageCheck.warning`), after the object choice's doubt.
 
     Parameters
     ----------

@@ -290,7 +290,18 @@ def _match_mask(
     color_lab: tuple[float, float, float],
     opts: SegmentOptions,
 ) -> NDArray[np.bool_]:
-    return _clean(color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance), depth, opts)
+    return _largest_component(_opened_match(lab8, depth, color_lab, opts))
+
+
+def _opened_match(
+    lab8: NDArray[np.uint8],
+    depth: NDArray[np.float32],
+    color_lab: tuple[float, float, float],
+    opts: SegmentOptions,
+) -> NDArray[np.uint8]:
+    """The colour match of a whole Lab image, depth range, opening and closing applied."""
+    raw = color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance)
+    return _opened_closed(raw, depth, opts)
 
 
 def _clean(
@@ -328,8 +339,7 @@ def region_sizes(
     :func:`segment` keeps the first; a second of similar size (a box of the object's colour,
     an object cut in two by an occluder) is a doubt about which one is the object.
     """
-    raw = color_match(lab8, color_lab, opts.lightness_weight, opts.tolerance)
-    m = _opened_closed(raw, frame.depth, opts)
+    m = _opened_match(lab8, frame.depth, color_lab, opts)
     n, labels = cv2.connectedComponents(m, connectivity=8)
     sizes = np.bincount(labels[valid].ravel(), minlength=n)[1:]
     return sorted((int(x) for x in sizes if x > 0), reverse=True)

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli._log import listed
 from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
 
 __all__ = [
@@ -163,11 +164,10 @@ class MapStability:
         if not self.unstable:
             return ""
         k, share = max(self.unstable, key=lambda u: u[1])
-        frames = ", ".join(str(u[0]) for u in self.unstable[:5])
-        more = f" and {len(self.unstable) - 5} more" if len(self.unstable) > 5 else ""
         first = self.unstable[0][0]
         return (
-            f"the map is unstable in {len(self.unstable)} frame(s) ({frames}{more}): up to "
+            f"the map is unstable in {len(self.unstable)} frame(s) "
+            f"({listed([u[0] for u in self.unstable])}): up to "
             f"{100 * share:.0f} % of the points' target images jumped more than "
             f"{JUMP_THRESHOLD} √(target area) at once (frame {k}); the maps from frame {first} "
             "on are likely wrong"
@@ -176,10 +176,8 @@ class MapStability:
 
 def rejected_warning(frames: list[int]) -> str:
     """One line for the user naming the frames whose displacement fit was rejected."""
-    shown = ", ".join(str(k) for k in frames[:5])
-    more = f" and {len(frames) - 5} more" if len(frames) > 5 else ""
     return (
-        f"the tracking rejected its motion estimate in {len(frames)} frame(s) ({shown}{more}) "
+        f"the tracking rejected its motion estimate in {len(frames)} frame(s) ({listed(frames)}) "
         "as much faster than the frames before (e.g. an occluder's edge taken for the object's "
         "own edge); the tracked points there moved as in the frame before: check those frames"
     )
@@ -252,13 +250,11 @@ def run_warnings(
     ``motion``: whether the chosen object moved at all.
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
-    lines = [choice["doubt"]] if choice.get("doubt") else []
-    if motion is not None and motion.warning(choice):
-        lines.append(motion.warning(choice))
-    if coverage is not None and coverage.warning():
-        lines.append(coverage.warning())
-    if stability is not None and stability.warning():
-        lines.append(stability.warning())
-    if rejected:
-        lines.append(rejected_warning(rejected))
-    return lines
+    lines = [
+        choice.get("doubt") or "",
+        motion.warning(choice) if motion is not None else "",
+        coverage.warning() if coverage is not None else "",
+        stability.warning() if stability is not None else "",
+        rejected_warning(rejected) if rejected else "",
+    ]
+    return [line for line in lines if line]

@@ -53,7 +53,7 @@ from tcmap_cli.pipeline.metrics import (
 from tcmap_cli.pipeline.prefetch import prefetch
 from tcmap_cli.pipeline.producer import bases_ahead, can_fork, process_prefetch
 from tcmap_cli.pipeline.source import FrameSource, SourceFrame
-from tcmap_cli.pipeline.target import TargetChoice, check_scale, target_mapper
+from tcmap_cli.pipeline.target import TargetChoice, target_mapper
 from tcmap_cli.render.colors import target_palette
 
 __all__ = ["METHODS", "MethodOutput", "RunOptions", "RunResult", "ntc_result", "run_map"]
@@ -383,8 +383,6 @@ def _loop(
                 row = sink.skipped(src, src.reason, times, 0)
         else:
             try:
-                if mapper.last is None:  # the first frame: a target in other units is refused
-                    check_scale(src.mesh, mapper.target.mesh)
                 res = mapper.step(src.mesh, chain.usable(src, mapper))
                 chain.mapped(src)
             except (MappingError, SpectralError) as err:

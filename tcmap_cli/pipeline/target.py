@@ -14,45 +14,11 @@ from tcmap_cli.mapping import MapperOptions, TimeConsistentMapper
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.source import FrameSource
 
-__all__ = [
-    "MAX_SCALE_RATIO",
-    "TargetChoice",
-    "check_scale",
-    "default_target_path",
-    "resolve_target",
-    "target_mapper",
-]
+__all__ = ["TargetChoice", "default_target_path", "resolve_target", "target_mapper"]
 
 from tcmap_cli._log import NOTE
 
 log = logging.getLogger(__name__)
-
-
-#: The target and the object's first mapped view may differ in linear size (√area) by less
-#: than this factor. Measured (√ of the target's area over the first frame mesh's): 0.96–1.2
-#: for sheets and hats, 1.6–2.1 for closed beams (one side seen), 1.2 for a sheet half out
-#: of view; a target in millimetres is 1000×, in centimetres 100×.
-MAX_SCALE_RATIO = 10.0
-
-
-def check_scale(mesh: Mesh, target: Mesh) -> None:
-    """Refuse a first frame whose size is not the target's (a target in the wrong units).
-
-    Raises
-    ------
-    MappingError
-        When √(area) of ``mesh`` and ``target`` differ by :data:`MAX_SCALE_RATIO` or more.
-    """
-    ratio = (target.area / mesh.area) ** 0.5 if mesh.area > 0 else float("inf")
-    if 1.0 / MAX_SCALE_RATIO < ratio < MAX_SCALE_RATIO:
-        return
-    size = f"{ratio:.0f}× the object's" if ratio > 1 else f"1/{1 / ratio:.0f} of the object's"
-    msg = (
-        f"the target's size is {size} (√area {target.area**0.5:.3g} "
-        f"against {mesh.area**0.5:.3g} m on the first frame): both must be in metres "
-        "(a target in millimetres is 1000×), and the target the same object's shape"
-    )
-    raise MappingError(msg)
 
 
 @dataclass(frozen=True, eq=False)

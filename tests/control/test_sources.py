@@ -31,10 +31,16 @@ class FakeMapper:
         return Result(pts, pts - 1.0)
 
 
+@dataclass
+class Seen:  # what Perceiver.perceive returns, as far as the source reads it
+    mesh: int
+    coverage: float
+
+
 def perceive(frame):
     if frame.index % 3 == 1:
         raise FrameSkipped("empty mask")
-    return frame.index
+    return Seen(frame.index, 0.1 * frame.index)
 
 
 def test_pipeline_source_skips_frames_and_ends():
@@ -44,6 +50,7 @@ def test_pipeline_source_skips_frames_and_ends():
     assert [o.points[0, 0] for o in obs] == [0.0, 2.0, 3.0]
     assert obs[1].stamp == pytest.approx(0.2) and obs[1].error.shape == (12,)
     assert "perceive" in obs[0].timings_ms and obs[0].timings_ms["map"] == 1.0
+    assert [o.coverage for o in obs] == pytest.approx([0.0, 0.2, 0.3])
     with pytest.raises(SourceEnded):
         src.observe()
 

@@ -203,3 +203,22 @@ def test_target_with_two_components_keeps_the_largest(caplog):
         tgt = TargetModel.from_mesh(mesh, MapperOptions())
     assert tgt.mesh.n_vertices == len(v)
     assert "2 connected components" in caplog.text
+
+
+def test_a_first_frame_of_another_size_than_the_target_is_refused(bend_seq):
+    from tcmap_cli.mapping.tc import check_scale
+
+    mesh = bend_seq.frames[0]
+    for factor in (0.2, 1.0, 5.0):  # a closed beam seen from one side is ≈ 2× in √area
+        check_scale(mesh, Mesh(bend_seq.target.vertices * factor, bend_seq.target.faces))
+    small = Mesh(bend_seq.target.vertices * 0.01, bend_seq.target.faces)  # 100× in √area
+    with pytest.raises(MappingError, match=r"the target's size is 1/\d+ of the object's"):
+        check_scale(mesh, small)
+    # Every caller of the mapper (map, compare, batch, control) gets it on its first frame,
+    # before any work, and the mapper stays at its start.
+    mm = Mesh(bend_seq.target.vertices * 1000.0, bend_seq.target.faces)
+    opts = MapperOptions()
+    mapper = TimeConsistentMapper(TargetModel.from_mesh(mm, opts), opts)
+    with pytest.raises(MappingError, match=r"size is \d+× the object's .*in millimetres"):
+        mapper.step(mesh)
+    assert mapper.last is None

@@ -16,6 +16,11 @@ GREEN = "#456d50"  # green felt, chroma ≈ 24
 WOOD = "#a57346"  # wood, chroma ≈ 36
 
 
+def _box(center: list[float], size: list[float], color: str) -> dict[str, Any]:
+    """A static box distractor (world frame, m; the table is z = 0)."""
+    return {"type": "box", "center": center, "size": size, "color": color}
+
+
 def _two_grippers(half: float, lift: float = 0.02) -> list[dict[str, Any]]:
     return [
         {
@@ -60,12 +65,7 @@ SCENES: dict[str, dict[str, Any]] = {
         "object": {"color": "#c8283c"},
         "table": {"color": GREEN},
         "distractors": [
-            {
-                "type": "box",
-                "center": [0.06, 0.12, 0.03],
-                "size": [0.06, 0.06, 0.06],
-                "color": "#2050c0",
-            },
+            _box([0.06, 0.12, 0.03], [0.06, 0.06, 0.06], "#2050c0"),
         ],
         "grippers": _two_grippers(0.13),
     },
@@ -106,12 +106,7 @@ SCENES: dict[str, dict[str, Any]] = {
         "table": {"color": WOOD},
         "light": {"direction": [-1.0, -0.3, 0.4], "intensity": 1.8, "ambient": 0.2},
         "distractors": [
-            {
-                "type": "box",
-                "center": [-0.14, 0.08, 0.025],
-                "size": [0.05, 0.05, 0.05],
-                "color": "#28a03c",
-            },
+            _box([-0.14, 0.08, 0.025], [0.05, 0.05, 0.05], "#28a03c"),
         ],
         "grippers": _two_grippers(0.075),
     },
@@ -161,28 +156,14 @@ SIZE_SCENES: dict[str, dict[str, Any]] = {
     "wood-sheet-big-box": _plain_scene(
         "#e6641e",
         WOOD,
-        distractors=[
-            {
-                "type": "box",
-                "center": [0.0, 0.22, 0.06],
-                "size": [0.26, 0.12, 0.12],
-                "color": "#2050c0",
-            }
-        ],
+        distractors=[_box([0.0, 0.22, 0.06], [0.26, 0.12, 0.12], "#2050c0")],
     ),
     # The same with a larger box of the sheet's own colour: one colour, two separate regions
     # of similar size; the larger (the box) is taken, and the choice says it is in doubt.
     "wood-sheet-same-colour-box": _plain_scene(
         "#e6641e",
         WOOD,
-        distractors=[
-            {
-                "type": "box",
-                "center": [0.0, 0.26, 0.08],
-                "size": [0.36, 0.18, 0.16],
-                "color": "#e6641e",
-            }
-        ],
+        distractors=[_box([0.0, 0.26, 0.08], [0.36, 0.18, 0.16], "#e6641e")],
     ),
     # A 14 × 10 cm sheet beside a blue 26 × 12 × 12 cm box: the box scores 2.7× the sheet, is
     # chosen and raises no doubt; it stands still while the sheet bends.
@@ -191,14 +172,7 @@ SIZE_SCENES: dict[str, dict[str, Any]] = {
         WOOD,
         shape={"type": "sheet", "width": 0.14, "height": 0.1, "spacing": 0.008},
         grippers=_two_grippers(0.07),
-        distractors=[
-            {
-                "type": "box",
-                "center": [0.0, 0.2, 0.06],
-                "size": [0.26, 0.12, 0.12],
-                "color": "#2050c0",
-            }
-        ],
+        distractors=[_box([0.0, 0.2, 0.06], [0.26, 0.12, 0.12], "#2050c0")],
     ),
 }
 

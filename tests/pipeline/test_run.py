@@ -284,16 +284,3 @@ def test_a_rejected_motion_estimate_is_counted_and_reported(seq, tmp_path):
 def test_a_smooth_sequence_rejects_no_motion_estimate(both):
     _, res = both
     assert res.summaries["tc"]["tracking"] == {"fits_rejected": 0, "fits_rejected_frames": []}
-
-
-def test_a_first_frame_of_another_size_than_the_target_is_refused(seq):
-    from tcmap_cli.pipeline.target import check_scale
-
-    mesh = seq.frames[0]
-    for factor in (0.2, 1.0, 5.0):  # a closed beam seen from one side is ≈ 2× in √area
-        check_scale(mesh, Mesh(seq.target.vertices * factor, seq.target.faces))
-    small = Mesh(seq.target.vertices * 0.01, seq.target.faces)  # 100× too small in √area
-    with pytest.raises(MappingError, match=r"the target's size is 1/\d+ of the object's"):
-        check_scale(mesh, small)
-    with pytest.raises(MappingError, match=r"size is \d+× the object's .*in millimetres"):
-        check_scale(mesh, Mesh(seq.target.vertices * 1000.0, seq.target.faces))

@@ -75,6 +75,18 @@ class Tracked:
     areas: NDArray[np.float64]
 
 
+def _tracking_areas(prev: FrameResult, hidden_weight: float) -> NDArray[np.float64]:
+    """(M,) float64, m²: the tracked points' areas in the tracking's functional map.
+
+    Points hidden at k − 1 weigh ``hidden_weight`` times their area (their material is not on
+    the retrieved surface); all of them when every point would weigh nothing.
+    """
+    if hidden_weight >= 1 or prev.visible is None or prev.visible.all():
+        return prev.point_areas
+    areas = prev.point_areas * np.where(prev.visible, 1.0, hidden_weight)
+    return areas if areas.sum() > 0 else prev.point_areas
+
+
 def track_frame(
     prev: FrameResult, mesh: Mesh, basis_ret: SpectralBasis, opts: MapperOptions
 ) -> Tracked:
@@ -92,14 +104,15 @@ def track_frame(
     tree_ret = mesh_tree(mesh)  # shared by the initialisation, the projection and frame k+1
     pim0 = nn_3d(x_prev, x_ret, tree_ret)
     i_tr = opts.track_from
-    cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], prev.point_areas, phi_ret[:, :i_tr], pim0)
+    areas_tr = _tracking_areas(prev, opts.track_hidden_weight)
+    cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], areas_tr, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
     if opts.track_extrinsic_weight > 0:
         s = opts.track_extrinsic_weight * extrinsic_scale(prev.basis, mesh.area)
         extra_src, extra_dst = s * x_prev, s * x_ret
     track = refine(
         prev.basis,
-        prev.point_areas,
+        areas_tr,
         phi_ret,
         cm0,
         i_max,

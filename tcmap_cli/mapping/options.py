@@ -129,6 +129,20 @@ class MapperOptions:
         Measured in docs/mapper.md.
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
+    track_hidden_weight : weight of a tracked point flagged hidden in the frame before
+        (relative to its area) in the tracking's functional map C = Φᵀ A Φ[Π] (11)–(12): its
+        material is not on the retrieved surface, so with its full area the match is one
+        between a surface with that material and one without (the displacement fit already
+        ignores it). 1 = full area.
+    map_hold : ε of the hysteresis in the final pointwise step towards the target: a point
+        keeps its previous target vertex unless the new one is nearer in that step's
+        embedding (spectral rows times C, with the extrinsic columns) by more than a factor
+        1 + ε. 0 = off. Only in sequences that do not stretch (``map_hold_tol``): there the
+        images must keep moving.
+    map_hold_tol : the hysteresis runs only when the area of the target faces matched by the
+        first frame's map (two or more vertices matched) is within this fraction of the first
+        retrieved area (a first view that misses material reads as stretch against the whole
+        target's area, not against the matched part's).
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
@@ -207,6 +221,9 @@ class MapperOptions:
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
     hidden_max_speed: float = 1.5
+    track_hidden_weight: float = 1.0
+    map_hold: float = 0.0
+    map_hold_tol: float = 0.15
     max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
@@ -256,6 +273,12 @@ class MapperOptions:
             raise InputError(msg)
         if not self.max_speedup >= 0:
             msg = f"max_speedup {self.max_speedup}: must be >= 0 (0 = no check)"
+            raise InputError(msg)
+        if not 0 <= self.track_hidden_weight <= 1:
+            msg = f"track_hidden_weight {self.track_hidden_weight}: must be in [0, 1]"
+            raise InputError(msg)
+        if not (self.map_hold >= 0 and self.map_hold_tol >= 0):
+            msg = f"map_hold {self.map_hold}, map_hold_tol {self.map_hold_tol}: must be >= 0"
             raise InputError(msg)
         if not self.hidden_max_move >= 0:
             msg = f"hidden_max_move {self.hidden_max_move}: must be >= 0 (0 = no limit)"

@@ -95,6 +95,8 @@ class FrameResult:
     tracked_boundary : (M,) bool, tracked points on that mesh's boundary.
     isometric : the target's area is within ``isometric_tol`` of the first retrieved area: the
         deformation is taken as bending without stretch, and the strain fit runs every frame.
+    matched_ratio : area of the target faces matched by the first frame's map (two or more
+        vertices matched) over the first retrieved area; gates ``MapperOptions.map_hold``.
     motion : (M, 3) float64, metres, X(k) − X(k−1): how far each tracked point moved in this
         frame (None at k = 1). A frame whose displacement fit is rejected repeats it.
     recent_moves : metres, the median move the displacement fit gave the points it was
@@ -125,6 +127,7 @@ class FrameResult:
     tracked_edges: NDArray[np.int64] | None = field(default=None, repr=False)
     tracked_boundary: NDArray[np.bool_] | None = field(default=None, repr=False)
     isometric: bool = False
+    matched_ratio: float = 1.0
     motion: NDArray[np.float64] | None = field(default=None, repr=False)
     recent_moves: tuple[float, ...] = ()
     fit_rejected: bool = False

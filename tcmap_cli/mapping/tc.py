@@ -90,12 +90,14 @@ def _map_to_target(
     weight: float,
     seed: int,
     guess: NDArray[np.int64] | None,
+    hold: float = 0.0,
 ) -> ZoomOutResult:
     """Refinement (17)–(18) towards the target, with the optional extrinsic term.
 
     ``guess`` (M,) int64: each row's previous target vertex, where the final full-size step of
     a subsampled refinement searches for rows outside the sample (None = brute force there:
-    the first frame has no previous map).
+    the first frame has no previous map). ``hold`` > 0: the final matches keep ``guess``
+    unless the new vertex is nearer by more than a factor 1 + ``hold`` (:func:`_hold_previous`).
     """
     extra_src = extra_dst = None
     if weight > 0:
@@ -107,7 +109,7 @@ def _map_to_target(
             aligned = points
         s = weight * extrinsic_scale(phi, area)
         extra_src, extra_dst = s * aligned, s * y
-    return refine(
+    res = refine(
         phi,
         areas,
         target.basis.evecs,
@@ -122,6 +124,48 @@ def _map_to_target(
         prior=guess,
         neighbours=_neighbours(target.mesh, opts),
     )
+    if hold <= 0 or guess is None:
+        return res
+    emb = (phi, target.basis.evecs, extra_src, extra_dst)
+    pi = _hold_previous(emb, res.fmap, res.pi_src_to_dst, guess, hold)
+    return ZoomOutResult(pi, res.fmap, res.j_per_i, res.n_queries, res.rows)
+
+
+def _hold_previous(
+    emb: tuple[NDArray[np.float64], NDArray[np.float64],
+               NDArray[np.float64] | None, NDArray[np.float64] | None],
+    fmap: NDArray[np.float64],
+    pi: NDArray[np.int64],
+    pi_prev: NDArray[np.int64],
+    eps: float,
+) -> NDArray[np.int64]:  # fmt: skip
+    """Π (M,) int64 with each point's previous vertex kept unless the new one is clearly nearer.
+
+    ``emb`` = (Φ (M, ≥ I), Φ_N (N, ≥ J), extra_src (M, e) or None, extra_dst (N, e) or None):
+    the final pointwise step's embedding, rows [Φ[:, :I], extra_src] against
+    [Φ_N[:, :J] Cᵀ, extra_dst] with C = ``fmap`` (I, J). A point whose match changed keeps
+    ``pi_prev`` unless its distance to the new vertex times 1 + ``eps`` is below its distance
+    to the previous one: a near-tie between two vertices does not flip the image back and forth.
+    """
+    moved = np.flatnonzero(pi != pi_prev)
+    if moved.size == 0:
+        return pi
+    phi, phi_tgt, extra_src, extra_dst = emb
+    i, j = fmap.shape
+    q = phi[moved, :i]
+
+    def dist(idx: NDArray[np.int64]) -> NDArray[np.float64]:
+        d = q - phi_tgt[idx, :j] @ fmap.T
+        d2 = np.einsum("ij,ij->i", d, d)
+        if extra_src is not None and extra_dst is not None:
+            e = extra_src[moved] - extra_dst[idx]
+            d2 += np.einsum("ij,ij->i", e, e)
+        return np.sqrt(d2)
+
+    keep = dist(pi_prev[moved]) <= (1.0 + eps) * dist(pi[moved])
+    out = pi.copy()
+    out[moved[keep]] = pi_prev[moved[keep]]
+    return out
 
 
 def _solve_basis(
@@ -313,7 +357,16 @@ def map_first_frame(
         tracked_edges=mesh.edges,
         tracked_boundary=mesh.boundary_vertices,
         isometric=abs(target.mesh.area / mesh.area - 1) < opts.isometric_tol,
+        matched_ratio=matched_area(target.mesh, res.pi_src_to_dst) / mesh.area,
     )
+
+
+def matched_area(target: Mesh, pi: NDArray[np.int64]) -> float:
+    """m²: area of the target faces with at least two vertices among the matched ``pi``."""
+    hit = np.zeros(target.n_vertices, dtype=bool)
+    hit[pi] = True
+    faces = np.asarray(target.faces)
+    return float(target.face_areas[hit[faces].sum(axis=1) >= 2].sum())
 
 
 def _limit_hidden_moves(
@@ -403,6 +456,7 @@ def map_next_frame(
         opts.extrinsic_weight,
         prev.k + 1,
         prev.pi_cur_to_tgt,
+        opts.map_hold if abs(prev.matched_ratio - 1) < opts.map_hold_tol else 0.0,
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst
@@ -433,6 +487,7 @@ def map_next_frame(
         tracked_edges=prev.tracked_edges,
         tracked_boundary=prev.tracked_boundary,
         isometric=prev.isometric,
+        matched_ratio=prev.matched_ratio,
         motion=x - prev.tracked_points,
         recent_moves=_recent(prev.recent_moves, carried.fitted_move),
         fit_rejected=carried.held,

@@ -104,3 +104,27 @@ def test_hidden_max_speed_must_not_be_negative():
 
     with pytest.raises(InputError, match=r"hidden_max_speed -1\.0: must be >= 0"):
         MapperOptions(hidden_max_speed=-1.0)
+
+
+@pytest.mark.parametrize("weight", [0.0, 1.0])
+def test_hidden_rows_weigh_track_hidden_weight_in_the_tracking_match(weight):
+    """With weight 0 a row hidden at k − 1 has no area in C: its basis row changes nothing.
+
+    With full area (1) the same change to the hidden rows moves the visible points' matches.
+    """
+    from dataclasses import replace
+
+    # isometric_tol 0: the plain displacement fit (the strain fit couples every row)
+    opts = MapperOptions(isometric_tol=0.0, track_hidden_weight=weight)
+    mesh, prev = _first(opts)
+    hidden = prev.tracked_points[:, 0] > 0.2
+    prev = replace(prev, visible=~hidden)
+    rng = np.random.default_rng(1)
+    scrambled = prev.basis.copy()
+    scrambled[hidden] = rng.permutation(scrambled[hidden]) * 3.0
+    moved = Mesh(mesh.vertices + [0.004, -0.003, 0.002], mesh.faces)
+    basis = frame_basis(moved, opts, (prev.retrieved, prev.retrieved_basis))
+    a = track_frame(prev, moved, basis, opts).carried.points
+    b = track_frame(replace(prev, basis=scrambled), moved, basis, opts).carried.points
+    same = np.allclose(a[~hidden], b[~hidden], atol=1e-9)
+    assert same == (weight == 0.0)

@@ -188,6 +188,8 @@ def test_target_too_small():
         ({"track_start": 40}, "track_start"),
         ({"local_candidates": -1}, "local_candidates"),
         ({"hidden_max_move": -0.1}, "hidden_max_move -0.1: must be >= 0"),
+        ({"track_hidden_weight": 1.5}, "track_hidden_weight 1.5: must be in"),
+        ({"map_hold": -0.2}, "map_hold -0.2"),
     ],
 )
 def test_bad_options(kwargs, match):

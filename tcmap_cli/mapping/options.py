@@ -133,7 +133,11 @@ class MapperOptions:
         (relative to its area) in the tracking's functional map C = Φᵀ A Φ[Π] (11)–(12): its
         material is not on the retrieved surface, so with its full area the match is one
         between a surface with that material and one without (the displacement fit already
-        ignores it). 1 = full area.
+        ignores it). 1 = full area. At 0 (on the fly, seeds 0–2): held-out mean map error
+        0.050 → 0.046 (the corner lift 0.053 → 0.036), but the occluded stress sheet's jumps
+        0.32 → 0.49 % (mean, seeds 0–4) and the U's seed 1 map / p90 0.035 / 0.066 → 0.041 /
+        0.101; with ``map_hold`` the jumps are back (0.29 %), the U's loss is not
+        (docs/mapper.md, "Held-out scenarios"). Off.
     map_hold : ε of the hysteresis in the final pointwise step towards the target: a point
         keeps its previous target vertex unless the new one is nearer in that step's
         embedding (spectral rows times C, with the extrinsic columns) by more than a factor
@@ -142,7 +146,11 @@ class MapperOptions:
     map_hold_tol : the hysteresis runs only when the area of the target faces matched by the
         first frame's map (two or more vertices matched) is within this fraction of the first
         retrieved area (a first view that misses material reads as stretch against the whole
-        target's area, not against the matched part's).
+        target's area, not against the matched part's). Measured ratios: the stretched beam
+        1.48–1.56, every other stress and held-out scene 0.91–1.14. ``map_hold`` 0.2 at 0.2
+        (seeds 0–2): occluded sheet's jumps 0.32 → 0.23 % (mean, seeds 0–4), the far beam
+        0.078 → 0.068, but the held-out mean 0.050 → 0.050 (sliding scenes' images lag) and
+        the occluded sheet's seed 3 map 0.039 → 0.041. Off.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for

@@ -140,6 +140,16 @@ class MapperOptions:
         flipping end to end (0.23 → 0.03 √area).
     first_refits : after the first frame's map, fit the extrinsic alignment to that map
         (``extrinsic_fit``) and refine again, this many times.
+    normal_weight : on a closed target, the extrinsic term of the map towards the target also
+        compares unit normals (the view's, turned by the alignment's rotation, against the
+        target's outward ones), at this many √(target area) of distance per unit of normal
+        difference: a point matched to the opposite face (normals differ by 2) costs as if it
+        were 2 × this farther away. The faces of a beam are intrinsically alike and its top and
+        bottom 2–4 cm apart, so without it part of the visible top was matched to the bottom
+        (far beam, first frame: 106 of 260 top points, map 0.088 → 0.035 √area). Measured on
+        the fly, seeds 0–2, map error (0 / 0.1): twisted stretched beam 0.051 / 0.040 /
+        0.045 → 0.038 / 0.033 / 0.038, far beam 0.076 / 0.076 / 0.081 → 0.079 / 0.074 /
+        0.082; see docs/mapper.md. Open targets (sheets, hats) are not affected. 0 = off.
     track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
     track_start : basis size at which the tracking refinement (11)–(12) starts (the paper:
         i_update); None = i_max // 3 (at least i_initial; see :attr:`track_from`). It sets
@@ -212,6 +222,7 @@ class MapperOptions:
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     first_extrinsic_weight: float = 1.0
     first_refits: int = 2
+    normal_weight: float = 0.1
     track_extrinsic_weight: float = 3.0
     track_start: int | None = None
     track_step: int = 2
@@ -266,9 +277,14 @@ class MapperOptions:
         if self.local_candidates < 0:
             msg = f"local_candidates must be ≥ 0, got {self.local_candidates}"
             raise InputError(msg)
-        weights = (self.extrinsic_weight, self.first_extrinsic_weight, self.track_extrinsic_weight)
+        weights = (
+            self.extrinsic_weight,
+            self.first_extrinsic_weight,
+            self.track_extrinsic_weight,
+            self.normal_weight,
+        )
         if min(weights) < 0:
-            msg = "extrinsic weights must be ≥ 0"
+            msg = "extrinsic and normal weights must be ≥ 0"
             raise InputError(msg)
 
     @property

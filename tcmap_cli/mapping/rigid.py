@@ -14,7 +14,15 @@ from scipy.spatial import cKDTree
 
 from tcmap_cli.mesh import Mesh
 
-__all__ = ["RigidFit", "affine_fit", "compatible_nn", "icp", "kabsch", "oriented_normals"]
+__all__ = [
+    "RigidFit",
+    "affine_fit",
+    "compatible_nn",
+    "icp",
+    "kabsch",
+    "nearest_rotation",
+    "oriented_normals",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,3 +138,16 @@ def affine_fit(src: NDArray[np.float64], dst: NDArray[np.float64]) -> RigidFit:
     res = src @ a.T + b - dst
     rms = float(np.sqrt(np.mean(np.einsum("ij,ij->i", res, res))))
     return RigidFit(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64), rms)
+
+
+def nearest_rotation(linear: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3, 3) the rotation nearest to a (3, 3) linear map (its polar factor, det +1).
+
+    The mapper turns normals by it, not by an affine fit's inverse transpose: a thin object's
+    view is nearly planar, so that inverse is ill-conditioned (measured: the twisted beam's
+    map 0.051 → 0.115 √area with it).
+    """
+    u, _, vt = np.linalg.svd(linear)
+    if np.linalg.det(u @ vt) < 0:
+        u = u * np.array([1.0, 1.0, -1.0])
+    return u @ vt

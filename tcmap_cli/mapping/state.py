@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError
 from tcmap_cli.mapping.options import MapperOptions
+from tcmap_cli.mapping.rigid import oriented_normals
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.spectral import SpectralBasis, laplacian_basis
 
@@ -62,6 +64,16 @@ class TargetModel:
     def vertices(self) -> NDArray[np.float64]:
         """Y (N, 3) float64, metres."""
         return self.mesh.vertices
+
+    @cached_property
+    def closed(self) -> bool:
+        """The target has no boundary (a solid's whole surface, e.g. a beam)."""
+        return not bool(self.mesh.boundary_vertices.any())
+
+    @cached_property
+    def normals(self) -> NDArray[np.float64]:
+        """(N, 3) float64 unit vertex normals, camera frame: outwards on a closed target."""
+        return oriented_normals(self.mesh)
 
 
 @dataclass(frozen=True, eq=False)

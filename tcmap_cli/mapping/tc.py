@@ -28,9 +28,17 @@ from tcmap_cli.mapping.basis_tracking import extrinsic_scale, sample_rows, track
 from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
-from tcmap_cli.mapping.rigid import affine_fit, compatible_nn, icp, kabsch, oriented_normals
+from tcmap_cli.mapping.rigid import (
+    affine_fit,
+    compatible_nn,
+    icp,
+    kabsch,
+    nearest_rotation,
+    oriented_normals,
+)
 from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
+from tcmap_cli.mapping.track import CarriedPoints
 from tcmap_cli.mapping.track import load_compiled as load_track_kernel
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
@@ -90,23 +98,32 @@ def _map_to_target(
     weight: float,
     seed: int,
     guess: NDArray[np.int64] | None,
+    normals: NDArray[np.float64] | None = None,
 ) -> ZoomOutResult:
     """Refinement (17)–(18) towards the target, with the optional extrinsic term.
 
     ``guess`` (M,) int64: each row's previous target vertex, where the final full-size step of
     a subsampled refinement searches for rows outside the sample (None = brute force there:
-    the first frame has no previous map).
+    the first frame has no previous map). ``normals`` (M, 3) float64: unit normals of the
+    points in their own frame (0 rows for none), appended to the extrinsic term with
+    ``opts.normal_weight`` once turned like the points (None = positions only).
     """
     extra_src = extra_dst = None
     if weight > 0:
         y = target.vertices
+        rotation = np.eye(3)
         if pi_prev is not None:
-            fit = affine_fit if opts.extrinsic_fit == "affine" else kabsch
-            aligned = fit(points, y[pi_prev]).apply(points)
+            fit = (affine_fit if opts.extrinsic_fit == "affine" else kabsch)(points, y[pi_prev])
+            aligned = fit.apply(points)
+            rotation = nearest_rotation(fit.rotation)
         else:
             aligned = points
         s = weight * extrinsic_scale(phi, area)
         extra_src, extra_dst = s * aligned, s * y
+        if normals is not None and opts.normal_weight > 0:
+            sn = s * opts.normal_weight * np.sqrt(target.mesh.area)
+            extra_src = np.hstack([extra_src, sn * (normals @ rotation.T)])
+            extra_dst = np.hstack([extra_dst, sn * target.normals])
     return refine(
         phi,
         areas,
@@ -122,6 +139,22 @@ def _map_to_target(
         prior=guess,
         neighbours=_neighbours(target.mesh, opts),
     )
+
+
+def _tracked_normals(
+    mesh: Mesh, carried: CarriedPoints, target: TargetModel, opts: MapperOptions
+) -> NDArray[np.float64] | None:
+    """(M, 3) unit normals of the retrieved surface under the tracked points, or None.
+
+    None unless the normals enter the map (a closed target, ``normal_weight`` > 0). A hidden
+    point's row is 0 (no preference): the surface it was carried onto is not its material.
+    """
+    if opts.normal_weight <= 0 or not target.closed:
+        return None
+    n = np.einsum("mk,mkd->md", carried.weights, oriented_normals(mesh)[carried.vertex_ids])
+    n /= np.linalg.norm(n, axis=1, keepdims=True).clip(1e-12)
+    n[~carried.visible] = 0.0
+    return n
 
 
 def _solve_basis(
@@ -174,24 +207,25 @@ def _basis_of(
 
 def _initial_match(
     mesh: Mesh, target: TargetModel, opts: MapperOptions
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
     """ICP start of the first map (III-A).
 
-    Returns the first frame's points rigidly aligned to the target (M, 3) float64, m, and
-    their nearest target vertices (M,) int64.
+    Returns the first frame's points rigidly aligned to the target (M, 3) float64, m, their
+    nearest target vertices (M,) int64, and the ICP's rotation (3, 3).
     """
     x, y = mesh.vertices, target.vertices
     # Only a closed target has a far side for a partial view to slide onto; on an open one
     # the normal test only rejects good pairs where the shapes still differ (steep parts).
-    if opts.icp_normals and not target.mesh.boundary_vertices.any():
+    if opts.icp_normals and target.closed:
         n_x = oriented_normals(mesh)
-        n_y = oriented_normals(target.mesh)
-        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))
+        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, target.normals))
         x_icp = fit.apply(x)
-        return x_icp, compatible_nn(mesh_tree(target.mesh), x_icp, n_x @ fit.rotation.T, n_y, 0.5)
+        n_icp = n_x @ fit.rotation.T
+        pi0 = compatible_nn(mesh_tree(target.mesh), x_icp, n_icp, target.normals, 0.5)
+        return x_icp, pi0, fit.rotation
     fit = icp(x, y, iterations=opts.icp_iterations)
     x_icp = fit.apply(x)
-    return x_icp, nn_3d(x_icp, y)
+    return x_icp, nn_3d(x_icp, y), fit.rotation
 
 
 #: The target and the object's first mapped view may differ in linear size (√area) by less
@@ -245,7 +279,9 @@ def map_first_frame(
     t0 = time.perf_counter()
     x = mesh.vertices
     y = target.vertices
-    x_icp, pi0 = _initial_match(mesh, target, opts)
+    x_icp, pi0, r_icp = _initial_match(mesh, target, opts)
+    # the view's normals (camera-facing: outwards) where they enter the map
+    n_x = oriented_normals(mesh) if opts.normal_weight > 0 and target.closed else None
     t_icp = _ms(t0)
 
     t0 = time.perf_counter()
@@ -269,6 +305,7 @@ def map_first_frame(
         opts.first_extrinsic_weight,
         1,
         None,
+        None if n_x is None else n_x @ r_icp.T,
     )
     for _ in range(opts.first_refits):
         # Re-fit the extrinsic alignment to the map just found (affine: absorbs stretch that
@@ -282,7 +319,7 @@ def map_first_frame(
         )
         res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
                              target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1,
-                             None)  # fmt: skip
+                             None, n_x)  # fmt: skip
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
     w = np.zeros((mesh.n_vertices, 3))
@@ -403,6 +440,7 @@ def map_next_frame(
         opts.extrinsic_weight,
         prev.k + 1,
         prev.pi_cur_to_tgt,
+        _tracked_normals(mesh, carried, target, opts),
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst

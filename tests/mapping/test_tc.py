@@ -184,7 +184,7 @@ def test_target_too_small():
         ({"warm": "x"}, "warm"),
         ({"tracking": "x"}, "tracking"),
         ({"extrinsic_fit": "x"}, "extrinsic_fit"),
-        ({"extrinsic_weight": -1.0}, "extrinsic weights"),
+        ({"extrinsic_weight": -1.0}, "extrinsic and normal weights"),
         ({"track_start": 40}, "track_start"),
         ({"local_candidates": -1}, "local_candidates"),
         ({"hidden_max_move": -0.1}, "hidden_max_move -0.1: must be >= 0"),

@@ -35,8 +35,8 @@ GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL, "sheet-u": GOAL, "sheet-occl
 #: Regression guards, NOT the goal: scenarios that miss it (bench_accuracy.py, seeds 0–2), with
 #: the measured seed-0 figure plus a margin for the seed-to-seed spread, so a regression fails.
 REGRESSION_GUARDS = {
-    # measured 0.053 / 0.031 / 0.147 / 0.04 %
-    "beam-twist": {**GOAL, "map_error_mean": 0.06, "tracking_median": 0.04, "tracking_p90": 0.17},
+    # measured 0.038 / 0.030 / 0.149 / 0.05 % (map 0.051 before the normals entered the map)
+    "beam-twist": {**GOAL, "map_error_mean": 0.045, "tracking_median": 0.04, "tracking_p90": 0.17},
 }
 CEILINGS = {**GOAL_MET, **REGRESSION_GUARDS}
 

@@ -1,0 +1,105 @@
+"""Normals in the map's extrinsic term on a closed target (a beam's faces are alike)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tcmap_cli.errors import InputError
+from tcmap_cli.mapping import MapperOptions, TargetModel
+from tcmap_cli.mapping.tc import _tracked_normals, map_first_frame
+from tcmap_cli.mapping.track import CarriedPoints
+from tcmap_cli.mesh import Mesh
+from tcmap_cli.sim.shapes import beam
+from tests.conftest import make_grid
+
+# the camera looks along +z; the beam lies 0.5 m away with its top (+z of the world) facing it
+_TO_CAMERA = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def _beam_in_view() -> Mesh:
+    b = beam(0.30, 0.05, 0.02, 0.01)
+    return Mesh(b.vertices @ _TO_CAMERA.T + [0.0, 0.0, 0.5], b.faces)
+
+
+def _bent(mesh: Mesh, degrees: float = 60.0) -> Mesh:
+    """The beam bent about the camera's y axis (its cross-sections turned with the arc)."""
+    v = mesh.vertices
+    radius = 0.30 / np.deg2rad(degrees)
+    ang = v[:, 0] / radius
+    depth = v[:, 2] - 0.5
+    out = v.copy()
+    out[:, 0] = radius * np.sin(ang)
+    out[:, 2] = 0.5 - radius * (1.0 - np.cos(ang)) + depth * np.cos(ang)
+    return Mesh(out, mesh.faces)
+
+
+def _top_view(mesh: Mesh, seed: int) -> tuple[Mesh, np.ndarray]:
+    """The faces the camera sees (with 0.5 mm noise) and their vertices' ids in ``mesh``."""
+    tm = TargetModel(mesh, None)  # type: ignore[arg-type]  # only its normals are used
+    v = mesh.vertices
+    centres = v[mesh.faces].mean(axis=1)
+    facing = (tm.normals[mesh.faces].mean(axis=1) * centres).sum(axis=1)
+    keep = facing < -0.2 * np.linalg.norm(centres, axis=1)
+    used = np.unique(mesh.faces[keep])
+    remap = np.full(len(v), -1)
+    remap[used] = np.arange(len(used))
+    noise = np.random.default_rng(seed).normal(0.0, 5e-4, (len(used), 3))
+    return Mesh(v[used] + noise, remap[mesh.faces[keep]]), used
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_normals_keep_a_beams_view_off_its_far_faces(seed):
+    rest = _beam_in_view()
+    view, truth = _top_view(rest, seed)
+    target = _bent(rest)
+    found = {}
+    for weight in (0.0, 0.1):
+        opts = MapperOptions(normal_weight=weight)
+        model = TargetModel.from_mesh(target, opts)
+        pi = map_first_frame(view, model, opts).pi_cur_to_tgt
+        same_face = (model.normals[pi] * model.normals[truth]).sum(axis=1) > 0.5
+        err = np.linalg.norm(target.vertices[pi] - target.vertices[truth], axis=1).mean()
+        found[weight] = (same_face.mean(), err / np.sqrt(target.area))
+    assert found[0.0][0] < 0.75  # positions and spectra alone match much of it to other faces
+    assert found[0.1][0] > 0.9
+    assert found[0.1][1] < 0.6 * found[0.0][1]  # measured: 0.59 → 0.95, 0.044 → 0.015
+
+
+def test_tracked_normals_only_on_a_closed_target_and_zero_where_hidden():
+    rest = _beam_in_view()
+    n = rest.n_vertices
+    ids = np.repeat(np.arange(n)[:, None], 3, axis=1)
+    w = np.zeros((n, 3))
+    w[:, 0] = 1.0
+    visible = np.ones(n, bool)
+    visible[:5] = False
+    carried = CarriedPoints(rest.vertices, np.zeros((n, 4)), visible, ids, w)
+    closed = TargetModel(rest, None)  # type: ignore[arg-type]  # only its normals are used
+    got = _tracked_normals(rest, carried, closed, MapperOptions())
+    assert got is not None
+    np.testing.assert_allclose(np.linalg.norm(got[5:], axis=1), 1.0)
+    assert not got[:5].any()
+    np.testing.assert_allclose(got[5:], closed.normals[5:], atol=1e-12)  # outwards
+    assert _tracked_normals(rest, carried, closed, MapperOptions(normal_weight=0.0)) is None
+    sheet = Mesh(*make_grid(6, 5))
+    open_target = TargetModel(sheet, None)  # type: ignore[arg-type]
+    assert not open_target.closed
+    assert _tracked_normals(rest, carried, open_target, MapperOptions()) is None
+
+
+def test_negative_normal_weight_is_refused():
+    with pytest.raises(InputError, match="normal weights must be ≥ 0"):
+        MapperOptions(normal_weight=-0.1)
+
+
+def test_nearest_rotation_is_the_polar_factor_with_det_one():
+    from scipy.spatial.transform import Rotation
+
+    from tcmap_cli.mapping.rigid import nearest_rotation
+
+    r = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    stretched = r @ np.diag([1.2, 0.9, 0.05])  # a thin view's affine fit: one tiny axis
+    np.testing.assert_allclose(nearest_rotation(stretched), r, atol=1e-12)
+    mirrored = nearest_rotation(r @ np.diag([1.0, 1.0, -1.0]))
+    assert np.isclose(np.linalg.det(mirrored), 1.0)

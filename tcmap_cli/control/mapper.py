@@ -11,7 +11,7 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with five changes.
+    """The mapper's options inside the control loop: the defaults with six changes.
 
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
@@ -22,6 +22,9 @@ def loop_mapper_options() -> MapperOptions:
     ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
     frames' (measured on the recordings, where it fires only on the occluded stress sheet)
     was not measured in the loop, where a commanded start from rest is a true speed-up.
+    ``extrinsic_spread_tol = 0`` also: keeping the extent of the extrinsic term's images
+    (measured on recordings: a beam bending 0.8 m away, 0.079 → 0.037 √area, the rest
+    unchanged) was not measured in the loop, whose target is the camera view of the object.
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
@@ -51,4 +54,5 @@ def loop_mapper_options() -> MapperOptions:
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
     return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
-                         max_speedup=0.0, local_candidates=0)  # fmt: skip
+                         max_speedup=0.0, local_candidates=0,
+                         extrinsic_spread_tol=0.0)  # fmt: skip

@@ -156,6 +156,16 @@ class MapperOptions:
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
         the extrinsic term: "rigid" (Kabsch) or "affine" (also absorbs uniform stretch, so a
         non-isometric target does not bias the term).
+    extrinsic_spread_tol : after the fit of ``extrinsic_fit``, the aligned points are scaled
+        along the principal axes of Y[π(k−1)] so that the spread of those matches stays within
+        a factor 1 ± this of the spread of the first frame's matches Y[π(1)] along the same
+        axis (0 = off). The tracked points are one material: their images' extent on the
+        target does not change, however the object bends or stretches, but the affine fit took
+        a compressed map as the shape and reinforced it frame after frame (a beam bent into an
+        arc, 0.8 m away: the images' long axis shrank 7.6 → 4.9 cm, map 0.035 → 0.14 √area by
+        frame 9). 0.1: that beam 0.079 / 0.074 / 0.082 → 0.037 / 0.036 / 0.038 (seeds 0–2),
+        every other stress, held-out and closed-object scene within ±0.0005 of its mean; 0.05
+        and 0.2 measured too (docs/mapper.md, "Keeping the extent of the images").
     first_extrinsic_weight : the same for the first frame (on the ICP-aligned points), where
         the shape is usually still far from the target: measured, 3 worsens the first map of a
         bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
@@ -245,6 +255,7 @@ class MapperOptions:
     max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
+    extrinsic_spread_tol: float = 0.1
     first_extrinsic_weight: float = 1.0
     first_refits: int = 2
     normal_weight: float = 0.1
@@ -295,6 +306,9 @@ class MapperOptions:
             raise InputError(msg)
         if not 0 <= self.track_hidden_weight <= 1:
             msg = f"track_hidden_weight {self.track_hidden_weight}: must be in [0, 1]"
+            raise InputError(msg)
+        if not 0 <= self.extrinsic_spread_tol < 1:
+            msg = f"extrinsic_spread_tol {self.extrinsic_spread_tol}: must be in [0, 1)"
             raise InputError(msg)
         if not (self.map_hold >= 0 and self.map_hold_tol >= 0):
             msg = f"map_hold {self.map_hold}, map_hold_tol {self.map_hold_tol}: must be >= 0"

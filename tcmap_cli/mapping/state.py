@@ -115,6 +115,8 @@ class FrameResult:
         fitted on, in each of the last (up to) three frames, rejected or not, oldest first
         (empty at k = 1); the next frame's fit is checked against their median
         (``MapperOptions.max_speedup``).
+    first_pi : Π(1) (M,) int64, the first frame's map (the extrinsic alignment keeps the
+        extent of its images, ``extrinsic_spread_tol``).
     fit_rejected : this frame's displacement fit was rejected as implausibly fast
         (``max_speedup``): the tracked points moved as in the frame before.
     """
@@ -143,6 +145,7 @@ class FrameResult:
     motion: NDArray[np.float64] | None = field(default=None, repr=False)
     recent_moves: tuple[float, ...] = ()
     fit_rejected: bool = False
+    first_pi: NDArray[np.int64] | None = field(default=None, repr=False)
 
     @property
     def visible_mask(self) -> NDArray[np.bool_]:

@@ -29,6 +29,7 @@ from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import (
+    RigidFit,
     affine_fit,
     compatible_nn,
     icp,
@@ -94,7 +95,7 @@ def _map_to_target(
     area: float,
     target: TargetModel,
     opts: MapperOptions,
-    pi_prev: NDArray[np.int64] | None,
+    fit: RigidFit | None,
     weight: float,
     seed: int,
     guess: NDArray[np.int64] | None,
@@ -115,8 +116,7 @@ def _map_to_target(
     if weight > 0:
         y = target.vertices
         rotation = np.eye(3)
-        if pi_prev is not None:
-            fit = (affine_fit if opts.extrinsic_fit == "affine" else kabsch)(points, y[pi_prev])
+        if fit is not None:
             aligned = fit.apply(points)
             rotation = nearest_rotation(fit.rotation)
         else:
@@ -363,7 +363,8 @@ def map_first_frame(
             basis.evecs[:, :i0], basis.mass, target.basis.evecs[:, :i0], res.pi_src_to_dst
         )
         res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
-                             target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1,
+                             target, opts, _extrinsic_fit(x, y[res.pi_src_to_dst], opts),
+                             opts.first_extrinsic_weight, 1,
                              None, n_x)  # fmt: skip
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
@@ -396,6 +397,7 @@ def map_first_frame(
         tracked_boundary=mesh.boundary_vertices,
         isometric=abs(target.mesh.area / mesh.area - 1) < opts.isometric_tol,
         matched_ratio=matched_area(target.mesh, res.pi_src_to_dst) / mesh.area,
+        first_pi=res.pi_src_to_dst,
     )
 
 
@@ -430,6 +432,52 @@ def _limit_hidden_moves(
     out = pi.copy()
     out[far] = nn_3d(aim, y, mesh_tree(target.mesh))
     return out
+
+
+def _extrinsic_fit(
+    points: NDArray[np.float64], ref: NDArray[np.float64], opts: MapperOptions
+) -> RigidFit:
+    """The extrinsic term's alignment of ``points`` (M, 3) onto ``ref`` (M, 3) (``extrinsic_fit``)."""
+    return (affine_fit if opts.extrinsic_fit == "affine" else kabsch)(points, ref)
+
+
+def _keep_spread(
+    fit: RigidFit, ref: NDArray[np.float64], first: NDArray[np.float64], tol: float
+) -> RigidFit:
+    """``fit`` followed by a scaling about ``ref``'s centroid along ``ref``'s principal axes.
+
+    ``ref`` (M, 3) are the previous matches, ``first`` (M, 3) the first frame's. Along each
+    principal axis of ``ref`` its spread (std) is brought back to within a factor 1 ± ``tol``
+    of the spread of ``first`` along the same axis. The tracked points are one material, so
+    the extent of their images on the target does not change as the object moves, bends or
+    stretches, while a map drifting into a compressed state shrinks it. Axes with a spread
+    below 1 % of the largest (a flat set of images) are left alone.
+    """
+    c = ref.mean(axis=0)
+    w, u = np.linalg.eigh(np.cov((ref - c).T))
+    s = np.sqrt(w.clip(0.0))
+    s1 = np.sqrt(np.einsum("di,de,ei->i", u, np.cov(first.T), u).clip(0.0))
+    floor = 0.01 * max(float(s.max()), float(s1.max()), 1e-12)
+    s, s1 = s.clip(floor), s1.clip(floor)
+    d = (u * (np.clip(s, s1 * (1 - tol), s1 * (1 + tol)) / s)) @ u.T
+    return RigidFit(d @ fit.rotation, c + d @ (fit.translation - c))
+
+
+def _extrinsic_alignment(
+    prev: FrameResult, x: NDArray[np.float64], target: TargetModel, opts: MapperOptions
+) -> RigidFit:
+    """Alignment of the tracked points X(k) (M, 3) for the extrinsic term of frame k's map.
+
+    Fitted to the previous matches Y[Π(k−1)] (``extrinsic_fit``), then with
+    ``extrinsic_spread_tol`` > 0 kept from shrinking or growing their extent
+    (:func:`_keep_spread`) against the first frame's matches Y[Π(1)].
+    """
+    y = target.vertices
+    ref = y[prev.pi_cur_to_tgt]
+    fit = _extrinsic_fit(x, ref, opts)
+    if opts.extrinsic_spread_tol > 0 and prev.first_pi is not None:
+        fit = _keep_spread(fit, ref, y[prev.first_pi], opts.extrinsic_spread_tol)
+    return fit
 
 
 def _recent(moves: tuple[float, ...], move: float | None, keep: int = 3) -> tuple[float, ...]:
@@ -480,6 +528,7 @@ def map_next_frame(
         c0 = fmap_from_pointwise(
             phi[:, :i_up], map_areas, target.basis.evecs[:, :i_up], prev.pi_cur_to_tgt
         )
+    fit = _extrinsic_alignment(prev, x, target, opts)
     res = _map_to_target(
         phi,
         map_areas,
@@ -490,7 +539,7 @@ def map_next_frame(
         mesh.area,
         target,
         opts,
-        prev.pi_cur_to_tgt,
+        fit,
         opts.extrinsic_weight,
         prev.k + 1,
         prev.pi_cur_to_tgt,
@@ -530,6 +579,7 @@ def map_next_frame(
         motion=x - prev.tracked_points,
         recent_moves=_recent(prev.recent_moves, carried.fitted_move),
         fit_rejected=carried.held,
+        first_pi=prev.first_pi,
     )
 
 

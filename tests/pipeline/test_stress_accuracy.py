@@ -30,7 +30,8 @@ GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
 #: before a displacement fit much faster than the last frames' was rejected 0.049 / 0.024 /
 #: 0.126 / 0.48 % (frame 27: the plate's edge lost its occlusion flag and pinned the sheet).
 #: From the ingest folder 0.034 / 0.020 / 0.056 / 0.12 %; seed 2 on the fly still misses the
-#: jumps (0.40 %), see docs/mapper.md.
+#: jumps (0.51 %; 0.40 % before the extrinsic alignment kept its images' extent), see
+#: docs/mapper.md.
 GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL, "sheet-u": GOAL, "sheet-occluded": GOAL}
 #: Regression guards, NOT the goal: scenarios that miss it (bench_accuracy.py, seeds 0–2), with
 #: the measured seed-0 figure plus a margin for the seed-to-seed spread, so a regression fails.

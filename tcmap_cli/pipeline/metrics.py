@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli._log import listed
 from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
+from tcmap_cli.pipeline.checks import SurfaceAreaCheck
 
 __all__ = [
     "JUMP_THRESHOLD",
@@ -241,19 +242,22 @@ def run_warnings(
     rejected: list[int],
     coverage: CoverageCheck | None = None,
     motion: MotionCheck | None = None,
+    surface: SurfaceAreaCheck | None = None,
 ) -> list[str]:
     """The lines a mapping run ends with on stderr ([] when nothing is in doubt).
 
     ``source``: the source's description (its ``segmentation.choice.doubt``, when the object
     choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
     motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask;
-    ``motion``: whether the chosen object moved at all.
+    ``motion``: whether the chosen object moved at all; ``surface``: the frames whose
+    retrieved surface is larger than the target.
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
     lines = [
         choice.get("doubt") or "",
         motion.warning(choice) if motion is not None else "",
         coverage.warning() if coverage is not None else "",
+        surface.warning() if surface is not None else "",
         stability.warning() if stability is not None else "",
         rejected_warning(rejected) if rejected else "",
     ]

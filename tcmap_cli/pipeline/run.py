@@ -42,6 +42,7 @@ from tcmap_cli.io.results_mcap import ResultsMcap
 from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.pipeline.checks import SurfaceAreaCheck
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import (
     CoverageCheck,
@@ -144,6 +145,7 @@ class _MethodSink:
         self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
         self.motion = MotionCheck(float(np.sqrt(target.area)))  # did the object move at all
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
+        self.surface = SurfaceAreaCheck()  # frames whose surface is larger than the target
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -165,6 +167,7 @@ class _MethodSink:
             self.fits_rejected.append(src.k)
         self.coverage.add(src.k, src.coverage)
         self.motion.add(x)
+        self.surface.add(src.k, res.retrieved.area / self.target.area)
         self.stability.add(src.k, pi)
         self.hidden[1] += len(pi)
         if self.out.ply:
@@ -276,6 +279,7 @@ def _summary(
         "map_stability": sink.stability.summary(),
         "mask_coverage": sink.coverage.summary(),
         "motion": sink.motion.summary(),
+        "surface_area": sink.surface.summary(),
         "timing": {
             **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
@@ -495,6 +499,7 @@ def run_map(
         # is shared by both methods: one sink says it.
         stability = sinks["tc"].stability if "tc" in sinks else None
         for s in list(sinks.values())[:1]:
-            for line in run_warnings(source_desc, stability, s.fits_rejected, s.coverage, s.motion):
+            for line in run_warnings(source_desc, stability, s.fits_rejected, s.coverage, s.motion,
+                                     s.surface):  # fmt: skip
                 log.warning("%s", line)
     return RunResult(summaries, status)

@@ -73,6 +73,7 @@ def test_map_as_typed_on_the_sample(sample, tmp_path, monkeypatch, caplog):
     assert s["timing"]["end_to_end"]["hz_median"] > 0
     assert s["timing"]["stages"]["basis"]["p95_ms"] >= s["timing"]["stages"]["basis"]["median_ms"]
     assert s["groundtruth"]["map_error_mean"] < 0.05
+    assert s["surface_area"]["flagged_count"] == 0 and s["surface_area"]["max"] < 0.95
     assert "map error mean" in r.stdout
     tm = trimesh.load(out / "ply" / "frame_000039.ply", process=False)
     assert tm.visual.vertex_colors.shape == (len(tm.vertices), 4)
@@ -307,6 +308,27 @@ def test_a_mesh_covering_little_of_the_object_is_reported(tmp_path_factory, tmp_
     errors = s["groundtruth"]["per_frame"]["map_error"]
     assert max(errors[:3]) < 0.06 and errors[4] > 0.2
     assert "(3, 4) the mesh covers less than 50 % of the object's mask" in caplog.text
+
+
+def test_a_surface_larger_than_the_target_is_reported(tmp_path_factory, tmp_path):
+    """A box of the sheet's colour touching it is merged into the mask: more than the target."""
+    folder = simulated_scene("touching-same-colour-box", tmp_path_factory.getbasetemp())
+    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
+            "-o", tmp_path / "m", "-q")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    area = s["surface_area"]
+    assert len(area["per_frame"]) == 6 and area["max"] > 1.03
+    assert area["flagged_frames"][:2] == [0, 1]
+    assert area["flagged_count"] == len(area["flagged_frames"])
+    assert s["groundtruth"]["map_error_mean"] > 0.06  # the maps said wrong are (≈ 0.03 without)
+    frames = ", ".join(str(k) for k in area["flagged_frames"])
+    k = int(np.argmax(area["per_frame"]))
+    assert (
+        f"tcmap: warning: in {area['flagged_count']} mapped frame(s) ({frames}) the retrieved "
+        f"surface is larger than the whole target ({area['max']:.2f}× its area in frame {k}), "
+        "while it holds only the object's visible side"
+    ) in r.stderr  # -q keeps it
 
 
 def test_a_target_in_millimetres_is_refused(sample, short, tmp_path):

@@ -188,6 +188,18 @@ VIEW_SCENES: dict[str, dict[str, Any]] = {
     ),
 }
 
+#: Scenes whose mask holds more than the object.
+MERGE_SCENES: dict[str, dict[str, Any]] = {
+    # A 6 cm box of the sheet's own colour touching its far edge: the mask and the mesh take
+    # it in with the sheet (one region), so the retrieved surface is larger than the target
+    # (1.04× its area; at most 0.97 on correct runs) and the map error 0.076 √area.
+    "touching-same-colour-box": _plain_scene(
+        "#e6641e",
+        "#646e78",
+        distractors=[_box([0.05, 0.125, 0.03], [0.06, 0.06, 0.06], "#e6641e")],
+    ),
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -201,7 +213,7 @@ def simulated_scene(name: str, base: Path) -> Path:
     from tcmap_cli.sim import parse_scenario, write_simulation
 
     out = base / "scenes" / name
-    scene = {**SCENES, **PLAIN_SCENES, **SIZE_SCENES, **VIEW_SCENES}[name]
+    scene = {**SCENES, **PLAIN_SCENES, **SIZE_SCENES, **VIEW_SCENES, **MERGE_SCENES}[name]
     write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out
 

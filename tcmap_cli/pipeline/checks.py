@@ -12,7 +12,7 @@ from typing import Any
 
 from tcmap_cli._log import listed
 
-__all__ = ["LARGE_SURFACE", "SurfaceAreaCheck"]
+__all__ = ["HIDDEN_FRAMES", "HIGH_HIDDEN", "LARGE_SURFACE", "HiddenShareCheck", "SurfaceAreaCheck"]
 
 
 class _FrameValues:
@@ -76,4 +76,44 @@ class SurfaceAreaCheck(_FrameValues):
             "object of its colour) or the target lacks part of the object, and the maps are "
             "likely wrong (in those frames at least): check the mask with `tcmap info "
             "--preview`, and the target"
+        )
+
+
+#: A frame where more than this share of the tracked points is hidden (their material not on
+#: the retrieved surface) is counted, and :data:`HIDDEN_FRAMES` such frames are reported: most
+#: of those points' positions are then carried estimates. Measured (largest per-frame share;
+#: 640×480): a sheet under a plate 0.29–0.35 (stress, seeds 0–7), a moving occluder 0.17–0.32,
+#: a sheet half out of view 0.12, the other correct runs ≤ 0.09; above it a corner lifted and
+#: folded back 0.51–0.53 (10–11 frames; drift at the last frame 0.08–0.12 √area), a fast bend
+#: 0.42–0.48 (3–4 frames; 0.06–0.09), a sheet whose shaded side leaves the colour test 0.89
+#: (13 frames) and the U-bent sheet 0.53–0.64 (10–11 frames; drift 0.04–0.08, map error
+#: 0.033–0.038: the estimate held there). Margin: 0.05 above the plate.
+HIGH_HIDDEN = 0.4
+
+#: Frames above :data:`HIGH_HIDDEN` before the run says so (one frame is a passing occluder).
+HIDDEN_FRAMES = 3
+
+
+class HiddenShareCheck(_FrameValues):
+    """Share of the tracked points hidden per mapped frame (``summary.json`` ``hidden_share``)."""
+
+    def __init__(self) -> None:
+        super().__init__(HIGH_HIDDEN)
+
+    def summary(self) -> dict[str, Any]:
+        """Threshold, largest share, the frames above it (first 100) and every frame's share."""
+        return {**self._summary(), "min_frames": HIDDEN_FRAMES}
+
+    def warning(self) -> str:
+        """One line when :data:`HIDDEN_FRAMES` or more frames are above the threshold, else ''."""
+        if len(self.flagged) < HIDDEN_FRAMES:
+            return ""
+        k, share = self._most()
+        return (
+            f"in {len(self.flagged)} mapped frame(s) ({listed([u[0] for u in self.flagged])}) "
+            f"more than {100 * HIGH_HIDDEN:.0f} % of the tracked points were out of view (up to "
+            f"{100 * share:.0f} %, frame {k}): their positions and maps there are estimates "
+            "carried from the frames before, not measured (`visible` is False on those rows "
+            "of maps.npz), and drift as the hidden part deforms: check those frames before "
+            "relying on the hidden points"
         )

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli._log import listed
 from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
-from tcmap_cli.pipeline.checks import SurfaceAreaCheck
+from tcmap_cli.pipeline.checks import HiddenShareCheck, SurfaceAreaCheck
 
 __all__ = [
     "JUMP_THRESHOLD",
@@ -243,6 +243,7 @@ def run_warnings(
     coverage: CoverageCheck | None = None,
     motion: MotionCheck | None = None,
     surface: SurfaceAreaCheck | None = None,
+    hidden: HiddenShareCheck | None = None,
 ) -> list[str]:
     """The lines a mapping run ends with on stderr ([] when nothing is in doubt).
 
@@ -250,7 +251,8 @@ def run_warnings(
     choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
     motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask;
     ``motion``: whether the chosen object moved at all; ``surface``: the frames whose
-    retrieved surface is larger than the target.
+    retrieved surface is larger than the target; ``hidden``: the frames where most tracked
+    points were out of view.
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
     lines = [
@@ -260,5 +262,6 @@ def run_warnings(
         surface.warning() if surface is not None else "",
         stability.warning() if stability is not None else "",
         rejected_warning(rejected) if rejected else "",
+        hidden.warning() if hidden is not None else "",
     ]
     return [line for line in lines if line]

@@ -74,6 +74,8 @@ def test_map_as_typed_on_the_sample(sample, tmp_path, monkeypatch, caplog):
     assert s["timing"]["stages"]["basis"]["p95_ms"] >= s["timing"]["stages"]["basis"]["median_ms"]
     assert s["groundtruth"]["map_error_mean"] < 0.05
     assert s["surface_area"]["flagged_count"] == 0 and s["surface_area"]["max"] < 0.95
+    assert len(s["hidden_share"]["per_frame"]) == 40 and s["hidden_share"]["max"] < 0.05
+    assert [r.message for r in caplog.records if r.levelname == "WARNING"] == []  # none in doubt
     assert "map error mean" in r.stdout
     tm = trimesh.load(out / "ply" / "frame_000039.ply", process=False)
     assert tm.visual.vertex_colors.shape == (len(tm.vertices), 4)

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli._log import listed
 from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
-from tcmap_cli.pipeline.checks import HiddenShareCheck, SurfaceAreaCheck
+from tcmap_cli.pipeline.checks import RunChecks
 
 __all__ = [
     "JUMP_THRESHOLD",
@@ -242,26 +242,23 @@ def run_warnings(
     rejected: list[int],
     coverage: CoverageCheck | None = None,
     motion: MotionCheck | None = None,
-    surface: SurfaceAreaCheck | None = None,
-    hidden: HiddenShareCheck | None = None,
+    checks: RunChecks | None = None,
 ) -> list[str]:
     """The lines a mapping run ends with on stderr ([] when nothing is in doubt).
 
     ``source``: the source's description (its ``segmentation.choice.doubt``, when the object
     choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
     motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask;
-    ``motion``: whether the chosen object moved at all; ``surface``: the frames whose
-    retrieved surface is larger than the target; ``hidden``: the frames where most tracked
-    points were out of view.
+    ``motion``: whether the chosen object moved at all; ``checks``: the per-frame checks
+    (:mod:`tcmap_cli.pipeline.checks`).
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
     lines = [
         choice.get("doubt") or "",
         motion.warning(choice) if motion is not None else "",
         coverage.warning() if coverage is not None else "",
-        surface.warning() if surface is not None else "",
         stability.warning() if stability is not None else "",
         rejected_warning(rejected) if rejected else "",
-        hidden.warning() if hidden is not None else "",
+        *(checks.warnings() if checks is not None else []),
     ]
     return [line for line in lines if line]

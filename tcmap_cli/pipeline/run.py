@@ -42,7 +42,7 @@ from tcmap_cli.io.results_mcap import ResultsMcap
 from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
-from tcmap_cli.pipeline.checks import HiddenShareCheck, SurfaceAreaCheck
+from tcmap_cli.pipeline.checks import RunChecks
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import (
     CoverageCheck,
@@ -145,8 +145,7 @@ class _MethodSink:
         self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
         self.motion = MotionCheck(float(np.sqrt(target.area)))  # did the object move at all
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
-        self.surface = SurfaceAreaCheck()  # frames whose surface is larger than the target
-        self.hidden_share = HiddenShareCheck()  # frames where most points are carried
+        self.checks = RunChecks(target.area)  # surface size, hidden share, points lost
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -163,14 +162,12 @@ class _MethodSink:
         x = res.tracked_points
         frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
                             res.visible_mask)  # fmt: skip
-        n_hidden = int((~res.visible_mask).sum())
-        self.hidden[0] += n_hidden
-        self.hidden_share.add(src.k, n_hidden / len(pi) if len(pi) else 0.0)
+        self.hidden[0] += int((~res.visible_mask).sum())
         if res.fit_rejected:
             self.fits_rejected.append(src.k)
         self.coverage.add(src.k, src.coverage)
         self.motion.add(x)
-        self.surface.add(src.k, res.retrieved.area / self.target.area)
+        self.checks.add(src.k, res)
         self.stability.add(src.k, pi)
         self.hidden[1] += len(pi)
         if self.out.ply:
@@ -282,8 +279,7 @@ def _summary(
         "map_stability": sink.stability.summary(),
         "mask_coverage": sink.coverage.summary(),
         "motion": sink.motion.summary(),
-        "surface_area": sink.surface.summary(),
-        "hidden_share": sink.hidden_share.summary(),
+        **sink.checks.summary(),
         "timing": {
             **_timing_summary(exp.timings_ms()),
             "wall_s": wall_s,
@@ -504,6 +500,6 @@ def run_map(
         stability = sinks["tc"].stability if "tc" in sinks else None
         for s in list(sinks.values())[:1]:
             for line in run_warnings(source_desc, stability, s.fits_rejected, s.coverage, s.motion,
-                                     s.surface, s.hidden_share):  # fmt: skip
+                                     s.checks):  # fmt: skip
                 log.warning("%s", line)
     return RunResult(summaries, status)

@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.checks import (
+    FACING_FRAMES,
+    FACING_HIDDEN,
+    FACING_LOSS,
     HIDDEN_FRAMES,
     HIGH_HIDDEN,
     LARGE_SURFACE,
     HiddenShareCheck,
+    RunChecks,
     SurfaceAreaCheck,
+    facing_of_hidden,
 )
 from tcmap_cli.pipeline.metrics import run_warnings
 
@@ -28,10 +39,9 @@ def test_a_surface_larger_than_the_target_is_named_with_its_frames():
         "in 2 mapped frame(s) (11, 12) the retrieved surface is larger than the whole target "
         "(1.05× its area in frame 12), while it holds only the object's visible side"
     )
-    assert run_warnings({}, None, [], surface=check) == [line]
     small = SurfaceAreaCheck()
     small.add(0, 0.97)  # the largest of the correct runs
-    assert small.warning() == "" and run_warnings({}, None, [], surface=small) == []
+    assert small.warning() == ""
     assert SurfaceAreaCheck().summary()["max"] is None
 
 
@@ -43,14 +53,68 @@ def test_most_points_hidden_for_several_frames_is_said():
     s = check.summary()
     assert s["flagged_frames"] == [2, 4, 5] and s["min_frames"] == HIDDEN_FRAMES == 3
     assert s["threshold"] == HIGH_HIDDEN and s["per_frame"] == shares
-    assert run_warnings({}, None, [], hidden=check) == [
+    assert check.warning() == (
         "in 3 mapped frame(s) (2, 4, 5) more than 40 % of the tracked points were out of view "
         "(up to 53 %, frame 5): their positions and maps there are estimates carried from the "
         "frames before, not measured (`visible` is False on those rows of maps.npz), and drift "
         "as the hidden part deforms: check those frames before relying on the hidden points"
-    ]
+    )
     # Fewer frames (a passing occluder) say nothing.
     brief = HiddenShareCheck()
     for k, share in enumerate([0.1, 0.6, 0.7, 0.1]):
         brief.add(k, share)
     assert brief.summary()["flagged_count"] == 2 and brief.warning() == ""
+
+
+def _grid(tilt_deg: float) -> Mesh:
+    """A 10 × 10 cm grid of 5 × 5 vertices 0.5 m in front of the camera, tilted about x."""
+    u, v = np.meshgrid(np.linspace(-0.05, 0.05, 5), np.linspace(-0.05, 0.05, 5))
+    a = np.radians(tilt_deg)
+    pts = np.column_stack([u.ravel(), v.ravel() * np.cos(a), 0.5 + v.ravel() * np.sin(a)])
+    quads = [(r * 5 + c, r * 5 + c + 1, r * 5 + c + 5, r * 5 + c + 6)
+             for r in range(4) for c in range(4)]  # fmt: skip
+    faces = [f for a_, b, c, d in quads for f in ((a_, b, d), (a_, d, c))]
+    return Mesh.from_arrays(pts, faces)
+
+
+def _frame(mesh: Mesh, hidden: int, n: int = 10) -> SimpleNamespace:
+    """A mapper result stub: ``n`` tracked points on ``mesh``, the first ``hidden`` hidden."""
+    visible = np.arange(n) >= hidden
+    ids = np.repeat((np.arange(n) % mesh.n_vertices)[:, None], 3, axis=1)
+    return SimpleNamespace(retrieved=mesh, visible_mask=visible, track_vertices=ids)
+
+
+def test_points_lost_beside_surface_facing_the_camera_are_named():
+    """Lost beside a surface facing the camera (the colour test), not where it turns away."""
+    facing, grazing = _grid(0.0), _grid(85.0)
+    f = _frame(facing, 4)
+    assert facing_of_hidden(f.retrieved, f.visible_mask, f.track_vertices) > 0.99
+    g = _frame(grazing, 4)
+    assert facing_of_hidden(g.retrieved, g.visible_mask, g.track_vertices) < 0.1
+    few = _frame(facing, 0)  # nothing hidden; then an occluder's edge explains the loss
+    assert facing_of_hidden(few.retrieved, few.visible_mask, few.track_vertices) is None
+    occluded = facing.with_occlusion_boundary(facing.boundary_vertices)
+    o = _frame(occluded, 4)
+    assert facing_of_hidden(o.retrieved, o.visible_mask, o.track_vertices) is None
+    checks = RunChecks(target_area=0.02)  # twice the grid's area
+    for k in range(FACING_FRAMES):
+        checks.add(k, _frame(facing, 5))
+    checks.add(9, _frame(grazing, 5))
+    s = checks.summary()["hidden_facing"]
+    assert s["flagged_frames"] == [0, 1, 2] and s["per_frame"][3] < 0.1
+    assert s["min_hidden"] == FACING_HIDDEN and s["threshold"] == FACING_LOSS
+    line = (
+        "in 3 mapped frame(s) (0, 1, 2) tracked points went out of view (up to 50 %) beside "
+        "surface that faces the camera (|cos| 0.99 in frame 0), with no occluder or image "
+        "border near: the colour test likely dropped a shaded or differently lit part of the "
+        "object, so those points are carried estimates and their maps drift: check those "
+        "frames' meshes (--ply) and the light, or widen --tolerance"
+    )
+    hidden = checks.hidden.warning()  # 50 % hidden in 4 frames
+    assert checks.warnings() == [line, hidden] and hidden.startswith("in 4 mapped frame(s)")
+    assert run_warnings({}, None, [], None, None, checks) == [line, hidden]
+    assert checks.summary()["surface_area"]["max"] == pytest.approx(0.5)
+    grazed = RunChecks(target_area=0.02)
+    for k in range(5):
+        grazed.add(k, _frame(grazing, 4))
+    assert grazed.facing.warning() == "" and grazed.summary()["hidden_facing"]["max"] < 0.1

@@ -24,11 +24,15 @@ __all__ = [
     "HIDDEN_FRAMES",
     "HIGH_HIDDEN",
     "LARGE_SURFACE",
+    "SLIDE_FRAMES",
+    "SLIDE_SPEED",
     "HiddenFacingCheck",
     "HiddenShareCheck",
     "RunChecks",
+    "SlideSpeedCheck",
     "SurfaceAreaCheck",
     "facing_of_hidden",
+    "slide_speed",
 ]
 
 
@@ -62,8 +66,8 @@ class _FrameValues:
 
 #: A retrieved surface larger than this share of the target's area is reported: the mesh holds
 #: the visible side of the object only, so it is smaller than the whole object. Measured
-#: (retrieved area / target area, largest over the frames; 640×480, default nodes) on the 54
-#: correct runs (stress scenarios, every seed; held-out scenarios seeds 0–2; the built-in
+#: (retrieved area / target area, largest over the frames; 640×480, default nodes) on the 62
+#: runs whose mask held the object alone (stress scenarios, every seed; held-out scenarios seeds 0–2; the built-in
 #: ones; the sweep's scenes): sheets and hats 0.70–0.97 (the half-stride band the grid leaves
 #: inside the silhouette costs a fully visible sheet 4–10 %), closed beams 0.26–0.44; a box of
 #: the sheet's own colour touching it (merged into the mask, map error 0.076 √area against
@@ -172,18 +176,35 @@ def facing_of_hidden(
 
     Returns
     -------
-    The median over the hidden points of |cos| between the view ray and the vertex normal at
-    their closest retrieved vertex; None when fewer than :data:`FACING_HIDDEN` of the points
+    The median over the hidden points of |cos| between the view ray and the normal of the
+    retrieved face closest to them; None when fewer than :data:`FACING_HIDDEN` of the points
     are hidden or the mesh has an occlusion edge (an occluder or the image border explains
     them).
     """
     hidden = ~np.asarray(visible)
     if hidden.mean() < FACING_HIDDEN or mesh.occlusion_mask.any():
         return None
-    ids = track_vertices[hidden, 0]
-    rays = mesh.vertices[ids]
-    rays = rays / np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-30)
-    return float(np.median(np.abs(np.einsum("md,md->m", mesh.vertex_normals[ids], rays))))
+    normals, centres = _face_normals(mesh, track_vertices[hidden])
+    rays = centres / np.maximum(np.linalg.norm(centres, axis=1, keepdims=True), 1e-30)
+    return float(np.median(np.abs(np.einsum("md,md->m", normals, rays))))
+
+
+def _face_normals(
+    mesh: Mesh, ids: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Unit normals (P, 3) and centres (P, 3) m of the faces ``ids`` (P, 3) of ``mesh``.
+
+    Only the P faces asked for (not the whole mesh's normals); a face given as one vertex
+    three times (vertex tracking) takes that vertex's normal.
+    """
+    tri = mesh.vertices[ids]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    flat = length[:, 0] <= 0
+    if flat.any():
+        normal[flat] = mesh.vertex_normals[ids[flat, 0]]
+        length[flat] = 1.0
+    return normal / length, tri.mean(axis=1)
 
 
 class HiddenFacingCheck(_FrameValues):
@@ -222,6 +243,77 @@ class HiddenFacingCheck(_FrameValues):
         )
 
 
+#: A frame whose surface slid along itself faster than this (median over the visible tracked
+#: points of the tangential part of their move, in grid spacings √(area / vertices) of the
+#: retrieved mesh per frame) is counted; :data:`SLIDE_FRAMES` such frames in a row are
+#: reported. Measured (`tcmap map`, 640×480, default nodes): a sheet slid 17 cm over 20 frames
+#: (with or without an occluder entering, or growing out of view) 0.9–1.5 in 8–11 frames in a
+#: row, its tracking median 0.045–0.052 √area behind the material (p90 0.11–0.13) against
+#: ≤ 0.03 elsewhere; the fast bend (16 frames) 6–7 in a row (tracking median 0.017–0.020 but
+#: p90 0.078–0.081 and drift 0.06–0.09 at the last frame); every correct run at most 2 in a
+#: row (the U closing, the sheet under a plate; 0 on the others, up to 0.7 there). Margin: 3
+#: frames above the correct runs, 1 below the fast bend, 3 below the slides.
+SLIDE_SPEED = 0.7
+
+#: Consecutive mapped frames above :data:`SLIDE_SPEED` before the run says so.
+SLIDE_FRAMES = 5
+
+
+def slide_speed(res: FrameResult) -> float | None:
+    """Median tangential move of the visible tracked points in frame k, in grid spacings.
+
+    The move is X(k) − X(k−1) (``res.motion``) without its part along the normal of the
+    retrieved face each point lies on; the grid spacing is √(area / vertices) of the
+    retrieved mesh. None on the first frame (no move yet) or without visible points.
+    """
+    visible = res.visible_mask
+    if res.motion is None or not visible.any():
+        return None
+    mesh = res.retrieved
+    normals, _ = _face_normals(mesh, res.track_vertices[visible])
+    move = res.motion[visible]
+    along = move - np.einsum("md,md->m", move, normals)[:, None] * normals
+    spacing = float(np.sqrt(mesh.area / max(mesh.n_vertices, 1)))
+    return float(np.median(np.linalg.norm(along, axis=1))) / spacing if spacing > 0 else None
+
+
+class SlideSpeedCheck(_FrameValues):
+    """:func:`slide_speed` per mapped frame (``summary.json`` ``slide_speed``)."""
+
+    def __init__(self) -> None:
+        super().__init__(SLIDE_SPEED)
+        self._run: list[int] = []  # the current streak of frames above the threshold
+        self.longest: list[int] = []  # the longest streak
+
+    def add(self, k: int, value: float | None) -> None:
+        """The value of mapped frame ``k``; a frame at or below the threshold ends a streak."""
+        super().add(k, value)
+        if value is not None and value > self.threshold:
+            self._run.append(k)
+            if len(self._run) > len(self.longest):
+                self.longest = list(self._run)
+        elif value is not None:
+            self._run = []
+
+    def summary(self) -> dict[str, Any]:
+        """Threshold, largest speed, flagged frames, every frame's speed, the longest streak."""
+        return {**self._summary(), "min_frames": SLIDE_FRAMES, "longest_run": len(self.longest)}
+
+    def warning(self) -> str:
+        """One line when :data:`SLIDE_FRAMES` or more frames in a row are fast, else ''."""
+        if len(self.longest) < SLIDE_FRAMES:
+            return ""
+        fast = [v for k, v in self.flagged if k in set(self.longest)]
+        return (
+            f"in {len(self.longest)} consecutive mapped frame(s) ({listed(self.longest)}) the "
+            f"surface slid along itself by {min(fast):.1f}–{max(fast):.1f} mesh grid spacings "
+            f"per frame (above {SLIDE_SPEED}): the tracking falls behind its material at "
+            "such speeds, so the tracked points there likely lag and the maps drift: record "
+            "at a higher frame rate, move more slowly, or check with --groundtruth on a "
+            "simulated motion like it"
+        )
+
+
 class RunChecks:
     """The checks of one mapping run, fed each mapped frame's result.
 
@@ -233,6 +325,7 @@ class RunChecks:
         self.surface = SurfaceAreaCheck()  # frames whose surface is larger than the target
         self.hidden = HiddenShareCheck()  # frames where most points are carried
         self.facing = HiddenFacingCheck()  # points lost with nothing there to hide them
+        self.slide = SlideSpeedCheck()  # the surface sliding faster than the tracking follows
 
     def add(self, k: int, res: FrameResult) -> None:
         """Mapped frame ``k`` (recording frame number) and the mapper's result for it."""
@@ -240,16 +333,19 @@ class RunChecks:
         self.surface.add(k, res.retrieved.area / self.target_area)
         self.hidden.add(k, 1.0 - float(visible.mean()) if len(visible) else 0.0)
         self.facing.add_frame(k, res.retrieved, visible, res.track_vertices)
+        self.slide.add(k, slide_speed(res))
 
     def summary(self) -> dict[str, Any]:
-        """The ``surface_area``, ``hidden_share`` and ``hidden_facing`` blocks."""
+        """The ``surface_area``, ``hidden_share``, ``hidden_facing`` and ``slide_speed`` blocks."""
         return {
             "surface_area": self.surface.summary(),
             "hidden_share": self.hidden.summary(),
             "hidden_facing": self.facing.summary(),
+            "slide_speed": self.slide.summary(),
         }
 
     def warnings(self) -> list[str]:
         """The checks' lines, in that order ([] when none fired)."""
-        lines = [self.surface.warning(), self.facing.warning(), self.hidden.warning()]
+        lines = [self.surface.warning(), self.facing.warning(), self.hidden.warning(),
+                 self.slide.warning()]  # fmt: skip
         return [line for line in lines if line]

@@ -15,10 +15,14 @@ from tcmap_cli.pipeline.checks import (
     HIDDEN_FRAMES,
     HIGH_HIDDEN,
     LARGE_SURFACE,
+    SLIDE_FRAMES,
+    SLIDE_SPEED,
     HiddenShareCheck,
     RunChecks,
+    SlideSpeedCheck,
     SurfaceAreaCheck,
     facing_of_hidden,
+    slide_speed,
 )
 from tcmap_cli.pipeline.metrics import run_warnings
 
@@ -77,11 +81,15 @@ def _grid(tilt_deg: float) -> Mesh:
     return Mesh.from_arrays(pts, faces)
 
 
-def _frame(mesh: Mesh, hidden: int, n: int = 10) -> SimpleNamespace:
-    """A mapper result stub: ``n`` tracked points on ``mesh``, the first ``hidden`` hidden."""
+def _frame(mesh: Mesh, hidden: int, n: int = 10, motion=None) -> SimpleNamespace:
+    """A mapper result stub: ``n`` tracked points on ``mesh``, the first ``hidden`` hidden.
+
+    Point m lies on face m (of the grid's 32) and moved by ``motion`` (3,) m in this frame.
+    """
     visible = np.arange(n) >= hidden
-    ids = np.repeat((np.arange(n) % mesh.n_vertices)[:, None], 3, axis=1)
-    return SimpleNamespace(retrieved=mesh, visible_mask=visible, track_vertices=ids)
+    ids = mesh.faces[np.arange(n) % mesh.n_faces]
+    move = None if motion is None else np.tile(np.asarray(motion, float), (n, 1))
+    return SimpleNamespace(retrieved=mesh, visible_mask=visible, track_vertices=ids, motion=move)
 
 
 def test_points_lost_beside_surface_facing_the_camera_are_named():
@@ -105,7 +113,7 @@ def test_points_lost_beside_surface_facing_the_camera_are_named():
     assert s["min_hidden"] == FACING_HIDDEN and s["threshold"] == FACING_LOSS
     line = (
         "in 3 mapped frame(s) (0, 1, 2) tracked points went out of view (up to 50 %) beside "
-        "surface that faces the camera (|cos| 0.99 in frame 0), with no occluder or image "
+        "surface that faces the camera (|cos| 1.00 in frame 0), with no occluder or image "
         "border near: the colour test likely dropped a shaded or differently lit part of the "
         "object, so those points are carried estimates and their maps drift: check those "
         "frames' meshes (--ply) and the light, or widen --tolerance"
@@ -118,3 +126,25 @@ def test_points_lost_beside_surface_facing_the_camera_are_named():
     for k in range(5):
         grazed.add(k, _frame(grazing, 4))
     assert grazed.facing.warning() == "" and grazed.summary()["hidden_facing"]["max"] < 0.1
+
+
+def test_a_sustained_fast_slide_is_reported():
+    """Moves along the surface count, moves along its normal (a bend lifting it) do not."""
+    grid = _grid(0.0)  # spacing √(area / vertices) = 2 cm
+    assert slide_speed(_frame(grid, 0)) is None  # the first frame: no move yet
+    assert slide_speed(_frame(grid, 2, motion=[0.016, 0.0, 0.0])) == pytest.approx(0.8)
+    assert slide_speed(_frame(grid, 2, motion=[0.0, 0.0, 0.03])) == pytest.approx(0.0)
+    check = SlideSpeedCheck()
+    for k, v in enumerate([None, 0.9, 0.8, 0.75, 0.2, 1.1, 1.2, 0.9, 0.8, 0.71, 0.3]):
+        check.add(k, v)
+    s = check.summary()
+    assert s["longest_run"] == SLIDE_FRAMES == 5 and s["threshold"] == SLIDE_SPEED
+    assert s["flagged_frames"] == [1, 2, 3, 5, 6, 7, 8, 9] and s["per_frame"][0] is None
+    assert check.warning().startswith(
+        "in 5 consecutive mapped frame(s) (5, 6, 7, 8, 9) the surface slid along itself by "
+        "0.7–1.2 mesh grid spacings per frame (above 0.7): the tracking falls behind"
+    )
+    spurts = SlideSpeedCheck()  # fast frames, never five in a row (the U closing)
+    for k, v in enumerate([0.9, 0.9, 0.2, 0.9, 0.9, 0.9, 0.9, 0.5]):
+        spurts.add(k, v)
+    assert spurts.summary()["longest_run"] == 4 and spurts.warning() == ""

@@ -129,6 +129,28 @@ class MapperOptions:
         Measured in docs/mapper.md.
     hidden_map_weight : weight of hidden points (relative to their area) in the functional
         maps towards the target; their basis rows are extrapolated.
+    track_hidden_weight : weight of a tracked point flagged hidden in the frame before
+        (relative to its area) in the tracking's functional map C = Φᵀ A Φ[Π] (11)–(12): its
+        material is not on the retrieved surface, so with its full area the match is one
+        between a surface with that material and one without (the displacement fit already
+        ignores it). 1 = full area. At 0 (on the fly, seeds 0–2): held-out mean map error
+        0.050 → 0.046 (the corner lift 0.053 → 0.036), but the occluded stress sheet's jumps
+        0.32 → 0.49 % (mean, seeds 0–4) and the U's seed 1 map / p90 0.035 / 0.066 → 0.041 /
+        0.101; with ``map_hold`` the jumps are back (0.29 %), the U's loss is not
+        (docs/mapper.md, "Held-out scenarios"). Off.
+    map_hold : ε of the hysteresis in the final pointwise step towards the target: a point
+        keeps its previous target vertex unless the new one is nearer in that step's
+        embedding (spectral rows times C, with the extrinsic columns) by more than a factor
+        1 + ε. 0 = off. Only in sequences that do not stretch (``map_hold_tol``): there the
+        images must keep moving.
+    map_hold_tol : the hysteresis runs only when the area of the target faces matched by the
+        first frame's map (two or more vertices matched) is within this fraction of the first
+        retrieved area (a first view that misses material reads as stretch against the whole
+        target's area, not against the matched part's). Measured ratios: the stretched beam
+        1.48–1.56, every other stress and held-out scene 0.91–1.14. ``map_hold`` 0.2 at 0.2
+        (seeds 0–2): occluded sheet's jumps 0.32 → 0.23 % (mean, seeds 0–4), the far beam
+        0.078 → 0.068, but the held-out mean 0.050 → 0.050 (sliding scenes' images lag) and
+        the occluded sheet's seed 3 map 0.039 → 0.041. Off.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
@@ -207,6 +229,9 @@ class MapperOptions:
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
     hidden_max_speed: float = 1.5
+    track_hidden_weight: float = 1.0
+    map_hold: float = 0.0
+    map_hold_tol: float = 0.15
     max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
@@ -256,6 +281,12 @@ class MapperOptions:
             raise InputError(msg)
         if not self.max_speedup >= 0:
             msg = f"max_speedup {self.max_speedup}: must be >= 0 (0 = no check)"
+            raise InputError(msg)
+        if not 0 <= self.track_hidden_weight <= 1:
+            msg = f"track_hidden_weight {self.track_hidden_weight}: must be in [0, 1]"
+            raise InputError(msg)
+        if not (self.map_hold >= 0 and self.map_hold_tol >= 0):
+            msg = f"map_hold {self.map_hold}, map_hold_tol {self.map_hold_tol}: must be >= 0"
             raise InputError(msg)
         if not self.hidden_max_move >= 0:
             msg = f"hidden_max_move {self.hidden_max_move}: must be >= 0 (0 = no limit)"

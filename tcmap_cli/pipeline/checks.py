@@ -146,8 +146,8 @@ class HiddenShareCheck(_FrameValues):
 FACING_HIDDEN = 0.1
 
 #: A frame whose hidden points lie beside retrieved surface facing the camera more squarely
-#: than this (median |cos| of the angle between the view ray and the surface normal at their
-#: closest retrieved vertices), with no occlusion edge on the mesh, lost them to the colour
+#: than this (median |cos| of the angle between the view ray and the normal of the retrieved
+#: face closest to each), with no occlusion edge on the mesh, lost them to the colour
 #: test: nothing covers them, the image border is not near, and the surface does not turn
 #: away there. Measured in the frames with ≥ 10 % hidden and no occlusion edge: a sheet
 #: whose shaded side left the mask as it bent (white on a light table, light grey on white,
@@ -176,35 +176,57 @@ def facing_of_hidden(
 
     Returns
     -------
-    The median over the hidden points of |cos| between the view ray and the normal of the
-    retrieved face closest to them; None when fewer than :data:`FACING_HIDDEN` of the points
+    The median over the hidden points (up to :data:`MEDIAN_POINTS` of them, evenly spread)
+    of |cos| between the view ray and the normal of the retrieved face closest to them; None
+    when fewer than :data:`FACING_HIDDEN` of the points
     are hidden or the mesh has an occlusion edge (an occluder or the image border explains
     them).
     """
     hidden = ~np.asarray(visible)
-    if hidden.mean() < FACING_HIDDEN or mesh.occlusion_mask.any():
+    if np.count_nonzero(hidden) < FACING_HIDDEN * len(hidden) or mesh.occlusion_mask.any():
         return None
-    normals, centres = _face_normals(mesh, track_vertices[hidden])
-    rays = centres / np.maximum(np.linalg.norm(centres, axis=1, keepdims=True), 1e-30)
-    return float(np.median(np.abs(np.einsum("md,md->m", normals, rays))))
+    n, c = _face_normals(mesh, track_vertices[_spread(hidden)])
+    dot = np.einsum("md,md->m", n, c)
+    norms = np.einsum("md,md->m", n, n) * np.einsum("md,md->m", c, c)
+    return _median(np.abs(dot) / np.sqrt(np.maximum(norms, 1e-300)))
+
+
+def _median(values: NDArray[np.float64]) -> float:
+    """The upper median of ``values`` (one partition: np.median costs 4× it at 500 values)."""
+    mid = len(values) // 2
+    return float(np.partition(values, mid)[mid])
+
+
+#: Points a per-frame median is taken over at most, evenly spread over the rows: a median of
+#: 128 is as good a summary as of thousands, and each numpy call costs per row.
+MEDIAN_POINTS = 128
+
+
+def _spread(rows: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Indices of ``rows`` (M,) bool, every n-th so that at most :data:`MEDIAN_POINTS` remain."""
+    idx = np.flatnonzero(rows)
+    return idx[:: -(-len(idx) // MEDIAN_POINTS)] if len(idx) > MEDIAN_POINTS else idx
 
 
 def _face_normals(
     mesh: Mesh, ids: NDArray[np.int64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Unit normals (P, 3) and centres (P, 3) m of the faces ``ids`` (P, 3) of ``mesh``.
+    """Normals (P, 3), not unit, and first corners (P, 3) m of the faces ``ids`` (P, 3).
 
-    Only the P faces asked for (not the whole mesh's normals); a face given as one vertex
-    three times (vertex tracking) takes that vertex's normal.
+    Only the P faces asked for. A face given as one vertex three times (vertex tracking)
+    takes that vertex's normal.
     """
-    tri = mesh.vertices[ids]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(normal, axis=1, keepdims=True)
-    flat = length[:, 0] <= 0
+    v = mesh.vertices
+    a = v[ids[:, 0]]
+    e, f = v[ids[:, 1]] - a, v[ids[:, 2]] - a
+    normal = np.empty_like(a)
+    normal[:, 0] = e[:, 1] * f[:, 2] - e[:, 2] * f[:, 1]
+    normal[:, 1] = e[:, 2] * f[:, 0] - e[:, 0] * f[:, 2]
+    normal[:, 2] = e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0]
+    flat = ~normal.any(axis=1)
     if flat.any():
         normal[flat] = mesh.vertex_normals[ids[flat, 0]]
-        length[flat] = 1.0
-    return normal / length, tri.mean(axis=1)
+    return normal, a
 
 
 class HiddenFacingCheck(_FrameValues):
@@ -221,7 +243,7 @@ class HiddenFacingCheck(_FrameValues):
         value = facing_of_hidden(mesh, visible, track_vertices)
         self.add(k, value)
         if value is not None and value > self.threshold:
-            self.shares[k] = 1.0 - float(np.mean(visible))
+            self.shares[k] = 1.0 - np.count_nonzero(visible) / len(visible)
 
     def summary(self) -> dict[str, Any]:
         """Threshold, largest value, flagged frames (first 100), every frame's value or null."""
@@ -262,7 +284,7 @@ SLIDE_FRAMES = 5
 def slide_speed(res: FrameResult) -> float | None:
     """Median tangential move of the visible tracked points in frame k, in grid spacings.
 
-    The move is X(k) − X(k−1) (``res.motion``) without its part along the normal of the
+    Over up to :data:`MEDIAN_POINTS` of them, evenly spread. The move is X(k) − X(k−1) (``res.motion``) without its part along the normal of the
     retrieved face each point lies on; the grid spacing is √(area / vertices) of the
     retrieved mesh. None on the first frame (no move yet) or without visible points.
     """
@@ -270,11 +292,14 @@ def slide_speed(res: FrameResult) -> float | None:
     if res.motion is None or not visible.any():
         return None
     mesh = res.retrieved
-    normals, _ = _face_normals(mesh, res.track_vertices[visible])
-    move = res.motion[visible]
-    along = move - np.einsum("md,md->m", move, normals)[:, None] * normals
+    rows = _spread(visible)
+    n, _ = _face_normals(mesh, res.track_vertices[rows])
+    m = res.motion[rows]
+    # |m − (m·n̂) n̂|² = |m|² − (m·n)² / |n|²
+    mn = np.einsum("md,md->m", m, n)
+    along = np.einsum("md,md->m", m, m) - mn * mn / np.maximum(np.einsum("md,md->m", n, n), 1e-300)
     spacing = float(np.sqrt(mesh.area / max(mesh.n_vertices, 1)))
-    return float(np.median(np.linalg.norm(along, axis=1))) / spacing if spacing > 0 else None
+    return float(np.sqrt(max(_median(along), 0.0))) / spacing if spacing > 0 else None
 
 
 class SlideSpeedCheck(_FrameValues):
@@ -331,7 +356,7 @@ class RunChecks:
         """Mapped frame ``k`` (recording frame number) and the mapper's result for it."""
         visible = res.visible_mask
         self.surface.add(k, res.retrieved.area / self.target_area)
-        self.hidden.add(k, 1.0 - float(visible.mean()) if len(visible) else 0.0)
+        self.hidden.add(k, 1.0 - np.count_nonzero(visible) / len(visible) if len(visible) else 0.0)
         self.facing.add_frame(k, res.retrieved, visible, res.track_vertices)
         self.slide.add(k, slide_speed(res))
 

@@ -62,15 +62,21 @@ VALIDATION = tuple(sorted(p.stem for p in VALIDATION_DIR.glob("*.yaml")))
 GOAL = {"map": 0.04, "trk med": 0.03, "trk p90": 0.08, "jumps": 0.003}
 
 
-def prepare(scenario: str, seed: int, base: Path, frames: int, size: tuple[int, int]) -> Path:
-    """Simulate and ingest once (cached); return the simulation folder."""
-    data = base / f"{scenario}-s{seed}-{frames}f-{size[0]}x{size[1]}"
+def prepare(
+    scenario: str, seed: int, base: Path, frames: int | None, size: tuple[int, int]
+) -> Path:
+    """Simulate and ingest once (cached); return the simulation folder.
+
+    ``frames`` None: the scenario's own frame count (the fast bend has 16).
+    """
+    yaml = SCENARIO_DIR / f"{scenario}.yaml"
+    if not yaml.is_file():
+        yaml = VALIDATION_DIR / f"{scenario}.yaml"
+    spec = load_scenario(yaml)
+    k = spec.frames if frames is None else frames
+    data = base / f"{scenario}-s{seed}-{k}f-{size[0]}x{size[1]}"
     if not (data / "groundtruth.npz").is_file():
-        yaml = SCENARIO_DIR / f"{scenario}.yaml"
-        if not yaml.is_file():
-            yaml = VALIDATION_DIR / f"{scenario}.yaml"
-        write_simulation(data, load_scenario(yaml),
-                         d415_camera(*size), RenderOptions(), seed=seed, frames=frames)  # fmt: skip
+        write_simulation(data, spec, d415_camera(*size), RenderOptions(), seed=seed, frames=k)
     meta = data / "ingest" / "ingest.json"
     if not meta.is_file() or json.loads(meta.read_text()).get("meshing") != asdict(MeshOptions()):
         seg = SegmentOptions(color_lab=rgb_to_lab(RenderOptions().object_rgb))
@@ -127,7 +133,8 @@ def main() -> None:
                     " ones with --validation)")  # fmt: skip
     ap.add_argument("--validation", action="store_true",
                     help=f"the held-out scenarios: {', '.join(VALIDATION)}")  # fmt: skip
-    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--frames", type=int, default=None,
+                    help="frames per recording (default: each scenario's own)")  # fmt: skip
     ap.add_argument("--size", type=int, nargs=2, default=(640, 480))
     ap.add_argument("--set", nargs="*", default=[], help="mapper option overrides key=value")
     ap.add_argument("--on-the-fly", action="store_true",

@@ -25,20 +25,22 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.basis_tracking import extrinsic_scale, sample_rows, track_frame
+from tcmap_cli.mapping.extrinsic import (
+    extrinsic_columns,
+    hold_previous,
+    matched_area,
+    tracked_normals,
+)
 from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import (
-    affine_fit,
     compatible_nn,
     icp,
-    kabsch,
-    nearest_rotation,
     oriented_normals,
 )
 from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
-from tcmap_cli.mapping.track import CarriedPoints
 from tcmap_cli.mapping.track import load_compiled as load_track_kernel
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
@@ -99,6 +101,7 @@ def _map_to_target(
     seed: int,
     guess: NDArray[np.int64] | None,
     normals: NDArray[np.float64] | None = None,
+    hold: float = 0.0,
 ) -> ZoomOutResult:
     """Refinement (17)–(18) towards the target, with the optional extrinsic term.
 
@@ -106,25 +109,13 @@ def _map_to_target(
     a subsampled refinement searches for rows outside the sample (None = brute force there:
     the first frame has no previous map). ``normals`` (M, 3) float64: unit normals of the
     points in their own frame (0 rows for none), appended to the extrinsic term with
-    ``opts.normal_weight`` once turned like the points (None = positions only).
+    ``opts.normal_weight`` once turned like the points (None = positions only). ``hold`` > 0:
+    the final matches keep ``guess`` unless the new vertex is nearer by more than a factor
+    1 + ``hold`` (:func:`~tcmap_cli.mapping.extrinsic.hold_previous`).
     """
-    extra_src = extra_dst = None
-    if weight > 0:
-        y = target.vertices
-        rotation = np.eye(3)
-        if pi_prev is not None:
-            fit = (affine_fit if opts.extrinsic_fit == "affine" else kabsch)(points, y[pi_prev])
-            aligned = fit.apply(points)
-            rotation = nearest_rotation(fit.rotation)
-        else:
-            aligned = points
-        s = weight * extrinsic_scale(phi, area)
-        extra_src, extra_dst = s * aligned, s * y
-        if normals is not None and opts.normal_weight > 0:
-            sn = s * opts.normal_weight * np.sqrt(target.mesh.area)
-            extra_src = np.hstack([extra_src, sn * (normals @ rotation.T)])
-            extra_dst = np.hstack([extra_dst, sn * target.normals])
-    return refine(
+    scale = weight * extrinsic_scale(phi, area) if weight > 0 else 0.0
+    extra_src, extra_dst = extrinsic_columns(points, target, opts, scale, pi_prev, normals)
+    res = refine(
         phi,
         areas,
         target.basis.evecs,
@@ -139,22 +130,11 @@ def _map_to_target(
         prior=guess,
         neighbours=_neighbours(target.mesh, opts),
     )
-
-
-def _tracked_normals(
-    mesh: Mesh, carried: CarriedPoints, target: TargetModel, opts: MapperOptions
-) -> NDArray[np.float64] | None:
-    """(M, 3) unit normals of the retrieved surface under the tracked points, or None.
-
-    None unless the normals enter the map (a closed target, ``normal_weight`` > 0). A hidden
-    point's row is 0 (no preference): the surface it was carried onto is not its material.
-    """
-    if opts.normal_weight <= 0 or not target.closed:
-        return None
-    n = np.einsum("mk,mkd->md", carried.weights, oriented_normals(mesh)[carried.vertex_ids])
-    n /= np.linalg.norm(n, axis=1, keepdims=True).clip(1e-12)
-    n[~carried.visible] = 0.0
-    return n
+    if hold <= 0 or guess is None:
+        return res
+    emb = (phi, target.basis.evecs, extra_src, extra_dst)
+    pi = hold_previous(emb, res.fmap, res.pi_src_to_dst, guess, hold)
+    return ZoomOutResult(pi, res.fmap, res.j_per_i, res.n_queries, res.rows)
 
 
 def _solve_basis(
@@ -350,6 +330,7 @@ def map_first_frame(
         tracked_edges=mesh.edges,
         tracked_boundary=mesh.boundary_vertices,
         isometric=abs(target.mesh.area / mesh.area - 1) < opts.isometric_tol,
+        matched_ratio=matched_area(target.mesh, res.pi_src_to_dst) / mesh.area,
     )
 
 
@@ -440,7 +421,8 @@ def map_next_frame(
         opts.extrinsic_weight,
         prev.k + 1,
         prev.pi_cur_to_tgt,
-        _tracked_normals(mesh, carried, target, opts),
+        tracked_normals(mesh, carried, target, opts),
+        opts.map_hold if abs(prev.matched_ratio - 1) < opts.map_hold_tol else 0.0,
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst
@@ -471,6 +453,7 @@ def map_next_frame(
         tracked_edges=prev.tracked_edges,
         tracked_boundary=prev.tracked_boundary,
         isometric=prev.isometric,
+        matched_ratio=prev.matched_ratio,
         motion=x - prev.tracked_points,
         recent_moves=_recent(prev.recent_moves, carried.fitted_move),
         fit_rejected=carried.held,

@@ -42,6 +42,10 @@ def loop_mapper_options() -> MapperOptions:
     the beam, whose target is not within 15 % of its first view's area, the same but seed 3,
     −80.8 → −80.4 %).
 
+    ``normal_weight`` stays at the default: it acts only on a closed target mesh (``--target``
+    a solid's surface), and the simulated scenarios' loops map to a camera view of the target
+    configuration (an open mesh), so no run measured here changes.
+
     Kept at the defaults after measuring the same way (with ``isometric_tol = 0``) against
     −84.8 / −83.4 / −76.0 %:
     ``extrinsic_fit = "affine"`` (rigid: −81.7 / −76.7 / −48.4 %, the beam's stretch fought) and

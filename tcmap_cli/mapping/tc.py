@@ -25,10 +25,20 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.basis_tracking import extrinsic_scale, sample_rows, track_frame
+from tcmap_cli.mapping.extrinsic import (
+    extrinsic_columns,
+    hold_previous,
+    matched_area,
+    tracked_normals,
+)
 from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
-from tcmap_cli.mapping.rigid import affine_fit, compatible_nn, icp, kabsch, oriented_normals
+from tcmap_cli.mapping.rigid import (
+    compatible_nn,
+    icp,
+    oriented_normals,
+)
 from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
 from tcmap_cli.mapping.track import load_compiled as load_track_kernel
@@ -90,25 +100,21 @@ def _map_to_target(
     weight: float,
     seed: int,
     guess: NDArray[np.int64] | None,
+    normals: NDArray[np.float64] | None = None,
     hold: float = 0.0,
 ) -> ZoomOutResult:
     """Refinement (17)–(18) towards the target, with the optional extrinsic term.
 
     ``guess`` (M,) int64: each row's previous target vertex, where the final full-size step of
     a subsampled refinement searches for rows outside the sample (None = brute force there:
-    the first frame has no previous map). ``hold`` > 0: the final matches keep ``guess``
-    unless the new vertex is nearer by more than a factor 1 + ``hold`` (:func:`_hold_previous`).
+    the first frame has no previous map). ``normals`` (M, 3) float64: unit normals of the
+    points in their own frame (0 rows for none), appended to the extrinsic term with
+    ``opts.normal_weight`` once turned like the points (None = positions only). ``hold`` > 0:
+    the final matches keep ``guess`` unless the new vertex is nearer by more than a factor
+    1 + ``hold`` (:func:`~tcmap_cli.mapping.extrinsic.hold_previous`).
     """
-    extra_src = extra_dst = None
-    if weight > 0:
-        y = target.vertices
-        if pi_prev is not None:
-            fit = affine_fit if opts.extrinsic_fit == "affine" else kabsch
-            aligned = fit(points, y[pi_prev]).apply(points)
-        else:
-            aligned = points
-        s = weight * extrinsic_scale(phi, area)
-        extra_src, extra_dst = s * aligned, s * y
+    scale = weight * extrinsic_scale(phi, area) if weight > 0 else 0.0
+    extra_src, extra_dst = extrinsic_columns(points, target, opts, scale, pi_prev, normals)
     res = refine(
         phi,
         areas,
@@ -127,45 +133,8 @@ def _map_to_target(
     if hold <= 0 or guess is None:
         return res
     emb = (phi, target.basis.evecs, extra_src, extra_dst)
-    pi = _hold_previous(emb, res.fmap, res.pi_src_to_dst, guess, hold)
+    pi = hold_previous(emb, res.fmap, res.pi_src_to_dst, guess, hold)
     return ZoomOutResult(pi, res.fmap, res.j_per_i, res.n_queries, res.rows)
-
-
-def _hold_previous(
-    emb: tuple[NDArray[np.float64], NDArray[np.float64],
-               NDArray[np.float64] | None, NDArray[np.float64] | None],
-    fmap: NDArray[np.float64],
-    pi: NDArray[np.int64],
-    pi_prev: NDArray[np.int64],
-    eps: float,
-) -> NDArray[np.int64]:  # fmt: skip
-    """Π (M,) int64 with each point's previous vertex kept unless the new one is clearly nearer.
-
-    ``emb`` = (Φ (M, ≥ I), Φ_N (N, ≥ J), extra_src (M, e) or None, extra_dst (N, e) or None):
-    the final pointwise step's embedding, rows [Φ[:, :I], extra_src] against
-    [Φ_N[:, :J] Cᵀ, extra_dst] with C = ``fmap`` (I, J). A point whose match changed keeps
-    ``pi_prev`` unless its distance to the new vertex times 1 + ``eps`` is below its distance
-    to the previous one: a near-tie between two vertices does not flip the image back and forth.
-    """
-    moved = np.flatnonzero(pi != pi_prev)
-    if moved.size == 0:
-        return pi
-    phi, phi_tgt, extra_src, extra_dst = emb
-    i, j = fmap.shape
-    q = phi[moved, :i]
-
-    def dist(idx: NDArray[np.int64]) -> NDArray[np.float64]:
-        d = q - phi_tgt[idx, :j] @ fmap.T
-        d2 = np.einsum("ij,ij->i", d, d)
-        if extra_src is not None and extra_dst is not None:
-            e = extra_src[moved] - extra_dst[idx]
-            d2 += np.einsum("ij,ij->i", e, e)
-        return np.sqrt(d2)
-
-    keep = dist(pi_prev[moved]) <= (1.0 + eps) * dist(pi[moved])
-    out = pi.copy()
-    out[moved[keep]] = pi_prev[moved[keep]]
-    return out
 
 
 def _solve_basis(
@@ -218,24 +187,25 @@ def _basis_of(
 
 def _initial_match(
     mesh: Mesh, target: TargetModel, opts: MapperOptions
-) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
     """ICP start of the first map (III-A).
 
-    Returns the first frame's points rigidly aligned to the target (M, 3) float64, m, and
-    their nearest target vertices (M,) int64.
+    Returns the first frame's points rigidly aligned to the target (M, 3) float64, m, their
+    nearest target vertices (M,) int64, and the ICP's rotation (3, 3).
     """
     x, y = mesh.vertices, target.vertices
     # Only a closed target has a far side for a partial view to slide onto; on an open one
     # the normal test only rejects good pairs where the shapes still differ (steep parts).
-    if opts.icp_normals and not target.mesh.boundary_vertices.any():
+    if opts.icp_normals and target.closed:
         n_x = oriented_normals(mesh)
-        n_y = oriented_normals(target.mesh)
-        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, n_y))
+        fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, target.normals))
         x_icp = fit.apply(x)
-        return x_icp, compatible_nn(mesh_tree(target.mesh), x_icp, n_x @ fit.rotation.T, n_y, 0.5)
+        n_icp = n_x @ fit.rotation.T
+        pi0 = compatible_nn(mesh_tree(target.mesh), x_icp, n_icp, target.normals, 0.5)
+        return x_icp, pi0, fit.rotation
     fit = icp(x, y, iterations=opts.icp_iterations)
     x_icp = fit.apply(x)
-    return x_icp, nn_3d(x_icp, y)
+    return x_icp, nn_3d(x_icp, y), fit.rotation
 
 
 #: The target and the object's first mapped view may differ in linear size (√area) by less
@@ -289,7 +259,9 @@ def map_first_frame(
     t0 = time.perf_counter()
     x = mesh.vertices
     y = target.vertices
-    x_icp, pi0 = _initial_match(mesh, target, opts)
+    x_icp, pi0, r_icp = _initial_match(mesh, target, opts)
+    # the view's normals (camera-facing: outwards) where they enter the map
+    n_x = oriented_normals(mesh) if opts.normal_weight > 0 and target.closed else None
     t_icp = _ms(t0)
 
     t0 = time.perf_counter()
@@ -313,6 +285,7 @@ def map_first_frame(
         opts.first_extrinsic_weight,
         1,
         None,
+        None if n_x is None else n_x @ r_icp.T,
     )
     for _ in range(opts.first_refits):
         # Re-fit the extrinsic alignment to the map just found (affine: absorbs stretch that
@@ -326,7 +299,7 @@ def map_first_frame(
         )
         res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
                              target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1,
-                             None)  # fmt: skip
+                             None, n_x)  # fmt: skip
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
     w = np.zeros((mesh.n_vertices, 3))
@@ -359,14 +332,6 @@ def map_first_frame(
         isometric=abs(target.mesh.area / mesh.area - 1) < opts.isometric_tol,
         matched_ratio=matched_area(target.mesh, res.pi_src_to_dst) / mesh.area,
     )
-
-
-def matched_area(target: Mesh, pi: NDArray[np.int64]) -> float:
-    """m²: area of the target faces with at least two vertices among the matched ``pi``."""
-    hit = np.zeros(target.n_vertices, dtype=bool)
-    hit[pi] = True
-    faces = np.asarray(target.faces)
-    return float(target.face_areas[hit[faces].sum(axis=1) >= 2].sum())
 
 
 def _limit_hidden_moves(
@@ -456,6 +421,7 @@ def map_next_frame(
         opts.extrinsic_weight,
         prev.k + 1,
         prev.pi_cur_to_tgt,
+        tracked_normals(mesh, carried, target, opts),
         opts.map_hold if abs(prev.matched_ratio - 1) < opts.map_hold_tol else 0.0,
     )
     t_map = _ms(t0)

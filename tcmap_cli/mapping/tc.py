@@ -25,21 +25,22 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import MappingError, SpectralError
 from tcmap_cli.mapping.basis_tracking import extrinsic_scale, sample_rows, track_frame
+from tcmap_cli.mapping.extrinsic import (
+    extrinsic_columns,
+    hold_previous,
+    matched_area,
+    tracked_normals,
+)
 from tcmap_cli.mapping.nn import load_compiled as load_nn_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.rigid import (
-    RigidFit,
-    affine_fit,
     compatible_nn,
     icp,
-    kabsch,
-    nearest_rotation,
     oriented_normals,
 )
 from tcmap_cli.mapping.state import FrameResult, TargetModel
 from tcmap_cli.mapping.surface import load_compiled, mesh_neighbours, mesh_tree, project_to_surface
-from tcmap_cli.mapping.track import CarriedPoints
 from tcmap_cli.mapping.track import load_compiled as load_track_kernel
 from tcmap_cli.mapping.zoomout import Slant, ZoomOutResult, fmap_from_pointwise, refine, slant_j
 from tcmap_cli.mesh import Mesh
@@ -95,12 +96,13 @@ def _map_to_target(
     area: float,
     target: TargetModel,
     opts: MapperOptions,
-    fit: RigidFit | None,
+    pi_prev: NDArray[np.int64] | None,
     weight: float,
     seed: int,
     guess: NDArray[np.int64] | None,
     normals: NDArray[np.float64] | None = None,
     hold: float = 0.0,
+    first_pi: NDArray[np.int64] | None = None,
 ) -> ZoomOutResult:
     """Refinement (17)–(18) towards the target, with the optional extrinsic term.
 
@@ -110,23 +112,12 @@ def _map_to_target(
     points in their own frame (0 rows for none), appended to the extrinsic term with
     ``opts.normal_weight`` once turned like the points (None = positions only). ``hold`` > 0:
     the final matches keep ``guess`` unless the new vertex is nearer by more than a factor
-    1 + ``hold`` (:func:`_hold_previous`).
+    1 + ``hold`` (:func:`~tcmap_cli.mapping.extrinsic.hold_previous`). ``first_pi`` (M,) int64:
+    the first frame's matches, whose extent the alignment to Y[``pi_prev``] keeps (None: not).
     """
-    extra_src = extra_dst = None
-    if weight > 0:
-        y = target.vertices
-        rotation = np.eye(3)
-        if fit is not None:
-            aligned = fit.apply(points)
-            rotation = nearest_rotation(fit.rotation)
-        else:
-            aligned = points
-        s = weight * extrinsic_scale(phi, area)
-        extra_src, extra_dst = s * aligned, s * y
-        if normals is not None and opts.normal_weight > 0:
-            sn = s * opts.normal_weight * np.sqrt(target.mesh.area)
-            extra_src = np.hstack([extra_src, sn * (normals @ rotation.T)])
-            extra_dst = np.hstack([extra_dst, sn * target.normals])
+    scale = weight * extrinsic_scale(phi, area) if weight > 0 else 0.0
+    extra_src, extra_dst = extrinsic_columns(points, target, opts, scale, pi_prev, normals,
+                                             first_pi)  # fmt: skip
     res = refine(
         phi,
         areas,
@@ -145,61 +136,8 @@ def _map_to_target(
     if hold <= 0 or guess is None:
         return res
     emb = (phi, target.basis.evecs, extra_src, extra_dst)
-    pi = _hold_previous(emb, res.fmap, res.pi_src_to_dst, guess, hold)
+    pi = hold_previous(emb, res.fmap, res.pi_src_to_dst, guess, hold)
     return ZoomOutResult(pi, res.fmap, res.j_per_i, res.n_queries, res.rows)
-
-
-def _hold_previous(
-    emb: tuple[NDArray[np.float64], NDArray[np.float64],
-               NDArray[np.float64] | None, NDArray[np.float64] | None],
-    fmap: NDArray[np.float64],
-    pi: NDArray[np.int64],
-    pi_prev: NDArray[np.int64],
-    eps: float,
-) -> NDArray[np.int64]:  # fmt: skip
-    """Π (M,) int64 with each point's previous vertex kept unless the new one is clearly nearer.
-
-    ``emb`` = (Φ (M, ≥ I), Φ_N (N, ≥ J), extra_src (M, e) or None, extra_dst (N, e) or None):
-    the final pointwise step's embedding, rows [Φ[:, :I], extra_src] against
-    [Φ_N[:, :J] Cᵀ, extra_dst] with C = ``fmap`` (I, J). A point whose match changed keeps
-    ``pi_prev`` unless its distance to the new vertex times 1 + ``eps`` is below its distance
-    to the previous one: a near-tie between two vertices does not flip the image back and forth.
-    """
-    moved = np.flatnonzero(pi != pi_prev)
-    if moved.size == 0:
-        return pi
-    phi, phi_tgt, extra_src, extra_dst = emb
-    i, j = fmap.shape
-    q = phi[moved, :i]
-
-    def dist(idx: NDArray[np.int64]) -> NDArray[np.float64]:
-        d = q - phi_tgt[idx, :j] @ fmap.T
-        d2 = np.einsum("ij,ij->i", d, d)
-        if extra_src is not None and extra_dst is not None:
-            e = extra_src[moved] - extra_dst[idx]
-            d2 += np.einsum("ij,ij->i", e, e)
-        return np.sqrt(d2)
-
-    keep = dist(pi_prev[moved]) <= (1.0 + eps) * dist(pi[moved])
-    out = pi.copy()
-    out[moved[keep]] = pi_prev[moved[keep]]
-    return out
-
-
-def _tracked_normals(
-    mesh: Mesh, carried: CarriedPoints, target: TargetModel, opts: MapperOptions
-) -> NDArray[np.float64] | None:
-    """(M, 3) unit normals of the retrieved surface under the tracked points, or None.
-
-    None unless the normals enter the map (a closed target, ``normal_weight`` > 0). A hidden
-    point's row is 0 (no preference): the surface it was carried onto is not its material.
-    """
-    if opts.normal_weight <= 0 or not target.closed:
-        return None
-    n = np.einsum("mk,mkd->md", carried.weights, oriented_normals(mesh)[carried.vertex_ids])
-    n /= np.linalg.norm(n, axis=1, keepdims=True).clip(1e-12)
-    n[~carried.visible] = 0.0
-    return n
 
 
 def _solve_basis(
@@ -363,8 +301,7 @@ def map_first_frame(
             basis.evecs[:, :i0], basis.mass, target.basis.evecs[:, :i0], res.pi_src_to_dst
         )
         res = _map_to_target(basis.evecs, basis.mass, x, c1, basis.evals, rho, mesh.area,
-                             target, opts, _extrinsic_fit(x, y[res.pi_src_to_dst], opts),
-                             opts.first_extrinsic_weight, 1,
+                             target, opts, res.pi_src_to_dst, opts.first_extrinsic_weight, 1,
                              None, n_x)  # fmt: skip
     t_map = _ms(t0)
     ids = np.arange(mesh.n_vertices, dtype=np.int64)
@@ -401,14 +338,6 @@ def map_first_frame(
     )
 
 
-def matched_area(target: Mesh, pi: NDArray[np.int64]) -> float:
-    """m²: area of the target faces with at least two vertices among the matched ``pi``."""
-    hit = np.zeros(target.n_vertices, dtype=bool)
-    hit[pi] = True
-    faces = np.asarray(target.faces)
-    return float(target.face_areas[hit[faces].sum(axis=1) >= 2].sum())
-
-
 def _limit_hidden_moves(
     pi: NDArray[np.int64],
     pi_prev: NDArray[np.int64],
@@ -432,52 +361,6 @@ def _limit_hidden_moves(
     out = pi.copy()
     out[far] = nn_3d(aim, y, mesh_tree(target.mesh))
     return out
-
-
-def _extrinsic_fit(
-    points: NDArray[np.float64], ref: NDArray[np.float64], opts: MapperOptions
-) -> RigidFit:
-    """The extrinsic term's alignment of ``points`` (M, 3) onto ``ref`` (M, 3) (``extrinsic_fit``)."""
-    return (affine_fit if opts.extrinsic_fit == "affine" else kabsch)(points, ref)
-
-
-def _keep_spread(
-    fit: RigidFit, ref: NDArray[np.float64], first: NDArray[np.float64], tol: float
-) -> RigidFit:
-    """``fit`` followed by a scaling about ``ref``'s centroid along ``ref``'s principal axes.
-
-    ``ref`` (M, 3) are the previous matches, ``first`` (M, 3) the first frame's. Along each
-    principal axis of ``ref`` its spread (std) is brought back to within a factor 1 ± ``tol``
-    of the spread of ``first`` along the same axis. The tracked points are one material, so
-    the extent of their images on the target does not change as the object moves, bends or
-    stretches, while a map drifting into a compressed state shrinks it. Axes with a spread
-    below 1 % of the largest (a flat set of images) are left alone.
-    """
-    c = ref.mean(axis=0)
-    w, u = np.linalg.eigh(np.cov((ref - c).T))
-    s = np.sqrt(w.clip(0.0))
-    s1 = np.sqrt(np.einsum("di,de,ei->i", u, np.cov(first.T), u).clip(0.0))
-    floor = 0.01 * max(float(s.max()), float(s1.max()), 1e-12)
-    s, s1 = s.clip(floor), s1.clip(floor)
-    d = (u * (np.clip(s, s1 * (1 - tol), s1 * (1 + tol)) / s)) @ u.T
-    return RigidFit(d @ fit.rotation, c + d @ (fit.translation - c))
-
-
-def _extrinsic_alignment(
-    prev: FrameResult, x: NDArray[np.float64], target: TargetModel, opts: MapperOptions
-) -> RigidFit:
-    """Alignment of the tracked points X(k) (M, 3) for the extrinsic term of frame k's map.
-
-    Fitted to the previous matches Y[Π(k−1)] (``extrinsic_fit``), then with
-    ``extrinsic_spread_tol`` > 0 kept from shrinking or growing their extent
-    (:func:`_keep_spread`) against the first frame's matches Y[Π(1)].
-    """
-    y = target.vertices
-    ref = y[prev.pi_cur_to_tgt]
-    fit = _extrinsic_fit(x, ref, opts)
-    if opts.extrinsic_spread_tol > 0 and prev.first_pi is not None:
-        fit = _keep_spread(fit, ref, y[prev.first_pi], opts.extrinsic_spread_tol)
-    return fit
 
 
 def _recent(moves: tuple[float, ...], move: float | None, keep: int = 3) -> tuple[float, ...]:
@@ -528,7 +411,6 @@ def map_next_frame(
         c0 = fmap_from_pointwise(
             phi[:, :i_up], map_areas, target.basis.evecs[:, :i_up], prev.pi_cur_to_tgt
         )
-    fit = _extrinsic_alignment(prev, x, target, opts)
     res = _map_to_target(
         phi,
         map_areas,
@@ -539,12 +421,13 @@ def map_next_frame(
         mesh.area,
         target,
         opts,
-        fit,
+        prev.pi_cur_to_tgt,
         opts.extrinsic_weight,
         prev.k + 1,
         prev.pi_cur_to_tgt,
-        _tracked_normals(mesh, carried, target, opts),
+        tracked_normals(mesh, carried, target, opts),
         opts.map_hold if abs(prev.matched_ratio - 1) < opts.map_hold_tol else 0.0,
+        prev.first_pi,
     )
     t_map = _ms(t0)
     pi = res.pi_src_to_dst

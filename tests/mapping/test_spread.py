@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
 from tcmap_cli.errors import InputError
 from tcmap_cli.mapping import MapperOptions, TargetModel
+from tcmap_cli.mapping.extrinsic import extrinsic_columns, keep_spread
 from tcmap_cli.mapping.rigid import RigidFit
-from tcmap_cli.mapping.tc import _extrinsic_alignment, _keep_spread
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.sim.shapes import beam
 
@@ -25,6 +23,13 @@ def _beam_and_arc() -> tuple[np.ndarray, TargetModel]:
     arc[:, 0] = (radius + v[:, 2]) * np.sin(ang)
     arc[:, 2] = (radius + v[:, 2]) * np.cos(ang) - radius
     return v, TargetModel(Mesh(arc, b.faces), None)  # type: ignore[arg-type]  # vertices only
+
+
+def _aligned(x, target, opts, pi_prev, first_pi) -> np.ndarray:
+    """The extrinsic term's aligned positions (M, 3) of ``x`` (weight 1, no normals)."""
+    src, _ = extrinsic_columns(x, target, opts, 1.0, pi_prev, None, first_pi)
+    assert src is not None
+    return src
 
 
 def _axis_extent(points: np.ndarray) -> float:
@@ -42,17 +47,16 @@ def _compressed(target: TargetModel, factor: float) -> np.ndarray:
 
 @pytest.mark.parametrize("tol", [0.0, 0.1])
 def test_a_compressed_map_does_not_become_the_alignment(tol):
-    """A straight beam whose previous map shrank its arc to 60 % along the axis.
+    """A straight beam whose previous map shrank its arc to 60 % along the axis (first map right).
 
     The affine fit alone takes the shrunk matches as the shape (the aligned points span 60 %
     of the arc's extent, so the map keeps shrinking); with the extent kept it spans ≥ 90 %.
     """
     x, target = _beam_and_arc()
     truth = np.arange(len(x), dtype=np.int64)
-    prev = SimpleNamespace(pi_cur_to_tgt=_compressed(target, 0.6), first_pi=truth)
     opts = MapperOptions(extrinsic_spread_tol=tol)
-    fit = _extrinsic_alignment(prev, x, target, opts)  # type: ignore[arg-type]
-    ratio = _axis_extent(fit.apply(x)) / _axis_extent(target.vertices)
+    aligned = _aligned(x, target, opts, _compressed(target, 0.6), truth)
+    ratio = _axis_extent(aligned) / _axis_extent(target.vertices)
     if tol == 0:
         assert ratio < 0.7
     else:
@@ -64,13 +68,12 @@ def test_a_real_stretch_is_still_absorbed():
     x, target = _beam_and_arc()
     truth = np.arange(len(x), dtype=np.int64)
     short = x * [1 / 1.18, 1.0, 1.0]
-    prev = SimpleNamespace(pi_cur_to_tgt=truth, first_pi=truth)
-    fits = [
-        _extrinsic_alignment(prev, short, target, MapperOptions(extrinsic_spread_tol=tol))  # type: ignore[arg-type]
+    got = [
+        _aligned(short, target, MapperOptions(extrinsic_spread_tol=tol), truth, truth)
         for tol in (0.0, 0.1)
     ]
-    np.testing.assert_allclose(fits[1].apply(short), fits[0].apply(short), atol=1e-12)
-    ratio = _axis_extent(fits[1].apply(short)) / _axis_extent(target.vertices)
+    np.testing.assert_allclose(got[1], got[0], atol=1e-12)
+    ratio = _axis_extent(got[1]) / _axis_extent(target.vertices)
     assert ratio > 0.95
 
 
@@ -82,7 +85,7 @@ def test_flat_images_are_left_alone():
     fit = RigidFit(np.eye(3), np.zeros(3))
     noise = np.random.default_rng(0).normal(0.0, 1e-3, (len(ref), 1))
     x = ref + [0.0, 0.0, 1.0] * noise  # off the plane
-    kept = _keep_spread(fit, ref, first, 0.1)
+    kept = keep_spread(fit, ref, first, 0.1)
     out = kept.apply(x)
     np.testing.assert_allclose(out[:, 2], x[:, 2], atol=1e-12)
     assert out[:, 0].std() == pytest.approx(0.9 * first[:, 0].std(), rel=1e-6)

@@ -76,18 +76,23 @@ LARGE_SURFACE = 1.0
 
 
 class SurfaceAreaCheck(_FrameValues):
-    """Retrieved mesh area / target area per mapped frame (``summary.json`` ``surface_area``)."""
+    """Retrieved mesh area / target area per mapped frame (``summary.json`` ``surface_area``).
 
-    def __init__(self) -> None:
+    ``applies`` False: the target is itself a retrieved mesh (a recording's frame), a visible
+    side like the others, so a frame may hold more of the object than it; nothing is counted.
+    """
+
+    def __init__(self, applies: bool = True) -> None:
         super().__init__(LARGE_SURFACE)
+        self.applies = applies
 
     def summary(self) -> dict[str, Any]:
         """Threshold, largest ratio, the frames above it (first 100) and every frame's ratio."""
-        return self._summary()
+        return {**self._summary(), "applies": self.applies}
 
     def warning(self) -> str:
         """One line for the user when some frames' surface is larger than the target, else ''."""
-        if not self.flagged:
+        if not self.flagged or not self.applies:
             return ""
         k, ratio = self._most()
         return (
@@ -342,12 +347,16 @@ class SlideSpeedCheck(_FrameValues):
 class RunChecks:
     """The checks of one mapping run, fed each mapped frame's result.
 
+    ``whole_target``: the target is a mesh of the whole object (a file), not a recording's
+    frame (see :class:`SurfaceAreaCheck`).
+
     ``summary()`` gives their ``summary.json`` blocks, ``warnings()`` their lines.
     """
 
-    def __init__(self, target_area: float) -> None:
+    def __init__(self, target_area: float, whole_target: bool = True) -> None:
         self.target_area = target_area  # m², of the target mesh the frames are mapped to
-        self.surface = SurfaceAreaCheck()  # frames whose surface is larger than the target
+        # frames whose surface is larger than the target: only against a whole object's mesh
+        self.surface = SurfaceAreaCheck(whole_target)
         self.hidden = HiddenShareCheck()  # frames where most points are carried
         self.facing = HiddenFacingCheck()  # points lost with nothing there to hide them
         self.slide = SlideSpeedCheck()  # the surface sliding faster than the tracking follows
@@ -355,7 +364,8 @@ class RunChecks:
     def add(self, k: int, res: FrameResult) -> None:
         """Mapped frame ``k`` (recording frame number) and the mapper's result for it."""
         visible = res.visible_mask
-        self.surface.add(k, res.retrieved.area / self.target_area)
+        if self.surface.applies:
+            self.surface.add(k, res.retrieved.area / self.target_area)
         self.hidden.add(k, 1.0 - np.count_nonzero(visible) / len(visible) if len(visible) else 0.0)
         self.facing.add_frame(k, res.retrieved, visible, res.track_vertices)
         self.slide.add(k, slide_speed(res))

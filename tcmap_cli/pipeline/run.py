@@ -133,7 +133,9 @@ def ntc_result(
 class _MethodSink:
     """One method's writers: export, optional PLYs and results MCAP."""
 
-    def __init__(self, name: str, out: MethodOutput, target: Mesh, flush_every_s: float) -> None:
+    def __init__(
+        self, name: str, out: MethodOutput, target: Mesh, flush_every_s: float, whole: bool
+    ) -> None:
         self.name = name
         self.out = out
         self.export = MapExport(out.out_dir, target, flush_every_s=flush_every_s)
@@ -145,7 +147,7 @@ class _MethodSink:
         self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
         self.motion = MotionCheck(float(np.sqrt(target.area)))  # did the object move at all
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
-        self.checks = RunChecks(target.area)  # surface size, hidden share, points lost
+        self.checks = RunChecks(target.area, whole)  # surface size, hidden share, points lost
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -453,7 +455,7 @@ def run_map(
     mapper, target = target_mapper(target, opts)  # the largest component, if several
     tmesh = mapper.target.mesh
     sinks = {
-        m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s)
+        m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s, target.frame is None)
         for m in METHODS
         if m in outputs
     }

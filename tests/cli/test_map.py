@@ -74,6 +74,7 @@ def test_map_as_typed_on_the_sample(sample, tmp_path, monkeypatch, caplog):
     assert s["timing"]["stages"]["basis"]["p95_ms"] >= s["timing"]["stages"]["basis"]["median_ms"]
     assert s["groundtruth"]["map_error_mean"] < 0.05
     assert s["surface_area"]["flagged_count"] == 0 and s["surface_area"]["max"] < 0.95
+    assert s["surface_area"]["applies"] is True
     assert len(s["hidden_share"]["per_frame"]) == 40 and s["hidden_share"]["max"] < 0.05
     assert [r.message for r in caplog.records if r.levelname == "WARNING"] == []  # none in doubt
     assert "map error mean" in r.stdout
@@ -114,6 +115,10 @@ def test_target_defaults_to_the_last_frame(short, tmp_path, caplog):
     s = json.loads((out / "summary.json").read_text())
     assert s["inputs"]["target"]["how"] == "recording frame 7"
     assert s["options"]["mapper"]["align"] == "sign" and s["options"]["mapper"]["slant"] is False
+    # A frame is a visible side like the others: more of the object than it is no warning
+    # (the sample's first frames measure 1.06–1.07× its last).
+    assert s["surface_area"]["applies"] is False and s["surface_area"]["per_frame"] == []
+    assert "larger than the whole target" not in caplog.text
     with np.load(out / "maps.npz") as z:  # the last frame maps onto itself
         assert np.linalg.norm(z["error"][-1], axis=1).mean() < 0.02
     # --overwrite replaces the previous run's outputs (no stale PLYs)

@@ -37,6 +37,7 @@ def test_a_surface_larger_than_the_target_is_named_with_its_frames():
         "flagged_frames": [11, 12],
         "flagged_count": 2,
         "per_frame": [0.93, 1.042, 1.05, 0.97],
+        "applies": True,
     }
     line = check.warning()
     assert line.startswith(
@@ -47,6 +48,12 @@ def test_a_surface_larger_than_the_target_is_named_with_its_frames():
     small.add(0, 0.97)  # the largest of the correct runs
     assert small.warning() == ""
     assert SurfaceAreaCheck().summary()["max"] is None
+    # Against a recording's frame (a visible side too) nothing is counted.
+    frame_target = RunChecks(target_area=0.001, whole_target=False)
+    frame_target.add(0, _frame(_grid(0.0), 0))  # 10× the target's area
+    summary = frame_target.summary()["surface_area"]
+    assert summary["applies"] is False and summary["per_frame"] == []
+    assert frame_target.warnings() == []
 
 
 def test_most_points_hidden_for_several_frames_is_said():

@@ -279,7 +279,9 @@ class HiddenFacingCheck(_FrameValues):
 #: ≤ 0.03 elsewhere; the fast bend (16 frames) 6–7 in a row (tracking median 0.017–0.020 but
 #: p90 0.078–0.081 and drift 0.06–0.09 at the last frame); every correct run at most 2 in a
 #: row (the U closing, the sheet under a plate; 0 on the others, up to 0.7 there). Margin: 3
-#: frames above the correct runs, 1 below the fast bend, 3 below the slides.
+#: frames above the correct runs, 1 below the fast bend, 3 below the slides. The lag follows
+#: the spacing: at --nodes 2000 the sheet under a plate went 9 in a row and tracked 0.040
+#: behind (0.017 at the default), so the unit is the spacing, not millimetres.
 SLIDE_SPEED = 0.7
 
 #: Consecutive mapped frames above :data:`SLIDE_SPEED` before the run says so.

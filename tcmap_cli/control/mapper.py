@@ -22,9 +22,10 @@ def loop_mapper_options() -> MapperOptions:
     ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
     frames' (measured on the recordings, where it fires only on the occluded stress sheet)
     was not measured in the loop, where a commanded start from rest is a true speed-up.
-    ``extrinsic_spread_tol = 0`` also: keeping the extent of the extrinsic term's images
-    (measured on recordings: a beam bending 0.8 m away, 0.079 → 0.037 √area, the rest
-    unchanged) was not measured in the loop, whose target is the camera view of the object.
+    ``extrinsic_spread_tol = 0``: keeping the extent of the extrinsic term's images (on
+    recordings a beam bending 0.8 m away 0.079 → 0.037 √area, the rest unchanged) measured in
+    the loop as below at 0.1: −90.4 / −80.2 / −76.7 % against −90.7 / −85.4 / −75.9 %, the
+    hat worse in six seeds of eight.
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):

@@ -189,18 +189,18 @@ def _basis_of(
 
 
 def _initial_match(
-    mesh: Mesh, target: TargetModel, opts: MapperOptions
+    mesh: Mesh, target: TargetModel, opts: MapperOptions, n_x: NDArray[np.float64] | None
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
     """ICP start of the first map (III-A).
 
+    ``n_x`` (M, 3): the view's oriented normals on a closed target (None on an open one).
     Returns the first frame's points rigidly aligned to the target (M, 3) float64, m, their
     nearest target vertices (M,) int64, and the ICP's rotation (3, 3).
     """
     x, y = mesh.vertices, target.vertices
     # Only a closed target has a far side for a partial view to slide onto; on an open one
     # the normal test only rejects good pairs where the shapes still differ (steep parts).
-    if opts.icp_normals and target.closed:
-        n_x = oriented_normals(mesh)
+    if opts.icp_normals and n_x is not None:
         fit = icp(x, y, iterations=opts.icp_iterations, normals=(n_x, target.normals))
         x_icp = fit.apply(x)
         n_icp = n_x @ fit.rotation.T
@@ -262,9 +262,11 @@ def map_first_frame(
     t0 = time.perf_counter()
     x = mesh.vertices
     y = target.vertices
-    x_icp, pi0, r_icp = _initial_match(mesh, target, opts)
-    # the view's normals (camera-facing: outwards) where they enter the map
-    n_x = oriented_normals(mesh) if opts.normal_weight > 0 and target.closed else None
+    # the view's normals (camera-facing: outwards), for the ICP and the map on a closed target
+    n_x = oriented_normals(mesh) if target.closed else None
+    x_icp, pi0, r_icp = _initial_match(mesh, target, opts, n_x)
+    if opts.normal_weight <= 0:
+        n_x = None  # positions only in the map
     t_icp = _ms(t0)
 
     t0 = time.perf_counter()

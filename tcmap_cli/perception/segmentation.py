@@ -281,16 +281,7 @@ def mask_from_match(
     ``lab8`` (H, W, 3) uint8 is OpenCV's Lab conversion of ``frame.color`` (computed once by
     callers that try several colours).
     """
-    return _match_mask(lab8, frame.depth, color_lab, opts)
-
-
-def _match_mask(
-    lab8: NDArray[np.uint8],
-    depth: NDArray[np.float32],
-    color_lab: tuple[float, float, float],
-    opts: SegmentOptions,
-) -> NDArray[np.bool_]:
-    return _largest_component(_opened_match(lab8, depth, color_lab, opts))
+    return _largest_component(_opened_match(lab8, frame.depth, color_lab, opts))
 
 
 def _opened_match(

@@ -131,6 +131,11 @@ class HiddenShareCheck(_FrameValues):
         """Threshold, largest share, the frames above it (first 100) and every frame's share."""
         return {**self._summary(), "min_frames": HIDDEN_FRAMES}
 
+    def fraction(self) -> float:
+        """Share of all tracked point-frames hidden (the tracked points are one set of M)."""
+        known = [v for v in self.values if v is not None]
+        return float(np.mean(known)) if known else 0.0
+
     def warning(self) -> str:
         """One line when :data:`HIDDEN_FRAMES` or more frames are above the threshold, else ''."""
         if len(self.flagged) < HIDDEN_FRAMES:

@@ -134,7 +134,7 @@ class _MethodSink:
     """One method's writers: export, optional PLYs and results MCAP."""
 
     def __init__(
-        self, name: str, out: MethodOutput, target: Mesh, flush_every_s: float, whole: bool
+        self, name: str, out: MethodOutput, target: Mesh, flush_every_s: float, checks: RunChecks
     ) -> None:
         self.name = name
         self.out = out
@@ -142,12 +142,12 @@ class _MethodSink:
         self.target = target
         self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
-        self.hidden = [0, 0]  # hidden point-frames, point-frames
         self.fits_rejected: list[int] = []  # frames whose displacement fit was rejected
         self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
         self.motion = MotionCheck(float(np.sqrt(target.area)))  # did the object move at all
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
-        self.checks = RunChecks(target.area, whole)  # surface size, hidden share, points lost
+        # surface size, hidden share, points lost: one tracking, shared by the methods
+        self.checks = checks
         if out.ply:
             save_mesh(out.out_dir / "ply" / "target.ply", target, vertex_colors=self.colors)
 
@@ -164,14 +164,11 @@ class _MethodSink:
         x = res.tracked_points
         frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
                             res.visible_mask)  # fmt: skip
-        self.hidden[0] += int((~res.visible_mask).sum())
         if res.fit_rejected:
             self.fits_rejected.append(src.k)
         self.coverage.add(src.k, src.coverage)
         self.motion.add(x)
-        self.checks.add(src.k, res)
         self.stability.add(src.k, pi)
-        self.hidden[1] += len(pi)
         if self.out.ply:
             from scipy.spatial import cKDTree
 
@@ -232,12 +229,6 @@ def _timing_summary(times_ms: NDArray[np.float32]) -> dict[str, Any]:
     }
 
 
-def _hidden_fraction(sink: _MethodSink) -> float:
-    """Share of the tracked point-frames flagged hidden (carried, not measured)."""
-    hidden, total = sink.hidden
-    return hidden / total if total else 0.0
-
-
 def _summary(
     name: str,
     sink: _MethodSink,
@@ -273,7 +264,7 @@ def _summary(
             "skipped_examples": dict(exp.skipped_examples),
             "tracked_points": exp.n_points,
         },
-        "hidden_fraction": _hidden_fraction(sink),
+        "hidden_fraction": sink.checks.hidden.fraction(),
         "tracking": {
             "fits_rejected": len(sink.fits_rejected),
             "fits_rejected_frames": sink.fits_rejected[:100],
@@ -373,11 +364,15 @@ def _loop(
     frames: Iterable[SourceFrame],
     mapper: TimeConsistentMapper,
     sinks: dict[str, _MethodSink],
+    checks: RunChecks,
     on_frame: Callable[[FrameRow], None] | None,
     groundtruth: GroundTruth | None,
     done_s: list[float],
 ) -> None:
-    """Map each frame into every sink; ``done_s`` gets the time each frame was finished."""
+    """Map each frame into every sink; ``done_s`` gets the time each frame was finished.
+
+    ``checks`` (shared by the sinks) is fed once per mapped frame: it reads the tracking only.
+    """
     chain = _BasisChain()
     for src in frames:
         if groundtruth is not None:  # fail early on the wrong ground truth (InputError)
@@ -396,6 +391,7 @@ def _loop(
                 for sink in sinks.values():
                     row = sink.skipped(src, f"mapping: {err}", times, src.mesh.n_vertices)
             else:
+                checks.add(src.k, res)
                 for name, sink in sinks.items():
                     t = dict(times)
                     if name == "tc":
@@ -454,8 +450,9 @@ def run_map(
         raise ValueError(msg)
     mapper, target = target_mapper(target, opts)  # the largest component, if several
     tmesh = mapper.target.mesh
+    checks = RunChecks(tmesh.area, whole_target=target.frame is None)
     sinks = {
-        m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s, target.frame is None)
+        m: _MethodSink(m, outputs[m], tmesh, run_opts.flush_every_s, checks)
         for m in METHODS
         if m in outputs
     }
@@ -470,7 +467,7 @@ def run_map(
         with single_thread_blas():
             frames, producer = _frames(source, opts, run_opts, desc)
             try:
-                _loop(frames, mapper, sinks, on_frame, groundtruth, done_s)
+                _loop(frames, mapper, sinks, checks, on_frame, groundtruth, done_s)
             finally:
                 frames.close()  # stops and joins the producer before the source is closed
         status = "complete"

@@ -140,7 +140,8 @@ def control(
         finally:
             if progress is not None:
                 progress.close()
-    click.echo(json.dumps({**result.summary(), "out": str(out_dir)}, indent=2))
+    # the checks' per-observation values stay in summary.json
+    click.echo(json.dumps({**result.summary(per_frame=False), "out": str(out_dir)}, indent=2))
     if result.reason is StopReason.INTERRUPTED:
         click.echo("tcmap: interrupted; robots got no further motion, logs kept", err=True)
         click.get_current_context().exit(130)

@@ -18,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,10 @@ from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
 from tcmap_cli.perception.coverage import CoverageCheck
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.pose import Pose
+
+if TYPE_CHECKING:
+    from tcmap_cli.mapping import FrameResult
+    from tcmap_cli.mapping.checks import RunChecks
 
 __all__ = [
     "IterationRecord",
@@ -73,6 +77,8 @@ class Observation:
     timings_ms : per-stage durations of producing this observation (e.g. render, perceive, map).
     coverage : share of the object's mask the perceived mesh covers
         (:func:`~tcmap_cli.perception.frame_coverage`); None for a source without a camera.
+    mapped : the mapper's result the observation was made of, for the run checks
+        (:mod:`tcmap_cli.mapping.checks`); None for a source without a mapper.
     """
 
     points: NDArray[np.float64]
@@ -80,6 +86,7 @@ class Observation:
     stamp: float = 0.0
     timings_ms: Mapping[str, float] = field(default_factory=dict)
     coverage: float | None = None
+    mapped: FrameResult | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         p = np.asarray(self.points, dtype=np.float64)
@@ -119,6 +126,11 @@ class ShapeSource(Protocol):
     def close(self) -> None:
         """Release the camera / simulator."""
         ...
+
+
+# A source with a mapper also has ``run_checks() -> RunChecks`` (the checks for its target, see
+# :func:`tcmap_cli.control.session.run_session`); it is not part of the protocol, which the
+# sources without one (linear, oracle, the tests') satisfy as they are.
 
 
 @dataclass(frozen=True)
@@ -166,10 +178,13 @@ class _Run:
         opts: ControlOptions,
         log_: RunLog | None,
         progress: ProgressSink | None,
+        checks: RunChecks | None = None,
     ) -> None:
         self.source, self.cell, self.opts, self.log, self.progress = (
             source, cell, opts, log_, progress,
         )  # fmt: skip
+        # the mapping checks (surface size, hidden points, sliding), fed every observation
+        self.checks = checks
         self.grippers = [r.name for r in cell.config.robots]
         self.records: list[IterationRecord] = []
         self.norms: list[float] = []  # ‖e‖ before the first control action and after each
@@ -193,6 +208,7 @@ class _Run:
         """First observation; empty buffers."""
         obs = _observe(self.source, None)
         self.coverage.add(0, obs.coverage)
+        self.check(0, obs)
         self.initial = float(np.linalg.norm(obs.error))
         self.m = obs.points.shape[0]
         self.buffers = {
@@ -209,6 +225,7 @@ class _Run:
         new = _observe(self.source, self.m)
         t2 = time.perf_counter()
         self.coverage.add(len(self.records) + 1, new.coverage)  # shapes.npz's iteration
+        checks_ms = self.check(len(self.records) + 1, new)
         x_new = new.points.reshape(-1)
         dx = x_new - self.x
         self.buffers[g] = self.buffers[g].push(plan.u, dx)
@@ -221,6 +238,7 @@ class _Run:
             timings_ms={
                 "law": t_law, "move": 1000 * (t1 - t0), "observe": 1000 * (t2 - t1),
                 "total": t_law + 1000 * (t2 - t0), **dict(new.timings_ms),
+                **({"checks": checks_ms} if self.checks is not None else {}),
             },
         )  # fmt: skip
         self.records.append(rec)
@@ -237,6 +255,16 @@ class _Run:
                     self.rate_hz(),
                 )
             )  # fmt: skip
+
+    def check(self, i: int, obs: Observation) -> float:
+        """Feed observation ``i`` to the checks; say a check the first time it fires; ms."""
+        if self.checks is None or obs.mapped is None:
+            return 0.0
+        t0 = time.perf_counter()
+        self.checks.add(i, obs.mapped)
+        for line in self.checks.newly_fired():  # the operator hears it while the run goes on
+            log.warning("%s (observation %d; the run goes on)", line, i)
+        return 1000 * (time.perf_counter() - t0)
 
     def explore(self, stop: threading.Event | None) -> None:
         """B exploratory actions per gripper, gripper after gripper."""
@@ -319,6 +347,7 @@ class _Run:
             duration_s=time.monotonic() - self.t_start, control_rate_hz=self.rate_hz(),
             increment_frame=self.cell.increment_frame.value,
             mask_coverage=self.coverage.summary(),
+            checks=self.checks.summary() if self.checks is not None else None,
         )  # fmt: skip
 
 
@@ -329,6 +358,7 @@ def run_control(
     log_: RunLog | None = None,
     stop: threading.Event | None = None,
     progress: ProgressSink | None = None,
+    checks: RunChecks | None = None,
 ) -> RunResult:
     """Run the closed loop until a stop rule, a fault, a refusal or Ctrl-C.
 
@@ -340,6 +370,9 @@ def run_control(
     log_ : where to log iterations (the cell's links should trace into ``log_.trace``).
     stop : set from another thread to stop after the current iteration.
     progress : called after every move (live display).
+    checks : the mapping checks, fed each observation's ``mapped`` result: a check is said
+        (``log.warning``) the observation it first fires, and again with the whole run at
+        the end; their blocks go into the result (``summary.json``). None: not checked.
 
     Returns
     -------
@@ -348,7 +381,7 @@ def run_control(
         with that reason. Whatever ends the run, even an unexpected exception (which is then
         re-raised), the cell is halted (no more motion) and the logs are finished.
     """
-    run = _Run(source, cell, opts, log_, progress)
+    run = _Run(source, cell, opts, log_, progress, checks)
     reason, message = StopReason.FAULT, ""
     try:
         try:
@@ -374,6 +407,8 @@ def run_control(
             log.warning("control stopped (%s): %s", reason.value, message)
         if warning := run.coverage.warning():
             log.warning("%s", warning)
+        for line in run.checks.warnings() if run.checks is not None else []:
+            log.warning("%s", line)
         result = run.result(reason, message)
         if log_ is not None:
             with contextlib.suppress(KeyboardInterrupt):

@@ -20,7 +20,10 @@ from numpy.typing import NDArray
 from tcmap_cli.control.law import StopReason
 from tcmap_cli.io.output import atomic_path
 
-__all__ = ["IterationRecord", "RunLog", "RunResult"]
+__all__ = ["CHECK_BLOCKS", "IterationRecord", "RunLog", "RunResult"]
+
+#: The mapping checks' ``summary.json`` blocks (null for a source without a mapper).
+CHECK_BLOCKS = ("surface_area", "hidden_share", "hidden_facing", "slide_speed")
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,6 +79,9 @@ class RunResult:
     increment_frame : the frame the actions are given in (``wobj`` or ``tool``).
     mask_coverage : :meth:`CoverageCheck.summary` of the observations, numbered as
         ``shapes.npz``'s ``iteration`` (0 = before any move, i = after move i); None if unknown.
+    checks : :meth:`~tcmap_cli.mapping.checks.RunChecks.summary` of the observations (the
+        ``surface_area``, ``hidden_share``, ``hidden_facing`` and ``slide_speed`` blocks,
+        numbered the same way); None for a source without a mapper.
     """
 
     reason: StopReason
@@ -88,6 +94,7 @@ class RunResult:
     control_rate_hz: float
     increment_frame: str = "wobj"
     mask_coverage: Mapping[str, Any] | None = None
+    checks: Mapping[str, Any] | None = None
 
     @property
     def final_norm(self) -> float:
@@ -99,8 +106,14 @@ class RunResult:
         """1 − final ‖e‖ / initial ‖e‖ (before exploration)."""
         return 1.0 - self.final_norm / self.initial_norm if self.initial_norm > 0 else 0.0
 
-    def summary(self) -> dict[str, Any]:
-        """Return a JSON-ready summary."""
+    def summary(self, per_frame: bool = True) -> dict[str, Any]:
+        """Return a JSON-ready summary (``per_frame`` False: the checks' blocks without it)."""
+        checks: dict[str, Any] = dict(self.checks or dict.fromkeys(CHECK_BLOCKS))
+        if not per_frame:
+            checks = {
+                name: None if b is None else {k: v for k, v in b.items() if k != "per_frame"}
+                for name, b in checks.items()
+            }
         return {
             "reason": self.reason.value, "message": self.message,
             "initial_error_norm": self.initial_norm, "final_error_norm": self.final_norm,
@@ -110,6 +123,7 @@ class RunResult:
             "n_moves_sent": self.n_moves_sent, "duration_s": self.duration_s,
             "control_rate_hz": self.control_rate_hz, "increment_frame": self.increment_frame,
             "mask_coverage": self.mask_coverage,
+            **checks,
         }  # fmt: skip
 
 

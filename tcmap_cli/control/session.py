@@ -253,7 +253,10 @@ def run_session(
         )
         cell.connect()
         log.info("robots connected: %s", ", ".join(f"{r.name}@{r.port}" for r in config.robots))
-        return run_control(recorder, cell, config.control, run_log, stop, progress)
+        # the mapping checks, for the sources with a mapper (not linear, oracle)
+        make_checks = getattr(shape, "run_checks", None)
+        checks = make_checks() if make_checks is not None else None
+        return run_control(recorder, cell, config.control, run_log, stop, progress, checks)
     raise AssertionError  # pragma: no cover  (ExitStack does not swallow exceptions)
 
 

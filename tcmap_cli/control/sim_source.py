@@ -29,7 +29,7 @@ import logging
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +42,9 @@ from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralEr
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
 from tcmap_cli.sim.run import scenario_target, to_camera
+
+if TYPE_CHECKING:
+    from tcmap_cli.mapping.checks import RunChecks
 
 __all__ = ["DEFAULT_RESOLUTION", "SimShapeSource"]
 
@@ -297,7 +300,18 @@ class SimShapeSource:
         error = result.error_vector
         if self.refiner is not None:
             error = self.refiner(result.tracked_points, error)
-        return Observation(result.tracked_points, error, stamp, timings, coverage)
+        return Observation(result.tracked_points, error, stamp, timings, coverage, result)
+
+    def run_checks(self) -> RunChecks:
+        """The mapping checks (:class:`~tcmap_cli.mapping.checks.RunChecks`) for this target.
+
+        The surface-size check is off against a target captured with the camera (a visible
+        side, like every observation); on against the simulator's whole mesh or a given file.
+        """
+        from tcmap_cli.mapping.checks import CONTROL_WORDING, RunChecks
+
+        whole = self.target_view != "camera"
+        return RunChecks(self.mapper.target.mesh.area, whole, CONTROL_WORDING)
 
     def close(self) -> None:
         """Close ``sim.jsonl``."""

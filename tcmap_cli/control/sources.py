@@ -25,6 +25,7 @@ from tcmap_cli.errors import ConfigError, FrameSkipped
 from tcmap_cli.robot.config import RobotConfig
 
 if TYPE_CHECKING:
+    from tcmap_cli.mapping.checks import RunChecks
     from tcmap_cli.perception import Perceived
 
 __all__ = [
@@ -181,7 +182,16 @@ class PipelineShapeSource:
             if self._refine is not None:
                 err_vec = self._refine(result.tracked_points, err_vec)
             return Observation(result.tracked_points, err_vec, float(frame.stamp), timings,
-                               seen.coverage)  # fmt: skip
+                               seen.coverage, result)  # fmt: skip
+
+    def run_checks(self) -> RunChecks:
+        """The mapping checks (:class:`~tcmap_cli.mapping.checks.RunChecks`) for the target.
+
+        The target is a mesh file, taken as the whole object (as ``tcmap map`` takes one).
+        """
+        from tcmap_cli.mapping.checks import CONTROL_WORDING, RunChecks
+
+        return RunChecks(self._mapper.target.mesh.area, True, CONTROL_WORDING)
 
     def close(self) -> None:
         """Release the frame source."""

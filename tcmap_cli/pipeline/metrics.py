@@ -8,8 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli._log import listed
+from tcmap_cli.mapping.checks import RunChecks
 from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
-from tcmap_cli.pipeline.checks import RunChecks
 
 __all__ = [
     "JUMP_THRESHOLD",
@@ -250,7 +250,7 @@ def run_warnings(
     choice was a close call); ``stability``: the TC map's jumps; ``rejected``: the frames whose
     motion estimate was rejected; ``coverage``: the frames whose mesh covers little of the mask;
     ``motion``: whether the chosen object moved at all; ``checks``: the per-frame checks
-    (:mod:`tcmap_cli.pipeline.checks`).
+    (:mod:`tcmap_cli.mapping.checks`).
     """
     choice = (source.get("segmentation") or {}).get("choice") or {}
     lines = [

@@ -40,9 +40,9 @@ from tcmap_cli.io.export import (
 from tcmap_cli.io.mesh_io import save_mesh
 from tcmap_cli.io.results_mcap import ResultsMcap
 from tcmap_cli.mapping import FrameResult, MapperOptions, TimeConsistentMapper
+from tcmap_cli.mapping.checks import RunChecks
 from tcmap_cli.mapping.zoomout import fmap_from_pointwise
 from tcmap_cli.mesh import Mesh
-from tcmap_cli.pipeline.checks import RunChecks
 from tcmap_cli.pipeline.groundtruth import GroundTruth, score_maps
 from tcmap_cli.pipeline.metrics import (
     CoverageCheck,

@@ -7,7 +7,9 @@ Each run is ``tcmap control --robots sample_data/irb120.yaml --sim SCENARIO`` wi
 set in the yaml's ``control.seed`` (ARAP → render → perceive → TC map → control law → MoveL
 over loopback to stub robots). Prints one row per run: stop reason, control iterations, the
 reduction of the mapper's ‖e‖ and of the TRUE error (simulated mesh against the target,
-``sim.jsonl``), the control rate and the per-stage medians (ms). Then, unless
+``sim.jsonl``), the control rate, the per-stage medians (ms), the mapping checks that
+warned (``tcmap_cli.mapping.checks``: area, hidden, facing, slide) with the observation each
+first fired at and the thread CPU the checks took per observation. Then, unless
 ``--fault-after 0``, the first scenario and seed again with the right robot's connection
 dropping at one of its MoveL (executed, no reply): stop reason and what the stubs received.
 """
@@ -17,9 +19,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -29,16 +33,61 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from tcmap_cli._threads import single_thread_blas
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.session import SourceChoice, run_session
+from tcmap_cli.mapping.checks import RunChecks
 from tcmap_cli.robot.stub import Fault
 
 YAML = Path(__file__).resolve().parents[2] / "sample_data" / "irb120.yaml"
-STAGES = ("arap", "render", "perceive", "map", "law", "move", "total")
+STAGES = ("arap", "render", "perceive", "map", "law", "move", "checks", "total")
+#: warning line openings → the check's short name
+CHECKS = {"the retrieved surface is larger": "area", "more than 40 %": "hidden",
+          "beside surface that faces": "facing", "the surface slid along": "slide"}  # fmt: skip
+
+
+class _Warned(logging.Handler):
+    """The checks' live lines of a run: short name → observation it first fired at."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.fired: dict[str, int] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        msg = record.getMessage()
+        if "the run goes on)" in msg:
+            name = next((v for k, v in CHECKS.items() if k in msg), "?")
+            self.fired.setdefault(name, int(msg.rsplit("(observation ", 1)[1].split(";")[0]))
+
+
+_cpu = [0.0, 0]  # thread CPU s in RunChecks.add + newly_fired, calls of add
+
+
+def _timed(fn):
+    def wrapper(*a, **kw):
+        t0 = time.thread_time()
+        try:
+            return fn(*a, **kw)
+        finally:
+            _cpu[0] += time.thread_time() - t0
+            _cpu[1] += fn.__name__ == "add"
+
+    return wrapper
+
+
+RunChecks.add = _timed(RunChecks.add)  # type: ignore[method-assign]
+RunChecks.newly_fired = _timed(RunChecks.newly_fired)  # type: ignore[method-assign]
 
 
 def one_run(config, scenario: str, out: Path, faults=None):
-    res = run_session(config, SourceChoice("sim", scenario=scenario), out, faults=faults)
+    warned = _Warned()
+    logging.getLogger("tcmap_cli.control.loop").addHandler(warned)
+    _cpu[:] = [0.0, 0]
+    try:
+        res = run_session(config, SourceChoice("sim", scenario=scenario), out, faults=faults)
+    finally:
+        logging.getLogger("tcmap_cli.control.loop").removeHandler(warned)
     lines = (out / "sim.jsonl").read_text().splitlines()
     true = [json.loads(s)["true_error_norm"] for s in lines]
+    res.warned = warned.fired  # type: ignore[attr-defined]
+    res.checks_cpu_ms = 1000 * _cpu[0] / max(_cpu[1], 1)  # type: ignore[attr-defined]
     return res, true
 
 
@@ -60,8 +109,11 @@ def main() -> None:
         base = dataclasses.replace(
             base, control=dataclasses.replace(base.control, max_iterations=args.max_iterations)
         )
-    print("| scenario | seed | ‖e‖ | true error | control iterations | stop | Hz | median ms |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| scenario | seed | ‖e‖ | true error | control iterations | stop | Hz | median ms "
+        "| warned (first observation) | checks CPU ms/observation |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     means: dict[str, list[float]] = {}
     with single_thread_blas(), tempfile.TemporaryDirectory() as tmp_dir:
         tmp = args.keep if args.keep is not None else Path(tmp_dir)
@@ -80,8 +132,11 @@ def main() -> None:
                     f"| {scenario} | {seed} | −{100 * res.reduction:.1f} % | "
                     f"−{100 * (1 - true[-1] / true[0]):.1f} % | {len(ctrl)} | "
                     f"{res.reason.value} | {res.control_rate_hz:.1f} | "
-                    + " ".join(f"{k} {v:.0f}" for k, v in med.items())
-                    + " |",
+                    + " ".join(
+                        f"{k} {v:.1f}" if k == "checks" else f"{k} {v:.0f}" for k, v in med.items()
+                    )
+                    + f" | {', '.join(f'{k} {v}' for k, v in res.warned.items()) or '-'} | "
+                    + f"{res.checks_cpu_ms:.2f} |",
                     flush=True,
                 )
         print(

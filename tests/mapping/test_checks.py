@@ -7,8 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tcmap_cli.mesh import Mesh
-from tcmap_cli.pipeline.checks import (
+from tcmap_cli.mapping.checks import (
     FACING_FRAMES,
     FACING_HIDDEN,
     FACING_LOSS,
@@ -24,6 +23,7 @@ from tcmap_cli.pipeline.checks import (
     facing_of_hidden,
     slide_speed,
 )
+from tcmap_cli.mesh import Mesh
 from tcmap_cli.pipeline.metrics import run_warnings
 
 

@@ -2,28 +2,34 @@
 
 Each check gets one number per mapped frame from what the mapper already computed (no extra
 pass over the data), keeps the values for ``summary.json`` and names the frames where the
-number crosses its threshold. :func:`~tcmap_cli.pipeline.metrics.run_warnings` collects the
-warning lines.
+number crosses its threshold. ``tcmap map`` / ``compare`` feed them each mapped frame
+(:func:`~tcmap_cli.pipeline.metrics.run_warnings` collects the lines), ``tcmap control`` each
+observation (:mod:`tcmap_cli.control.loop`); both say in which of their frames a check fired.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli._log import listed
-from tcmap_cli.mapping import FrameResult
 from tcmap_cli.mesh import Mesh
 
+if TYPE_CHECKING:
+    from tcmap_cli.mapping.state import FrameResult
+
 __all__ = [
+    "CONTROL_WORDING",
     "FACING_FRAMES",
     "FACING_HIDDEN",
     "FACING_LOSS",
     "HIDDEN_FRAMES",
     "HIGH_HIDDEN",
     "LARGE_SURFACE",
+    "MAP_WORDING",
     "SLIDE_FRAMES",
     "SLIDE_SPEED",
     "HiddenFacingCheck",
@@ -31,16 +37,73 @@ __all__ = [
     "RunChecks",
     "SlideSpeedCheck",
     "SurfaceAreaCheck",
+    "Wording",
     "facing_of_hidden",
     "slide_speed",
 ]
 
 
+@dataclass(frozen=True)
+class Wording:
+    """How a command's warnings name its frames and what a fired check means for its results.
+
+    ``unit`` / ``one``: what is counted, as in "in 3 mapped frame(s)" / "in frame 12";
+    ``surface``, ``hidden``, ``facing``, ``slide``: each check's line after its finding (the
+    likely cause, the consequence for the command's output, what to do).
+    """
+
+    unit: str
+    one: str
+    surface: str
+    hidden: str
+    facing: str
+    slide: str
+
+
+#: ``tcmap map`` / ``compare``: recording frames, maps.
+MAP_WORDING = Wording(
+    "mapped frame",
+    "frame",
+    surface="the mask likely holds something besides the object (a touching object of its "
+    "colour) or the target lacks part of the object, and the maps are likely wrong (in those "
+    "frames at least): check the mask with `tcmap info --preview`, and the target",
+    hidden="their positions and maps there are estimates carried from the frames before, not "
+    "measured (`visible` is False on those rows of maps.npz), and drift as the hidden part "
+    "deforms: check those frames before relying on the hidden points",
+    facing="the colour test likely dropped a shaded or differently lit part of the object, so "
+    "those points are carried estimates and their maps drift: check those frames' meshes "
+    "(--ply) and the light, or widen --tolerance",
+    slide="the tracking falls behind its material at such speeds, so the tracked points there "
+    "likely lag and the maps drift: record at a higher frame rate, move more slowly, or check "
+    "with --groundtruth on a simulated motion like it",
+)
+
+#: ``tcmap control``: observations (``shapes.npz``'s ``iteration``), the shape error it acts on.
+CONTROL_WORDING = Wording(
+    "observation",
+    "observation",
+    surface="the mask likely holds something besides the object (a touching object of its "
+    "colour) or the target lacks part of the object or is at another scale, so the shape error "
+    "and the actions taken on it are likely wrong: check the mask with `tcmap info --preview`, "
+    "and the target",
+    hidden="their positions and shape error there are estimates carried from the observations "
+    "before, not measured, and drift as the hidden part deforms, so the actions taken on them "
+    "are likely off: keep the object in the camera's view",
+    facing="the colour test likely dropped a shaded or differently lit part of the object, so "
+    "those points are carried estimates and the shape error there drifts: check the light, or "
+    "widen the perception's tolerance",
+    slide="the tracking falls behind its material at such speeds, so the tracked points there "
+    "likely lag and the shape error drifts: take smaller steps (control alpha, "
+    "explore_translation_mm)",
+)
+
+
 class _FrameValues:
     """One quantity per mapped frame, and the frames above ``threshold``."""
 
-    def __init__(self, threshold: float) -> None:
+    def __init__(self, threshold: float, words: Wording = MAP_WORDING) -> None:
         self.threshold = threshold
+        self.words = words
         self.values: list[float | None] = []
         self.flagged: list[tuple[int, float]] = []  # (frame k, value)
 
@@ -82,8 +145,8 @@ class SurfaceAreaCheck(_FrameValues):
     side like the others, so a frame may hold more of the object than it; nothing is counted.
     """
 
-    def __init__(self, applies: bool = True) -> None:
-        super().__init__(LARGE_SURFACE)
+    def __init__(self, applies: bool = True, words: Wording = MAP_WORDING) -> None:
+        super().__init__(LARGE_SURFACE, words)
         self.applies = applies
 
     def summary(self) -> dict[str, Any]:
@@ -95,14 +158,12 @@ class SurfaceAreaCheck(_FrameValues):
         if not self.flagged or not self.applies:
             return ""
         k, ratio = self._most()
+        w = self.words
         return (
-            f"in {len(self.flagged)} mapped frame(s) ({listed([u[0] for u in self.flagged])}) "
+            f"in {len(self.flagged)} {w.unit}(s) ({listed([u[0] for u in self.flagged])}) "
             f"the retrieved surface is larger than the whole target ({ratio:.2f}× its area in "
-            f"frame {k}), while it holds only the object's visible side (at most 0.97× on the "
-            "test recordings): the mask likely holds something besides the object (a touching "
-            "object of its colour) or the target lacks part of the object, and the maps are "
-            "likely wrong (in those frames at least): check the mask with `tcmap info "
-            "--preview`, and the target"
+            f"{w.one} {k}), while it holds only the object's visible side (at most 0.97× on the "
+            f"test recordings): {w.surface}"
         )
 
 
@@ -124,8 +185,8 @@ HIDDEN_FRAMES = 3
 class HiddenShareCheck(_FrameValues):
     """Share of the tracked points hidden per mapped frame (``summary.json`` ``hidden_share``)."""
 
-    def __init__(self) -> None:
-        super().__init__(HIGH_HIDDEN)
+    def __init__(self, words: Wording = MAP_WORDING) -> None:
+        super().__init__(HIGH_HIDDEN, words)
 
     def summary(self) -> dict[str, Any]:
         """Threshold, largest share, the frames above it (first 100) and every frame's share."""
@@ -141,13 +202,11 @@ class HiddenShareCheck(_FrameValues):
         if len(self.flagged) < HIDDEN_FRAMES:
             return ""
         k, share = self._most()
+        w = self.words
         return (
-            f"in {len(self.flagged)} mapped frame(s) ({listed([u[0] for u in self.flagged])}) "
+            f"in {len(self.flagged)} {w.unit}(s) ({listed([u[0] for u in self.flagged])}) "
             f"more than {100 * HIGH_HIDDEN:.0f} % of the tracked points were out of view (up to "
-            f"{100 * share:.0f} %, frame {k}): their positions and maps there are estimates "
-            "carried from the frames before, not measured (`visible` is False on those rows "
-            "of maps.npz), and drift as the hidden part deforms: check those frames before "
-            "relying on the hidden points"
+            f"{100 * share:.0f} %, {w.one} {k}): {w.hidden}"
         )
 
 
@@ -242,8 +301,8 @@ def _face_normals(
 class HiddenFacingCheck(_FrameValues):
     """:func:`facing_of_hidden` per mapped frame (``summary.json`` ``hidden_facing``)."""
 
-    def __init__(self) -> None:
-        super().__init__(FACING_LOSS)
+    def __init__(self, words: Wording = MAP_WORDING) -> None:
+        super().__init__(FACING_LOSS, words)
         self.shares: dict[int, float] = {}  # hidden share of the flagged frames
 
     def add_frame(
@@ -265,13 +324,12 @@ class HiddenFacingCheck(_FrameValues):
             return ""
         k, cos = self._most()
         share = max(self.shares.values())
+        w = self.words
         return (
-            f"in {len(self.flagged)} mapped frame(s) ({listed([u[0] for u in self.flagged])}) "
+            f"in {len(self.flagged)} {w.unit}(s) ({listed([u[0] for u in self.flagged])}) "
             f"tracked points went out of view (up to {100 * share:.0f} %) beside surface that "
-            f"faces the camera (|cos| {cos:.2f} in frame {k}), with no occluder or image border "
-            "near: the colour test likely dropped a shaded or differently lit part of the "
-            "object, so those points are carried estimates and their maps drift: check those "
-            "frames' meshes (--ply) and the light, or widen --tolerance"
+            f"faces the camera (|cos| {cos:.2f} in {w.one} {k}), with no occluder or image "
+            f"border near: {w.facing}"
         )
 
 
@@ -317,8 +375,8 @@ def slide_speed(res: FrameResult) -> float | None:
 class SlideSpeedCheck(_FrameValues):
     """:func:`slide_speed` per mapped frame (``summary.json`` ``slide_speed``)."""
 
-    def __init__(self) -> None:
-        super().__init__(SLIDE_SPEED)
+    def __init__(self, words: Wording = MAP_WORDING) -> None:
+        super().__init__(SLIDE_SPEED, words)
         self._run: list[int] = []  # the current streak of frames above the threshold
         self.longest: list[int] = []  # the longest streak
 
@@ -341,13 +399,11 @@ class SlideSpeedCheck(_FrameValues):
         if len(self.longest) < SLIDE_FRAMES:
             return ""
         fast = [v for k, v in self.flagged if k in set(self.longest)]
+        w = self.words
         return (
-            f"in {len(self.longest)} consecutive mapped frame(s) ({listed(self.longest)}) the "
+            f"in {len(self.longest)} consecutive {w.unit}(s) ({listed(self.longest)}) the "
             f"surface slid along itself by {min(fast):.1f}–{max(fast):.1f} mesh grid spacings "
-            f"per frame (above {SLIDE_SPEED}): the tracking falls behind its material at "
-            "such speeds, so the tracked points there likely lag and the maps drift: record "
-            "at a higher frame rate, move more slowly, or check with --groundtruth on a "
-            "simulated motion like it"
+            f"per {w.one} (above {SLIDE_SPEED}): {w.slide}"
         )
 
 
@@ -355,18 +411,24 @@ class RunChecks:
     """The checks of one mapping run, fed each mapped frame's result.
 
     ``whole_target``: the target is a mesh of the whole object (a file), not a recording's
-    frame (see :class:`SurfaceAreaCheck`).
+    frame or a camera view (see :class:`SurfaceAreaCheck`). ``words``: how the lines name the
+    frames and the consequences (:data:`MAP_WORDING`, :data:`CONTROL_WORDING`).
 
-    ``summary()`` gives their ``summary.json`` blocks, ``warnings()`` their lines.
+    ``summary()`` gives their ``summary.json`` blocks, ``warnings()`` their lines and
+    ``newly_fired()`` the lines of the checks that fired with the last frame added.
     """
 
-    def __init__(self, target_area: float, whole_target: bool = True) -> None:
+    def __init__(
+        self, target_area: float, whole_target: bool = True, words: Wording = MAP_WORDING
+    ) -> None:
         self.target_area = target_area  # m², of the target mesh the frames are mapped to
         # frames whose surface is larger than the target: only against a whole object's mesh
-        self.surface = SurfaceAreaCheck(whole_target)
-        self.hidden = HiddenShareCheck()  # frames where most points are carried
-        self.facing = HiddenFacingCheck()  # points lost with nothing there to hide them
-        self.slide = SlideSpeedCheck()  # the surface sliding faster than the tracking follows
+        self.surface = SurfaceAreaCheck(whole_target, words)
+        self.hidden = HiddenShareCheck(words)  # frames where most points are carried
+        self.facing = HiddenFacingCheck(words)  # points lost with nothing there to hide them
+        # the surface sliding faster than the tracking follows
+        self.slide = SlideSpeedCheck(words)
+        self._fired: set[int] = set()  # indices into warnings()' order of those already said
 
     def add(self, k: int, res: FrameResult) -> None:
         """Mapped frame ``k`` (recording frame number) and the mapper's result for it."""
@@ -388,6 +450,18 @@ class RunChecks:
 
     def warnings(self) -> list[str]:
         """The checks' lines, in that order ([] when none fired)."""
-        lines = [self.surface.warning(), self.facing.warning(), self.hidden.warning(),
-                 self.slide.warning()]  # fmt: skip
-        return [line for line in lines if line]
+        return [line for line in self._lines() if line]
+
+    def _lines(self) -> list[str]:
+        return [self.surface.warning(), self.facing.warning(), self.hidden.warning(),
+                self.slide.warning()]  # fmt: skip
+
+    def newly_fired(self) -> list[str]:
+        """The lines of the checks that fire now and did not before (each check once a run).
+
+        For a live run: called after each :meth:`add`, it names a check the frame it first
+        fires, with the frames so far; :meth:`warnings` at the end has the whole run.
+        """
+        new = [(i, line) for i, line in enumerate(self._lines()) if line and i not in self._fired]
+        self._fired.update(i for i, _ in new)
+        return [line for _, line in new]

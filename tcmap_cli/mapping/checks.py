@@ -399,10 +399,11 @@ class SlideSpeedCheck(_FrameValues):
         if len(self.longest) < SLIDE_FRAMES:
             return ""
         fast = [v for k, v in self.flagged if k in set(self.longest)]
+        lo, hi = f"{min(fast):.1f}", f"{max(fast):.1f}"
         w = self.words
         return (
             f"in {len(self.longest)} consecutive {w.unit}(s) ({listed(self.longest)}) the "
-            f"surface slid along itself by {min(fast):.1f}–{max(fast):.1f} mesh grid spacings "
+            f"surface slid along itself by {lo if lo == hi else f'{lo}–{hi}'} mesh grid spacings "
             f"per {w.one} (above {SLIDE_SPEED}): {w.slide}"
         )
 

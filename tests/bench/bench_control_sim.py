@@ -86,9 +86,7 @@ def one_run(config, scenario: str, out: Path, faults=None):
         logging.getLogger("tcmap_cli.control.loop").removeHandler(warned)
     lines = (out / "sim.jsonl").read_text().splitlines()
     true = [json.loads(s)["true_error_norm"] for s in lines]
-    res.warned = warned.fired  # type: ignore[attr-defined]
-    res.checks_cpu_ms = 1000 * _cpu[0] / max(_cpu[1], 1)  # type: ignore[attr-defined]
-    return res, true
+    return res, true, (warned.fired, 1000 * _cpu[0] / max(_cpu[1], 1))
 
 
 def main() -> None:
@@ -122,7 +120,7 @@ def main() -> None:
                 cfg = dataclasses.replace(
                     base, control=dataclasses.replace(base.control, seed=seed)
                 )
-                res, true = one_run(cfg, scenario, tmp / f"{scenario}-{seed}")
+                res, true, (warned, cpu_ms) = one_run(cfg, scenario, tmp / f"{scenario}-{seed}")
                 means.setdefault(scenario, []).append(1 - true[-1] / true[0])
                 ctrl = [r for r in res.iterations if r.phase == "control"]
                 med = {
@@ -135,8 +133,8 @@ def main() -> None:
                     + " ".join(
                         f"{k} {v:.1f}" if k == "checks" else f"{k} {v:.0f}" for k, v in med.items()
                     )
-                    + f" | {', '.join(f'{k} {v}' for k, v in res.warned.items()) or '-'} | "
-                    + f"{res.checks_cpu_ms:.2f} |",
+                    + f" | {', '.join(f'{k} {v}' for k, v in warned.items()) or '-'} | "
+                    + f"{cpu_ms:.2f} |",
                     flush=True,
                 )
         print(
@@ -160,7 +158,7 @@ def _override(opts, pairs: list[str]):
 def fault_run(base, scenario: str, seed: int, after: int, tmp: Path) -> None:
     cfg = dataclasses.replace(base, control=dataclasses.replace(base.control, seed=seed))
     faults = {"right": [Fault("drop", code=1, after=after - 1)]}
-    res, _ = one_run(cfg, scenario, tmp / "fault", faults)
+    res, _, _ = one_run(cfg, scenario, tmp / "fault", faults)
     trace = [json.loads(s) for s in (tmp / "fault" / "trace.jsonl").read_text().splitlines()]
     print(
         f"fault injection (right's MoveL #{after} executed, connection dropped before the "

@@ -209,5 +209,14 @@ def test_replay_with_stub_robots_runs_until_the_recording_ends(runner, robots_ya
     summary = json.loads(res.stdout)
     # every frame of the recording but the first answers one move; then the source ends
     assert summary["reason"] == "source_ended"
+    # the mapping checks ran on every observation (stdout leaves out their per-frame values)
+    # and a correct recording says nothing
+    assert (
+        summary["hidden_share"]["flagged_count"] == 0 and "per_frame" not in summary["hidden_share"]
+    )
+    saved = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert len(saved["slide_speed"]["per_frame"]) == summary["n_iterations"] + 1
+    warned = [ln for ln in res.stderr.splitlines() if ln.startswith("tcmap: warning:")]
+    assert warned == ["tcmap: warning: control stopped (source_ended): the shape source ended"]
     frames = summary["n_iterations"] + 1
     assert summary["n_moves_sent"] == frames

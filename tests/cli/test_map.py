@@ -336,6 +336,15 @@ def test_a_surface_larger_than_the_target_is_reported(tmp_path_factory, tmp_path
         f"surface is larger than the whole target ({area['max']:.2f}× its area in frame {k}), "
         "while it holds only the object's visible side"
     ) in r.stderr  # -q keeps it
+    # Its ingest folder, mapped, runs the same checks (the meshes read back from the PLYs).
+    assert run("ingest", folder / "recording.mcap", "-o", tmp_path / "ing").exit_code == 0
+    r = run("map", tmp_path / "ing", "--target", folder / "target.ply", "-o", tmp_path / "i", "-q")
+    assert r.exit_code == 0, r.output
+    again = json.loads((tmp_path / "i" / "summary.json").read_text())
+    assert again["inputs"]["source"]["kind"] == "ingest folder"
+    for block in ("surface_area", "hidden_share", "hidden_facing", "slide_speed"):
+        assert again[block] == s[block], block
+    assert f"tcmap: warning: in {area['flagged_count']} mapped frame(s) ({frames}) " in r.stderr
 
 
 def test_a_target_in_millimetres_is_refused(sample, short, tmp_path):

@@ -339,3 +339,85 @@ def test_observations_whose_mesh_covers_little_of_the_mask_are_reported_not_acte
         "surfaces of which the mesh kept one, so the shape error of those observations rests "
         "on a part of the object and the actions taken on it are likely wrong"
     ]
+
+
+def test_the_mapping_checks_are_said_when_they_fire_and_at_the_end_not_acted_on(
+    config, tmp_path, caplog
+):
+    """A mapper's results that trip every check: a live line each, the whole run at the end."""
+    from tcmap_cli.mapping.checks import CONTROL_WORDING, RunChecks
+    from tcmap_cli.mesh import Mesh
+    from tests.mapping.test_checks import _frame, _grid
+
+    flat = _grid(0.0)  # 0.01 m², facing the camera
+    big = Mesh(flat.vertices * 1.5, flat.faces)  # 2.25× its area, 1.9× the target's
+
+    class Mapped(LinearSheetSource):
+        """Observation i's mapper result: big in 2–3, half hidden in 4–7, sliding in 5–10."""
+
+        def observe(self):
+            obs = super().observe()
+            i = self.n_observations - 1
+            mesh = big if i in (2, 3) else flat
+            motion = (0.05, 0.0, 0.0) if 5 <= i <= 10 else (0.0, 0.0, 0.0)
+            frame = _frame(mesh, 5 if 4 <= i <= 7 else 0, motion=motion if i else None)
+            return dataclasses.replace(obs, mapped=frame)
+
+    def run_checked(out):
+        with run_stubs(config, ephemeral=True) as (bound, stubs):
+
+            def poses():
+                return {r.name: stubs[r.name].tcp_pose(r.tool, r.work_object) for r in bound.robots}
+
+            log = RunLog(out)
+            with RobotCell(bound, log.trace) as cell:
+                cell.connect()
+                checks = RunChecks(0.012, True, CONTROL_WORDING)
+                return run_control(Mapped(bound.robots, poses), cell, bound.control, log,
+                                   checks=checks)  # fmt: skip
+
+    plain, _, _ = run(config, tmp_path / "plain")
+    assert plain.summary()["slide_speed"] is None  # no mapper: not checked
+    result = run_checked(tmp_path / "run")
+    np.testing.assert_array_equal(result.control_norms, plain.control_norms)
+    said = [r.getMessage() for r in caplog.records if r.name == "tcmap_cli.control.loop"]
+    live, end = said[:4], said[4:]
+    # each check once, the observation it fired, with the observations so far
+    assert [line.rsplit(" (observation ", 1)[1] for line in live] == [
+        "2; the run goes on)",
+        "6; the run goes on)",
+        "6; the run goes on)",
+        "9; the run goes on)",
+    ]
+    assert live[0].startswith("in 1 observation(s) (2) the retrieved surface is larger")
+    assert live[3].startswith("in 5 consecutive observation(s) (5, 6, 7, 8, 9) the surface")
+    assert end == [
+        "in 2 observation(s) (2, 3) the retrieved surface is larger than the whole target "
+        "(1.88× its area in observation 2), while it holds only the object's visible side (at "
+        "most 0.97× on the test recordings): the mask likely holds something besides the "
+        "object (a touching object of its colour) or the target lacks part of the object or is "
+        "at another scale, so the shape error and the actions taken on it are likely wrong: "
+        "check the mask with `tcmap info --preview`, and the target",
+        "in 4 observation(s) (4, 5, 6, 7) tracked points went out of view (up to 50 %) beside "
+        "surface that faces the camera (|cos| 0.99 in observation 4), with no occluder or "
+        "image border near: the colour test likely dropped a shaded or differently lit part "
+        "of the object, so those points are carried estimates and the shape error there "
+        "drifts: check the light, or widen the perception's tolerance",
+        "in 4 observation(s) (4, 5, 6, 7) more than 40 % of the tracked points were out of "
+        "view (up to 50 %, observation 4): their positions and shape error there are "
+        "estimates carried from the observations before, not measured, and drift as the "
+        "hidden part deforms, so the actions taken on them are likely off: keep the object in "
+        "the camera's view",
+        "in 6 consecutive observation(s) (5, 6, 7, 8, 9 and 1 more) the surface slid along "
+        "itself by 2.5 mesh grid spacings per observation (above 0.7): the tracking falls "
+        "behind its material at such speeds, so the tracked points there likely lag and the "
+        "shape error drifts: take smaller steps (control alpha, explore_translation_mm)",
+    ]
+    # the blocks in summary.json, numbered as shapes.npz's iteration
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["surface_area"]["flagged_frames"] == [2, 3]
+    assert summary["hidden_share"]["flagged_frames"] == [4, 5, 6, 7]
+    assert summary["slide_speed"]["longest_run"] == 6
+    assert len(summary["hidden_facing"]["per_frame"]) == len(result.iterations) + 1
+    its = [json.loads(s) for s in (tmp_path / "run" / "iterations.jsonl").read_text().splitlines()]
+    assert all(it["timings_ms"]["checks"] >= 0 for it in its)

@@ -25,7 +25,8 @@ from tcmap_cli.control.session import (
 from tcmap_cli.control.sim_source import SimShapeSource
 from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError
-from tcmap_cli.io import load_mesh
+from tcmap_cli.io import load_mesh, save_mesh
+from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.pose import Pose, pose_difference
 from tcmap_cli.robot.stub import Fault
 from tcmap_cli.sim import load_scenario, scenario_target, to_camera
@@ -169,10 +170,16 @@ def read_jsonl(path):
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
-def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path):
+def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path, caplog):
     # the sample yaml as a newcomer runs it (its own budget), stubs started by tcmap
     out = tmp_path / "run"
     result = run_session(config, resolve_source(config), out)
+    # a correct run: checked every observation, and silent
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["surface_area"]["applies"] is True  # the simulator's whole sheet
+    for block in ("surface_area", "hidden_share", "hidden_facing", "slide_speed"):
+        assert len(summary[block]["per_frame"]) == len(result.iterations) + 1, block
+    assert [r.message for r in caplog.records if r.levelname == "WARNING"] == []
     # an honest stop: converged, plateau, max_iterations or diverged (well above its best)
     assert result.reason not in (StopReason.FAULT, StopReason.REFUSED), result.summary()
     assert result.reduction >= 0.6, result.summary()
@@ -277,3 +284,34 @@ def test_default_target_of_a_closed_object_is_captured_with_the_camera(config):
     assert sheet.target_view == "mesh"
     with pytest.raises(ConfigError, match="target_view must be auto, camera or mesh"):
         SimShapeSource(load_scenario("sheet-bend"), config.robots, provider, target_view="x")
+
+
+def test_a_target_smaller_than_the_object_is_said_at_once_and_at_the_end(config, tmp_path, caplog):
+    """The sample's target shrunk to 0.8× (0.64× its area): the sheet seen is larger than it."""
+    ply = load_mesh(SAMPLE / "sheet-bend" / "target.ply")
+    centre = ply.vertices.mean(axis=0)
+    small = tmp_path / "small.ply"
+    save_mesh(small, Mesh(centre + 0.8 * (ply.vertices - centre), ply.faces))
+    cfg = with_max_iterations(config, 1)
+    cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, buffer_size=6))
+    result = run_session(cfg, resolve_source(cfg), tmp_path / "run", target=small)
+    assert result.reason is StopReason.MAX_ITERATIONS
+    area = result.summary()["surface_area"]
+    n = len(result.iterations) + 1  # every observation is above the target's area
+    assert area["applies"] and area["flagged_count"] == n and area["max"] > 1.3
+    said = [r.getMessage() for r in caplog.records if "larger than the whole target" in r.message]
+    tail = (
+        "while it holds only the object's visible side (at most 0.97× on the test recordings): "
+        "the mask likely holds something besides the object (a touching object of its colour) "
+        "or the target lacks part of the object or is at another scale, so the shape error and "
+        "the actions taken on it are likely wrong: check the mask with `tcmap info --preview`, "
+        "and the target"
+    )
+    ratios = area["per_frame"]
+    top = int(np.argmax(ratios))
+    assert n == 14 and said == [  # when it fires, then the whole run
+        f"in 1 observation(s) (0) the retrieved surface is larger than the whole target "
+        f"({ratios[0]:.2f}× its area in observation 0), {tail} (observation 0; the run goes on)",
+        f"in 14 observation(s) (0, 1, 2, 3, 4 and 9 more) the retrieved surface is larger than "
+        f"the whole target ({ratios[top]:.2f}× its area in observation {top}), {tail}",
+    ]

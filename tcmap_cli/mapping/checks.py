@@ -89,9 +89,10 @@ CONTROL_WORDING = Wording(
     hidden="their positions and shape error there are estimates carried from the observations "
     "before, not measured, and drift as the hidden part deforms, so the actions taken on them "
     "are likely off: keep the object in the camera's view",
-    facing="the colour test likely dropped a shaded or differently lit part of the object, so "
-    "those points are carried estimates and the shape error there drifts: check the light, or "
-    "widen the perception's tolerance",
+    facing="the colour test likely dropped a shaded or differently lit part of the object, or "
+    "that part went under a surface flush with it (a table), so those points are carried "
+    "estimates and the shape error there drifts: check the light and the object's contact with "
+    "the table, or widen the perception's tolerance",
     slide="the tracking falls behind its material at such speeds, so the tracked points there "
     "likely lag and the shape error drifts: take smaller steps (control alpha, "
     "explore_translation_mm)",

@@ -401,8 +401,9 @@ def test_the_mapping_checks_are_said_when_they_fire_and_at_the_end_not_acted_on(
         "in 4 observation(s) (4, 5, 6, 7) tracked points went out of view (up to 50 %) beside "
         "surface that faces the camera (|cos| 0.99 in observation 4), with no occluder or "
         "image border near: the colour test likely dropped a shaded or differently lit part "
-        "of the object, so those points are carried estimates and the shape error there "
-        "drifts: check the light, or widen the perception's tolerance",
+        "of the object, or that part went under a surface flush with it (a table), so those "
+        "points are carried estimates and the shape error there drifts: check the light and "
+        "the object's contact with the table, or widen the perception's tolerance",
         "in 4 observation(s) (4, 5, 6, 7) more than 40 % of the tracked points were out of "
         "view (up to 50 %, observation 4): their positions and shape error there are "
         "estimates carried from the observations before, not measured, and drift as the "

@@ -19,6 +19,7 @@ stamp          (K+1,) float64       s, the observation's time stamp
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -47,9 +48,13 @@ class ShapeRecorder:
         self.observations: list[Observation] = []
 
     def observe(self) -> Observation:
-        """The wrapped source's observation, recorded."""
+        """The wrapped source's observation, recorded without its mapper result.
+
+        The result (≈ 0.75 MB at 500 points: meshes, bases) is for the loop's checks only;
+        kept for every move it would grow a long run by that much per iteration.
+        """
         obs = self.source.observe()
-        self.observations.append(obs)
+        self.observations.append(dataclasses.replace(obs, mapped=None) if obs.mapped else obs)
         return obs
 
     def close(self) -> None:

@@ -57,3 +57,17 @@ def test_nothing_written_without_observations_or_when_m_changes(tmp_path):
     for _ in range(4):
         rec.observe()
     assert rec.save() is None and not (tmp_path / "shapes.npz").exists()
+
+
+def test_recorder_keeps_the_observations_not_the_mapper_results(tmp_path):
+    """The loop gets the mapper's result (for its checks); the record keeps what it saves."""
+    import dataclasses
+
+    class Mapped(Approaching):
+        def observe(self) -> Observation:
+            return dataclasses.replace(super().observe(), mapped=object())
+
+    rec = ShapeRecorder(Mapped(), tmp_path)
+    assert rec.observe().mapped is not None
+    kept = rec.observations[0]
+    assert kept.mapped is None and kept.stamp == 1.0 and kept.points.shape == (5, 3)

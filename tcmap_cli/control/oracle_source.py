@@ -52,7 +52,9 @@ class ArapOracleSource:
         self._poses = poses
         self.camera_pose = np.asarray(scenario.camera_pose, dtype=np.float64)
         self.centres = self.handles.centres  # (G, 3) m, world
-        self.model = ArapModel(scenario.rest, [g.vertex_ids for g in grippers])
+        self.model = ArapModel(
+            scenario.rest, [g.vertex_ids for g in grippers], floor=scenario.floor
+        )
         self.target_world = scenario_target(scenario)  # (n, 3) m, world
         self._current: NDArray[np.float64] | None = None
         self._prev_t: NDArray[np.float64] | None = None

@@ -4,7 +4,8 @@ Each :meth:`SimShapeSource.observe`:
 
 1. reads the robots' true TCP poses (the stubs', mm, work-object frames) and moves the
    scenario's gripper handles rigidly by each TCP's motion since home (:mod:`.handles`);
-2. solves ARAP, warm-started from the previous state (``tcmap_cli.sim.arap``);
+2. solves ARAP, warm-started from the previous state, the table stopping the object
+   (``tcmap_cli.sim.arap``, frictionless contact);
 3. renders an RGB-D frame with the simulator's camera and sensor noise (``tcmap_cli.sim.render``);
 4. segments and meshes it with one ``tcmap_cli.perception.Perceiver`` (the object colour is
    chosen, or checked, on the first frame, then fixed);
@@ -133,7 +134,10 @@ class SimShapeSource:
         # the model keeps the scenario's gripper order (as tcmap simulate), so that the default
         # target is exactly the simulator's target.ply
         self.model = ArapModel(
-            scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=arap_iterations
+            scenario.rest,
+            [g.vertex_ids for g in scenario.grippers],
+            max_iter=arap_iterations,
+            floor=scenario.floor,  # the table stops the object (frictionless contact)
         )
         self.faces = scenario.rest.faces
         self.true_target: NDArray[np.float64] | None = None  # (n, 3) m, camera frame

@@ -24,6 +24,7 @@ from tcmap_cli.sim.run import (
 )
 from tcmap_cli.sim.scenario import (
     SCENARIOS,
+    TABLE_CLEARANCE,
     Distractor,
     GripperSpec,
     Occluder,
@@ -42,6 +43,7 @@ __all__ = [
     "GROUNDTRUTH_ARRAYS",
     "SCENARIOS",
     "START_STAMP",
+    "TABLE_CLEARANCE",
     "ArapModel",
     "Distractor",
     "GripperSpec",

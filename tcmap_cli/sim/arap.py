@@ -12,6 +12,13 @@ So each solve is *warm-started* from the previous state moved by a predictor: ev
 by the blend of the grippers' incremental transforms with biharmonic weights (computed once). A
 rigid motion shared by all grippers is then reproduced exactly, and small per-frame increments
 need only a few ARAP iterations.
+
+Table contact (``floor``): no free vertex goes below the plane z = ``floor``. A solve whose
+libigl result stays on or above it is that result, unchanged; one that would put a free vertex
+below it is solved again from there with the table as a bound in the global step
+(:mod:`tcmap_cli.sim.contact`: the vertices that meet the table are held on it in z and slide
+freely in x and y, without friction; the rest of the shape responds). The handles are
+prescribed: a gripper moved below the floor keeps its vertices there.
 """
 
 from __future__ import annotations
@@ -23,8 +30,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from tcmap_cli.errors import SimulationError
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.sim.contact import TableContact
 
-__all__ = ["ArapModel", "rigid_transform"]
+__all__ = ["CONTACT_TOLERANCE", "ArapModel", "rigid_transform"]
+
+#: Metres: a free vertex of libigl's solution lower than ``floor − CONTACT_TOLERANCE`` starts the
+#: contact solve (below that the unconstrained result is kept, bit for bit).
+CONTACT_TOLERANCE = 1e-9
 
 
 def rigid_transform(
@@ -50,7 +62,8 @@ def rigid_transform(
 class ArapModel:
     """ARAP model of ``rest`` with rigid handles, pre-factorised for repeated solves.
 
-    The only state is the factorisation and the predictor weights, both fixed at construction;
+    The only state is the factorisation and the predictor weights, both fixed at construction
+    (and, with a ``floor``, the contact solver's factorisations, built on first use and kept):
     :meth:`solve` is a function of its arguments.
 
     Parameters
@@ -61,6 +74,9 @@ class ArapModel:
         Vertex ids held by each gripper g; disjoint, at least 3 each.
     max_iter : int
         Local/global iterations per solve.
+    floor : float | None
+        World z (metres) of the table as the object's vertices meet it: no free vertex ends a
+        solve below it (frictionless contact, see the module docstring). None = no table.
 
     Raises
     ------
@@ -68,7 +84,14 @@ class ArapModel:
         On overlapping or out-of-range handles, or if libigl cannot factorise the system.
     """
 
-    def __init__(self, rest: Mesh, handles: Sequence[ArrayLike], *, max_iter: int = 10) -> None:
+    def __init__(
+        self,
+        rest: Mesh,
+        handles: Sequence[ArrayLike],
+        *,
+        max_iter: int = 10,
+        floor: float | None = None,
+    ) -> None:
         import igl
 
         if len(handles) == 0:
@@ -86,10 +109,17 @@ class ArapModel:
         if max_iter < 1:
             msg = f"max_iter must be ≥ 1, got {max_iter}"
             raise SimulationError(msg)
+        if floor is not None and not np.isfinite(floor):
+            msg = f"the table's floor must be a finite height in metres, got {floor}"
+            raise SimulationError(msg)
         self.rest = rest
         self.handles: tuple[NDArray[np.int64], ...] = tuple(hs)
         self.max_iter = int(max_iter)
         self._b = b
+        self.floor = None if floor is None else float(floor)
+        self._free = np.ones(rest.n_vertices, dtype=bool)
+        self._free[b] = False
+        self._contact: TableContact | None = None  # built on the first solve that meets the table
         v = np.ascontiguousarray(rest.vertices)
         f = np.ascontiguousarray(rest.faces, dtype=np.int64)
         self._data = igl.ARAPData()
@@ -137,6 +167,9 @@ class ArapModel:
         previous : (n, 3) the previous solution (warm start); default the rest shape.
         previous_transforms : (G, 4, 4) the transforms ``previous`` was solved for; default
             identity. The predictor moves ``previous`` by their blended increments first.
+
+        With a ``floor``, every free vertex of the result is at z ≥ ``floor`` (exactly after a
+        contact solve, to ``CONTACT_TOLERANCE`` otherwise).
         """
         import igl
 
@@ -158,11 +191,29 @@ class ArapModel:
         delta = t @ np.linalg.inv(t_prev)  # (G, 4, 4): increment of each gripper
         blend = np.einsum("ig,gab->iab", self.weights, delta[:, :3, :])  # (n, 3, 4)
         guess = np.einsum("iab,ib->ia", blend[:, :, :3], prev) + blend[:, :, 3]
-        out = igl.arap_solve(self.handle_positions(t), self._data, np.ascontiguousarray(guess))
+        held = self.handle_positions(t)
+        if self._below(guess):  # the predictor already pushes the object into the table
+            out = self._contact_solver().solve(guess, held)
+        else:
+            out = igl.arap_solve(held, self._data, np.ascontiguousarray(guess))
+            if np.isfinite(out).all() and self._below(out):
+                out = self._contact_solver().solve(out, held)
         if not np.isfinite(out).all():
             msg = "ARAP solve diverged (non-finite vertices)"
             raise SimulationError(msg)
         return out
+
+    def _below(self, x: NDArray[np.float64]) -> bool:
+        """Whether a free vertex of ``x`` (n, 3) is below the floor (by CONTACT_TOLERANCE)."""
+        return self.floor is not None and bool(
+            (x[self._free, 2] < self.floor - CONTACT_TOLERANCE).any()
+        )
+
+    def _contact_solver(self) -> TableContact:
+        if self._contact is None:
+            assert self.floor is not None
+            self._contact = TableContact(self.rest, self._b, self.floor, self.max_iter)
+        return self._contact
 
     def _check_transforms(self, transforms: ArrayLike) -> NDArray[np.float64]:
         t = np.asarray(transforms, dtype=np.float64)

@@ -137,7 +137,12 @@ def deform_along(
     if k_total < 2:
         msg = f"frames must be ≥ 2, got {k_total}"
         raise SimulationError(msg)
-    model = ArapModel(scenario.rest, [g.vertex_ids for g in scenario.grippers], max_iter=max_iter)
+    model = ArapModel(
+        scenario.rest,
+        [g.vertex_ids for g in scenario.grippers],
+        max_iter=max_iter,
+        floor=scenario.floor,
+    )
     current, prev_t = scenario.rest.vertices, None
     for k in range(k_total):
         transforms = scenario.transforms(k / (k_total - 1))

@@ -2,7 +2,9 @@
 
 A scenario is described by a plain mapping (the same schema for the built-in scenarios and for
 YAML files, see :data:`SCENARIOS` and the README). World frame: the table is the plane z = 0,
-z up; the object's rest shape is placed ``lift`` metres above the table. Gripper motions are
+z up; the object's rest shape is placed ``lift`` metres above the table, and the table stops it:
+no free vertex goes below :attr:`Scenario.floor` (frictionless contact,
+:mod:`tcmap_cli.sim.contact`). Gripper motions are
 given as waypoints at normalised times ``t`` in (0, 1] (0 = first frame at rest, 1 = last frame =
 target): a translation (metres, world) and a rotation (degrees, world axis·angle) of the
 gripper about the centroid of the vertices it holds. Between waypoints poses follow a
@@ -14,7 +16,7 @@ Schema (mapping, all keys optional except ``shape`` and ``grippers``)::
     frames: int (default 40), fps: float (default 30)
     shape: {type: sheet|beam|hat|mesh, <keyword arguments of tcmap_cli.sim.shapes.<type>>}
            (type mesh: path — relative to the YAML file — and scale)
-    lift: float, metres above the table (default 0.003)
+    lift: float ≥ 0, metres above the table (default 0.003: the object lies on the table)
     camera: {distance: m, elevation_deg, azimuth_deg, target: [x, y, z] m}
     grippers: list of {name, point: [x, y, z] m (object frame) + radius: m | vertices: [ids],
                        waypoints: list of {t, translate: [x, y, z] m, rotate_deg: [x, y, z]}}
@@ -53,6 +55,7 @@ from tcmap_cli.sim.render import RenderOptions
 
 __all__ = [
     "SCENARIOS",
+    "TABLE_CLEARANCE",
     "Distractor",
     "GripperSpec",
     "Occluder",
@@ -63,6 +66,14 @@ __all__ = [
     "min_jerk",
     "parse_scenario",
 ]
+
+
+#: Metres: the height above the table (z = 0) at which the object's vertices meet it, the default
+#: ``lift``. A sheet's mesh is its mid-surface (3 mm is half the thickness of a 6 mm sheet), and
+#: the renderer needs the gap to tell the object from the table: an object pressed flat on the
+#: table at z = 0 would be coplanar with it. A closed surface (the beam) lies with its lowest
+#: face at this height, as it rests.
+TABLE_CLEARANCE = 0.003
 
 
 def min_jerk(s: NDArray[np.float64] | float) -> NDArray[np.float64]:
@@ -219,6 +230,16 @@ class Scenario:
     fps: float = 30.0
     look: SceneLook = SceneLook()
     distractors: tuple[Distractor, ...] = ()
+
+    @property
+    def floor(self) -> float:
+        """World z (metres) below which no free vertex of the object goes: the table as it meets it.
+
+        :data:`TABLE_CLEARANCE`, or the rest shape's lowest height if it is placed lower (a
+        ``lift`` under 3 mm: the object lies on the table at rest), never below the table.
+        """
+        low = float(self.rest.vertices[:, 2].min())
+        return min(max(low, 0.0), TABLE_CLEARANCE)
 
     def transforms(self, s: float) -> NDArray[np.float64]:
         """(G, 4, 4) gripper transforms at normalised time ``s`` (world frame, relative to rest)."""
@@ -391,7 +412,7 @@ def parse_scenario(
     if not top.has("shape") or not top.has("grippers"):
         raise top.fail("a scenario needs 'shape' and 'grippers'")
     obj = _shape(top.child("shape"), base_dir)
-    lift = top.num("lift", 0.003)
+    lift = top.num("lift", TABLE_CLEARANCE, ge=0)
     rest = obj.transformed(np.eye(3), (0.0, 0.0, lift))
     grippers = tuple(
         _gripper(g, k, obj) for k, g in enumerate(top.children("grippers", nonempty=True))

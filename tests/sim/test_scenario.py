@@ -149,6 +149,11 @@ occluders:
             "shape: {type: sheet, spacing: 0.0001}\ngrippers: []\n",
             r"shape\.spacing: must be >= 0\.002",
         ),
+        (
+            "shape: {type: sheet}\nlift: -0.01\n"
+            "grippers: [{point: [-0.15,0,0], waypoints: [{t: 1}]}]\n",
+            r"lift: must be >= 0, got -0\.01",
+        ),
     ],
 )
 def test_bad_yaml_scenarios_name_the_file_and_key(tmp_path, text, match):

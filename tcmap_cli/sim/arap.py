@@ -17,8 +17,12 @@ Table contact (``floor``): no free vertex goes below the plane z = ``floor``. A 
 libigl result stays on or above it is that result, unchanged; one that would put a free vertex
 below it is solved again from there with the table as a bound in the global step
 (:mod:`tcmap_cli.sim.contact`: the vertices that meet the table are held on it in z and slide
-freely in x and y, without friction; the rest of the shape responds). The handles are
-prescribed: a gripper moved below the floor keeps its vertices there.
+freely in x and y, without friction; the rest of the shape responds). A gripper moved below
+the floor presses its held vertices onto the table: they keep their x and y and stay at
+z = ``floor`` (the held part slips in the gripper, as the table would stop a real robot's
+push). Without this a handle pushed under the table levered the free part up around it
+(a 2 cm push: edges twice their rest length, the far side 2 cm up), which the closed loop
+learned to use.
 """
 
 from __future__ import annotations
@@ -168,8 +172,9 @@ class ArapModel:
         previous_transforms : (G, 4, 4) the transforms ``previous`` was solved for; default
             identity. The predictor moves ``previous`` by their blended increments first.
 
-        With a ``floor``, every free vertex of the result is at z ≥ ``floor`` (exactly after a
-        contact solve, to ``CONTACT_TOLERANCE`` otherwise).
+        With a ``floor``, every vertex of the result is at z ≥ ``floor`` (exactly after a
+        contact solve, to ``CONTACT_TOLERANCE`` otherwise), the held ones too (see the module
+        docstring).
         """
         import igl
 
@@ -192,6 +197,10 @@ class ArapModel:
         blend = np.einsum("ig,gab->iab", self.weights, delta[:, :3, :])  # (n, 3, 4)
         guess = np.einsum("iab,ib->ia", blend[:, :, :3], prev) + blend[:, :, 3]
         held = self.handle_positions(t)
+        if self.floor is not None and (held[:, 2] < self.floor - CONTACT_TOLERANCE).any():
+            # a gripper below the table presses its held part onto it (the part slips in the
+            # gripper, as the table would stop a real robot's push): no vertex under the table
+            held[:, 2] = np.maximum(held[:, 2], self.floor)
         if self._below(guess):  # the predictor already pushes the object into the table
             out = self._contact_solver().solve(guess, held)
         else:

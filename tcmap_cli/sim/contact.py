@@ -14,8 +14,7 @@ the solution (a free vertex below the floor joins, a vertex on the table whose c
 last rotations until the set repeats (at most 8 times), and a vertex still below is put on the
 table. The x and y systems are those without contact: a vertex on the table slides freely on it
 (**no friction**), and the rest of the shape responds through the next local steps. The gripper
-handles are prescribed (the robots are position-controlled and not stopped by the table): a
-handle moved below the floor keeps its vertices there.
+handles are prescribed (``ArapModel`` puts a held vertex below the floor on it first).
 
 Cost: the x/y system (handles fixed, K) is factorised once. The held z values come from the
 handles-only solution z₀ = K⁻¹ c and the contact forces λ on A, (E_Aᵀ K⁻¹ E_A) λ = floor − z₀_A,

@@ -108,3 +108,21 @@ def test_scenario_floor_follows_the_lift():
     assert parse_scenario(spec).floor == pytest.approx(TABLE_CLEARANCE)  # held above: the table
     assert parse_scenario({**PUSH, "lift": 0.001}).floor == pytest.approx(0.001)
     assert parse_scenario({**PUSH, "lift": 0.0}).floor == 0.0
+
+
+def test_a_gripper_pushed_under_the_table_presses_its_part_onto_it():
+    # Measured before the held part was stopped too: a 2 cm push levered the free part 2 cm up
+    # around the handle, with edges twice their rest length.
+    from tcmap_cli.sim import rigid_transform
+
+    sc = load_scenario("sheet-bend")
+    handles = [g.vertex_ids for g in sc.grippers]
+    model = ArapModel(sc.rest, handles, floor=sc.floor)
+    centre = sc.rest.vertices[handles[0]].mean(axis=0)
+    cur, prev = sc.rest.vertices, None
+    for s in np.linspace(0.0, 1.0, 8):
+        t = np.stack([rigid_transform(translation=[0, 0, -0.02 * s], center=centre), np.eye(4)])
+        cur, prev = model.solve(t, cur, prev), t
+    assert cur[:, 2].min() >= sc.floor - 1e-9
+    assert cur[:, 2].max() < sc.rest.vertices[:, 2].max() + 0.002  # nothing levered up
+    assert _strain(sc, cur).max() < 0.01

@@ -308,10 +308,15 @@ def test_a_target_smaller_than_the_object_is_said_at_once_and_at_the_end(config,
         "and the target"
     )
     ratios = area["per_frame"]
-    top = int(np.argmax(ratios))
-    assert n == 14 and said == [  # when it fires, then the whole run
+    # the largest ratio's observation (per_frame is rounded to 4 decimals: ties name any of them)
+    tops = [k for k, r in enumerate(ratios) if r == max(ratios)]
+    assert n == 14 and len(said) == 2  # when it fires, then the whole run
+    assert said[0] == (
         f"in 1 observation(s) (0) the retrieved surface is larger than the whole target "
-        f"({ratios[0]:.2f}× its area in observation 0), {tail} (observation 0; the run goes on)",
+        f"({ratios[0]:.2f}× its area in observation 0), {tail} (observation 0; the run goes on)"
+    )
+    assert said[1] in [
         f"in 14 observation(s) (0, 1, 2, 3, 4 and 9 more) the retrieved surface is larger than "
-        f"the whole target ({ratios[top]:.2f}× its area in observation {top}), {tail}",
+        f"the whole target ({ratios[top]:.2f}× its area in observation {top}), {tail}"
+        for top in tops
     ]

@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from tcmap_cli.control.prior import PRIORS
 from tcmap_cli.errors import ConfigError, InputError
 from tcmap_cli.io.config import ConfigNode, load_yaml
 from tcmap_cli.perception.segmentation import SegmentOptions, parse_color
@@ -58,6 +59,9 @@ class ControlOptions:
     broyden_gain: float = 1.0
     broyden_refill: int = 0
     broyden_min_step: float = 0.0
+    prior: str = "none"
+    prior_weight: float = 1.0
+    prior_kernel: float = 0.5
     match_correction: float = 0.0
     max_iterations: int = 60
     stop_error_m: float = 0.0
@@ -139,6 +143,9 @@ def _options(cn: ConfigNode) -> ControlOptions:
         broyden_gain=cn.num("broyden_gain", d.broyden_gain, gt=0),
         broyden_refill=cn.integer("broyden_refill", d.broyden_refill, ge=0),
         broyden_min_step=cn.num("broyden_min_step", d.broyden_min_step, ge=0),
+        prior=cn.choice("prior", list(PRIORS), d.prior),
+        prior_weight=cn.num("prior_weight", d.prior_weight, ge=0),
+        prior_kernel=cn.num("prior_kernel", d.prior_kernel, gt=0),
         match_correction=cn.num("match_correction", d.match_correction, ge=0),
         max_iterations=cn.integer("max_iterations", d.max_iterations, ge=1),
         stop_error_m=cn.num("stop_error_m", d.stop_error_m, ge=0),
@@ -165,6 +172,8 @@ def _options(cn: ConfigNode) -> ControlOptions:
         )
     if opts.broyden_gain > 1:
         raise cn.err("broyden_gain", f"must be in (0, 1], got {opts.broyden_gain:g}")
+    if opts.prior != "none" and opts.explore_rotation_deg <= 0:
+        raise cn.err("prior", "needs explore_rotation_deg > 0 (it scales the rotations)")
     if opts.jacobian_update != "buffer" and opts.explore_rotation_deg <= 0:
         raise cn.err("jacobian_update", "needs explore_rotation_deg > 0 (it scales the rotations)")
     if opts.plateau_improvement >= 1:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from tcmap_cli.errors import ConfigError
 from tcmap_cli.robot.config import RobotConfig
-from tcmap_cli.robot.pose import Pose
+from tcmap_cli.robot.pose import IncrementFrame, Pose
 
 __all__ = ["RobotHandles"]
 
@@ -82,6 +82,26 @@ class RobotHandles:
             out[g, :3, :3] = rot  # x' = R (x − c) + c + Δp
             out[g, :3, 3] = c + d_p - rot @ c
         return out
+
+    def grasps(
+        self, poses: Mapping[str, Pose], frame: IncrementFrame
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Where the handles are held now and how the robots' actions are turned (world frame).
+
+        Returns
+        -------
+        points : (G, 3) float64, metres: each handle's rotation centre now, ``c_g + Δp``.
+        axes : (G, 3, 3) float64: an action of robot g in ``frame`` (work-object or tool
+            axes) times ``axes[g]`` is the same vector in world axes.
+        """
+        t = self.transforms(poses)
+        points = np.einsum("gij,gj->gi", t[:, :3, :3], self.centres) + t[:, :3, 3]
+        axes = np.empty((len(self.robots), 3, 3))
+        for g, r in enumerate(self.robots):
+            axes[g] = r.wobj_in_world.matrix()[:3, :3]
+            if frame is IncrementFrame.TOOL:
+                axes[g] = axes[g] @ poses[r.name].matrix()[:3, :3]
+        return points, axes
 
     def to_scenario_order(self, per_robot: NDArray[np.float64]) -> NDArray[np.float64]:
         """Reorder a (G, ...) array from robot order to the scenario's gripper order."""

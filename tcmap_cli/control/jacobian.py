@@ -39,18 +39,30 @@ class InteractionEstimate:
     matrix: NDArray[np.float64] | None = None
     n_updates: int = 0
 
-    def _buffer(self, buf: GripperBuffer) -> NDArray[np.float64]:
-        return estimate_interaction(buf, self.opts.gamma, self.opts.forgetting)
+    def _buffer(
+        self, buf: GripperBuffer, prior: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        opts = self.opts
+        return estimate_interaction(
+            buf, opts.gamma, opts.forgetting, prior=prior, prior_weight=opts.prior_weight,
+            unit=self.unit,
+        )  # fmt: skip
 
-    def current(self, buf: GripperBuffer) -> tuple[NDArray[np.float64], InteractionEstimate]:
-        """L̂ (3M, 6) for the next action, given the gripper's buffer; and the new state."""
+    def current(
+        self, buf: GripperBuffer, prior: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.float64], InteractionEstimate]:
+        """L̂ (3M, 6) for the next action, given the gripper's buffer; and the new state.
+
+        ``prior``: (3M, 6) L₀ to shrink eq. (24) towards (``control.prior``, :mod:`.prior`);
+        None = towards zero (the paper).
+        """
         opts = self.opts
         if opts.jacobian_update == "broyden":
             if self.matrix is None:  # the first control action: eq. (24) on the exploration
-                lhat = self._buffer(buf)
+                lhat = self._buffer(buf, prior)
                 return lhat, InteractionEstimate(opts, self.unit, lhat, self.n_updates)
             return self.matrix, self
-        lhat = self._buffer(buf)
+        lhat = self._buffer(buf, prior)
         if opts.jacobian_update == "secant":  # the newest column's secant held by L̂
             lhat = broyden_update(
                 lhat, buf.actions[:, 0], buf.deltas[:, 0], self.unit, opts.broyden_gain

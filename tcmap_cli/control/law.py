@@ -122,13 +122,25 @@ def _weights(buffer: GripperBuffer, forgetting: float) -> NDArray[np.float64]:
 
 
 def estimate_interaction(
-    buffer: GripperBuffer, gamma: float, forgetting: float = 1.0
+    buffer: GripperBuffer,
+    gamma: float,
+    forgetting: float = 1.0,
+    *,
+    prior: NDArray[np.float64] | None = None,
+    prior_weight: float = 0.0,
+    unit: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """Eq. (24) with + γ: ``L̂ = ΔX Uᵀ (U Uᵀ + γ I₆)⁻¹``.
 
     ``forgetting`` λ (not in the paper; 1 = the paper's equal weights) weighs column i (0 the
     newest) by ``λ^i``: the exponentially weighted least squares of recursive least squares
     with forgetting, truncated to the buffer, ``L̂ = ΔX W Uᵀ (U W Uᵀ + γ I₆)⁻¹``.
+
+    ``prior`` L₀ (3M, 6) with ``prior_weight`` κ > 0 (not in the paper; :mod:`.prior`):
+    shrink towards L₀ instead of zero, ``argmin ‖(L U − ΔX) W^½‖² + κ ‖(L − L₀) D‖² + γ ‖L‖²``
+    with D = diag(``unit``) (an action's size per component, m and rad, so κ counts
+    exploration steps), i.e. ``L̂ = (ΔX W Uᵀ + κ L₀ D²)(U W Uᵀ + κ D² + γ I₆)⁻¹``. κ = 0 is
+    eq. (24).
 
     Returns
     -------
@@ -137,12 +149,23 @@ def estimate_interaction(
     if gamma <= 0:
         msg = f"γ must be > 0, got {gamma}"
         raise ControlError(msg)
+    if prior_weight < 0:
+        msg = f"the prior's weight must be >= 0, got {prior_weight}"
+        raise ControlError(msg)
     w = _weights(buffer, forgetting)
     u, dx = buffer.actions, buffer.deltas
     uw = u * w  # (6, B)
     gram = uw @ u.T + gamma * np.eye(6)  # (6, 6), symmetric positive definite
-    # L̂ᵀ = gram⁻¹ U W ΔXᵀ (gram is symmetric): one 6×6 solve, no explicit inverse.
-    return np.asarray(np.linalg.solve(gram, uw @ dx.T).T, dtype=np.float64)
+    rhs = uw @ dx.T  # (6, 3M)
+    if prior is not None and prior_weight > 0:
+        if prior.shape != (dx.shape[0], 6) or unit is None:
+            msg = f"a prior needs L₀ ({dx.shape[0]}, 6) and the action units"
+            raise ControlError(msg)
+        d2 = prior_weight * np.asarray(unit, dtype=np.float64).reshape(6) ** 2
+        gram = gram + np.diag(d2)
+        rhs = rhs + d2[:, None] * prior.T
+    # L̂ᵀ = gram⁻¹ (U W ΔXᵀ + …) (gram is symmetric): one 6×6 solve, no explicit inverse.
+    return np.asarray(np.linalg.solve(gram, rhs).T, dtype=np.float64)
 
 
 def broyden_update(

@@ -16,7 +16,7 @@ import contextlib
 import logging
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -36,6 +36,7 @@ from tcmap_cli.control.law import (
     limit_step,
     stop_reason,
 )
+from tcmap_cli.control.prior import Grasp, GraspSource, object_size, rigid_prior
 from tcmap_cli.control.records import IterationRecord, RunLog, RunResult
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
 from tcmap_cli.perception.coverage import CoverageCheck
@@ -199,6 +200,33 @@ class _Run:
             g: GripperBuffer.empty(self.opts.buffer_size, self.m) for g in self.grippers
         }
         self.x, self.e = obs.points.reshape(-1), obs.error
+        self.size = object_size(obs.points)  # m, the prior's kernel scale
+        if self.opts.prior != "none" and self._grasps() is None:
+            msg = (
+                f"control.prior: {self.opts.prior} needs a shape source that knows where the "
+                "grippers hold the object (--sim); set prior: none"
+            )
+            raise ControlError(msg)
+
+    def _grasps(self) -> Sequence[Grasp] | None:
+        """The grippers' grasps now (robot order), if the source knows them."""
+        if isinstance(self.source, GraspSource):
+            return self.source.grasps(self.cell.increment_frame)
+        return None
+
+    def prior(self, g: str) -> NDArray[np.float64] | None:
+        """L₀ (3M, 6) of gripper ``g`` now (``control.prior``, :mod:`.prior`), or None."""
+        opts = self.opts
+        if opts.prior == "none":
+            return None
+        grasps = self._grasps()
+        assert grasps is not None  # checked in start()
+        buf = self.buffers[g]
+        return rigid_prior(
+            opts.prior, self.x.reshape(-1, 3), grasps[self.grippers.index(g)],
+            kernel=opts.prior_kernel, size=self.size, buffer=buf,
+            column_weights=np.asarray(opts.forgetting ** np.arange(buf.size), dtype=np.float64),
+        )  # fmt: skip
 
     def step(self, g: str, u: NDArray[np.float64], phase: str, t_law: float) -> None:
         """Plan, send and check one move of gripper ``g``, observe, record."""
@@ -284,7 +312,7 @@ class _Run:
     def action(self, g: str, scale: float, dither_rng: np.random.Generator) -> NDArray[np.float64]:
         """Eq. (25) for gripper ``g`` with the gain scaled by ``scale``, plus the dither."""
         opts, buf, lam = self.opts, self.buffers[g], self.opts.forgetting
-        lhat, self.estimates[g] = self.estimates[g].current(buf)
+        lhat, self.estimates[g] = self.estimates[g].current(buf, self.prior(g))
         u = control_action(
             lhat, self.e, scale * opts.alpha,
             excited_directions(buf, opts.gamma, forgetting=lam), unit=self.unit,

@@ -20,12 +20,15 @@ stamp          (K+1,) float64       s, the observation's time stamp
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from tcmap_cli.control.loop import Observation, ShapeSource
+from tcmap_cli.control.prior import Grasp, GraspSource
 from tcmap_cli.io.output import atomic_path
+from tcmap_cli.robot.pose import IncrementFrame
 
 __all__ = ["SHAPES_FILE", "ShapeRecorder"]
 
@@ -51,6 +54,12 @@ class ShapeRecorder:
         obs = self.source.observe()
         self.observations.append(obs)
         return obs
+
+    def grasps(self, frame: IncrementFrame) -> Sequence[Grasp] | None:
+        """The wrapped source's grasps (:class:`~tcmap_cli.control.prior.GraspSource`), or None."""
+        if isinstance(self.source, GraspSource):
+            return self.source.grasps(frame)
+        return None
 
     def close(self) -> None:
         """Nothing to release (the wrapped source is closed by its owner)."""

@@ -37,10 +37,12 @@ from numpy.typing import NDArray
 from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation, PoseProvider
 from tcmap_cli.control.mapper import loop_mapper_options
+from tcmap_cli.control.prior import Grasp
 from tcmap_cli.control.refine import MatchRefiner
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.robot.pose import IncrementFrame
 from tcmap_cli.sim.run import scenario_target, to_camera
 
 __all__ = ["DEFAULT_RESOLUTION", "SimShapeSource"]
@@ -298,6 +300,19 @@ class SimShapeSource:
         if self.refiner is not None:
             error = self.refiner(result.tracked_points, error)
         return Observation(result.tracked_points, error, stamp, timings, coverage)
+
+    def grasps(self, frame: IncrementFrame) -> tuple[Grasp, ...]:
+        """Each robot's grasp now, camera frame (:class:`~tcmap_cli.control.prior.GraspSource`).
+
+        The point is the handle's rotation centre (:mod:`.handles`), the axes the robot's
+        work-object (or tool) axes seen from the camera.
+        """
+        points, axes = self.handles.grasps(self._poses(), frame)
+        cam = self.camera_pose[:3, :3]
+        return tuple(
+            Grasp(to_camera(p, self.camera_pose), cam.T @ a)
+            for p, a in zip(points, axes, strict=True)
+        )
 
     def close(self) -> None:
         """Close ``sim.jsonl``."""

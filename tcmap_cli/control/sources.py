@@ -21,8 +21,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.control.loop import Observation, PoseProvider, SourceEnded
+from tcmap_cli.control.prior import Grasp
 from tcmap_cli.errors import ConfigError, FrameSkipped
 from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.robot.pose import IncrementFrame
 
 if TYPE_CHECKING:
     from tcmap_cli.perception import Perceived
@@ -117,6 +119,21 @@ class LinearSheetSource:
         self.n_observations += 1
         ms = 1000 * (time.perf_counter() - t0)
         return Observation(x, (x - self.target).reshape(-1), time.time(), {"sim": ms})
+
+    def grasps(self, frame: IncrementFrame) -> tuple[Grasp, ...]:
+        """Each gripper's centre c_g (the points turn about it) and its action axes (world).
+
+        :class:`~tcmap_cli.control.prior.GraspSource`: with these the ``kernel`` prior of
+        length √2 σ is this sheet's interaction matrix at home.
+        """
+        poses = self._poses()
+        out = []
+        for g, r in enumerate(self.robots):
+            axes = r.wobj_in_world.matrix()[:3, :3]
+            if frame is IncrementFrame.TOOL:
+                axes = axes @ poses[r.name].matrix()[:3, :3]
+            out.append(Grasp(self.centres[g], axes))
+        return tuple(out)
 
     def close(self) -> None:
         """Nothing to release."""

@@ -84,6 +84,9 @@ def mutate(example, keys, value):
         (["control", "forgetting"], 1.5, r"control\.forgetting: must be in \(0, 1\]"),
         (["control", "adaptive_step"], -1, r"control\.adaptive_step: must be >= 0"),
         (["control", "jacobian_update"], "bfgs", "must be one of buffer, broyden, secant"),
+        (["control", "prior"], "stiff", "must be one of none, kernel, points, fit_kernel"),
+        (["control", "prior_weight"], -1, r"control\.prior_weight: must be >= 0"),
+        (["control", "prior_kernel"], 0, r"control\.prior_kernel: must be > 0"),
         (["control", "broyden_gain"], 0, r"control\.broyden_gain: must be > 0"),
         (["control", "broyden_gain"], 1.5, r"control\.broyden_gain: must be in \(0, 1\]"),
         (["control", "broyden_refill"], -1, r"control\.broyden_refill: must be >= 0"),
@@ -121,6 +124,17 @@ def test_rank_one_jacobian_updates_parse_and_need_rotations_to_scale(example):
     assert parse_config(example).control.jacobian_update == "buffer"  # the paper's default
     data["control"]["explore_rotation_deg"] = 0
     with pytest.raises(ConfigError, match=r"jacobian_update: needs explore_rotation_deg > 0"):
+        parse_config(data, "cell/irb120.yaml")
+
+
+def test_the_prior_parses_is_off_by_default_and_needs_rotations_to_scale(example):
+    assert parse_config(example).control.prior == "none"  # eq. 24 as the paper
+    data = mutate(example, ["control", "prior"], "kernel")
+    data["control"].update(prior_weight=2.0, prior_kernel=0.25)
+    opts = parse_config(data).control
+    assert (opts.prior, opts.prior_weight, opts.prior_kernel) == ("kernel", 2.0, 0.25)
+    data["control"]["explore_rotation_deg"] = 0
+    with pytest.raises(ConfigError, match=r"control\.prior: needs explore_rotation_deg > 0"):
         parse_config(data, "cell/irb120.yaml")
 
 

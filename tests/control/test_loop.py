@@ -16,7 +16,7 @@ from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ControlError, MappingError
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.config import OnExceed
-from tcmap_cli.robot.pose import pose_difference
+from tcmap_cli.robot.pose import IncrementFrame, pose_difference
 from tcmap_cli.robot.stub import Fault, run_stubs
 
 
@@ -310,6 +310,42 @@ def test_rank_one_jacobian_updates_converge_like_the_buffer(config, tmp_path, ch
     assert result.reason is StopReason.MAX_ITERATIONS
     assert result.reduction >= 0.6, result.summary()
     check_motion_stayed_safe(bound, stubs)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"prior": "points"},
+        {"prior": "fit_kernel"},
+        {"prior": "kernel", "prior_kernel": 1.0, "prior_weight": 1e6},  # the prior alone
+        {"prior": "kernel", "increment_frame": IncrementFrame.TOOL, "buffer_size": 6},
+    ],
+)
+def test_the_rigid_prior_converges_on_the_linear_sheet(config, tmp_path, changes):
+    # the sheet moves each point by a Gaussian weight × the gripper's rigid motion: the prior's
+    # model (the kernel of length √2 σ = 170 mm, about 1 × the sheet's RMS radius)
+    opts = dataclasses.replace(config.control, **changes)
+    result, bound, stubs = run(dataclasses.replace(config, control=opts), tmp_path)
+    assert result.reason is StopReason.MAX_ITERATIONS
+    assert result.reduction >= 0.6, result.summary()
+    check_motion_stayed_safe(bound, stubs)
+
+
+def test_a_prior_without_grasps_is_refused_before_any_motion(config, tmp_path):
+    class NoGrasps:
+        def __init__(self, robots, poses):
+            self.inner = LinearSheetSource(robots, poses)
+
+        def observe(self):
+            return self.inner.observe()
+
+        def close(self):
+            pass
+
+    opts = dataclasses.replace(config.control, prior="points")
+    result, _, _ = run(dataclasses.replace(config, control=opts), tmp_path, source_factory=NoGrasps)
+    assert result.reason is StopReason.REFUSED and "knows where the grippers hold" in result.message
+    assert result.n_moves_sent == 0
 
 
 def test_observations_whose_mesh_covers_little_of_the_mask_are_reported_not_acted_on(

@@ -16,6 +16,7 @@ from click.testing import CliRunner
 from tcmap_cli.cli.main import cli
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.law import StopReason
+from tcmap_cli.control.prior import rigid_interaction
 from tcmap_cli.control.session import (
     open_sim_source,
     resolve_source,
@@ -26,7 +27,7 @@ from tcmap_cli.control.sim_source import SimShapeSource
 from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError
 from tcmap_cli.io import load_mesh
-from tcmap_cli.robot.pose import Pose, pose_difference
+from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
 from tcmap_cli.robot.stub import Fault
 from tcmap_cli.sim import load_scenario, scenario_target, to_camera
 
@@ -86,6 +87,34 @@ def test_observation_matches_ground_truth_and_robot_motion(config, scenario):
     assert np.allclose(moved[h_right], 0, atol=1e-9)
     # row m is the same material point: the points move by millimetres, not by the sheet
     assert np.median(np.linalg.norm(second.points - first.points, axis=1)) < 0.01
+    src.close()
+
+
+@pytest.mark.parametrize("frame", [IncrementFrame.WOBJ, IncrementFrame.TOOL])
+def test_grasps_give_the_held_handles_first_order_motion(config, scenario, frame):
+    # the rigid prior's model (control.prior) is exact on the handles: an action u of robot g
+    # in `frame` moves its handle's vertices (camera frame) by rigid_interaction(x, grasp) u
+    poses, provider = at_home(config)
+    for r, du in zip(config.robots, ([20.0, -5, 10], [-10.0, 5, 15]), strict=True):
+        poses[r.name] = compose_increment(r.home, np.r_[np.array(du) / 1e3, 0.1, -0.2, 0.3], frame)
+    src = SimShapeSource(scenario, config.robots, provider)
+    names = [g.name for g in scenario.grippers]
+    u = np.r_[2e-4, -1e-4, 3e-4, 2e-3, 1e-3, -3e-3]  # small: the first order holds to ~1e-7 m
+
+    def handle(g):
+        t = src.handles.to_scenario_order(src.handles.transforms(provider()))
+        i = names.index(config.robots[g].name)
+        rest = scenario.rest.vertices[scenario.grippers[i].vertex_ids]
+        return to_camera(rest @ t[i, :3, :3].T + t[i, :3, 3], src.camera_pose)
+
+    for g, r in enumerate(config.robots):
+        before, grasp = handle(g), src.grasps(frame)[g]
+        home = poses[r.name]
+        poses[r.name] = compose_increment(home, u, frame)
+        moved = handle(g) - before
+        poses[r.name] = home
+        np.testing.assert_allclose(rigid_interaction(before, grasp) @ u, moved.ravel(), atol=5e-7)
+        assert np.abs(moved).max() > 1e-4  # the action did move the handle
     src.close()
 
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +42,7 @@ from tcmap_cli.control.refine import MatchRefiner
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError, SpectralError, TcmapError
 from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.config import RobotConfig
-from tcmap_cli.robot.pose import IncrementFrame
+from tcmap_cli.robot.pose import IncrementFrame, Pose
 from tcmap_cli.sim.run import scenario_target, to_camera
 
 __all__ = ["DEFAULT_RESOLUTION", "SimShapeSource"]
@@ -166,6 +166,7 @@ class SimShapeSource:
         self._current = scenario.rest.vertices.copy()  # (n, 3) m, world: the object now
         self._prev_t = np.broadcast_to(np.eye(4), (g, 4, 4)).copy()  # scenario order
         self._k = 0
+        self._poses_now: Mapping[str, Pose] | None = None  # the poses of the last observe()
         self.true_error_norms: list[float] = []
         self.n_retried = 0
         self._sim_log = None
@@ -243,7 +244,8 @@ class SimShapeSource:
             When ARAP fails.
         """
         t0 = time.perf_counter()
-        t = self.handles.to_scenario_order(self.handles.transforms(self._poses()))
+        self._poses_now = self._poses()  # also what grasps() reports until the next move
+        t = self.handles.to_scenario_order(self.handles.transforms(self._poses_now))
         self._current = self.model.solve(t, self._current, self._prev_t)
         self._prev_t = t
         timings = {"arap": 1000 * (time.perf_counter() - t0), "render": 0.0, "perceive": 0.0}
@@ -305,9 +307,11 @@ class SimShapeSource:
         """Each robot's grasp now, camera frame (:class:`~tcmap_cli.control.prior.GraspSource`).
 
         The point is the handle's rotation centre (:mod:`.handles`), the axes the robot's
-        work-object (or tool) axes seen from the camera.
+        work-object (or tool) axes seen from the camera; at the poses of the last observation
+        (the loop asks between an observation and the next move).
         """
-        points, axes = self.handles.grasps(self._poses(), frame)
+        poses = self._poses_now if self._poses_now is not None else self._poses()
+        points, axes = self.handles.grasps(poses, frame)
         cam = self.camera_pose[:3, :3]
         return tuple(
             Grasp(to_camera(p, self.camera_pose), cam.T @ a)

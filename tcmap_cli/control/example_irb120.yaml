@@ -79,6 +79,14 @@ control:                         # paper section IV-A
   broyden_refill: 0              # broyden: eq. 24 again every this many actions (0 = never)
   broyden_min_step: 0.0          # broyden: actions under this many exploration steps leave L
                                  # unchanged (their change is mostly perception noise)
+  prior: none                    # L per gripper shrunk towards zero (none, eq. 24 with +gamma)
+                                 # or towards the rigid motion of the points about the grasp,
+                                 # scaled per point: points = scale fitted to the buffer,
+                                 # kernel = exp(-(d / (prior_kernel x object size))^2),
+                                 # fit_kernel = the kernel length that fits the buffer best;
+                                 # needs a source that knows the grasps (--sim; not in the paper)
+  prior_weight: 1.0              # the prior's weight, in exploration steps per action axis
+  prior_kernel: 0.5              # kernel: its length, a fraction of the object's RMS radius
   match_correction: 0.0          # > 0: move each matched target point towards the target
                                  # surface point closest to its tracked point, by at most this
                                  # x sqrt(target area) (not in the paper; README: measured)

@@ -48,6 +48,8 @@ control:                         # paper section IV-A; tuned on the simulated lo
   explore_rotation_deg: 1.0
   dither: 0.5                    # persistent excitation (keeps the buffer's rank; not in the paper)
   damping: 0.1                   # damped least squares: weak responses not amplified (README)
+  prior: points                  # L shrunk towards each gripper's rigid motion, scaled per point
+  prior_weight: 3.0              # (fitted to the buffer), not towards zero (README; needs --sim)
   match_correction: 0.0          # off: in closed loop it did not pay on every mapper (README)
   max_iterations: 250            # README, ### tcmap control: the measured table
   stop_error_m: 0.0

@@ -208,8 +208,8 @@ def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path):
     # the true shape error (simulated mesh against the target) fell as much
     sim = read_jsonl(out / "sim.jsonl")
     assert len(sim) == len(result.iterations) + 1
-    # regression guard (the goal is −95 %): measured on seed 0 −92.8 % (README; −86.5 to
-    # −94.2 % across this round's mapper and option changes)
+    # regression guard (the goal is −95 %): measured on seed 0 −92.4 % with the sample's rigid
+    # prior of L̂ (README; −86.5 to −94.2 % across the mapper and option changes measured)
     assert sim[-1]["true_error_norm"] <= 0.14 * sim[0]["true_error_norm"], sim[-1]
     trace = read_jsonl(out / "trace.jsonl")
     sent = check_motion_stayed_safe(config, trace)

@@ -83,7 +83,8 @@ control:                         # paper section IV-A
                                  # or towards the rigid motion of the points about the grasp,
                                  # scaled per point: points = scale fitted to the buffer,
                                  # kernel = exp(-(d / (prior_kernel x object size))^2),
-                                 # fit_kernel = the kernel length that fits the buffer best;
+                                 # fit_kernel = the kernel length that fits the buffer best,
+                                 # split_points = as points, translation and rotation apart;
                                  # needs a source that knows the grasps (--sim; not in the paper)
   prior_weight: 1.0              # the prior's weight, in exploration steps per action axis
   prior_kernel: 0.5              # kernel: its length, a fraction of the object's RMS radius

@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from tcmap_cli.control.loop import Observation, ShapeSource
+from tcmap_cli.control.prior import Grasp, GraspSource
 from tcmap_cli.io.output import atomic_path
+from tcmap_cli.robot.pose import IncrementFrame
 
 __all__ = ["SHAPES_FILE", "ShapeRecorder"]
 
@@ -56,6 +59,12 @@ class ShapeRecorder:
         obs = self.source.observe()
         self.observations.append(dataclasses.replace(obs, mapped=None) if obs.mapped else obs)
         return obs
+
+    def grasps(self, frame: IncrementFrame) -> Sequence[Grasp] | None:
+        """The wrapped source's grasps (:class:`~tcmap_cli.control.prior.GraspSource`), or None."""
+        if isinstance(self.source, GraspSource):
+            return self.source.grasps(frame)
+        return None
 
     def close(self) -> None:
         """Nothing to release (the wrapped source is closed by its owner)."""

@@ -11,7 +11,7 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with six changes.
+    """The mapper's options inside the control loop: the defaults with nine changes.
 
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
@@ -25,7 +25,10 @@ def loop_mapper_options() -> MapperOptions:
     ``extrinsic_spread_tol = 0``: keeping the extent of the extrinsic term's images (on
     recordings a beam bending 0.8 m away 0.079 → 0.037 √area, the rest unchanged) measured in
     the loop as below at 0.1: −90.4 / −80.2 / −76.7 % against −90.7 / −85.4 / −75.9 %, the
-    hat worse in six seeds of eight.
+    hat worse in six seeds of eight. ``track_extrinsic_weight = 3``, ``track_hidden_weight = 1``
+    and ``track_noise_ref = 0``: the tracking's 3-D term as the loop's figures were measured
+    (the stronger, noise-following term without hidden points' area, measured on recordings:
+    held-out scenes 0.044 → 0.037 √area, has not been measured in the loop).
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):
@@ -60,4 +63,5 @@ def loop_mapper_options() -> MapperOptions:
 
     return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
                          max_speedup=0.0, local_candidates=0,
-                         extrinsic_spread_tol=0.0)  # fmt: skip
+                         extrinsic_spread_tol=0.0, track_extrinsic_weight=3.0,
+                         track_hidden_weight=1.0, track_noise_ref=0.0)  # fmt: skip

@@ -28,7 +28,9 @@ __all__ = [
     "extrinsic_scale",
     "sample_rows",
     "subset",
+    "surface_noise",
     "track_frame",
+    "tracking_weight",
 ]
 
 
@@ -48,6 +50,46 @@ def subset(n: int, size: int, seed: int) -> NDArray[np.int64] | None:
 def extrinsic_scale(phi: NDArray[np.float64], area: float) -> float:
     """S = RMS norm of a spectral row / √area: puts positions on the scale of spectral rows."""
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", phi, phi)))) / np.sqrt(area)
+
+
+def surface_noise(mesh: Mesh) -> float:
+    """ν: the surface's depth noise relative to its size, median |n · (x − x̄)| / √area.
+
+    x̄ is the mean of a vertex's neighbours (its umbrella), n its unit normal; the median is over
+    the interior vertices (0 when there are none). On a retrieved grid mesh the offset of a
+    smooth surface from its umbrella (curvature × edge²) is small against the sensor's noise:
+    measured on the stress and held-out recordings (640×480, ≈ 500 vertices, median over the
+    frames) 0.0011–0.0014 for sheets and hats 0.45–0.6 m away and the near beam's bent frames,
+    0.0024 for the beam 0.8 m away (a near straight beam's first frames, edges in view: 0.0026).
+    """
+    f = mesh.faces
+    n = mesh.n_vertices
+    x = mesh.vertices
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 0], f[:, 1], f[:, 2]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 2], f[:, 0], f[:, 1]])
+    cnt = np.bincount(i, minlength=n).astype(np.float64).clip(1.0)
+    nb = np.column_stack([np.bincount(i, x[j, d], n) for d in range(3)]) / cnt[:, None]
+    r = np.abs(np.einsum("ij,ij->i", x - nb, mesh.vertex_normals))
+    inner = ~mesh.boundary_vertices
+    if not inner.any():
+        return 0.0
+    return float(np.median(r[inner])) / np.sqrt(mesh.area)
+
+
+def tracking_weight(mesh: Mesh, opts: MapperOptions) -> float:
+    """The 3-D term's weight in the tracking step onto ``mesh``: it follows the frame's noise.
+
+    ``opts.track_extrinsic_weight`` × min(1, (``opts.track_noise_ref`` / ν)²), ν =
+    :func:`surface_noise`: where the retrieved surface is noisier than the reference the term
+    would pull the matches onto noisy positions (a beam 0.8 m away: map 0.037 → 0.048 at weight
+    6 with it at full weight; docs/mapper.md, "Held-out scenarios"). ``track_noise_ref`` 0: the
+    weight as given.
+    """
+    w = opts.track_extrinsic_weight
+    if w <= 0 or opts.track_noise_ref <= 0:
+        return w
+    nu = surface_noise(mesh)
+    return w * min(1.0, (opts.track_noise_ref / nu) ** 2) if nu > 0 else w
 
 
 def align_basis(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
@@ -107,8 +149,9 @@ def track_frame(
     areas_tr = _tracking_areas(prev, opts.track_hidden_weight)
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], areas_tr, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
-    if opts.track_extrinsic_weight > 0:
-        s = opts.track_extrinsic_weight * extrinsic_scale(prev.basis, mesh.area)
+    w_3d = tracking_weight(mesh, opts)
+    if w_3d > 0:
+        s = w_3d * extrinsic_scale(prev.basis, mesh.area)
         extra_src, extra_dst = s * x_prev, s * x_ret
     track = refine(
         prev.basis,

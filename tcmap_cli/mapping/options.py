@@ -133,11 +133,12 @@ class MapperOptions:
         (relative to its area) in the tracking's functional map C = Φᵀ A Φ[Π] (11)–(12): its
         material is not on the retrieved surface, so with its full area the match is one
         between a surface with that material and one without (the displacement fit already
-        ignores it). 1 = full area. At 0 (on the fly, seeds 0–2): held-out mean map error
-        0.050 → 0.046 (the corner lift 0.053 → 0.036), but the occluded stress sheet's jumps
-        0.32 → 0.49 % (mean, seeds 0–4) and the U's seed 1 map / p90 0.035 / 0.066 → 0.041 /
-        0.101; with ``map_hold`` the jumps are back (0.29 %), the U's loss is not
-        (docs/mapper.md, "Held-out scenarios"). Off.
+        ignores it). 1 = full area. 0 together with ``track_extrinsic_weight`` 6 and
+        ``track_noise_ref`` (measured on the fly, seeds 0–2, docs/mapper.md "Held-out
+        scenarios"): held-out mean map error 0.044 → 0.037, every stress scenario within
+        +0.001 (the occluded sheet over seeds 0–4 0.0366 → 0.0370, jumps 0.35 → 0.30 %).
+        Alone it cost the U's seed 1 (0.035 → 0.041) and the occluded sheet's jumps; with the
+        stronger 3-D term it does neither.
     map_hold : ε of the hysteresis in the final pointwise step towards the target: a point
         keeps its previous target vertex unless the new one is nearer in that step's
         embedding (spectral rows times C, with the extrinsic columns) by more than a factor
@@ -182,7 +183,17 @@ class MapperOptions:
         the fly, seeds 0–2, map error (0 / 0.1): twisted stretched beam 0.051 / 0.040 /
         0.045 → 0.038 / 0.033 / 0.038, far beam 0.076 / 0.076 / 0.081 → 0.079 / 0.074 /
         0.082; see docs/mapper.md. Open targets (sheets, hats) are not affected. 0 = off.
-    track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
+    track_extrinsic_weight : the same for the basis-tracking step (11) between frames, at
+        most: it is lowered where the frame is noisy (``track_noise_ref``). 6 (with
+        ``track_hidden_weight`` 0) instead of 3: the fold 0.053 → 0.037, the fast U 0.056 →
+        0.042, the tilted hat 0.047 → 0.037 (map, mean of seeds 0–2); alone (at full area for
+        hidden points) it cost the occluded stress sheet 0.005 and 1.16 % jumps on seed 2.
+    track_noise_ref : ν_ref, the noise-to-size ratio above which the tracking's 3-D weight is
+        lowered: × (ν_ref / ν)², ν = the retrieved surface's median umbrella offset along the
+        normal / √area (:func:`~tcmap_cli.mapping.basis_tracking.surface_noise`), each frame.
+        Measured ν: 0.0011–0.0014 on sheets and hats 0.45–0.6 m away, 0.0024 on a beam 0.8 m
+        away, whose map lost 0.037 → 0.048 at weight 6 (its tracking median doubled: the term
+        pulled the matches onto noisy positions) and is 0.036 with it. 0 = off.
     track_start : basis size at which the tracking refinement (11)–(12) starts (the paper:
         i_update); None = i_max // 3 (at least i_initial; see :attr:`track_from`). It sets
         how far a frame may move from the last: measured at I_max = 30, the drift of sequences
@@ -249,7 +260,7 @@ class MapperOptions:
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
     hidden_max_speed: float = 1.5
-    track_hidden_weight: float = 1.0
+    track_hidden_weight: float = 0.0
     map_hold: float = 0.0
     map_hold_tol: float = 0.15
     max_speedup: float = 2.0
@@ -259,7 +270,8 @@ class MapperOptions:
     first_extrinsic_weight: float = 1.0
     first_refits: int = 2
     normal_weight: float = 0.1
-    track_extrinsic_weight: float = 3.0
+    track_extrinsic_weight: float = 6.0
+    track_noise_ref: float = 0.0016
     track_start: int | None = None
     track_step: int = 2
     eig_warm_start: bool = True
@@ -306,6 +318,9 @@ class MapperOptions:
             raise InputError(msg)
         if not 0 <= self.track_hidden_weight <= 1:
             msg = f"track_hidden_weight {self.track_hidden_weight}: must be in [0, 1]"
+            raise InputError(msg)
+        if not self.track_noise_ref >= 0:
+            msg = f"track_noise_ref {self.track_noise_ref}: must be >= 0 (0 = off)"
             raise InputError(msg)
         if not 0 <= self.extrinsic_spread_tol < 1:
             msg = f"extrinsic_spread_tol {self.extrinsic_spread_tol}: must be in [0, 1)"

@@ -114,8 +114,9 @@ def test_hidden_rows_weigh_track_hidden_weight_in_the_tracking_match(weight):
     """
     from dataclasses import replace
 
-    # isometric_tol 0: the plain displacement fit (the strain fit couples every row)
-    opts = MapperOptions(isometric_tol=0.0, track_hidden_weight=weight)
+    # isometric_tol 0: the plain displacement fit (the strain fit couples every row); at the
+    # default 3-D weight (6) the 3-D term alone decides this small translation's matches
+    opts = MapperOptions(isometric_tol=0.0, track_hidden_weight=weight, track_extrinsic_weight=3.0)
     mesh, prev = _first(opts)
     hidden = prev.tracked_points[:, 0] > 0.2
     prev = replace(prev, visible=~hidden)
@@ -128,3 +129,59 @@ def test_hidden_rows_weigh_track_hidden_weight_in_the_tracking_match(weight):
     b = track_frame(replace(prev, basis=scrambled), moved, basis, opts).carried.points
     same = np.allclose(a[~hidden], b[~hidden], atol=1e-9)
     assert same == (weight == 0.0)
+
+
+def _noisy_sheet(sigma, seed=0):
+    v, f = make_grid(22, 16, 0.3, 0.2)
+    v[:, 2] = 0.6 + 0.03 * np.sin(6 * v[:, 0])
+    v[:, 2] += np.random.default_rng(seed).normal(0.0, sigma, len(v))
+    return Mesh(v, f)
+
+
+def test_surface_noise_measures_depth_noise_relative_to_size():
+    """ν of a curved sheet follows the depth noise (σ / √area), not the curvature."""
+    from tcmap_cli.mapping.basis_tracking import surface_noise
+
+    smooth = surface_noise(_noisy_sheet(0.0))
+    sqrt_a = np.sqrt(_noisy_sheet(0.0).area)
+    for sigma in (0.0005, 0.001, 0.002):
+        nu = surface_noise(_noisy_sheet(sigma))
+        # median |offset from the umbrella| of iid noise: 0.674 σ √(1 + 1/6) ≈ 0.73 σ
+        assert 0.6 * sigma / sqrt_a < nu < 0.9 * sigma / sqrt_a, (sigma, nu * sqrt_a)
+        assert smooth < 0.2 * nu
+
+
+def test_tracking_weight_is_lowered_where_the_frame_is_noisy():
+    """Full weight up to ν_ref, then × (ν_ref / ν)²: a noisy frame's 3-D term weighs less."""
+    from tcmap_cli.mapping.basis_tracking import surface_noise, tracking_weight
+
+    opts = MapperOptions()
+    quiet, noisy = _noisy_sheet(0.0002), _noisy_sheet(0.004)
+    assert tracking_weight(quiet, opts) == opts.track_extrinsic_weight
+    nu = surface_noise(noisy)
+    assert nu > 2 * opts.track_noise_ref
+    assert tracking_weight(noisy, opts) == pytest.approx(
+        opts.track_extrinsic_weight * (opts.track_noise_ref / nu) ** 2
+    )
+    off = MapperOptions(track_noise_ref=0.0)
+    assert tracking_weight(noisy, off) == off.track_extrinsic_weight
+
+
+def test_a_noisy_frame_moves_the_tracking_less_by_its_3d_term():
+    """On a noisy frame the tracking's result is that of the lowered weight, not the full one."""
+    from dataclasses import replace
+
+    from tcmap_cli.mapping.basis_tracking import tracking_weight
+
+    opts = MapperOptions()
+    _, prev = _first(opts)
+    noisy = _noisy_sheet(0.004, seed=3)
+    noisy = Mesh(noisy.vertices + [0.004, -0.003, 0.0], noisy.faces)
+    basis = frame_basis(noisy, opts, (prev.retrieved, prev.retrieved_basis))
+    w = tracking_weight(noisy, opts)
+    assert w < 0.5 * opts.track_extrinsic_weight
+    got = track_frame(prev, noisy, basis, opts).carried.points
+    lowered = replace(opts, track_extrinsic_weight=w, track_noise_ref=0.0)
+    full = replace(opts, track_noise_ref=0.0)
+    assert np.allclose(got, track_frame(prev, noisy, basis, lowered).carried.points)
+    assert not np.allclose(got, track_frame(prev, noisy, basis, full).carried.points)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.state import FrameResult
@@ -62,18 +63,45 @@ def surface_noise(mesh: Mesh) -> float:
     frames) 0.0011–0.0014 for sheets and hats 0.45–0.6 m away and the near beam's bent frames,
     0.0024 for the beam 0.8 m away (a near straight beam's first frames, edges in view: 0.0026).
     """
-    f = mesh.faces
-    n = mesh.n_vertices
-    x = mesh.vertices
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 0], f[:, 1], f[:, 2]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 2], f[:, 0], f[:, 1]])
-    cnt = np.bincount(i, minlength=n).astype(np.float64).clip(1.0)
-    nb = np.column_stack([np.bincount(i, x[j, d], n) for d in range(3)]) / cnt[:, None]
-    r = np.abs(np.einsum("ij,ij->i", x - nb, mesh.vertex_normals))
     inner = ~mesh.boundary_vertices
     if not inner.any():
         return 0.0
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    r = _umbrella_kernel()(faces, mesh.vertices, mesh.vertex_normals)
     return float(np.median(r[inner])) / np.sqrt(mesh.area)
+
+
+def _umbrella_offsets(
+    faces: NDArray[np.int64], x: NDArray[np.float64], normals: NDArray[np.float64]
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """(n,) |n · (x − mean of the neighbours)|, in one pass over the faces.
+
+    Each face adds its two other corners to a vertex (an interior vertex's edges are in two
+    faces each, so the mean is the ring's). The numpy version (6 gathers and bincounts) cost
+    0.2–0.3 ms a frame at 500 vertices, this one 0.1 ms with the median.
+    """
+    n = x.shape[0]
+    acc = np.zeros((n, 3))
+    cnt = np.zeros(n)
+    for f in range(faces.shape[0]):
+        for c in range(3):
+            v = faces[f, c]
+            for o in range(1, 3):
+                w = faces[f, (c + o) % 3]
+                for d in range(3):
+                    acc[v, d] += x[w, d]
+                cnt[v] += 1.0
+    out = np.zeros(n)
+    for v in range(n):
+        if cnt[v] > 0:
+            s = 0.0
+            for d in range(3):
+                s += (x[v, d] - acc[v, d] / cnt[v]) * normals[v, d]
+            out[v] = abs(s)
+    return out
+
+
+_umbrella_kernel = lazy_kernel(_umbrella_offsets)
 
 
 def tracking_weight(mesh: Mesh, opts: MapperOptions) -> float:

@@ -11,7 +11,7 @@ __all__ = ["loop_mapper_options"]
 
 
 def loop_mapper_options() -> MapperOptions:
-    """The mapper's options inside the control loop: the defaults with nine changes.
+    """The mapper's options inside the control loop: the defaults with ten changes.
 
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
@@ -64,4 +64,5 @@ def loop_mapper_options() -> MapperOptions:
     return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
                          max_speedup=0.0, local_candidates=0,
                          extrinsic_spread_tol=0.0, track_extrinsic_weight=3.0,
-                         track_hidden_weight=1.0, track_noise_ref=0.0)  # fmt: skip
+                         track_hidden_weight=1.0, track_noise_ref=0.0,
+                         map_hold=0.0)  # fmt: skip

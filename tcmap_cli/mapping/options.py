@@ -142,16 +142,20 @@ class MapperOptions:
     map_hold : ε of the hysteresis in the final pointwise step towards the target: a point
         keeps its previous target vertex unless the new one is nearer in that step's
         embedding (spectral rows times C, with the extrinsic columns) by more than a factor
-        1 + ε. 0 = off. Only in sequences that do not stretch (``map_hold_tol``): there the
-        images must keep moving.
+        1 + ε. 0 = off. Only on open targets and in sequences that do not stretch
+        (``map_hold_tol``): where the images must keep moving. With the tracking above
+        (on the fly): the occluded stress sheet's jumps 0.19 / 0.15 / 0.43 / 0.15 / 0.57 % →
+        0.11 / 0.08 / 0.19 / 0.06 / 0.13 % (seeds 0–4, the goal's 0.3 % met on every seed),
+        its map 0.0370 → 0.0364 (mean); the held-out fold, moving bar and U better, the tilted
+        hat 0.037 → 0.038. On a closed target (a beam 0.8 m away, matched ratio 1.12–1.14)
+        it cost 0.037 / 0.035 / 0.037 → 0.044 / 0.037 / 0.042 with jumps 0.15 → 0.30–0.35 %:
+        off there. Alone (with the tracking's 3-D term at 3) it was no gain on the held-out
+        scenes (docs/mapper.md, "Held-out scenarios").
     map_hold_tol : the hysteresis runs only when the area of the target faces matched by the
         first frame's map (two or more vertices matched) is within this fraction of the first
         retrieved area (a first view that misses material reads as stretch against the whole
         target's area, not against the matched part's). Measured ratios: the stretched beam
-        1.48–1.56, every other stress and held-out scene 0.91–1.14. ``map_hold`` 0.2 at 0.2
-        (seeds 0–2): occluded sheet's jumps 0.32 → 0.23 % (mean, seeds 0–4), the far beam
-        0.078 → 0.068, but the held-out mean 0.050 → 0.050 (sliding scenes' images lag) and
-        the occluded sheet's seed 3 map 0.039 → 0.041. Off.
+        1.48–1.56, every other stress and held-out scene 0.91–1.14.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
@@ -261,8 +265,8 @@ class MapperOptions:
     hidden_max_move: float = 0.05
     hidden_max_speed: float = 1.5
     track_hidden_weight: float = 0.0
-    map_hold: float = 0.0
-    map_hold_tol: float = 0.15
+    map_hold: float = 0.2
+    map_hold_tol: float = 0.2
     max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"

@@ -370,6 +370,13 @@ def _recent(moves: tuple[float, ...], move: float | None, keep: int = 3) -> tupl
     return moves[-keep:] if move is None else (*moves, move)[-keep:]
 
 
+def _hold(prev: FrameResult, target: TargetModel, opts: MapperOptions) -> float:
+    """ε of the map's hysteresis this frame: ``map_hold`` on an open target that does not stretch."""
+    if target.closed or abs(prev.matched_ratio - 1) >= opts.map_hold_tol:
+        return 0.0
+    return opts.map_hold
+
+
 def map_next_frame(
     prev: FrameResult,
     mesh: Mesh,
@@ -428,7 +435,7 @@ def map_next_frame(
         prev.k + 1,
         prev.pi_cur_to_tgt,
         tracked_normals(mesh, carried, target, opts),
-        opts.map_hold if abs(prev.matched_ratio - 1) < opts.map_hold_tol else 0.0,
+        _hold(prev, target, opts),
         prev.first_pi,
     )
     t_map = _ms(t0)

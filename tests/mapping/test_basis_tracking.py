@@ -185,3 +185,17 @@ def test_a_noisy_frame_moves_the_tracking_less_by_its_3d_term():
     full = replace(opts, track_noise_ref=0.0)
     assert np.allclose(got, track_frame(prev, noisy, basis, lowered).carried.points)
     assert not np.allclose(got, track_frame(prev, noisy, basis, full).carried.points)
+
+
+def test_the_map_hysteresis_runs_on_open_targets_that_do_not_stretch_only():
+    """A closed target (a solid's surface) or a matched ratio off by map_hold_tol: no hold."""
+    from types import SimpleNamespace
+
+    from tcmap_cli.mapping.tc import _hold
+
+    opts = MapperOptions()
+    assert opts.map_hold > 0
+    sheet, solid = SimpleNamespace(closed=False), SimpleNamespace(closed=True)
+    assert _hold(SimpleNamespace(matched_ratio=1.05), sheet, opts) == opts.map_hold
+    assert _hold(SimpleNamespace(matched_ratio=1.05), solid, opts) == 0.0
+    assert _hold(SimpleNamespace(matched_ratio=1.5), sheet, opts) == 0.0

@@ -22,16 +22,16 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "fixtures" / "scenarios"
 GOAL = {"map_error_mean": 0.04, "tracking_median": 0.03, "tracking_p90": 0.08,
         "jump_fraction": 0.003}  # fmt: skip
 #: Scenarios whose seed 0 meets the goal (the U on every seed): the goal itself is asserted.
-#: The U, measured here 0.034 / 0.023 / 0.060 / 0.11 % (seeds 1–2 0.032–0.035 / 0.020–0.023 /
-#: 0.050–0.060 / 0.05–0.08 %; 0.035 / 0.021 / 0.069 / 0.05 % with the tracking's 3-D term at 3
+#: The U, measured here 0.033 / 0.023 / 0.060 / 0.13 % (seeds 1–2 0.031–0.035 / 0.020–0.023 /
+#: 0.050–0.060 / 0.04 %; 0.035 / 0.021 / 0.069 / 0.05 % with the tracking's 3-D term at 3
 #: and hidden points at full area in its match); before the strain fit ran in every frame of an isometric
 #: sequence 0.043 / 0.031 / 0.195 / 0.82 %, and before its surface came from the closest point
 #: 0.039 / 0.020 / 0.100 / 0.15 %.
-#: The sheet under the plate, measured here (perceived on the fly) 0.036 / 0.021 / 0.055 / 0.19 %
-#: (0.034 / 0.022 / 0.070 / 0.24 % with that tracking term at 3); before a displacement fit much faster than the last frames' was rejected 0.049 / 0.024 /
+#: The sheet under the plate, measured here (perceived on the fly) 0.035 / 0.021 / 0.055 / 0.11 %
+#: (0.034 / 0.022 / 0.070 / 0.24 % with that tracking term at 3 and no map hysteresis); before a displacement fit much faster than the last frames' was rejected 0.049 / 0.024 /
 #: 0.126 / 0.48 % (frame 27: the plate's edge lost its occlusion flag and pinned the sheet).
-#: From the ingest folder 0.034 / 0.020 / 0.056 / 0.12 %; seed 2 on the fly still misses the
-#: goal (0.43 % jumps, p90 0.097; 0.51 % and 0.074 with the term at 3), see docs/mapper.md.
+#: From the ingest folder 0.036 / 0.021 / 0.055 / 0.11 %; seed 2 still misses the goal (p90
+#: 0.097, jumps 0.19 %; 0.074 and 0.51 % on the fly before), see docs/mapper.md.
 GOAL_MET = {"square-twist": GOAL, "hat-fold": GOAL, "sheet-u": GOAL, "sheet-occluded": GOAL}
 #: Regression guards, NOT the goal: scenarios that miss it (bench_accuracy.py, seeds 0–2), with
 #: the measured seed-0 figure plus a margin for the seed-to-seed spread, so a regression fails.

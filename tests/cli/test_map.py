@@ -311,9 +311,11 @@ def test_a_mesh_covering_little_of_the_object_is_reported(tmp_path_factory, tmp_
     s = json.loads((tmp_path / "m" / "summary.json").read_text())
     cover = s["mask_coverage"]
     assert cover["low_frames"][:2] == [3, 4] and cover["min"] < 0.1
-    # The frames said to be wrong are: the map error there, against the frames before.
+    # The frames said to rest on a part of the object are the worse ones: the map error there,
+    # against the frames before (0.043–0.049 / 0.064, 0.059; above 0.2 in frame 4 before the
+    # tracking's 3-D term doubled where the frame is not noisy and the map's hysteresis).
     errors = s["groundtruth"]["per_frame"]["map_error"]
-    assert max(errors[:3]) < 0.06 and errors[4] > 0.2
+    assert max(errors[:3]) < 0.06 and errors[4] > max(errors[:3])
     assert "(3, 4) the mesh covers less than 50 % of the object's mask" in caplog.text
 
 

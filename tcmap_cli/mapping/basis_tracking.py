@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.mapping.nn import nn_3d
 from tcmap_cli.mapping.options import MapperOptions
 from tcmap_cli.mapping.state import FrameResult
@@ -28,7 +29,9 @@ __all__ = [
     "extrinsic_scale",
     "sample_rows",
     "subset",
+    "surface_noise",
     "track_frame",
+    "tracking_weight",
 ]
 
 
@@ -48,6 +51,73 @@ def subset(n: int, size: int, seed: int) -> NDArray[np.int64] | None:
 def extrinsic_scale(phi: NDArray[np.float64], area: float) -> float:
     """S = RMS norm of a spectral row / √area: puts positions on the scale of spectral rows."""
     return float(np.sqrt(np.mean(np.einsum("ij,ij->i", phi, phi)))) / np.sqrt(area)
+
+
+def surface_noise(mesh: Mesh) -> float:
+    """ν: the surface's depth noise relative to its size, median |n · (x − x̄)| / √area.
+
+    x̄ is the mean of a vertex's neighbours (its umbrella), n its unit normal; the median is over
+    the interior vertices (0 when there are none). On a retrieved grid mesh the offset of a
+    smooth surface from its umbrella (curvature × edge²) is small against the sensor's noise:
+    measured on the stress and held-out recordings (640×480, ≈ 500 vertices, median over the
+    frames) 0.0011–0.0014 for sheets and hats 0.45–0.6 m away and the near beam's bent frames,
+    0.0024 for the beam 0.8 m away (a near straight beam's first frames, edges in view: 0.0026).
+    """
+    inner = ~mesh.boundary_vertices
+    if not inner.any():
+        return 0.0
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    r = _umbrella_kernel()(faces, mesh.vertices, mesh.vertex_normals)
+    return float(np.median(r[inner])) / np.sqrt(mesh.area)
+
+
+def _umbrella_offsets(
+    faces: NDArray[np.int64], x: NDArray[np.float64], normals: NDArray[np.float64]
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """(n,) |n · (x − mean of the neighbours)|, in one pass over the faces.
+
+    Each face adds its two other corners to a vertex (an interior vertex's edges are in two
+    faces each, so the mean is the ring's). The numpy version (6 gathers and bincounts) cost
+    0.2–0.3 ms a frame at 500 vertices, this one 0.1 ms with the median.
+    """
+    n = x.shape[0]
+    acc = np.zeros((n, 3))
+    cnt = np.zeros(n)
+    for f in range(faces.shape[0]):
+        for c in range(3):
+            v = faces[f, c]
+            for o in range(1, 3):
+                w = faces[f, (c + o) % 3]
+                for d in range(3):
+                    acc[v, d] += x[w, d]
+                cnt[v] += 1.0
+    out = np.zeros(n)
+    for v in range(n):
+        if cnt[v] > 0:
+            s = 0.0
+            for d in range(3):
+                s += (x[v, d] - acc[v, d] / cnt[v]) * normals[v, d]
+            out[v] = abs(s)
+    return out
+
+
+_umbrella_kernel = lazy_kernel(_umbrella_offsets)
+
+
+def tracking_weight(mesh: Mesh, opts: MapperOptions) -> float:
+    """The 3-D term's weight in the tracking step onto ``mesh``: it follows the frame's noise.
+
+    ``opts.track_extrinsic_weight`` × min(1, (``opts.track_noise_ref`` / ν)²), ν =
+    :func:`surface_noise`: where the retrieved surface is noisier than the reference the term
+    would pull the matches onto noisy positions (a beam 0.8 m away: map 0.037 → 0.048 at weight
+    6 with it at full weight; docs/mapper.md, "Held-out scenarios"). ``track_noise_ref`` 0: the
+    weight as given.
+    """
+    w = opts.track_extrinsic_weight
+    if w <= 0 or opts.track_noise_ref <= 0:
+        return w
+    nu = surface_noise(mesh)
+    return w * min(1.0, (opts.track_noise_ref / nu) ** 2) if nu > 0 else w
 
 
 def align_basis(cm: NDArray[np.float64], how: str) -> NDArray[np.float64]:
@@ -107,8 +177,9 @@ def track_frame(
     areas_tr = _tracking_areas(prev, opts.track_hidden_weight)
     cm0 = fmap_from_pointwise(prev.basis[:, :i_tr], areas_tr, phi_ret[:, :i_tr], pim0)
     extra_src = extra_dst = None
-    if opts.track_extrinsic_weight > 0:
-        s = opts.track_extrinsic_weight * extrinsic_scale(prev.basis, mesh.area)
+    w_3d = tracking_weight(mesh, opts)
+    if w_3d > 0:
+        s = w_3d * extrinsic_scale(prev.basis, mesh.area)
         extra_src, extra_dst = s * x_prev, s * x_ret
     track = refine(
         prev.basis,

@@ -133,24 +133,29 @@ class MapperOptions:
         (relative to its area) in the tracking's functional map C = Φᵀ A Φ[Π] (11)–(12): its
         material is not on the retrieved surface, so with its full area the match is one
         between a surface with that material and one without (the displacement fit already
-        ignores it). 1 = full area. At 0 (on the fly, seeds 0–2): held-out mean map error
-        0.050 → 0.046 (the corner lift 0.053 → 0.036), but the occluded stress sheet's jumps
-        0.32 → 0.49 % (mean, seeds 0–4) and the U's seed 1 map / p90 0.035 / 0.066 → 0.041 /
-        0.101; with ``map_hold`` the jumps are back (0.29 %), the U's loss is not
-        (docs/mapper.md, "Held-out scenarios"). Off.
+        ignores it). 1 = full area. 0 together with ``track_extrinsic_weight`` 6 and
+        ``track_noise_ref`` (measured on the fly, seeds 0–2, docs/mapper.md "Held-out
+        scenarios"): held-out mean map error 0.044 → 0.037, every stress scenario within
+        +0.001 (the occluded sheet over seeds 0–4 0.0366 → 0.0370, jumps 0.35 → 0.30 %).
+        Alone it cost the U's seed 1 (0.035 → 0.041) and the occluded sheet's jumps; with the
+        stronger 3-D term it does neither.
     map_hold : ε of the hysteresis in the final pointwise step towards the target: a point
         keeps its previous target vertex unless the new one is nearer in that step's
         embedding (spectral rows times C, with the extrinsic columns) by more than a factor
-        1 + ε. 0 = off. Only in sequences that do not stretch (``map_hold_tol``): there the
-        images must keep moving.
+        1 + ε. 0 = off. Only on open targets and in sequences that do not stretch
+        (``map_hold_tol``): where the images must keep moving. With the tracking above
+        (on the fly): the occluded stress sheet's jumps 0.19 / 0.15 / 0.43 / 0.15 / 0.57 % →
+        0.11 / 0.08 / 0.19 / 0.06 / 0.13 % (seeds 0–4, the goal's 0.3 % met on every seed),
+        its map 0.0370 → 0.0364 (mean); the held-out fold, moving bar and U better, the tilted
+        hat 0.037 → 0.038. On a closed target (a beam 0.8 m away, matched ratio 1.12–1.14)
+        it cost 0.037 / 0.035 / 0.037 → 0.044 / 0.037 / 0.042 with jumps 0.15 → 0.30–0.35 %:
+        off there. Alone (with the tracking's 3-D term at 3) it was no gain on the held-out
+        scenes (docs/mapper.md, "Held-out scenarios").
     map_hold_tol : the hysteresis runs only when the area of the target faces matched by the
         first frame's map (two or more vertices matched) is within this fraction of the first
         retrieved area (a first view that misses material reads as stretch against the whole
         target's area, not against the matched part's). Measured ratios: the stretched beam
-        1.48–1.56, every other stress and held-out scene 0.91–1.14. ``map_hold`` 0.2 at 0.2
-        (seeds 0–2): occluded sheet's jumps 0.32 → 0.23 % (mean, seeds 0–4), the far beam
-        0.078 → 0.068, but the held-out mean 0.050 → 0.050 (sliding scenes' images lag) and
-        the occluded sheet's seed 3 map 0.039 → 0.041. Off.
+        1.48–1.56, every other stress and held-out scene 0.91–1.14.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
@@ -182,7 +187,17 @@ class MapperOptions:
         the fly, seeds 0–2, map error (0 / 0.1): twisted stretched beam 0.051 / 0.040 /
         0.045 → 0.038 / 0.033 / 0.038, far beam 0.076 / 0.076 / 0.081 → 0.079 / 0.074 /
         0.082; see docs/mapper.md. Open targets (sheets, hats) are not affected. 0 = off.
-    track_extrinsic_weight : the same for the basis-tracking step (11) between frames.
+    track_extrinsic_weight : the same for the basis-tracking step (11) between frames, at
+        most: it is lowered where the frame is noisy (``track_noise_ref``). 6 (with
+        ``track_hidden_weight`` 0) instead of 3: the fold 0.053 → 0.037, the fast U 0.056 →
+        0.042, the tilted hat 0.047 → 0.037 (map, mean of seeds 0–2); alone (at full area for
+        hidden points) it cost the occluded stress sheet 0.005 and 1.16 % jumps on seed 2.
+    track_noise_ref : ν_ref, the noise-to-size ratio above which the tracking's 3-D weight is
+        lowered: × (ν_ref / ν)², ν = the retrieved surface's median umbrella offset along the
+        normal / √area (:func:`~tcmap_cli.mapping.basis_tracking.surface_noise`), each frame.
+        Measured ν: 0.0011–0.0014 on sheets and hats 0.45–0.6 m away, 0.0024 on a beam 0.8 m
+        away, whose map lost 0.037 → 0.048 at weight 6 (its tracking median doubled: the term
+        pulled the matches onto noisy positions) and is 0.036 with it. 0 = off.
     track_start : basis size at which the tracking refinement (11)–(12) starts (the paper:
         i_update); None = i_max // 3 (at least i_initial; see :attr:`track_from`). It sets
         how far a frame may move from the last: measured at I_max = 30, the drift of sequences
@@ -249,9 +264,9 @@ class MapperOptions:
     hidden_map_weight: float = 1.0
     hidden_max_move: float = 0.05
     hidden_max_speed: float = 1.5
-    track_hidden_weight: float = 1.0
-    map_hold: float = 0.0
-    map_hold_tol: float = 0.15
+    track_hidden_weight: float = 0.0
+    map_hold: float = 0.2
+    map_hold_tol: float = 0.2
     max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
@@ -259,7 +274,8 @@ class MapperOptions:
     first_extrinsic_weight: float = 1.0
     first_refits: int = 2
     normal_weight: float = 0.1
-    track_extrinsic_weight: float = 3.0
+    track_extrinsic_weight: float = 6.0
+    track_noise_ref: float = 0.0016
     track_start: int | None = None
     track_step: int = 2
     eig_warm_start: bool = True
@@ -306,6 +322,9 @@ class MapperOptions:
             raise InputError(msg)
         if not 0 <= self.track_hidden_weight <= 1:
             msg = f"track_hidden_weight {self.track_hidden_weight}: must be in [0, 1]"
+            raise InputError(msg)
+        if not self.track_noise_ref >= 0:
+            msg = f"track_noise_ref {self.track_noise_ref}: must be >= 0 (0 = off)"
             raise InputError(msg)
         if not 0 <= self.extrinsic_spread_tol < 1:
             msg = f"extrinsic_spread_tol {self.extrinsic_spread_tol}: must be in [0, 1)"

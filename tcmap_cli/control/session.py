@@ -238,6 +238,13 @@ def run_session(
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)
             config = bound
         else:
+            if config.control.prior != "none":  # nothing tells where the camera sees the grasps
+                msg = (
+                    f"{config.path}: control.prior: {config.control.prior} needs --sim (with "
+                    f"--{source.kind if source.kind == 'replay' else 'camera'} the camera's pose "
+                    "relative to the robots is not known); set prior: none"
+                )
+                raise ConfigError(msg)
             if stubs:
                 config, _ = stack.enter_context(
                     run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)

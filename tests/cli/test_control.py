@@ -220,3 +220,18 @@ def test_replay_with_stub_robots_runs_until_the_recording_ends(runner, robots_ya
     assert warned == ["tcmap: warning: control stopped (source_ended): the shape source ended"]
     frames = summary["n_iterations"] + 1
     assert summary["n_moves_sent"] == frames
+
+
+def test_the_rigid_prior_with_a_replay_is_a_config_error(runner, robots_yaml, tmp_path):
+    sample = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend"
+    data = yaml.safe_load(robots_yaml.read_text())
+    data["control"]["prior"] = "points"
+    robots_yaml.write_text(yaml.safe_dump(data))
+    res = runner.invoke(
+        cli, ["control", "--robots", str(robots_yaml), "--replay", str(sample / "recording.mcap"),
+              "--target", str(sample / "target.ply"), "--stub", "-q", "-o", str(tmp_path / "o")],
+    )  # fmt: skip
+    assert res.exit_code == 2, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "irb120.yaml: control.prior: points needs --sim" in lines[0]
+    assert "Traceback" not in res.output

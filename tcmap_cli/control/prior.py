@@ -1,7 +1,7 @@
 """A physical prior for each gripper's interaction matrix: the grasped object moving rigidly.
 
 Not in the paper. Eq. (24) with + γ is ridge regression: it shrinks L̂ towards zero along the
-action directions the buffer barely excites. ``control.prior: rigid`` shrinks it towards
+action directions the buffer barely excites. ``control.prior`` (not ``none``) shrinks it towards
 
     L₀ rows of tracked point i:  w_i [A,  −[x_i − p]× A]          (3, 6)
 
@@ -11,13 +11,15 @@ the camera frame, :class:`Grasp`), scaled by w_i, how much of that motion reache
 w_i is a kernel of the point's distance to the grasp, ``exp(−(d_i / ℓ)²)`` with ℓ a fraction of
 the object's size (``prior: kernel``, ℓ / size = ``prior_kernel``; ``prior: fit_kernel``, ℓ
 chosen to explain the buffer best), or fitted to the buffer per point (``prior: points``: the
-scalar that best explains the point's columns of ΔX by the rigid motion). The estimate is then
+scalar that best explains the point's rows of ΔX by the rigid motion; ``split_points``: one
+such scalar for the translation columns and one for the rotation columns). The estimate is then
 (:func:`~tcmap_cli.control.law.estimate_interaction`)::
 
     L̂ = argmin ‖(L U − ΔX) W^½‖² + κ ‖(L − L₀) D‖²,   D = diag(unit)
 
 with κ (``prior_weight``) in exploration steps: κ = 1 weighs the prior like one exploration
-step along each action axis; κ → 0 is eq. (24), κ → ∞ the prior alone.
+step along each action axis; κ → 0 is eq. (24), κ → ∞ the prior alone. Measured in the
+simulated loop (``docs/control.md``): ``points`` with κ = 3 is the sample yaml's.
 """
 
 from __future__ import annotations

@@ -85,7 +85,8 @@ control:                         # paper section IV-A
                                  # kernel = exp(-(d / (prior_kernel x object size))^2),
                                  # fit_kernel = the kernel length that fits the buffer best,
                                  # split_points = as points, translation and rotation apart;
-                                 # needs a source that knows the grasps (--sim; not in the paper)
+                                 # needs a source that knows the grasps (--sim; else none is
+                                 # used, with a warning; not in the paper)
   prior_weight: 1.0              # the prior's weight, in exploration steps per action axis
   prior_kernel: 0.5              # kernel: its length, a fraction of the object's RMS radius
   match_correction: 0.0          # > 0: move each matched target point towards the target

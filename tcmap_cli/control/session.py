@@ -238,13 +238,18 @@ def run_session(
             shape = open_sim_source(source.scenario, bound.robots, poses, **kwargs)
             config = bound
         else:
-            if config.control.prior != "none":  # nothing tells where the camera sees the grasps
-                msg = (
-                    f"{config.path}: control.prior: {config.control.prior} needs --sim (with "
-                    f"--{source.kind if source.kind == 'replay' else 'camera'} the camera's pose "
-                    "relative to the robots is not known); set prior: none"
+            if config.control.prior != "none":
+                # Nothing tells where the camera sees the grasps, so the prior cannot be built:
+                # the run goes on with the paper's estimate (eq. 24), and says so.
+                log.warning(
+                    "%s: control.prior: %s needs --sim (with --%s the camera's pose relative "
+                    "to the robots is not known); running with prior: none",
+                    config.path, config.control.prior,
+                    "replay" if source.kind == "replay" else "camera",
+                )  # fmt: skip
+                config = dataclasses.replace(
+                    config, control=dataclasses.replace(config.control, prior="none")
                 )
-                raise ConfigError(msg)
             if stubs:
                 config, _ = stack.enter_context(
                     run_stubs(config, ephemeral=True, motion_time_scale=motion_time_scale)

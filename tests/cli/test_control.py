@@ -222,16 +222,21 @@ def test_replay_with_stub_robots_runs_until_the_recording_ends(runner, robots_ya
     assert summary["n_moves_sent"] == frames
 
 
-def test_the_rigid_prior_with_a_replay_is_a_config_error(runner, robots_yaml, tmp_path):
+@pytest.mark.slow
+def test_the_rigid_prior_with_a_replay_says_so_and_runs_without_it(runner, robots_yaml, tmp_path):
+    # the sample yaml turns the prior on; a dry run of it on a recording must still work
     sample = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend"
     data = yaml.safe_load(robots_yaml.read_text())
-    data["control"]["prior"] = "points"
+    data["control"].update(prior="points", max_iterations=3)
     robots_yaml.write_text(yaml.safe_dump(data))
     res = runner.invoke(
         cli, ["control", "--robots", str(robots_yaml), "--replay", str(sample / "recording.mcap"),
               "--target", str(sample / "target.ply"), "--stub", "-q", "-o", str(tmp_path / "o")],
     )  # fmt: skip
-    assert res.exit_code == 2, res.output
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and "irb120.yaml: control.prior: points needs --sim" in lines[0]
-    assert "Traceback" not in res.output
+    assert res.exit_code == 0, res.output
+    warned = [ln for ln in res.stderr.splitlines() if ln.startswith("tcmap: warning:")]
+    assert warned == [
+        f"tcmap: warning: {robots_yaml}: control.prior: points needs --sim (with --replay the "
+        "camera's pose relative to the robots is not known); running with prior: none"
+    ]
+    assert json.loads(res.stdout)["n_moves_sent"] > 0

@@ -1,7 +1,7 @@
 """Benchmark (not collected by pytest): the simulated closed loop, scenario × seed.
 
     OMP_NUM_THREADS=1 python tests/bench/bench_control_sim.py [--scenarios sheet-bend ...]
-        [--seeds 0 1 2 3] [--max-iterations N] [--fault-after 15]
+        [--seeds 0 1 2 3] [--max-iterations N] [--fault-after 15] [--robots YAML]
 
 Each run is ``tcmap control --robots sample_data/irb120.yaml --sim SCENARIO`` with the seed
 set in the yaml's ``control.seed`` (ARAP → render → perceive → TC map → control law → MoveL
@@ -100,8 +100,12 @@ def main() -> None:
         help="override control options of the yaml, e.g. --set dither=0.3",
     )  # fmt: skip
     ap.add_argument("--keep", type=Path, default=None, help="keep every run's files here")
+    ap.add_argument(
+        "--robots", type=Path, default=YAML,
+        help="the robots yaml to run (default sample_data/irb120.yaml)",
+    )  # fmt: skip
     args = ap.parse_args()
-    base = load_config(YAML)
+    base = load_config(args.robots)
     base = dataclasses.replace(base, control=_override(base.control, args.set))
     if args.max_iterations is not None:
         base = dataclasses.replace(

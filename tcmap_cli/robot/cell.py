@@ -1,9 +1,9 @@
 """The robot cell: one link per robot, and the only way motion is sent.
 
 :meth:`RobotCell.plan` turns an action into an absolute target and runs every safety check
-(per-step limit with clamp/reject, workspace box, hard step limit, tool-point separation);
-:meth:`RobotCell.execute` sends it, reads the pose back and checks it. A fault on any robot halts
-the whole cell: no further motion is sent to any robot.
+(per-step limit with clamp/reject, workspace box with reject/clamp, hard step limit, tool-point
+separation); :meth:`RobotCell.execute` sends it, reads the pose back and checks it. A fault on
+any robot halts the whole cell: no further motion is sent to any robot.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tcmap_cli.errors import ControlError, RobotLinkError
-from tcmap_cli.robot.config import CellConfig, RobotConfig
+from tcmap_cli.robot.config import CellConfig, OnExceed, RobotConfig
 from tcmap_cli.robot.link import LinkState, RobotLink, TraceSink
 from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
 from tcmap_cli.robot.protocol import format_pose_params
@@ -143,6 +143,10 @@ class RobotCell:
         u_lim, clamped = limit_action(u, cfg.step_limits, robot)
         current = self.nominal[robot]
         target = compose_increment(current, u_lim, self.increment_frame)
+        ws = cfg.workspace
+        if ws.on_exceed is OnExceed.CLAMP and not ws.contains(target.position_mm):
+            u_lim, clamped = self._into_workspace(cfg, current, target, u_lim), True
+            target = compose_increment(current, u_lim, self.increment_frame)
         # check exactly what goes on the wire: the request's 3 / 6 decimals
         params, decimals = format_pose_params(target)
         target = Pose.from_values([round(v, d) for v, d in zip(params, decimals, strict=True)])
@@ -150,6 +154,24 @@ class RobotCell:
         others = [(self.config.robot(n), p) for n, p in self.nominal.items() if n != robot]
         check_separation(cfg, current, target, others, self.config.safety.min_tool_distance_mm)
         return MovePlan(robot, u_lim, clamped, current, target)
+
+    def _into_workspace(
+        self, cfg: RobotConfig, current: Pose, target: Pose, u: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``u`` with its translation shortened so the target lies in the workspace box.
+
+        The target's position goes to the box's nearest point (``workspace_mm.on_exceed:
+        clamp``); the rotation is kept. With the current pose outside the box (moved there by
+        hand) the target is checked and refused as with ``reject``.
+        """
+        if not cfg.workspace.contains(current.position_mm):
+            return u
+        d_mm = cfg.workspace.nearest(target.position_mm) - current.position_mm
+        if self.increment_frame is IncrementFrame.TOOL:  # Δt is in the tool's axes
+            d_mm = current.matrix()[:3, :3].T @ d_mm
+        out = np.array(u, dtype=np.float64)
+        out[:3] = d_mm / 1000.0
+        return out
 
     def execute(self, plan: MovePlan) -> Pose:
         """Send a planned move, read the pose back and check it; returns the measured pose.

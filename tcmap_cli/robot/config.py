@@ -75,15 +75,24 @@ class Workspace:
     Attributes
     ----------
     min_mm, max_mm : (3,) float64, mm, work-object frame; min < max on every axis.
+    on_exceed : a target outside the box is refused (``reject``, the default: the run stops)
+        or its position is moved to the nearest point of the box (``clamp``: the action loses
+        the part that would leave it, e.g. a floor at the table's height stops every push
+        into the table while the loop goes on).
     """
 
     min_mm: NDArray[np.float64]
     max_mm: NDArray[np.float64]
+    on_exceed: OnExceed = OnExceed.REJECT
 
     def contains(self, point_mm: NDArray[np.float64]) -> bool:
         """Whether a (3,) point (mm, work-object frame) lies inside the box (borders included)."""
         p = np.asarray(point_mm, dtype=np.float64)
         return bool(np.all(p >= self.min_mm) and np.all(p <= self.max_mm))
+
+    def nearest(self, point_mm: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(3,) float64 mm: the point of the box nearest a (3,) point (itself if inside)."""
+        return np.clip(np.asarray(point_mm, dtype=np.float64), self.min_mm, self.max_mm)
 
 
 @dataclass(frozen=True)
@@ -197,6 +206,7 @@ def _robot(node: ConfigNode, safety: SafetyConfig) -> RobotConfig:
         zn.done()
     ws = node.child("workspace_mm")
     lo, hi = ws.vec("min", 3), ws.vec("max", 3)
+    ws_exceed = OnExceed(ws.choice("on_exceed", ["clamp", "reject"], "reject"))
     ws.done()
     if not np.all(lo < hi):
         raise ws.err("min", f"must be below max on every axis, got {lo.tolist()} / {hi.tolist()}")
@@ -219,7 +229,7 @@ def _robot(node: ConfigNode, safety: SafetyConfig) -> RobotConfig:
     )  # fmt: skip
     to.done()
     home = _pose(node, "home")
-    workspace = Workspace(lo, hi)
+    workspace = Workspace(lo, hi, ws_exceed)
     if not workspace.contains(home.position_mm):
         raise node.err("home", f"{home.position_mm.tolist()} mm is outside workspace_mm")
     cfg = RobotConfig(

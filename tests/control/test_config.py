@@ -66,6 +66,11 @@ def mutate(example, keys, value):
         (["robots", 0, "step_limits", "on_exceed"], "ignore", "must be one of clamp, reject"),
         (["robots", 0, "workspace_mm", "min"], [0, 0, 400], "must be below max"),
         (["robots", 0, "workspace_mm", "max"], [1, 2], "list of 3 finite numbers"),
+        (
+            ["robots", 0, "workspace_mm", "on_exceed"],
+            "stop",
+            r"workspace_mm\.on_exceed: must be one of clamp, reject, got 'stop'",
+        ),
         (["robots", 0, "home", "position_mm"], [0, -120, 5], r"robots\[0\]\.home: .* outside"),
         (["robots", 0, "tool", "quaternion_wxyz"], [2, 0, 0, 0], "not a unit quaternion"),
         (["robots", 0, "speed", "tcp_mm_s"], float("nan"), "finite number"),
@@ -136,6 +141,14 @@ def test_the_prior_parses_is_off_by_default_and_needs_rotations_to_scale(example
     data["control"]["explore_rotation_deg"] = 0
     with pytest.raises(ConfigError, match=r"control\.prior: needs explore_rotation_deg > 0"):
         parse_config(data, "cell/irb120.yaml")
+
+
+def test_workspace_refuses_by_default_and_can_clamp(example):
+    assert parse_config(example).robot("left").workspace.on_exceed is OnExceed.REJECT
+    data = mutate(example, ["robots", 0, "workspace_mm", "on_exceed"], "clamp")
+    cfg = parse_config(data)
+    assert cfg.robot("left").workspace.on_exceed is OnExceed.CLAMP
+    assert cfg.robot("right").workspace.on_exceed is OnExceed.REJECT
 
 
 def test_homes_too_close_refused(example):

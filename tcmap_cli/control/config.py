@@ -70,6 +70,7 @@ class ControlOptions:
     plateau_improvement: float = 0.02
     divergence_ratio: float = 0.2
     divergence_iterations: int = 5
+    return_to_best: bool = False
     increment_frame: IncrementFrame = IncrementFrame.WOBJ
     seed: int = 0
 
@@ -154,6 +155,7 @@ def _options(cn: ConfigNode) -> ControlOptions:
         plateau_improvement=cn.num("plateau_improvement", d.plateau_improvement, ge=0),
         divergence_ratio=cn.num("divergence_ratio", d.divergence_ratio, gt=0),
         divergence_iterations=cn.integer("divergence_iterations", d.divergence_iterations, ge=1),
+        return_to_best=_flag(cn, "return_to_best", d.return_to_best),
         increment_frame=IncrementFrame(
             cn.choice("increment_frame", [f.value for f in IncrementFrame], d.increment_frame.value)
         ),

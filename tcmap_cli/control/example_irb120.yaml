@@ -28,6 +28,8 @@ robots:
     speed: {tcp_mm_s: 50, ori_deg_s: 20}
     zone: fine                   # or {pzone_tcp_mm: 1, pzone_ori_mm: 1, zone_ori_deg: 0.1}
     workspace_mm: {min: [-150, -250, 60], max: [150, -40, 300]}            # work-object frame
+    # workspace_mm on_exceed: reject (default: stop) or clamp (the target goes to the box's
+    # nearest point; e.g. min z at the height where the held object meets the table)
     step_limits:
       translation_mm: 5          # soft limit per action ...
       rotation_deg: 2
@@ -99,6 +101,9 @@ control:                         # paper section IV-A
   plateau_improvement: 0.02      # iterations is not this fraction below the best before; 0 = off
   divergence_ratio: 0.2          # stop (diverged, exit 1) when ||e|| stays above (1 + this) x
   divergence_iterations: 5       # the best ||e|| reached for this many iterations in a row
+  return_to_best: false          # true: after a plateau, max_iterations or diverged stop,
+                                 # move back to the poses of the lowest ||e|| held (3 in a row),
+                                 # in steps within the per-step limits (not in the paper)
   increment_frame: wobj          # actions in work-object axes (wobj) or tool axes (tool)
   seed: 0                        # exploratory actions
 

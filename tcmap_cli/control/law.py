@@ -42,6 +42,7 @@ __all__ = [
     "estimate_interaction",
     "excited_directions",
     "exploratory_actions",
+    "held_best_index",
     "limit_step",
     "stop_reason",
 ]
@@ -416,6 +417,22 @@ def _held_best(norms: Sequence[float]) -> float:
         return float(v.min())
     held = np.lib.stride_tricks.sliding_window_view(v, HOLD).max(axis=1)
     return float(held.min())
+
+
+def held_best_index(norms: Sequence[float]) -> int:
+    """Index of the lowest of the ``HOLD`` values in a row whose largest is the lowest.
+
+    That window's largest is the value ``_held_best`` returns (one lucky low reading alone is
+    not picked); with fewer values than ``HOLD``, the plain minimum. Ties: the earliest.
+    """
+    v = np.asarray(norms, dtype=np.float64)
+    if v.size == 0:
+        msg = "no ||e|| values to pick the best from"
+        raise ControlError(msg)
+    if v.size < HOLD:
+        return int(np.argmin(v))
+    i = int(np.argmin(np.lib.stride_tricks.sliding_window_view(v, HOLD).max(axis=1)))
+    return i + int(np.argmin(v[i : i + HOLD]))
 
 
 def stop_reason(

@@ -33,6 +33,7 @@ from tcmap_cli.control.law import (
     dither_action,
     excited_directions,
     exploratory_actions,
+    held_best_index,
     limit_step,
     stop_reason,
 )
@@ -41,7 +42,7 @@ from tcmap_cli.control.records import IterationRecord, RunLog, RunResult
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
 from tcmap_cli.perception.coverage import CoverageCheck
 from tcmap_cli.robot.cell import RobotCell
-from tcmap_cli.robot.pose import Pose
+from tcmap_cli.robot.pose import Pose, increment_between
 
 if TYPE_CHECKING:
     from tcmap_cli.mapping import FrameResult
@@ -60,6 +61,11 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: the stops after which ``control.return_to_best`` moves the robots back to the best poses
+_RETURN_AFTER = (StopReason.PLATEAU, StopReason.MAX_ITERATIONS, StopReason.DIVERGED)
+#: moves per robot at most on the way back (a straight line in per-step limits takes fewer)
+_MAX_RETURN_STEPS = 100
 
 #: true TCP pose of every robot by name (mm, its work-object frame), e.g. read from the stubs.
 PoseProvider = Callable[[], Mapping[str, Pose]]
@@ -189,6 +195,7 @@ class _Run:
         self.grippers = [r.name for r in cell.config.robots]
         self.records: list[IterationRecord] = []
         self.norms: list[float] = []  # ‖e‖ before the first control action and after each
+        self.poses: list[dict[str, Pose]] = []  # the robots' poses at each of self.norms
         self.t_start = time.monotonic()
         self.t_control: float | None = None
         self.initial = float("nan")
@@ -272,6 +279,7 @@ class _Run:
         self.records.append(rec)
         if phase == "control":
             self.norms.append(rec.error_norm)
+            self.poses.append(dict(self.cell.nominal))
         if self.log is not None:
             self.log.iteration(rec)
         if self.progress is not None:
@@ -311,6 +319,7 @@ class _Run:
         """Control iterations, grippers in turn, until a stop rule fires."""
         opts = self.opts
         self.norms.append(float(np.linalg.norm(self.e)))
+        self.poses.append(dict(self.cell.nominal))
         self.t_control = time.monotonic()
         dither_rng = np.random.default_rng([opts.seed, 1])
         scale = 1.0  # the gain's adaptation (law.adapt_gain), 1 = α as given
@@ -336,6 +345,26 @@ class _Run:
             )  # fmt: skip
             if reason is not None:
                 return reason
+
+    def return_to_best(self, stop: threading.Event | None) -> None:
+        """Move the robots back to their poses at the lowest ‖e‖ held (``return_to_best``).
+
+        The best is the one the divergence rule uses (``law.held_best_index``); each robot in
+        turn goes back along a straight line in steps within its per-step limits (phase
+        ``return``, observed and logged like every move; not control iterations).
+        """
+        best = self.poses[held_best_index(self.norms)]
+        for g in self.grippers:
+            lim = self.cell.config.robot(g).step_limits
+            size = np.array([lim.translation_mm / 1000.0, np.radians(lim.rotation_deg)])
+            for _ in range(_MAX_RETURN_STEPS):
+                if stop is not None and stop.is_set():
+                    raise KeyboardInterrupt
+                u = increment_between(self.cell.nominal[g], best[g], self.cell.increment_frame)
+                far = np.array([np.linalg.norm(u[:3]), np.linalg.norm(u[3:])])
+                if np.all(far < [1e-5, 1e-5]):  # 0.01 mm, 2 arc seconds: the request's rounding
+                    break
+                self.step(g, u / np.ceil(np.max(far / (0.99 * size))), "return", 0.0)
 
     def action(self, g: str, scale: float, dither_rng: np.random.Generator) -> NDArray[np.float64]:
         """Eq. (25) for gripper ``g`` with the gain scaled by ``scale``, plus the dither."""
@@ -416,6 +445,8 @@ def run_control(
             run.start()
             run.explore(stop)
             reason = run.control(stop)
+            if opts.return_to_best and reason in _RETURN_AFTER:
+                run.return_to_best(stop)
         except RobotLinkError as err:
             reason, message = StopReason.FAULT, str(err)
         except ControlError as err:

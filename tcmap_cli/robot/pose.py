@@ -17,7 +17,9 @@ from scipy.spatial.transform import Rotation
 
 from tcmap_cli.errors import ControlError
 
-__all__ = ["IncrementFrame", "Pose", "compose_increment", "pose_difference"]
+__all__ = [
+    "IncrementFrame", "Pose", "compose_increment", "increment_between", "pose_difference",
+]  # fmt: skip
 
 #: a quaternion whose norm is further than this from 1 is refused (3-decimal replies are
 #: within ~2e-3 of unit; anything worse is a corrupt value, not rounding).
@@ -164,6 +166,23 @@ def compose_increment(
     if frame is IncrementFrame.WOBJ:
         return Pose(pose.position_mm + dt_mm, _quat_mul(d_rot, q))
     return Pose(pose.position_mm + _quat_rotate(q, dt_mm), _quat_mul(q, d_rot))
+
+
+def increment_between(
+    a: Pose, b: Pose, frame: IncrementFrame = IncrementFrame.WOBJ
+) -> NDArray[np.float64]:
+    """(6,) float64 ``(Δt m, Δr rad)``: the increment that takes pose ``a`` to pose ``b``.
+
+    Both poses mm, work-object frame; the increment in ``frame``'s axes, the inverse of
+    :func:`compose_increment` (``compose_increment(a, increment_between(a, b, f), f)`` is b).
+    """
+    d_mm = b.position_mm - a.position_mm
+    if frame is IncrementFrame.WOBJ:
+        turn = b.rotation * a.rotation.inv()
+    else:
+        d_mm = a.rotation.inv().apply(d_mm)
+        turn = a.rotation.inv() * b.rotation
+    return np.concatenate([d_mm / 1000.0, turn.as_rotvec()])
 
 
 def pose_difference(a: Pose, b: Pose) -> tuple[float, float]:

@@ -13,6 +13,7 @@ from tcmap_cli.control.law import (
     estimate_interaction,
     excited_directions,
     exploratory_actions,
+    held_best_index,
     limit_step,
     stop_reason,
 )
@@ -314,3 +315,21 @@ def test_broyden_update_refuses_bad_input(args, match):
 def test_broyden_update_refuses_a_gain_outside_0_1():
     with pytest.raises(ControlError, match=r"Broyden gain must be in \(0, 1\]"):
         broyden_update(np.zeros((3 * M, 6)), np.ones(6), np.zeros(3 * M), UNIT, gain=1.5)
+
+
+@pytest.mark.parametrize(
+    ("norms", "best"),
+    [
+        ([3.0, 2.0, 2.5, 2.2, 2.4, 5.0], 1),  # the window 2.0 2.5 2.2 holds 2.5, the lowest
+        ([3.0, 1.0, 4.0, 2.0, 2.1, 2.2], 3),  # the lone 1.0 is not held
+        ([1.0, 2.0, 3.0, 4.0], 0),  # rising from the start: the first
+        ([2.0, 1.0], 1),  # fewer than three: the minimum
+    ],
+)
+def test_held_best_index(norms, best):
+    assert held_best_index(norms) == best
+
+
+def test_held_best_index_needs_values():
+    with pytest.raises(ControlError, match=r"no \|\|e\|\| values to pick the best from"):
+        held_best_index([])

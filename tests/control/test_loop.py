@@ -16,7 +16,7 @@ from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ControlError, MappingError
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.config import OnExceed
-from tcmap_cli.robot.pose import IncrementFrame, pose_difference
+from tcmap_cli.robot.pose import IncrementFrame, Pose, pose_difference
 from tcmap_cli.robot.stub import Fault, run_stubs
 
 
@@ -222,6 +222,44 @@ def test_divergence_stops_the_run(config, tmp_path):
     n = config.control.divergence_iterations
     assert np.all(np.diff(norms[-n - 1 :]) > 0) and len(norms) - 1 < 30
     check_motion_stayed_safe(bound, stubs)
+
+
+@pytest.mark.parametrize("frame", [IncrementFrame.WOBJ, IncrementFrame.TOOL])
+def test_return_to_best_goes_back_to_the_held_best_poses(config, tmp_path, frame):
+    class WrongSign(LinearSheetSource):
+        def observe(self):
+            obs = super().observe()
+            return Observation(obs.points, -obs.error)  # ‖e‖ climbs from the first action
+
+    opts = dataclasses.replace(config.control, return_to_best=True, increment_frame=frame)
+    cfg = dataclasses.replace(config, control=opts)
+    result, bound, stubs = run(cfg, tmp_path, source_factory=WrongSign)
+    assert result.reason is StopReason.DIVERGED
+    back = [r for r in result.iterations if r.phase == "return"]
+    assert back and result.iterations[-len(back) :] == tuple(back)  # the last moves
+    check_motion_stayed_safe(bound, stubs)  # within the per-step limits all the way
+    # the best held ‖e‖ is before the first control action (k = 2B), after the exploration
+    explored = {
+        r.gripper: Pose.from_values(r.target) for r in result.iterations if r.phase == "explore"
+    }
+    for name, stub in stubs.items():
+        dt, dr = pose_difference(stub.moves[-1], explored[name])
+        assert dt < 2e-3 and math.degrees(dr) < 1e-3
+    assert result.final_norm == pytest.approx(result.control_norms[0], rel=1e-3)
+    assert summary_reason(tmp_path) == "diverged"
+
+
+def summary_reason(tmp_path):
+    return json.loads((tmp_path / "run" / "summary.json").read_text())["reason"]
+
+
+def test_return_to_best_is_off_by_default_and_after_a_fault(config, tmp_path):
+    assert not config.control.return_to_best
+    opts = dataclasses.replace(config.control, return_to_best=True)
+    faults = {"right": [Fault("drop", code=1, after=14)]}  # during control
+    result, _, _ = run(dataclasses.replace(config, control=opts), tmp_path, faults=faults)
+    assert result.reason is StopReason.FAULT
+    assert not [r for r in result.iterations if r.phase == "return"]
 
 
 def _failing_after(n, exc):

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from tcmap_cli.errors import ControlError, RobotLinkError
-from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
+from tcmap_cli.robot.pose import (
+    IncrementFrame,
+    Pose,
+    compose_increment,
+    increment_between,
+    pose_difference,
+)
 from tcmap_cli.robot.protocol import (
     Code,
     ScanStatus,
@@ -139,3 +145,14 @@ def test_compose_increment_both_frames():
     assert dr == pytest.approx(np.linalg.norm(u[3:]), rel=1e-9)
     with pytest.raises(ControlError, match="6 finite numbers"):
         compose_increment(pose, [0, 0, 0, np.nan, 0, 0])
+
+
+@pytest.mark.parametrize("frame", [IncrementFrame.WOBJ, IncrementFrame.TOOL])
+def test_increment_between_inverts_compose_increment(frame):
+    from scipy.spatial.transform import Rotation
+
+    a = Pose.from_rotation([300.0, 0.0, 400.0], Rotation.from_euler("xyz", [10, -20, 30], True))
+    u = np.array([0.004, -0.002, 0.003, 0.3, -0.1, 0.2])
+    b = compose_increment(a, u, frame)
+    np.testing.assert_allclose(increment_between(a, b, frame), u, atol=1e-12)
+    np.testing.assert_allclose(increment_between(a, a, frame), 0.0, atol=1e-12)

@@ -21,7 +21,9 @@ robots:
     home: {position_mm: [0, -150, 100], quaternion_wxyz: [0, 1, 0, 0]}
     speed: {tcp_mm_s: 50, ori_deg_s: 20}
     zone: fine
-    workspace_mm: {min: [-150, -250, 60], max: [150, -40, 300]}
+    # the floor is the table: at home (z = 100) the held edge rests on it, so a target below
+    # z = 100 would press the object into the table; clamp stops it there (docs/control.md)
+    workspace_mm: {min: [-150, -250, 100], max: [150, -40, 300], on_exceed: clamp}
     step_limits: {translation_mm: 5, rotation_deg: 2, on_exceed: clamp,
                   hard_translation_mm: 15, hard_rotation_deg: 6}
     timeouts_s: {connect: 3, reply: 2, motion: 30, settle: 0.1}
@@ -35,7 +37,7 @@ robots:
     home: {position_mm: [0, 150, 100], quaternion_wxyz: [0, 1, 0, 0]}
     speed: {tcp_mm_s: 50, ori_deg_s: 20}
     zone: fine
-    workspace_mm: {min: [-150, 40, 60], max: [150, 250, 300]}
+    workspace_mm: {min: [-150, 40, 100], max: [150, 250, 300], on_exceed: clamp}
     step_limits: {translation_mm: 5, rotation_deg: 2, on_exceed: clamp,
                   hard_translation_mm: 15, hard_rotation_deg: 6}
     timeouts_s: {connect: 3, reply: 2, motion: 30, settle: 0.1}

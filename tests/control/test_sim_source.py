@@ -28,6 +28,7 @@ from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ConfigError, FrameSkipped, MappingError
 from tcmap_cli.io import load_mesh, save_mesh
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.robot.config import OnExceed
 from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
 from tcmap_cli.robot.stub import Fault
 from tcmap_cli.sim import load_scenario, scenario_target, to_camera
@@ -49,6 +50,18 @@ def scenario():
 def at_home(config):
     poses = {r.name: r.home for r in config.robots}
     return poses, (lambda: dict(poses))
+
+
+@pytest.mark.parametrize("name", ["sheet-bend", "hat-lift", "beam-stretch"])
+def test_the_samples_workspace_floor_is_the_table(config, name):
+    # at home every built-in scenario's handles rest on the table (their lowest vertices at
+    # the contact height), so the TCP height of home is where a held part meets the table
+    sc = load_scenario(name)
+    for g in sc.grippers:
+        assert sc.rest.vertices[g.vertex_ids, 2].min() == pytest.approx(sc.floor, abs=1e-9)
+    for r in config.robots:
+        assert r.workspace.min_mm[2] == r.home.position_mm[2]
+        assert r.workspace.on_exceed is OnExceed.CLAMP
 
 
 def test_default_target_is_the_simulators_target_ply(scenario):
@@ -215,8 +228,8 @@ def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path, caplog):
     # the true shape error (simulated mesh against the target) fell as much
     sim = read_jsonl(out / "sim.jsonl")
     assert len(sim) == len(result.iterations) + 1
-    # regression guard (the goal is −95 %): measured on seed 0 −92.4 % with the sample's rigid
-    # prior of L̂ (README; −86.5 to −94.2 % across the mapper and option changes measured)
+    # regression guard (the goal is −95 %): measured on seed 0 −93.3 % with the sample's rigid
+    # prior of L̂ and its floor at the table (README; −86.5 to −95.8 % across the changes measured)
     assert sim[-1]["true_error_norm"] <= 0.14 * sim[0]["true_error_norm"], sim[-1]
     trace = read_jsonl(out / "trace.jsonl")
     sent = check_motion_stayed_safe(config, trace)

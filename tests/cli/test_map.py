@@ -316,8 +316,8 @@ def test_a_mesh_covering_little_of_the_object_is_reported(tmp_path_factory, tmp_
     # tracking's 3-D term doubled where the frame is not noisy and the map's hysteresis).
     errors = s["groundtruth"]["per_frame"]["map_error"]
     assert max(errors[:3]) < 0.06 and errors[4] > max(errors[:3])
-    # The warning names exactly the low frames the summary lists: 3, 4 and, with this
-    # machine's current packages, also 5, whose mesh is a 1 % sliver (map error ≈ 0.46 there).
+    # The warning names exactly the low frames the summary lists: 3, 4 and, with some versions
+    # of the installed packages, also 5, whose mesh is a 1 % sliver (map error ≈ 0.46 there).
     low = ", ".join(map(str, cover["low_frames"]))
     assert f"({low}) the mesh covers less than 50 % of the object's mask" in caplog.text
 
@@ -395,19 +395,24 @@ def test_map_and_compare_of_an_ingest_folder_report_the_recorded_coverage(
     r = run("map", folder / "recording.mcap", "-o", tmp_path / "rec")
     assert r.exit_code == 0, r.output
     want = json.loads((tmp_path / "rec" / "summary.json").read_text())["mask_coverage"]
-    assert want["low_frames"] == [3, 4]  # frame 5 is meshed but not mapped
+    # Frame 5 (a 1 % sliver) is mapped or not depending on the installed packages' numerics.
+    assert want["low_frames"] in ([3, 4], [3, 4, 5])
+    line = (
+        f"in {want['low_count']} mapped frame(s) ({', '.join(map(str, want['low_frames']))}) "
+        "the mesh covers less than 50 %"
+    )
     caplog.clear()
     r = run("map", ing, "--target", folder / "target.ply", "-o", tmp_path / "m")
     assert r.exit_code == 0, r.output
     assert json.loads((tmp_path / "m" / "summary.json").read_text())["mask_coverage"] == want
-    assert "in 2 mapped frame(s) (3, 4) the mesh covers less than 50 %" in caplog.text
+    assert line in caplog.text
     caplog.clear()
     r = run("compare", ing, "--target", folder / "target.ply", "-o", tmp_path / "c")
     assert r.exit_code == 0, r.output
     for m in ("tc", "ntc"):
         s = json.loads((tmp_path / "c" / m / "summary.json").read_text())
         assert s["mask_coverage"] == want
-    assert caplog.text.count("in 2 mapped frame(s) (3, 4) the mesh covers less than 50 %") == 1
+    assert caplog.text.count(line) == 1
 
 
 def test_an_ingest_folder_without_coverage_still_maps(grazing_ingest, tmp_path, caplog):
@@ -427,7 +432,7 @@ def test_an_ingest_folder_without_coverage_still_maps(grazing_ingest, tmp_path, 
     r = run("map", old, "--target", folder / "target.ply", "-o", tmp_path / "m")
     assert r.exit_code == 0, r.output
     s = json.loads((tmp_path / "m" / "summary.json").read_text())
-    assert s["frames"]["mapped"] == 5
+    assert s["frames"]["mapped"] in (5, 6)  # frame 5, the sliver: as in the test above
     assert s["mask_coverage"] == {"threshold": 0.5, "min": None, "low_frames": [], "low_count": 0}
     assert "of the object's mask" not in caplog.text
 

@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from tcmap_cli.control.prior import Grasp
 from tcmap_cli.errors import ConfigError
 from tcmap_cli.robot.config import RobotConfig
 from tcmap_cli.robot.pose import IncrementFrame, Pose
+from tcmap_cli.sim.run import to_camera
 
 __all__ = ["RobotHandles"]
 
@@ -102,6 +104,19 @@ class RobotHandles:
             if frame is IncrementFrame.TOOL:
                 axes[g] = axes[g] @ poses[r.name].matrix()[:3, :3]
         return points, axes
+
+    def camera_grasps(
+        self, poses: Mapping[str, Pose], frame: IncrementFrame, camera_pose: NDArray[np.float64]
+    ) -> tuple[Grasp, ...]:
+        """:meth:`grasps` as each robot's :class:`~tcmap_cli.control.prior.Grasp`, camera frame.
+
+        ``camera_pose``: (4, 4) float64, the camera's pose in the world (metres).
+        """
+        points, axes = self.grasps(poses, frame)
+        cam = np.asarray(camera_pose, dtype=np.float64)
+        return tuple(
+            Grasp(to_camera(p, cam), cam[:3, :3].T @ a) for p, a in zip(points, axes, strict=True)
+        )
 
     def to_scenario_order(self, per_robot: NDArray[np.float64]) -> NDArray[np.float64]:
         """Reorder a (G, ...) array from robot order to the scenario's gripper order."""

@@ -22,7 +22,9 @@ from numpy.typing import NDArray
 
 from tcmap_cli.control.handles import RobotHandles
 from tcmap_cli.control.loop import Observation, PoseProvider
+from tcmap_cli.control.prior import Grasp
 from tcmap_cli.robot.config import RobotConfig
+from tcmap_cli.robot.pose import IncrementFrame, Pose
 from tcmap_cli.sim.run import scenario_target, to_camera
 
 __all__ = ["ArapOracleSource"]
@@ -58,20 +60,28 @@ class ArapOracleSource:
         self.target_world = scenario_target(scenario)  # (n, 3) m, world
         self._current: NDArray[np.float64] | None = None
         self._prev_t: NDArray[np.float64] | None = None
-
-    def _transforms(self) -> NDArray[np.float64]:
-        return self.handles.transforms(self._poses())
+        self._poses_now: dict[str, Pose] | None = None
 
     def observe(self) -> Observation:
         """Solve ARAP for the robots' poses now; points and error in the camera frame."""
         t0 = time.perf_counter()
-        t = self._transforms()
+        self._poses_now = dict(self._poses())  # also what grasps() reports until the next move
+        t = self.handles.transforms(self._poses_now)
         self._current = self.model.solve(t, self._current, self._prev_t)
         self._prev_t = t
         x = to_camera(self._current, self.camera_pose)
         y = to_camera(self.target_world, self.camera_pose)
         ms = 1000 * (time.perf_counter() - t0)
         return Observation(x, (x - y).reshape(-1), time.time(), {"arap": ms})
+
+    def grasps(self, frame: IncrementFrame) -> tuple[Grasp, ...]:
+        """Each robot's grasp at the last observation, camera frame (for ``control.prior``).
+
+        As the full simulation's (:class:`~tcmap_cli.control.prior.GraspSource`): the handle's
+        rotation centre and the robot's action axes seen from the camera.
+        """
+        poses = self._poses_now if self._poses_now is not None else dict(self._poses())
+        return self.handles.camera_grasps(poses, frame, self.camera_pose)
 
     def close(self) -> None:
         """Nothing to release."""

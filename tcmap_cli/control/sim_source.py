@@ -329,12 +329,7 @@ class SimShapeSource:
         (the loop asks between an observation and the next move).
         """
         poses = self._poses_now if self._poses_now is not None else self._poses()
-        points, axes = self.handles.grasps(poses, frame)
-        cam = self.camera_pose[:3, :3]
-        return tuple(
-            Grasp(to_camera(p, self.camera_pose), cam.T @ a)
-            for p, a in zip(points, axes, strict=True)
-        )
+        return self.handles.camera_grasps(poses, frame, self.camera_pose)
 
     def close(self) -> None:
         """Close ``sim.jsonl``."""

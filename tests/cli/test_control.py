@@ -194,17 +194,22 @@ def test_stub_is_refused_with_a_simulation(runner, robots_yaml, tmp_path):
     assert res.exit_code == 2 and "--stub is for --camera/--replay" in res.output
 
 
+def replay_sample(runner, robots_yaml, out):
+    """`tcmap control --replay` of the bundled sample recording with stub robots, quiet."""
+    sample = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend"
+    return runner.invoke(
+        cli, ["control", "--robots", str(robots_yaml), "--replay", str(sample / "recording.mcap"),
+              "--target", str(sample / "target.ply"), "--stub", "-q", "-o", str(out)],
+    )  # fmt: skip
+
+
 @pytest.mark.slow
 def test_replay_with_stub_robots_runs_until_the_recording_ends(runner, robots_yaml, tmp_path):
-    sample = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend"
     data = yaml.safe_load(robots_yaml.read_text())
     # a replay does not follow the robots: only the recording's end may stop this run
     data["control"].update(max_iterations=200, divergence_iterations=200)
     robots_yaml.write_text(yaml.safe_dump(data))
-    res = runner.invoke(
-        cli, ["control", "--robots", str(robots_yaml), "--replay", str(sample / "recording.mcap"),
-              "--target", str(sample / "target.ply"), "--stub", "-q", "-o", str(tmp_path / "o")],
-    )  # fmt: skip
+    res = replay_sample(runner, robots_yaml, tmp_path / "o")
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout)
     # every frame of the recording but the first answers one move; then the source ends
@@ -225,14 +230,10 @@ def test_replay_with_stub_robots_runs_until_the_recording_ends(runner, robots_ya
 @pytest.mark.slow
 def test_the_rigid_prior_with_a_replay_says_so_and_runs_without_it(runner, robots_yaml, tmp_path):
     # the sample yaml turns the prior on; a dry run of it on a recording must still work
-    sample = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend"
     data = yaml.safe_load(robots_yaml.read_text())
     data["control"].update(prior="points", max_iterations=3)
     robots_yaml.write_text(yaml.safe_dump(data))
-    res = runner.invoke(
-        cli, ["control", "--robots", str(robots_yaml), "--replay", str(sample / "recording.mcap"),
-              "--target", str(sample / "target.ply"), "--stub", "-q", "-o", str(tmp_path / "o")],
-    )  # fmt: skip
+    res = replay_sample(runner, robots_yaml, tmp_path / "o")
     assert res.exit_code == 0, res.output
     warned = [ln for ln in res.stderr.splitlines() if ln.startswith("tcmap: warning:")]
     assert warned == [

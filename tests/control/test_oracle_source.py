@@ -11,9 +11,9 @@ from click.testing import CliRunner
 from tcmap_cli.cli.main import cli
 from tcmap_cli.control.config import parse_config
 from tcmap_cli.control.oracle_source import ArapOracleSource
-from tcmap_cli.control.prior import rigid_interaction
-from tcmap_cli.robot.pose import IncrementFrame, compose_increment
+from tcmap_cli.robot.pose import IncrementFrame
 from tcmap_cli.sim import load_scenario, simulate, to_camera
+from tests.control.grasp_checks import assert_grasps_move_handles_to_first_order
 
 SAMPLE_YAML = Path(__file__).resolve().parents[2] / "sample_data" / "irb120.yaml"
 
@@ -51,44 +51,37 @@ def test_oracle_sheet_bend_closed_loop(tmp_path):
     assert summary["n_moves_sent"] == 12 + 40
 
 
-def test_oracle_aims_at_the_simulators_last_frame():
-    # the same target as `tcmap simulate` (its last frame), so oracle and full sim agree
+@pytest.fixture
+def oracle():
+    """(robots, poses the source reads, the sheet-bend scenario, its oracle source)."""
     safety = {"min_tool_distance_mm": 60, "max_tcp_speed_mm_s": 100, "max_ori_speed_deg_s": 45}
     robots = [robot("left", -150, (-230, -60)), robot("right", 150, (60, 230))]
     cfg = parse_config({"safety": safety, "robots": robots}, "sheet.yaml")
     scenario = load_scenario("sheet-bend")
     poses = {r.name: r.home for r in cfg.robots}
-    src = ArapOracleSource(scenario, cfg.robots, lambda: poses)
+    return cfg.robots, poses, scenario, ArapOracleSource(scenario, cfg.robots, lambda: poses)
+
+
+def test_oracle_aims_at_the_simulators_last_frame(oracle):
+    # the same target as `tcmap simulate` (its last frame), so oracle and full sim agree
+    *_, scenario, src = oracle
     *_, last = simulate(scenario, frames=scenario.frames)
     y = to_camera(src.target_world, scenario.camera_pose)
     assert np.abs(y - last.vertices).max() < 1e-9
 
 
 @pytest.mark.parametrize("frame", [IncrementFrame.WOBJ, IncrementFrame.TOOL])
-def test_oracle_grasps_give_the_held_handles_first_order_motion(frame):
+def test_oracle_grasps_give_the_held_handles_first_order_motion(oracle, frame):
     # control.prior's rigid model is exact on the handles, as with the full simulation
-    safety = {"min_tool_distance_mm": 60, "max_tcp_speed_mm_s": 100, "max_ori_speed_deg_s": 45}
-    robots = [robot("left", -150, (-230, -60)), robot("right", 150, (60, 230))]
-    cfg = parse_config({"safety": safety, "robots": robots}, "sheet.yaml")
-    scenario = load_scenario("sheet-bend")
-    poses = {r.name: r.home for r in cfg.robots}
-    src = ArapOracleSource(scenario, cfg.robots, lambda: poses)
-    u = np.r_[2e-4, -1e-4, 3e-4, 2e-3, 1e-3, -3e-3]  # small: the first order holds to ~1e-7 m
+    robots, poses, scenario, src = oracle
 
     def handle(g):
         t = src.handles.transforms(poses)
         rest = scenario.rest.vertices[scenario.grippers[src.handles.order[g]].vertex_ids]
         return to_camera(rest @ t[g, :3, :3].T + t[g, :3, 3], scenario.camera_pose)
 
-    src.observe()
-    for g, r in enumerate(cfg.robots):
-        before, grasp = handle(g), src.grasps(frame)[g]
-        home = poses[r.name]
-        poses[r.name] = compose_increment(home, u, frame)
-        moved = handle(g) - before
-        poses[r.name] = home
-        np.testing.assert_allclose(rigid_interaction(before, grasp) @ u, moved.ravel(), atol=5e-7)
-        assert np.abs(moved).max() > 1e-4
+    src.observe()  # grasps() reports the poses of the last observation
+    assert_grasps_move_handles_to_first_order(robots, poses, src.grasps, handle, frame)
 
 
 def test_the_sample_yaml_runs_the_oracle_with_its_rigid_prior(tmp_path):

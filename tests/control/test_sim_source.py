@@ -16,7 +16,6 @@ from click.testing import CliRunner
 from tcmap_cli.cli.main import cli
 from tcmap_cli.control.config import load_config
 from tcmap_cli.control.law import StopReason
-from tcmap_cli.control.prior import rigid_interaction
 from tcmap_cli.control.session import (
     open_sim_source,
     resolve_source,
@@ -31,6 +30,7 @@ from tcmap_cli.mesh import Mesh
 from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
 from tcmap_cli.robot.stub import Fault
 from tcmap_cli.sim import load_scenario, scenario_target, to_camera
+from tests.control.grasp_checks import assert_grasps_move_handles_to_first_order
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data"
 YAML = SAMPLE / "irb120.yaml"
@@ -100,7 +100,6 @@ def test_grasps_give_the_held_handles_first_order_motion(config, scenario, frame
         poses[r.name] = compose_increment(r.home, np.r_[np.array(du) / 1e3, 0.1, -0.2, 0.3], frame)
     src = SimShapeSource(scenario, config.robots, provider)
     names = [g.name for g in scenario.grippers]
-    u = np.r_[2e-4, -1e-4, 3e-4, 2e-3, 1e-3, -3e-3]  # small: the first order holds to ~1e-7 m
 
     def handle(g):
         t = src.handles.to_scenario_order(src.handles.transforms(provider()))
@@ -108,14 +107,7 @@ def test_grasps_give_the_held_handles_first_order_motion(config, scenario, frame
         rest = scenario.rest.vertices[scenario.grippers[i].vertex_ids]
         return to_camera(rest @ t[i, :3, :3].T + t[i, :3, 3], src.camera_pose)
 
-    for g, r in enumerate(config.robots):
-        before, grasp = handle(g), src.grasps(frame)[g]
-        home = poses[r.name]
-        poses[r.name] = compose_increment(home, u, frame)
-        moved = handle(g) - before
-        poses[r.name] = home
-        np.testing.assert_allclose(rigid_interaction(before, grasp) @ u, moved.ravel(), atol=5e-7)
-        assert np.abs(moved).max() > 1e-4  # the action did move the handle
+    assert_grasps_move_handles_to_first_order(config.robots, poses, src.grasps, handle, frame)
     src.close()
 
 

@@ -28,7 +28,9 @@ def loop_mapper_options() -> MapperOptions:
     hat worse in six seeds of eight. ``track_extrinsic_weight = 3``, ``track_hidden_weight = 1``
     and ``track_noise_ref = 0``: the tracking's 3-D term as the loop's figures were measured
     (the stronger, noise-following term without hidden points' area, measured on recordings:
-    held-out scenes 0.044 → 0.037 √area, has not been measured in the loop).
+    held-out scenes 0.044 → 0.037 √area; in the loop, seeds 0–7 against −93.5 / −89.6 /
+    −84.6 %: −92.7 / −90.3 / −58.1 %, with ``map_hold = 0.2`` too −93.1 / −90.0 / −63.1 %, the
+    beam's seed 3 ending 56 and 45 % above its start; ``docs/control.md``).
 
     The other two were measured in the closed loop (``tests/bench/bench_control_sim.py``, seeds 0–7,
     mean true-error reduction, sheet / hat / beam; see the README):

@@ -76,6 +76,11 @@ RunChecks.add = _timed(RunChecks.add)  # type: ignore[method-assign]
 RunChecks.newly_fired = _timed(RunChecks.newly_fired)  # type: ignore[method-assign]
 
 
+def _change(reduction: float) -> str:
+    """A reduction (0.9 = the error fell by 90 %) as the error's change: "−90.0 %", "+55.8 %"."""
+    return f"{-100 * reduction + 0.0:+.1f} %".replace("-", "−")  # + 0.0: no "−0.0"
+
+
 def one_run(config, scenario: str, out: Path, faults=None):
     warned = _Warned()
     logging.getLogger("tcmap_cli.control.loop").addHandler(warned)
@@ -131,8 +136,8 @@ def main() -> None:
                     k: statistics.median(r.timings_ms.get(k, np.nan) for r in ctrl) for k in STAGES
                 }
                 print(
-                    f"| {scenario} | {seed} | −{100 * res.reduction:.1f} % | "
-                    f"−{100 * (1 - true[-1] / true[0]):.1f} % | {len(ctrl)} | "
+                    f"| {scenario} | {seed} | {_change(res.reduction)} | "
+                    f"{_change(1 - true[-1] / true[0])} | {len(ctrl)} | "
                     f"{res.reason.value} | {res.control_rate_hz:.1f} | "
                     + " ".join(
                         f"{k} {v:.1f}" if k == "checks" else f"{k} {v:.0f}" for k, v in med.items()
@@ -143,7 +148,7 @@ def main() -> None:
                 )
         print(
             "mean true error reduction: "
-            + ", ".join(f"{k} −{100 * statistics.mean(v):.1f} %" for k, v in means.items())
+            + ", ".join(f"{k} {_change(statistics.mean(v))}" for k, v in means.items())
         )
         if args.fault_after > 0:
             fault_run(base, args.scenarios[0], args.seeds[0], args.fault_after, tmp)

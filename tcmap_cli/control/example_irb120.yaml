@@ -85,8 +85,7 @@ control:                         # paper section IV-A
                                  # or towards the rigid motion of the points about the grasp,
                                  # scaled per point: points = scale fitted to the buffer,
                                  # kernel = exp(-(d / (prior_kernel x object size))^2),
-                                 # fit_kernel = the kernel length that fits the buffer best,
-                                 # split_points = as points, translation and rotation apart;
+                                 # fit_kernel = the kernel length that fits the buffer best;
                                  # needs a source that knows the grasps (--sim; else none is
                                  # used, with a warning; not in the paper)
   prior_weight: 1.0              # the prior's weight, in exploration steps per action axis

@@ -80,7 +80,7 @@ class ArapOracleSource:
         As the full simulation's (:class:`~tcmap_cli.control.prior.GraspSource`): the handle's
         rotation centre and the robot's action axes seen from the camera.
         """
-        poses = self._poses_now if self._poses_now is not None else dict(self._poses())
+        poses = self._poses_now if self._poses_now is not None else self._poses()
         return self.handles.camera_grasps(poses, frame, self.camera_pose)
 
     def close(self) -> None:

@@ -11,8 +11,7 @@ the camera frame, :class:`Grasp`), scaled by w_i, how much of that motion reache
 w_i is a kernel of the point's distance to the grasp, ``exp(−(d_i / ℓ)²)`` with ℓ a fraction of
 the object's size (``prior: kernel``, ℓ / size = ``prior_kernel``; ``prior: fit_kernel``, ℓ
 chosen to explain the buffer best), or fitted to the buffer per point (``prior: points``: the
-scalar that best explains the point's rows of ΔX by the rigid motion; ``split_points``: one
-such scalar for the translation columns and one for the rotation columns). The estimate is then
+scalar that best explains the point's rows of ΔX by the rigid motion). The estimate is then
 (:func:`~tcmap_cli.control.law.estimate_interaction`)::
 
     L̂ = argmin ‖(L U − ΔX) W^½‖² + κ ‖(L − L₀) D‖²,   D = diag(unit)
@@ -41,7 +40,6 @@ __all__ = [
     "Grasp",
     "GraspSource",
     "fit_point_weights",
-    "fit_split_weights",
     "kernel_weights",
     "object_size",
     "rigid_interaction",
@@ -51,9 +49,8 @@ __all__ = [
 #: ``control.prior``: ``none`` (eq. 24 with + γ, the paper); ``kernel`` (w_i the kernel with
 #: ℓ = ``prior_kernel`` × the object's size); ``points`` (w_i fitted per point to the buffer);
 #: ``fit_kernel`` (the kernel with the length of :data:`KERNEL_LENGTHS` that explains the
-#: buffer best); ``split_points`` (like ``points``, one scale for the translation columns and
-#: one for the rotation columns per point).
-PRIORS = ("none", "kernel", "points", "fit_kernel", "split_points")
+#: buffer best).
+PRIORS = ("none", "kernel", "points", "fit_kernel")
 
 #: kernel lengths (fractions of the object's size) ``fit_kernel`` chooses from.
 KERNEL_LENGTHS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0)
@@ -153,37 +150,6 @@ def fit_point_weights(
     return np.asarray(np.clip(w, 0.0, 1.0), dtype=np.float64)
 
 
-def fit_split_weights(
-    buffer: GripperBuffer, rigid: NDArray[np.float64], column_weights: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """(M, 2) per point the scales (a_i, b_i) in [0, 1] of the rigid translation / rotation.
-
-    Least squares over the buffer's columns of ``Δx_i ≈ a_i T_i t + b_i R_i r`` (T_i, R_i the
-    point's translation and rotation columns of ``rigid`` (3M, 6), (t, r) each action), clipped;
-    a point whose two responses the buffer cannot tell apart gets one scale for both.
-    """
-    m, b = rigid.shape[0] // 3, buffer.size
-    pt = (rigid[:, :3] @ buffer.actions[:3]).reshape(m, 3, b)
-    pr = (rigid[:, 3:] @ buffer.actions[3:]).reshape(m, 3, b)
-    dx = buffer.deltas.reshape(m, 3, b)
-    cw = column_weights
-
-    def dot(p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.asarray(np.einsum("mkb,mkb,b->m", p, q, cw), dtype=np.float64)
-
-    g11, g12, g22 = dot(pt, pt), dot(pt, pr), dot(pr, pr)
-    r1, r2 = dot(pt, dx), dot(pr, dx)
-    det = g11 * g22 - g12**2
-    ok = det > 1e-9 * np.maximum(g11 * g22, 1e-300)
-    safe = np.where(ok, det, 1.0)
-    a = np.where(ok, (g22 * r1 - g12 * r2) / safe, 0.0)
-    c = np.where(ok, (g11 * r2 - g12 * r1) / safe, 0.0)
-    tot = g11 + 2 * g12 + g22  # one scale for both where they cannot be told apart
-    one = np.divide(r1 + r2, tot, out=np.zeros_like(tot), where=tot > 0)
-    w = np.column_stack([np.where(ok, a, one), np.where(ok, c, one)])
-    return np.asarray(np.clip(w, 0.0, 1.0), dtype=np.float64)
-
-
 def _point_moments(
     buffer: GripperBuffer, rigid: NDArray[np.float64], column_weights: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -217,9 +183,6 @@ def rigid_prior(
     cw = np.ones(buffer.size) if column_weights is None else column_weights
     if mode == "points":
         return np.asarray(rigid * np.repeat(fit_point_weights(buffer, rigid, cw), 3)[:, None])
-    if mode == "split_points":
-        w2 = np.repeat(fit_split_weights(buffer, rigid, cw), 3, axis=0)  # (3M, 2)
-        return np.asarray(rigid * np.repeat(w2, 3, axis=1), dtype=np.float64)
     if mode == "kernel":
         lengths: tuple[float, ...] = (kernel,)
     elif mode == "fit_kernel":

@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -173,7 +173,7 @@ class SimShapeSource:
         self._current = scenario.rest.vertices.copy()  # (n, 3) m, world: the object now
         self._prev_t = np.broadcast_to(np.eye(4), (g, 4, 4)).copy()  # scenario order
         self._k = 0
-        self._poses_now: Mapping[str, Pose] | None = None  # the poses of the last observe()
+        self._poses_now: dict[str, Pose] | None = None  # the poses of the last observe()
         self.true_error_norms: list[float] = []
         self.n_retried = 0
         self._sim_log = None
@@ -251,7 +251,7 @@ class SimShapeSource:
             When ARAP fails.
         """
         t0 = time.perf_counter()
-        self._poses_now = self._poses()  # also what grasps() reports until the next move
+        self._poses_now = dict(self._poses())  # also what grasps() reports until the next move
         t = self.handles.to_scenario_order(self.handles.transforms(self._poses_now))
         self._current = self.model.solve(t, self._current, self._prev_t)
         self._prev_t = t

@@ -9,7 +9,6 @@ from tcmap_cli.control.prior import (
     KERNEL_LENGTHS,
     Grasp,
     fit_point_weights,
-    fit_split_weights,
     kernel_weights,
     object_size,
     rigid_interaction,
@@ -114,23 +113,6 @@ def test_point_weights_fitted_to_the_buffer():
     # negative or overshooting weights are clipped to [0, 1]
     buf = filled(-2 * rigid, exploratory_actions(8, 3e-3, 0.0175))
     assert (fit_point_weights(buf, rigid, np.ones(8)) == 0).all()
-
-
-def test_split_weights_fit_the_translation_and_the_rotation_apart():
-    x, grasp = an_object()
-    rng = np.random.default_rng(6)
-    a, b = rng.uniform(0, 1, len(x)), rng.uniform(0, 1, len(x))
-    rigid = rigid_interaction(x, grasp)
-    lmat = np.hstack(
-        [rigid[:, :3] * np.repeat(a, 3)[:, None], rigid[:, 3:] * np.repeat(b, 3)[:, None]]
-    )
-    buf = filled(lmat, exploratory_actions(8, 3e-3, 0.0175))
-    np.testing.assert_allclose(fit_split_weights(buf, rigid, np.ones(8)), np.c_[a, b], atol=1e-10)
-    prior = rigid_prior("split_points", x, grasp, kernel=0.5, size=0.1, buffer=buf)
-    np.testing.assert_allclose(prior, lmat, atol=1e-12)
-    # translations only in the buffer: the rotation cannot be told apart, one scale for both
-    buf = filled(rigid * 0.4, exploratory_actions(8, 3e-3, 0.0175) * [1, 1, 1, 0, 0, 0])
-    np.testing.assert_allclose(fit_split_weights(buf, rigid, np.ones(8)), 0.4, atol=1e-10)
 
 
 def test_fitted_kernel_length_is_the_one_that_explains_the_buffer():

@@ -72,7 +72,7 @@ class ProgressLine:
 @output_option(
     "Folder for trace.jsonl, iterations.jsonl, summary.json, error.png, actions.png "
     "(and sim.jsonl, ground truth, with --sim SCENARIO).",
-    dest="out_dir", default=Path("control_run"), aliases=("--out",),
+    dest="out_dir", default=Path("control_run"),
 )  # fmt: skip
 @overwrite_option
 @click.option(

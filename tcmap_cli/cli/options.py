@@ -62,14 +62,15 @@ def output_option(
     default: Path | None = None,
     aliases: tuple[str, ...] = (),
 ) -> Callable[[F], F]:
-    """``-o/--output PATH`` (plus ``aliases`` such as ``--out``), passed as ``dest``."""
+    """``-o/--output/--out PATH`` (plus ``aliases``), passed as ``dest``; the same on every command."""
     # No ``default=None`` when there is none: click ≥ 8.3 takes an explicit None as a default
     # and then no longer enforces ``required`` (a missing -o reached the command as None).
     extra: dict[str, Any] = {} if default is None else {"default": default, "show_default": True}
     return click.option(
         "-o",
         "--output",
-        *aliases,
+        "--out",
+        *(a for a in aliases if a != "--out"),
         dest,
         required=required,
         type=click.Path(path_type=Path),

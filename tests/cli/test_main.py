@@ -28,6 +28,30 @@ def test_every_command_has_help(runner):
         assert "Usage:" in res.output
 
 
+def _commands(group):
+    ctx = click.Context(group)
+    for name in group.list_commands(ctx):
+        cmd = group.get_command(ctx, name)
+        assert cmd is not None, name
+        if isinstance(cmd, click.Group):
+            yield from ((f"{name} {n}", c) for n, c in _commands(cmd))
+        else:
+            yield name, cmd
+
+
+def test_every_output_option_is_spelled_the_same():
+    """-o, --output and --out name the same option on every command that writes a folder."""
+    seen = 0
+    for name, cmd in _commands(main_mod.cli):
+        for p in cmd.params:
+            if "--output" in p.opts:
+                assert {"-o", "--output", "--out"} <= set(p.opts), (name, p.opts)
+                seen += 1
+            else:
+                assert "--out" not in p.opts, (name, p.opts)
+    assert seen >= 7
+
+
 def test_version(runner):
     res = runner.invoke(main_mod.cli, ["--version"])
     assert res.exit_code == 0

@@ -60,6 +60,8 @@ control:                         # paper section IV-A; tuned on the simulated lo
   plateau_improvement: 0.02
   divergence_ratio: 0.2          # diverged: ||e|| > 1.2 x its best ...
   divergence_iterations: 8       # ... 8 iterations in a row
+  return_to: mean                # after plateau: each robot to its mean pose over those 60
+                                 # iterations, nearer the floor's centre (README); diverged: best
   increment_frame: wobj
   seed: 0
 

@@ -103,7 +103,9 @@ def control(
     distance) before it is sent. Shows progress on stderr (iteration, ‖e‖, reduction, Hz) and
     prints a JSON summary on stdout. Stops on converged, plateau or max_iterations (exit 0),
     or diverged, fault, refused (exit 1; the robots get no further motion, but for the way
-    back to the best poses after diverged with control.return_to_best); 130 on Ctrl-C.
+    back to the best poses after diverged with control.return_to); 130 on Ctrl-C. After a
+    plateau, control.return_to: mean (the sample yaml's) moves each robot to its mean pose
+    over the plateau's window.
 
     `tcmap control --robots irb120.yaml` alone runs what the yaml names (camera:, scenario:).
     The object colour is chosen on the first frame and kept (or --color; --tolerance and

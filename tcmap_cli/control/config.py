@@ -38,6 +38,8 @@ __all__ = [
 #: from the buffer every ``broyden_refill`` actions of the gripper (0 = never); ``secant`` eq. (24)
 #: on the buffer, then the rank-one correction by its newest column.
 JACOBIAN_UPDATES = ("buffer", "broyden", "secant")
+#: ``control.return_to``: where the robots go after the stop (:func:`~.loop.run_control`)
+RETURNS = ("none", "best", "mean")
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ class ControlOptions:
     plateau_improvement: float = 0.02
     divergence_ratio: float = 0.2
     divergence_iterations: int = 5
-    return_to_best: bool = False
+    return_to: str = "none"
     increment_frame: IncrementFrame = IncrementFrame.WOBJ
     seed: int = 0
 
@@ -127,6 +129,15 @@ def _flag(cn: ConfigNode, name: str, default: bool) -> bool:
     return v
 
 
+def _return_to(cn: ConfigNode, default: str) -> str:
+    """``return_to``, or the older ``return_to_best: true`` (= ``best``); not both."""
+    if not cn.has("return_to_best"):
+        return cn.choice("return_to", list(RETURNS), default)
+    if cn.has("return_to"):
+        raise cn.err("return_to_best", "give return_to or return_to_best, not both")
+    return "best" if _flag(cn, "return_to_best", False) else "none"
+
+
 def _options(cn: ConfigNode) -> ControlOptions:
     d = ControlOptions()  # the defaults are the dataclass's
     opts = ControlOptions(
@@ -155,7 +166,7 @@ def _options(cn: ConfigNode) -> ControlOptions:
         plateau_improvement=cn.num("plateau_improvement", d.plateau_improvement, ge=0),
         divergence_ratio=cn.num("divergence_ratio", d.divergence_ratio, gt=0),
         divergence_iterations=cn.integer("divergence_iterations", d.divergence_iterations, ge=1),
-        return_to_best=_flag(cn, "return_to_best", d.return_to_best),
+        return_to=_return_to(cn, d.return_to),
         increment_frame=IncrementFrame(
             cn.choice("increment_frame", [f.value for f in IncrementFrame], d.increment_frame.value)
         ),
@@ -183,6 +194,8 @@ def _options(cn: ConfigNode) -> ControlOptions:
             "plateau_improvement",
             f"must be in [0, 1) (a fraction), got {opts.plateau_improvement:g}",
         )
+    if opts.return_to == "mean" and opts.plateau_iterations < 1:
+        raise cn.err("return_to", "mean needs plateau_iterations >= 1 (its window)")
     if opts.dither > 1:
         raise cn.err(
             "dither", f"must be in [0, 1] (a fraction of the exploration), got {opts.dither:g}"

@@ -100,9 +100,11 @@ control:                         # paper section IV-A
   plateau_improvement: 0.02      # iterations is not this fraction below the best before; 0 = off
   divergence_ratio: 0.2          # stop (diverged, exit 1) when ||e|| stays above (1 + this) x
   divergence_iterations: 5       # the best ||e|| reached for this many iterations in a row
-  return_to_best: false          # true: after a plateau, max_iterations or diverged stop,
-                                 # move back to the poses of the lowest ||e|| held (3 in a row),
-                                 # in steps within the per-step limits (not in the paper)
+  return_to: none                # after the stop, in steps within the per-step limits (not in
+                                 # the paper): none = stay; best = back to the poses of the
+                                 # lowest ||e|| held (3 in a row) after plateau, max_iterations
+                                 # or diverged; mean = after plateau, to each robot's mean pose
+                                 # over the plateau's window (after diverged: best)
   increment_frame: wobj          # actions in work-object axes (wobj) or tool axes (tool)
   seed: 0                        # exploratory actions
 

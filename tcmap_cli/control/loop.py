@@ -42,7 +42,7 @@ from tcmap_cli.control.records import IterationRecord, RunLog, RunResult
 from tcmap_cli.errors import ControlError, RobotLinkError, TcmapError
 from tcmap_cli.perception.coverage import CoverageCheck
 from tcmap_cli.robot.cell import RobotCell
-from tcmap_cli.robot.pose import Pose, increment_between
+from tcmap_cli.robot.pose import Pose, increment_between, mean_pose
 
 if TYPE_CHECKING:
     from tcmap_cli.mapping import FrameResult
@@ -62,7 +62,7 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: the stops after which ``control.return_to_best`` moves the robots back to the best poses
+#: the stops after which ``control.return_to`` may move the robots (:meth:`_Run.return_target`)
 _RETURN_AFTER = (StopReason.PLATEAU, StopReason.MAX_ITERATIONS, StopReason.DIVERGED)
 #: moves per robot at most on the way back (a straight line in per-step limits takes fewer)
 _MAX_RETURN_STEPS = 100
@@ -346,21 +346,37 @@ class _Run:
             if reason is not None:
                 return reason
 
-    def return_to_best(self, stop: threading.Event | None) -> None:
-        """Move the robots back to their poses at the lowest ‖e‖ held (``return_to_best``).
+    def return_target(self, reason: StopReason) -> dict[str, Pose] | None:
+        """Where ``control.return_to`` sends the robots after a stop for ``reason``; None: stay.
 
-        The best is the one the divergence rule uses (``law.held_best_index``); each robot in
-        turn goes back along a straight line in steps within its per-step limits (phase
-        ``return``, observed and logged like every move; not control iterations).
+        ``best``: the poses at the lowest ‖e‖ held (the divergence rule's best,
+        ``law.held_best_index``). ``mean``: after a plateau, each robot's mean pose over the
+        plateau's window (its last ``plateau_iterations`` control iterations, all near the
+        floor of ‖e‖: the mean is nearer the floor's centre than any one noisy pose); after
+        diverged, the best as ``best``; after max_iterations none (the run was still moving).
         """
-        best = self.poses[held_best_index(self.norms)]
+        mode = self.opts.return_to
+        if mode == "none" or reason not in _RETURN_AFTER:
+            return None
+        if mode == "mean" and reason is StopReason.PLATEAU:
+            window = self.poses[-(self.opts.plateau_iterations + 1) :]
+            return {g: mean_pose([p[g] for p in window]) for g in self.grippers}
+        if mode == "mean" and reason is StopReason.MAX_ITERATIONS:
+            return None
+        return self.poses[held_best_index(self.norms)]
+
+    def go_to(self, target: Mapping[str, Pose], stop: threading.Event | None) -> None:
+        """Move each robot in turn to ``target`` along a straight line in per-step limits.
+
+        Phase ``return``: observed and logged like every move, not control iterations.
+        """
         for g in self.grippers:
             lim = self.cell.config.robot(g).step_limits
             size = np.array([lim.translation_mm / 1000.0, np.radians(lim.rotation_deg)])
             for _ in range(_MAX_RETURN_STEPS):
                 if stop is not None and stop.is_set():
                     raise KeyboardInterrupt
-                u = increment_between(self.cell.nominal[g], best[g], self.cell.increment_frame)
+                u = increment_between(self.cell.nominal[g], target[g], self.cell.increment_frame)
                 far = np.array([np.linalg.norm(u[:3]), np.linalg.norm(u[3:])])
                 if np.all(far < [1e-5, 1e-5]):  # 0.01 mm, 2 arc seconds: the request's rounding
                     break
@@ -445,8 +461,9 @@ def run_control(
             run.start()
             run.explore(stop)
             reason = run.control(stop)
-            if opts.return_to_best and reason in _RETURN_AFTER:
-                run.return_to_best(stop)
+            if (target := run.return_target(reason)) is not None:
+                log.info("control: back to the %s poses (return_to)", opts.return_to)
+                run.go_to(target, stop)
         except RobotLinkError as err:
             reason, message = StopReason.FAULT, str(err)
         except ControlError as err:

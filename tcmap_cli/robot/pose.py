@@ -9,6 +9,7 @@ in ABB order ``(q1, q2, q3, q4) = (w, x, y, z)``. The control law works in metre
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,8 @@ from scipy.spatial.transform import Rotation
 from tcmap_cli.errors import ControlError
 
 __all__ = [
-    "IncrementFrame", "Pose", "compose_increment", "increment_between", "pose_difference",
+    "IncrementFrame", "Pose", "compose_increment", "increment_between", "mean_pose",
+    "pose_difference",
 ]  # fmt: skip
 
 #: a quaternion whose norm is further than this from 1 is refused (3-decimal replies are
@@ -183,6 +185,18 @@ def increment_between(
         d_mm = a.rotation.inv().apply(d_mm)
         turn = a.rotation.inv() * b.rotation
     return np.concatenate([d_mm / 1000.0, turn.as_rotvec()])
+
+
+def mean_pose(poses: Sequence[Pose]) -> Pose:
+    """The mean of ``poses``: positions averaged, orientations by scipy's quaternion mean.
+
+    The mean of poses inside a box is inside it (the box is convex). Raises ControlError on
+    an empty sequence.
+    """
+    if not poses:
+        raise ControlError("the mean of no poses")
+    rot = Rotation.concatenate([p.rotation for p in poses]).mean()
+    return Pose.from_rotation(np.mean([p.position_mm for p in poses], axis=0), rot)
 
 
 def pose_difference(a: Pose, b: Pose) -> tuple[float, float]:

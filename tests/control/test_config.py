@@ -143,6 +143,28 @@ def test_the_prior_parses_is_off_by_default_and_needs_rotations_to_scale(example
         parse_config(data, "cell/irb120.yaml")
 
 
+def test_return_to_parses_takes_the_older_flag_and_mean_needs_a_plateau(example):
+    assert parse_config(example).control.return_to == "none"
+    for value in ("best", "mean"):
+        data = mutate(example, ["control", "return_to"], value)
+        data["control"]["plateau_iterations"] = 60
+        assert parse_config(data).control.return_to == value
+    for flag, mode in ((True, "best"), (False, "none")):
+        data = copy.deepcopy(example)
+        del data["control"]["return_to"]
+        data["control"]["return_to_best"] = flag
+        assert parse_config(data).control.return_to == mode
+    data["control"]["return_to"] = "best"
+    with pytest.raises(ConfigError, match=r"return_to_best: give return_to or return_to_best"):
+        parse_config(data, "cell/irb120.yaml")
+    data = mutate(example, ["control", "return_to"], "mean")
+    data["control"]["plateau_iterations"] = 0
+    with pytest.raises(ConfigError, match=r"control\.return_to: mean needs plateau_iterations"):
+        parse_config(data, "cell/irb120.yaml")
+    with pytest.raises(ConfigError, match=r"control\.return_to: must be one of"):
+        parse_config(mutate(example, ["control", "return_to"], "home"), "cell/irb120.yaml")
+
+
 def test_workspace_refuses_by_default_and_can_clamp(example):
     assert parse_config(example).robot("left").workspace.on_exceed is OnExceed.REJECT
     data = mutate(example, ["robots", 0, "workspace_mm", "on_exceed"], "clamp")

@@ -16,7 +16,7 @@ from tcmap_cli.control.sources import LinearSheetSource
 from tcmap_cli.errors import ControlError, MappingError
 from tcmap_cli.robot.cell import RobotCell
 from tcmap_cli.robot.config import OnExceed
-from tcmap_cli.robot.pose import IncrementFrame, Pose, pose_difference
+from tcmap_cli.robot.pose import IncrementFrame, Pose, mean_pose, pose_difference
 from tcmap_cli.robot.stub import Fault, run_stubs
 
 
@@ -224,14 +224,17 @@ def test_divergence_stops_the_run(config, tmp_path):
     check_motion_stayed_safe(bound, stubs)
 
 
-@pytest.mark.parametrize("frame", [IncrementFrame.WOBJ, IncrementFrame.TOOL])
-def test_return_to_best_goes_back_to_the_held_best_poses(config, tmp_path, frame):
+@pytest.mark.parametrize(
+    ("frame", "mode"),
+    [(IncrementFrame.WOBJ, "best"), (IncrementFrame.TOOL, "best"), (IncrementFrame.WOBJ, "mean")],
+)
+def test_after_diverged_return_to_goes_back_to_the_held_best_poses(config, tmp_path, frame, mode):
     class WrongSign(LinearSheetSource):
         def observe(self):
             obs = super().observe()
             return Observation(obs.points, -obs.error)  # ‖e‖ climbs from the first action
 
-    opts = dataclasses.replace(config.control, return_to_best=True, increment_frame=frame)
+    opts = dataclasses.replace(config.control, return_to=mode, increment_frame=frame)
     cfg = dataclasses.replace(config, control=opts)
     result, bound, stubs = run(cfg, tmp_path, source_factory=WrongSign)
     assert result.reason is StopReason.DIVERGED
@@ -253,12 +256,71 @@ def summary_reason(tmp_path):
     return json.loads((tmp_path / "run" / "summary.json").read_text())["reason"]
 
 
-def test_return_to_best_is_off_by_default_and_after_a_fault(config, tmp_path):
-    assert not config.control.return_to_best
-    opts = dataclasses.replace(config.control, return_to_best=True)
+@pytest.mark.parametrize("mode", ["best", "mean"])
+def test_return_to_is_off_by_default_and_after_a_fault(config, tmp_path, mode):
+    assert config.control.return_to == "none"
+    opts = dataclasses.replace(config.control, return_to=mode, plateau_iterations=8)
     faults = {"right": [Fault("drop", code=1, after=14)]}  # during control
     result, _, _ = run(dataclasses.replace(config, control=opts), tmp_path, faults=faults)
     assert result.reason is StopReason.FAULT
+    assert not [r for r in result.iterations if r.phase == "return"]
+
+
+class _ConstantError(LinearSheetSource):
+    """‖e‖ never changes while the grippers move: a plateau after plateau_iterations."""
+
+    def observe(self):
+        obs = super().observe()
+        e = np.random.default_rng(self.n_observations).normal(0, 1e-4, obs.error.shape)
+        e[:30] += 0.05
+        return Observation(obs.points, e)
+
+
+def _poses_at_each_norm(result, bound):
+    """The robots' nominal poses before the first control action and after each."""
+    now = {r.name: r.home for r in bound.robots}
+    snaps = []
+    for r in result.iterations:
+        if r.phase == "control" and not snaps:
+            snaps.append(dict(now))
+        if r.phase in ("explore", "control"):
+            now[r.gripper] = Pose.from_values(r.target)
+        if r.phase == "control":
+            snaps.append(dict(now))
+    return snaps
+
+
+@pytest.mark.parametrize(("mode", "moves_back"), [("mean", True), ("none", False)])
+def test_after_a_plateau_return_to_mean_goes_to_the_windows_mean_pose(
+    config, tmp_path, mode, moves_back
+):
+    w = 8
+    opts = dataclasses.replace(config.control, return_to=mode, plateau_iterations=w, stop_ratio=0.0)
+    result, bound, stubs = run(
+        dataclasses.replace(config, control=opts), tmp_path, source_factory=_ConstantError
+    )
+    assert result.reason is StopReason.PLATEAU
+    back = [r for r in result.iterations if r.phase == "return"]
+    assert bool(back) is moves_back
+    if not moves_back:
+        return
+    assert result.iterations[-len(back) :] == tuple(back)  # the last moves
+    check_motion_stayed_safe(bound, stubs)
+    window = _poses_at_each_norm(result, bound)[-(w + 1) :]
+    assert len(window) == w + 1
+    for name, stub in stubs.items():
+        mean = mean_pose([p[name] for p in window])
+        dt, dr = pose_difference(stub.moves[-1], mean)
+        assert dt < 2e-3 and math.degrees(dr) < 1e-3, (name, dt, dr)
+        # the control moves went somewhere: the mean is not the last pose
+        assert pose_difference(window[-1][name], mean)[0] > 0.5, name
+    assert summary_reason(tmp_path) == "plateau"
+
+
+def test_after_max_iterations_return_to_mean_stays(config, tmp_path):
+    opts = dataclasses.replace(config.control, return_to="mean", plateau_iterations=100)
+    result, _, _ = run(dataclasses.replace(config, control=opts), tmp_path)
+    assert result.reason is StopReason.MAX_ITERATIONS
     assert not [r for r in result.iterations if r.phase == "return"]
 
 

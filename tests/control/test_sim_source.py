@@ -220,9 +220,13 @@ def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path, caplog):
     # the true shape error (simulated mesh against the target) fell as much
     sim = read_jsonl(out / "sim.jsonl")
     assert len(sim) == len(result.iterations) + 1
-    # regression guard (the goal is −95 %): measured on seed 0 −93.3 % with the sample's rigid
-    # prior of L̂ and its floor at the table (README; −86.5 to −95.8 % across the changes measured)
+    # regression guard (the goal is −95 %): measured on seed 0 −95.6 % with the sample's rigid
+    # prior of L̂, its floor at the table and its return to the plateau's mean pose (README;
+    # −86.5 to −95.8 % across the changes measured)
     assert sim[-1]["true_error_norm"] <= 0.14 * sim[0]["true_error_norm"], sim[-1]
+    # the sample's return_to: mean, after a plateau: the last moves go to the window's mean
+    back = [r for r in result.iterations if r.phase == "return"]
+    assert bool(back) is (result.reason is StopReason.PLATEAU), result.summary()
     trace = read_jsonl(out / "trace.jsonl")
     sent = check_motion_stayed_safe(config, trace)
     assert len(sent) == result.n_moves_sent == len(result.iterations)

@@ -346,8 +346,10 @@ class _Run:
             if reason is not None:
                 return reason
 
-    def return_target(self, reason: StopReason) -> dict[str, Pose] | None:
+    def return_target(self, reason: StopReason) -> tuple[str, dict[str, Pose]] | None:
         """Where ``control.return_to`` sends the robots after a stop for ``reason``; None: stay.
+
+        Returns what the poses are (``"mean"`` or ``"best"``, for the log) and the poses.
 
         ``best``: the poses at the lowest ‖e‖ held (the divergence rule's best,
         ``law.held_best_index``). ``mean``: after a plateau, each robot's mean pose over the
@@ -360,10 +362,10 @@ class _Run:
             return None
         if mode == "mean" and reason is StopReason.PLATEAU:
             window = self.poses[-(self.opts.plateau_iterations + 1) :]
-            return {g: mean_pose([p[g] for p in window]) for g in self.grippers}
+            return "mean", {g: mean_pose([p[g] for p in window]) for g in self.grippers}
         if mode == "mean" and reason is StopReason.MAX_ITERATIONS:
             return None
-        return self.poses[held_best_index(self.norms)]
+        return "best", self.poses[held_best_index(self.norms)]
 
     def go_to(self, target: Mapping[str, Pose], stop: threading.Event | None) -> None:
         """Move each robot in turn to ``target`` along a straight line in per-step limits.
@@ -461,9 +463,10 @@ def run_control(
             run.start()
             run.explore(stop)
             reason = run.control(stop)
-            if (target := run.return_target(reason)) is not None:
-                log.info("control: back to the %s poses (return_to)", opts.return_to)
-                run.go_to(target, stop)
+            if (back := run.return_target(reason)) is not None:
+                log.info("control: %s; to the %s poses (return_to: %s)", reason.value, *back[:1],
+                         opts.return_to)  # fmt: skip
+                run.go_to(back[1], stop)
         except RobotLinkError as err:
             reason, message = StopReason.FAULT, str(err)
         except ControlError as err:

@@ -228,7 +228,11 @@ def test_divergence_stops_the_run(config, tmp_path):
     ("frame", "mode"),
     [(IncrementFrame.WOBJ, "best"), (IncrementFrame.TOOL, "best"), (IncrementFrame.WOBJ, "mean")],
 )
-def test_after_diverged_return_to_goes_back_to_the_held_best_poses(config, tmp_path, frame, mode):
+def test_after_diverged_return_to_goes_back_to_the_held_best_poses(
+    config, tmp_path, frame, mode, caplog
+):
+    caplog.set_level("INFO", logger="tcmap_cli.control.loop")
+
     class WrongSign(LinearSheetSource):
         def observe(self):
             obs = super().observe()
@@ -250,6 +254,7 @@ def test_after_diverged_return_to_goes_back_to_the_held_best_poses(config, tmp_p
         assert dt < 2e-3 and math.degrees(dr) < 1e-3
     assert result.final_norm == pytest.approx(result.control_norms[0], rel=1e-3)
     assert summary_reason(tmp_path) == "diverged"
+    assert f"diverged; to the best poses (return_to: {mode})" in caplog.text
 
 
 def summary_reason(tmp_path):
@@ -292,8 +297,9 @@ def _poses_at_each_norm(result, bound):
 
 @pytest.mark.parametrize(("mode", "moves_back"), [("mean", True), ("none", False)])
 def test_after_a_plateau_return_to_mean_goes_to_the_windows_mean_pose(
-    config, tmp_path, mode, moves_back
+    config, tmp_path, mode, moves_back, caplog
 ):
+    caplog.set_level("INFO", logger="tcmap_cli.control.loop")
     w = 8
     opts = dataclasses.replace(config.control, return_to=mode, plateau_iterations=w, stop_ratio=0.0)
     result, bound, stubs = run(
@@ -315,6 +321,7 @@ def test_after_a_plateau_return_to_mean_goes_to_the_windows_mean_pose(
         # the control moves went somewhere: the mean is not the last pose
         assert pose_difference(window[-1][name], mean)[0] > 0.5, name
     assert summary_reason(tmp_path) == "plateau"
+    assert "plateau; to the mean poses (return_to: mean)" in caplog.text
 
 
 def test_after_max_iterations_return_to_mean_stays(config, tmp_path):

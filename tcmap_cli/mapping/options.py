@@ -158,6 +158,18 @@ class MapperOptions:
         1.48–1.56, every other stress and held-out scene 0.91–1.14.
     extrinsic_weight : w of the extrinsic term appended to the pointwise step towards the
         target (0 = off, the paper).
+    extrinsic_weight_isometric : the map's extrinsic weight instead of ``extrinsic_weight``
+        when the deformation is taken as isometric (``isometric_tol``) and the target is not
+        turn-ambiguous (``symmetric_tol``): under bending without stretch the spectral map is
+        right by itself, and the 3-D term only adds the bias of its alignment. None =
+        ``extrinsic_weight`` (the pipeline's; the control loop sets it, ``control/mapper.py``).
+    extrinsic_weight_symmetric : the same when the target is turn-ambiguous, whatever the
+        deformation: a surface of revolution or a square, about whose symmetry the spectral map
+        can turn; the 3-D term is what holds the turn. None = ``extrinsic_weight``.
+    symmetric_tol : the target is turn-ambiguous when its first two nonzero Laplacian
+        eigenvalues are within this fraction of each other (λ₂ ≤ (1 + tol) λ₁: a symmetry maps
+        one eigenfunction onto the other). Measured λ₂/λ₁ − 1: a lifted hat 0.015, a bent
+        30 × 20 cm sheet 1.2, a camera view of a beam 3.0.
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
         the extrinsic term: "rigid" (Kabsch) or "affine" (also absorbs uniform stretch, so a
         non-isometric target does not bias the term).
@@ -269,6 +281,9 @@ class MapperOptions:
     map_hold_tol: float = 0.2
     max_speedup: float = 2.0
     extrinsic_weight: float = 3.0
+    extrinsic_weight_isometric: float | None = None
+    extrinsic_weight_symmetric: float | None = None
+    symmetric_tol: float = 0.05
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     extrinsic_spread_tol: float = 0.1
     first_extrinsic_weight: float = 1.0
@@ -346,10 +361,24 @@ class MapperOptions:
             self.first_extrinsic_weight,
             self.track_extrinsic_weight,
             self.normal_weight,
+            *(
+                w
+                for w in (self.extrinsic_weight_isometric, self.extrinsic_weight_symmetric)
+                if w is not None
+            ),
+            self.symmetric_tol,
         )
         if min(weights) < 0:
-            msg = "extrinsic and normal weights must be ≥ 0"
+            msg = "extrinsic and normal weights must be ≥ 0 (and symmetric_tol)"
             raise InputError(msg)
+
+    def map_extrinsic_weight(self, isometric: bool, turn_ambiguous: bool) -> float:
+        """The weight of the map's extrinsic term for a deformation and a target of these kinds."""
+        if turn_ambiguous and self.extrinsic_weight_symmetric is not None:
+            return self.extrinsic_weight_symmetric
+        if isometric and not turn_ambiguous and self.extrinsic_weight_isometric is not None:
+            return self.extrinsic_weight_isometric
+        return self.extrinsic_weight
 
     @property
     def map_start(self) -> int:

@@ -37,6 +37,15 @@ class TargetModel:
     mesh: Mesh
     basis: SpectralBasis
 
+    def turn_ambiguous(self, tol: float) -> bool:
+        """Its first two nonzero eigenvalues within ``tol`` of each other (λ₂ ≤ (1 + tol) λ₁).
+
+        A surface of revolution or a square: a symmetry carries one of the two eigenfunctions
+        onto the other, so a spectral map can turn about it (``MapperOptions.symmetric_tol``).
+        """
+        ev = np.asarray(self.basis.evals, dtype=np.float64)
+        return bool(ev.size >= 2 and ev[0] > 0 and ev[1] <= (1.0 + tol) * ev[0])
+
     @classmethod
     def from_mesh(cls, mesh: Mesh, options: MapperOptions | None = None) -> TargetModel:
         """Compute the target basis (``options.target_k`` eigenvectors, capped by the mesh size)."""

@@ -431,7 +431,7 @@ def map_next_frame(
         target,
         opts,
         prev.pi_cur_to_tgt,
-        opts.extrinsic_weight,
+        opts.map_extrinsic_weight(prev.isometric, target.turn_ambiguous(opts.symmetric_tol)),
         prev.k + 1,
         prev.pi_cur_to_tgt,
         tracked_normals(mesh, carried, target, opts),

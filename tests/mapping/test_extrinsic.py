@@ -149,3 +149,57 @@ def test_the_hold_runs_only_where_the_first_map_matched_the_first_view(hold, rat
     kept = np.mean(res.pi_cur_to_tgt == shuffled)
     assert kept == 1.0 if held else kept < 0.5
     assert res.matched_ratio == ratio
+
+
+def test_a_hat_and_a_square_are_turn_ambiguous_a_long_sheet_is_not():
+    from tcmap_cli.sim.shapes import hat, sheet
+
+    opts = MapperOptions()
+    assert TargetModel.from_mesh(hat(), opts).turn_ambiguous(opts.symmetric_tol)
+    assert TargetModel.from_mesh(sheet(0.2, 0.2), opts).turn_ambiguous(opts.symmetric_tol)
+    assert not TargetModel.from_mesh(sheet(0.3, 0.2), opts).turn_ambiguous(opts.symmetric_tol)
+
+
+@pytest.mark.parametrize(
+    ("isometric", "ambiguous", "weight"),
+    [(True, False, 1.5), (True, True, 6.0), (False, True, 6.0), (False, False, 3.0)],
+)
+def test_the_maps_extrinsic_weight_follows_the_deformation_and_the_target(
+    isometric, ambiguous, weight
+):
+    opts = MapperOptions(extrinsic_weight_isometric=1.5, extrinsic_weight_symmetric=6.0)
+    assert opts.map_extrinsic_weight(isometric, ambiguous) == weight
+    # unset (the pipeline's default): the one extrinsic_weight everywhere
+    assert MapperOptions().map_extrinsic_weight(isometric, ambiguous) == 3.0
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{"extrinsic_weight_isometric": -1.0}, {"extrinsic_weight_symmetric": -0.1},
+     {"symmetric_tol": -0.01}],
+)  # fmt: skip
+def test_negative_kind_weights_are_refused(changes):
+    with pytest.raises(InputError, match=r"weights must be ≥ 0 \(and symmetric_tol\)"):
+        MapperOptions(**changes)
+
+
+@pytest.mark.parametrize("shape", ["hat", "sheet"])
+def test_the_next_frames_map_takes_the_weight_of_its_targets_kind(shape):
+    """On a hat the symmetric weight is the map's extrinsic weight; on a long sheet it is not."""
+    from tcmap_cli.sim.shapes import hat, sheet
+
+    mesh = hat() if shape == "hat" else sheet(0.3, 0.2)
+    mesh = Mesh(mesh.vertices + [0.0, 0.0, 0.6], mesh.faces)
+    moved = Mesh(mesh.vertices + [0.002, 0.0, 0.0], mesh.faces)
+
+    def next_pi(opts):
+        target = TargetModel.from_mesh(mesh, opts)
+        first = map_first_frame(mesh, target, opts)
+        shuffled = np.random.default_rng(0).permutation(first.pi_cur_to_tgt)
+        prev = replace(first, pi_cur_to_tgt=shuffled)  # the 3-D term decides many matches
+        return map_next_frame(prev, moved, target, opts).pi_cur_to_tgt
+
+    kinds = next_pi(MapperOptions(extrinsic_weight_symmetric=0.0))
+    plain, off = next_pi(MapperOptions()), next_pi(MapperOptions(extrinsic_weight=0.0))
+    assert not np.array_equal(plain, off)  # the weight matters here
+    np.testing.assert_array_equal(kinds, off if shape == "hat" else plain)

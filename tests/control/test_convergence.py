@@ -5,9 +5,10 @@ the TRUE error (the simulated mesh against the target configuration, ``sim.jsonl
 Sheet-bend (the yaml's own scenario) is ``test_sim_source.py``'s sample run;
 ``tests/bench/bench_control_sim.py`` runs every seed. Neither scenario reaches its goal (−95 %
 hat-lift, −90 % beam-stretch), so these are guards at the measured level, not goal tests: the
-floors sit below the measured seed-0 reductions (hat-lift −96.2 %, beam-stretch −79.5 %, with
+floors sit below the measured seed-0 reductions (hat-lift −97.6 %, beam-stretch −79.5 %, with
 the sample's damping, rigid prior of L̂, workspace floor at the table and return to the
-plateau's mean pose; −94.7 / −81.6 % staying where the plateau stopped; the loop's brute-force
+plateau's mean pose, and the loop's map weight by the kind of object; −94.7 / −81.6 % before
+the last two; the loop's brute-force
 map steps and the strain fit in every frame of a bending sequence; −79.6 / −76.4 % before the
 prior and the table, −73.0 / −68.0 % without the prior) by a margin for the loop's chaos: the seed-0 runs ranged over −58 to −95 % on
 the hat and −44 to −83 % on the beam across the mapper, renderer and law variants measured, so

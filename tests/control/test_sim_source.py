@@ -220,9 +220,9 @@ def test_closed_loop_on_the_sample_reduces_the_error(config, tmp_path, caplog):
     # the true shape error (simulated mesh against the target) fell as much
     sim = read_jsonl(out / "sim.jsonl")
     assert len(sim) == len(result.iterations) + 1
-    # regression guard (the goal is −95 %): measured on seed 0 −95.6 % with the sample's rigid
-    # prior of L̂, its floor at the table and its return to the plateau's mean pose (README;
-    # −86.5 to −95.8 % across the changes measured)
+    # regression guard (the goal is −95 %): measured on seed 0 −95.2 % with the sample's rigid
+    # prior of L̂, its floor at the table, its return to the plateau's mean pose and the loop's
+    # map weight by the kind of object (README; −86.5 to −95.8 % across the changes measured)
     assert sim[-1]["true_error_norm"] <= 0.14 * sim[0]["true_error_norm"], sim[-1]
     # the sample's return_to: mean, after a plateau: the last moves go to the window's mean
     back = [r for r in result.iterations if r.phase == "return"]

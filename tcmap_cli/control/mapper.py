@@ -13,8 +13,8 @@ __all__ = ["loop_mapper_options"]
 def loop_mapper_options() -> MapperOptions:
     """The mapper's options inside the control loop: the defaults with twelve changes.
 
-    ``extrinsic_weight_isometric = 1.5`` and ``extrinsic_weight_symmetric = 6``: the map's 3-D
-    term follows the kind of object (``MapperOptions``). Measured in the loop with the
+    ``extrinsic_weight_isometric = 1.5`` and ``extrinsic_weight_symmetric = 6`` (the latter
+    the pipeline's too): the map's 3-D term follows the kind of object (``MapperOptions``). Measured in the loop with the
     sample's return to the plateau's mean pose (bench below, seeds 0–7, sheet / hat / beam,
     against −94.4 / −93.3 / −84.1 % at weight 3): weight 1.5 everywhere −95.1 / −86.1 /
     −79.5 %, weight 6 everywhere −84.3 / −95.4 / −83.5 % (two sheet runs broke down at −54 and

@@ -169,8 +169,13 @@ def test_the_maps_extrinsic_weight_follows_the_deformation_and_the_target(
 ):
     opts = MapperOptions(extrinsic_weight_isometric=1.5, extrinsic_weight_symmetric=6.0)
     assert opts.map_extrinsic_weight(isometric, ambiguous) == weight
-    # unset (the pipeline's default): the one extrinsic_weight everywhere
-    assert MapperOptions().map_extrinsic_weight(isometric, ambiguous) == 3.0
+    # the pipeline's default: 6 on a turn-ambiguous target, else the one extrinsic_weight
+    assert MapperOptions().map_extrinsic_weight(isometric, ambiguous) == (6.0 if ambiguous else 3.0)
+    unset = MapperOptions(extrinsic_weight_symmetric=None)
+    assert unset.map_extrinsic_weight(isometric, ambiguous) == 3.0
+    # 0 is off, whatever the kind (the paper's preset has no extrinsic term)
+    assert MapperOptions(extrinsic_weight=0.0).map_extrinsic_weight(isometric, ambiguous) == 0
+    assert MapperOptions.literal().map_extrinsic_weight(isometric, ambiguous) == 0
 
 
 @pytest.mark.parametrize(
@@ -199,7 +204,8 @@ def test_the_next_frames_map_takes_the_weight_of_its_targets_kind(shape):
         prev = replace(first, pi_cur_to_tgt=shuffled)  # the 3-D term decides many matches
         return map_next_frame(prev, moved, target, opts).pi_cur_to_tgt
 
-    kinds = next_pi(MapperOptions(extrinsic_weight_symmetric=0.0))
-    plain, off = next_pi(MapperOptions()), next_pi(MapperOptions(extrinsic_weight=0.0))
+    kinds = next_pi(MapperOptions(extrinsic_weight_symmetric=1e-9))  # ≈ off on a hat only
+    plain = next_pi(MapperOptions(extrinsic_weight_symmetric=None))
+    off = next_pi(MapperOptions(extrinsic_weight=0.0))
     assert not np.array_equal(plain, off)  # the weight matters here
     np.testing.assert_array_equal(kinds, off if shape == "hat" else plain)

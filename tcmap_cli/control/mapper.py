@@ -14,14 +14,15 @@ def loop_mapper_options() -> MapperOptions:
     """The mapper's options inside the control loop: the defaults with twelve changes.
 
     ``extrinsic_weight_isometric = 1.5`` and ``extrinsic_weight_symmetric = 6`` (the latter
-    the pipeline's too): the map's 3-D term follows the kind of object (``MapperOptions``). Measured in the loop with the
-    sample's return to the plateau's mean pose (bench below, seeds 0–7, sheet / hat / beam,
-    against −94.4 / −93.3 / −84.1 % at weight 3): weight 1.5 everywhere −95.1 / −86.1 /
-    −79.5 %, weight 6 everywhere −84.3 / −95.4 / −83.5 % (two sheet runs broke down at −54 and
-    −51 %). The sheet bends without stretch, where the spectral map is right by itself; the
-    hat is a surface of revolution, about whose axis the spectral map can turn (its turn,
-    docs/control.md), and the 3-D term holds it; the stretched beam keeps 3. On seeds 8–15 the
-    sheet at 1.5 gave −95.4 % (−94.5 % at 3), the hat at 6 −94.2 % (−92.1 %).
+    the pipeline's too): the map's 3-D term follows the kind of object (``MapperOptions``).
+    Measured in the loop with the sample's return to the plateau's mean pose (bench below,
+    seeds 0–7, sheet / hat / beam, against −94.4 / −93.3 / −84.1 % at weight 3): weight 1.5
+    everywhere −95.1 / −86.1 / −79.5 %, weight 6 everywhere −84.3 / −95.4 / −83.5 % (two sheet
+    runs broke down at −54 and −51 %). The sheet bends without stretch, where the spectral map
+    is right by itself; the hat is a surface of revolution, about whose axis the spectral map
+    can turn (its turn, docs/control.md), and the 3-D term holds it; the stretched beam keeps
+    3 (but on seed 3, whose first view reads as isometric). On seeds 8–15 the sheet at 1.5
+    gave −95.4 % (−94.5 % at 3), the hat at 6 −94.2 % (−92.1 %).
 
     ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's

@@ -173,8 +173,10 @@ class MapperOptions:
         (their maps identical), not even the twisted square (λ₂/λ₁ − 1 = 0.13).
     symmetric_tol : the target is turn-ambiguous when its first two nonzero Laplacian
         eigenvalues are within this fraction of each other (λ₂ ≤ (1 + tol) λ₁: a symmetry maps
-        one eigenfunction onto the other). Measured λ₂/λ₁ − 1: a lifted hat 0.015, a bent
-        30 × 20 cm sheet 1.2, a camera view of a beam 3.0.
+        one eigenfunction onto the other). Measured λ₂/λ₁ − 1: the simulator's hats 0.012–0.015,
+        a hat at rest as the camera sees it (640×480, noise) 0.067, a twisted square 0.125, a
+        tilted hat seen from low and to the side 0.29, every sheet, U and strip 0.9–1.3, beams
+        3.0. 0.1 takes the captured hat and leaves every other target measured as it is.
     extrinsic_fit : how the tracked points are aligned to their previous matches Y[π(k−1)] for
         the extrinsic term: "rigid" (Kabsch) or "affine" (also absorbs uniform stretch, so a
         non-isometric target does not bias the term).
@@ -288,7 +290,7 @@ class MapperOptions:
     extrinsic_weight: float = 3.0
     extrinsic_weight_isometric: float | None = None
     extrinsic_weight_symmetric: float | None = 6.0
-    symmetric_tol: float = 0.05
+    symmetric_tol: float = 0.1
     extrinsic_fit: Literal["rigid", "affine"] = "affine"
     extrinsic_spread_tol: float = 0.1
     first_extrinsic_weight: float = 1.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,10 +153,19 @@ def test_the_hold_runs_only_where_the_first_map_matched_the_first_view(hold, rat
 
 
 def test_a_hat_and_a_square_are_turn_ambiguous_a_long_sheet_is_not():
+    import trimesh
+
     from tcmap_cli.sim.shapes import hat, sheet
 
     opts = MapperOptions()
     assert TargetModel.from_mesh(hat(), opts).turn_ambiguous(opts.symmetric_tol)
+    # a hat as the camera sees it: the perceived mesh splits the pair by 6.7 %
+    seen = trimesh.load(
+        Path(__file__).parents[1] / "fixtures/meshes/hat_perceived.ply", process=False
+    )
+    seen_model = TargetModel.from_mesh(Mesh(seen.vertices, seen.faces), opts)
+    assert seen_model.turn_ambiguous(opts.symmetric_tol)
+    assert not seen_model.turn_ambiguous(0.05)
     assert TargetModel.from_mesh(sheet(0.2, 0.2), opts).turn_ambiguous(opts.symmetric_tol)
     assert not TargetModel.from_mesh(sheet(0.3, 0.2), opts).turn_ambiguous(opts.symmetric_tol)
 

@@ -60,9 +60,8 @@ def output_option(
     dest: str = "out",
     required: bool = False,
     default: Path | None = None,
-    aliases: tuple[str, ...] = (),
 ) -> Callable[[F], F]:
-    """``-o/--output/--out PATH`` (plus ``aliases``), passed as ``dest``; the same on every command."""
+    """``-o/--output/--out PATH``, passed as ``dest``: the same spelling on every command."""
     # No ``default=None`` when there is none: click ≥ 8.3 takes an explicit None as a default
     # and then no longer enforces ``required`` (a missing -o reached the command as None).
     extra: dict[str, Any] = {} if default is None else {"default": default, "show_default": True}
@@ -70,7 +69,6 @@ def output_option(
         "-o",
         "--output",
         "--out",
-        *(a for a in aliases if a != "--out"),
         dest,
         required=required,
         type=click.Path(path_type=Path),

@@ -407,6 +407,11 @@ class StopReason(enum.Enum):
 HOLD = 3
 
 
+def _held_levels(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(len(v) − HOLD + 1,) the largest of each ``HOLD`` values in a row of ``v``."""
+    return np.asarray(np.lib.stride_tricks.sliding_window_view(v, HOLD).max(axis=1))
+
+
 def _held_best(norms: Sequence[float]) -> float:
     """The lowest level ‖e‖ stayed at or below for ``HOLD`` values in a row.
 
@@ -415,8 +420,7 @@ def _held_best(norms: Sequence[float]) -> float:
     v = np.asarray(norms, dtype=np.float64)
     if v.size < HOLD:
         return float(v.min())
-    held = np.lib.stride_tricks.sliding_window_view(v, HOLD).max(axis=1)
-    return float(held.min())
+    return float(_held_levels(v).min())
 
 
 def held_best_index(norms: Sequence[float]) -> int:
@@ -431,7 +435,7 @@ def held_best_index(norms: Sequence[float]) -> int:
         raise ControlError(msg)
     if v.size < HOLD:
         return int(np.argmin(v))
-    i = int(np.argmin(np.lib.stride_tricks.sliding_window_view(v, HOLD).max(axis=1)))
+    i = int(np.argmin(_held_levels(v)))
     return i + int(np.argmin(v[i : i + HOLD]))
 
 

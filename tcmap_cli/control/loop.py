@@ -363,9 +363,9 @@ class _Run:
         if mode == "mean" and reason is StopReason.PLATEAU:
             window = self.poses[-(self.opts.plateau_iterations + 1) :]
             return "mean", {g: mean_pose([p[g] for p in window]) for g in self.grippers}
-        if mode == "mean" and reason is StopReason.MAX_ITERATIONS:
-            return None
-        return "best", self.poses[held_best_index(self.norms)]
+        if mode == "best" or reason is StopReason.DIVERGED:
+            return "best", self.poses[held_best_index(self.norms)]
+        return None  # mean after max_iterations: stay
 
     def go_to(self, target: Mapping[str, Pose], stop: threading.Event | None) -> None:
         """Move each robot in turn to ``target`` along a straight line in per-step limits.
@@ -464,9 +464,10 @@ def run_control(
             run.explore(stop)
             reason = run.control(stop)
             if (back := run.return_target(reason)) is not None:
-                log.info("control: %s; to the %s poses (return_to: %s)", reason.value, *back[:1],
+                what, poses = back
+                log.info("control: %s; to the %s poses (return_to: %s)", reason.value, what,
                          opts.return_to)  # fmt: skip
-                run.go_to(back[1], stop)
+                run.go_to(poses, stop)
         except RobotLinkError as err:
             reason, message = StopReason.FAULT, str(err)
         except ControlError as err:

@@ -162,7 +162,7 @@ class MapperOptions:
         when the deformation is taken as isometric (``isometric_tol``) and the target is not
         turn-ambiguous (``symmetric_tol``): under bending without stretch the spectral map is
         right by itself, and the 3-D term only adds the bias of its alignment. None =
-        ``extrinsic_weight`` (the pipeline's: 1.5 cost the U 0.34–0.46 % of jumps against
+        ``extrinsic_weight`` (the pipeline's: 1.5 cost the U 0.37–0.46 % of jumps against
         0.05–0.11 %; the control loop sets it, ``control/mapper.py``).
     extrinsic_weight_symmetric : the same when the target is turn-ambiguous, whatever the
         deformation: a surface of revolution or a square, about whose symmetry the spectral map

@@ -18,7 +18,13 @@ from numpy.typing import ArrayLike, NDArray
 from tcmap_cli.errors import ControlError, RobotLinkError
 from tcmap_cli.robot.config import CellConfig, OnExceed, RobotConfig
 from tcmap_cli.robot.link import LinkState, RobotLink, TraceSink
-from tcmap_cli.robot.pose import IncrementFrame, Pose, compose_increment, pose_difference
+from tcmap_cli.robot.pose import (
+    IncrementFrame,
+    Pose,
+    compose_increment,
+    increment_between,
+    pose_difference,
+)
 from tcmap_cli.robot.protocol import format_pose_params
 from tcmap_cli.robot.safety import (
     check_robot_type,
@@ -166,11 +172,9 @@ class RobotCell:
         """
         if not cfg.workspace.contains(current.position_mm):
             return u
-        d_mm = cfg.workspace.nearest(target.position_mm) - current.position_mm
-        if self.increment_frame is IncrementFrame.TOOL:  # Δt is in the tool's axes
-            d_mm = current.matrix()[:3, :3].T @ d_mm
+        inside = Pose(cfg.workspace.nearest(target.position_mm), target.quat_wxyz)
         out = np.array(u, dtype=np.float64)
-        out[:3] = d_mm / 1000.0
+        out[:3] = increment_between(current, inside, self.increment_frame)[:3]
         return out
 
     def execute(self, plan: MovePlan) -> Pose:

@@ -373,10 +373,12 @@ class MapperOptions:
                 for w in (self.extrinsic_weight_isometric, self.extrinsic_weight_symmetric)
                 if w is not None
             ),
-            self.symmetric_tol,
         )
         if min(weights) < 0:
-            msg = "extrinsic and normal weights must be ≥ 0 (and symmetric_tol)"
+            msg = "extrinsic and normal weights must be ≥ 0"
+            raise InputError(msg)
+        if self.symmetric_tol < 0:
+            msg = f"symmetric_tol must be ≥ 0 (a fraction), got {self.symmetric_tol}"
             raise InputError(msg)
 
     def map_extrinsic_weight(self, isometric: bool, turn_ambiguous: bool) -> float:

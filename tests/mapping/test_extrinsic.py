@@ -189,12 +189,13 @@ def test_the_maps_extrinsic_weight_follows_the_deformation_and_the_target(
 
 
 @pytest.mark.parametrize(
-    "changes",
-    [{"extrinsic_weight_isometric": -1.0}, {"extrinsic_weight_symmetric": -0.1},
-     {"symmetric_tol": -0.01}],
+    ("changes", "match"),
+    [({"extrinsic_weight_isometric": -1.0}, r"weights must be ≥ 0"),
+     ({"extrinsic_weight_symmetric": -0.1}, r"weights must be ≥ 0"),
+     ({"symmetric_tol": -0.01}, r"symmetric_tol must be ≥ 0 \(a fraction\), got -0\.01")],
 )  # fmt: skip
-def test_negative_kind_weights_are_refused(changes):
-    with pytest.raises(InputError, match=r"weights must be ≥ 0 \(and symmetric_tol\)"):
+def test_negative_kind_weights_and_tolerance_are_refused(changes, match):
+    with pytest.raises(InputError, match=match):
         MapperOptions(**changes)
 
 

@@ -27,7 +27,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ACHROMATIC_CANDIDATES", "achromatic_colors", "fitted_test", "weighted_distance"]
+__all__ = [
+    "ACHROMATIC_CANDIDATES",
+    "achromatic_colors",
+    "fitted_test",
+    "own_extent",
+    "weighted_distance",
+]
 
 #: At most this many candidates are taken from the pixels without chroma.
 ACHROMATIC_CANDIDATES = 3
@@ -63,6 +69,7 @@ def fitted_test(
     lightness_weight: float,
     tolerance: float,
     chroma_min: float,
+    own: NDArray[np.bool_] | None = None,
 ) -> tuple[float, float] | None:
     """(tolerance, lightness weight) that separate ``lab``'s pixels from the next colour out.
 
@@ -70,14 +77,16 @@ def fitted_test(
     ``chroma_min``) the lightness weight is 1. The tolerance is the middle of the emptiest
     stretch of the distance histogram between the mode near ``lab`` and the largest mode
     beyond it, at most ``tolerance``. None when there is no such empty valley (the colours
-    overlap: no test tells them apart) or it would not change the test.
+    overlap: no test tells them apart) or it would not change the test. ``own`` (N,) bool:
+    pixels known to hold the colour's own, among which its mode is looked for (a small object
+    whose shading spreads its mode would otherwise count as noise beside a table's); None: all.
     """
     weight = lightness_weight if np.hypot(lab[1], lab[2]) >= chroma_min else 1.0
     d = weighted_distance(lab8, lab, weight)
     top = 2.0 * tolerance  # look beyond the tolerance too, where the background's mode may be
-    hist = np.bincount(np.minimum(d, top).astype(np.int64), minlength=int(top) + 1)[: int(top)]
-    smooth = cv2.GaussianBlur(hist.astype(np.float32).reshape(1, -1), (7, 1), 1.5).ravel()
-    near = _first_mode(smooth[: int(tolerance) + 1])  # the object's own pixels
+    smooth = _smoothed_histogram(d, top)
+    mine = smooth if own is None else _smoothed_histogram(d[own], top)
+    near = _first_mode(mine[: int(tolerance) + 1])  # the object's own pixels
     if near is None:
         return None
     peak = float(smooth[near])
@@ -99,6 +108,34 @@ def fitted_test(
     if fitted >= tolerance and weight == lightness_weight:
         return None
     return fitted, weight
+
+
+def _smoothed_histogram(d: NDArray[np.float32], top: float) -> NDArray[np.float32]:
+    """Counts of ``d`` in unit bins below ``top`` (the last bin holds everything beyond), smoothed."""
+    hist = np.bincount(np.minimum(d, top).astype(np.int64), minlength=int(top) + 1)[: int(top)]
+    return np.asarray(
+        cv2.GaussianBlur(hist.astype(np.float32).reshape(1, -1), (7, 1), 1.5).ravel(),
+        dtype=np.float32,
+    )
+
+
+def own_extent(
+    lab8: NDArray[np.uint8], lab: tuple[float, float, float], lightness_weight: float,
+    tolerance: float,
+) -> float | None:  # fmt: skip
+    """ΔE at which the mode of ``lab``'s own pixels has died down, or None without one.
+
+    ``lab8`` (N, 3) uint8 Lab pixels. The first mode of the distance histogram (within
+    ``tolerance``) ends where its smoothed density falls under :data:`SIGNIFICANT` of its
+    peak. Unlike :func:`fitted_test` nothing is asked of what lies beyond: seen from a table's
+    colour, an object close to it is a mode a twentieth of the table's.
+    """
+    smooth = _smoothed_histogram(weighted_distance(lab8, lab, lightness_weight), tolerance + 1)
+    near = _first_mode(smooth)
+    if near is None:
+        return None
+    below = np.flatnonzero(smooth[near:] < SIGNIFICANT * float(smooth[near]))
+    return None if not len(below) else float(near + int(below[0]))
 
 
 def _first_mode(smooth: NDArray[np.float32]) -> int | None:

@@ -46,7 +46,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
-from tcmap_cli.perception.adapt import achromatic_colors, fitted_test
+from tcmap_cli.perception.adapt import (
+    achromatic_colors,
+    fitted_test,
+    own_extent,
+    weighted_distance,
+)
 from tcmap_cli.perception.planes import border_runs, dominant_planes, is_support, valid_depth
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
@@ -74,6 +79,8 @@ MIN_OBJECT_SHARE = 0.004
 MIN_SOLIDITY = 0.65
 #: An object-like candidate covers at most this fraction of the valid-depth pixels.
 MAX_OBJECT_SHARE = 0.4
+#: At most this many colours are peeled from inside one background-like candidate's test.
+NESTED_COLORS = 2
 #: A runner-up scoring at least this fraction of the chosen candidate's score is named as a
 #: doubt (:attr:`ObjectChoice.doubt`): the two differ by size only. The test scenes' distractors
 #: score 15–24 % of their objects; a box larger than a flat sheet beside it, 82 %.
@@ -369,20 +376,74 @@ class _Fitter:
         cand = describe_mask(mask, lab, self.valid, self.planes, scale=self.scale)
         return replace(cand, tolerance=tol, lightness_weight=weight)
 
-    def fitted(self, lab: tuple[float, float, float]) -> Candidate | None:
-        """The candidate of ``lab`` with a fitted test, or None when no test separates it."""
+    def fitted(
+        self, lab: tuple[float, float, float], own: NDArray[np.bool_] | None = None
+    ) -> Candidate | None:
+        """The candidate of ``lab`` with a fitted test, or None when no test separates it.
+
+        ``own``: valid-depth pixels known to hold the colour's own (see
+        :func:`~tcmap_cli.perception.adapt.fitted_test`).
+        """
         o = self.opts
-        test = fitted_test(self.pixels, lab, o.lightness_weight, o.tolerance, o.min_chroma)
+        test = fitted_test(self.pixels, lab, o.lightness_weight, o.tolerance, o.min_chroma, own)
         return None if test is None else self._describe(lab, *test)
 
-    def alternatives(self, plain: list[Candidate]) -> list[Candidate]:
-        """Fitted versions of the background-like candidates, else colours without chroma.
+    def _refit(self, cand: Candidate) -> Candidate | None:
+        """``cand`` with a fitted test, its mode looked for among the pixels it was peeled from.
 
-        A colour without chroma gets a fitted test, else plain ΔE at the options' tolerance.
+        A candidate's colour is the median of the pixels within half the tolerance of its
+        a*b* peak; those hold its own mode, which beside a table's can be under a tenth of the
+        table's (a dark blue hat on grey-green: chosen instead was a small green cylinder).
         """
-        out = [f for c in plain if c.background and (f := self.fitted(c.color_lab)) is not None]
+        ab = self.pixels[:, 1:].astype(np.float32) - 128.0
+        d_ab = np.hypot(ab[:, 0] - cand.color_lab[1], ab[:, 1] - cand.color_lab[2])
+        return self.fitted(cand.color_lab, d_ab <= 0.5 * self.opts.tolerance)
+
+    def nested(self, background: Candidate, known: list[Candidate]) -> list[Candidate]:
+        """Object-like colours that ``background``'s plain test swallowed, with fitted tests.
+
+        An object close in colour to the table (olive on green felt, plum on mauve, 14–15 ΔE
+        apart in a*b*) is inside the table's plain test, so peeling removed its pixels with
+        the table's and it never became a candidate. Where a fitted test separates the
+        table's own pixels, the pixels the plain test matched beyond it are peeled again
+        (colours within half the tolerance of a known object-like candidate are skipped).
+        """
+        o = self.opts
+        extent = own_extent(self.pixels, background.color_lab, o.lightness_weight, o.tolerance)
+        if extent is None:
+            return []
+        lab8 = self.pixels
+        d = weighted_distance(lab8, background.color_lab, o.lightness_weight)
+        rest = (d > extent) & (d <= o.tolerance)
+        if int(rest.sum()) < MIN_OBJECT_SHARE * len(lab8):
+            return []
+        chroma = np.hypot(lab8[:, 1].astype(np.float32) - 128, lab8[:, 2].astype(np.float32) - 128)
+        sat = np.zeros(self.valid.shape, dtype=bool)
+        sat[self.valid] = rest & (chroma >= o.min_chroma)
+        out = []
+        for lab in _peel_colors(self.lab8, sat, o)[:NESTED_COLORS]:
+            if any(np.hypot(lab[1] - c.color_lab[1], lab[2] - c.color_lab[2]) <= 0.5 * o.tolerance
+                   for c in known + out if c.object_like):  # fmt: skip
+                continue
+            f = self.fitted(lab, rest)
+            if f is not None and f.object_like:
+                out.append(f)
+        return out
+
+    def alternatives(self, plain: list[Candidate]) -> list[Candidate]:
+        """Object-like candidates the plain test missed, else colours without chroma.
+
+        Fitted versions of the background-like candidates and the colours nested inside them
+        (:meth:`nested`); when neither gives one and no plain candidate is object-like either,
+        the colours without chroma, each with a fitted test, else plain ΔE at the options'
+        tolerance.
+        """
+        out = [f for c in plain if c.background and (f := self._refit(c)) is not None]
         out = [c for c in out if c.object_like]
-        if out:
+        for c in plain:
+            if c.background:
+                out += self.nested(c, plain + out)
+        if out or any(c.object_like for c in plain):
             return out
         n_min = max(20, int(0.001 * self.valid.size))
         for lab in achromatic_colors(self.pixels, self.opts.min_chroma, n_min):
@@ -445,7 +506,7 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
         mask = mask_from_match(frame, lab8, lab, opts)
         cands.append(describe_mask(mask, lab, valid, planes, scale=scale))
     fit = _Fitter(frame, lab8, valid, planes, opts, scale)
-    if opts.color_lab is None and not any(c.object_like for c in cands):
+    if opts.color_lab is None:
         cands += fit.alternatives(cands)
     cands.sort(key=lambda c: (c.score, c.pixels), reverse=True)
     if opts.color_lab is not None:

@@ -200,6 +200,58 @@ MERGE_SCENES: dict[str, dict[str, Any]] = {
     ),
 }
 
+#: Scenes whose object's plain colour test floods the table: the object is inside the table's
+#: test (14–23 ΔE apart in a*b*), so peeling took its pixels with the table's, or its own test
+#: takes the table in while a small distractor is object-like.
+NEAR_SCENES: dict[str, dict[str, Any]] = {
+    # An olive sheet on green felt with a small brown box: the box was chosen, silently (map
+    # error 0.32 √area, no warning).
+    "olive-on-green": _plain_scene(
+        "#677827",
+        "#5e884a",
+        distractors=[_box([0.14, 0.2, 0.022], [0.044, 0.044, 0.044], "#904f47")],
+    ),
+    # A dark plum sheet on a mauve table (15 apart in a*b*, 35 in L*): refused.
+    "plum-on-mauve": _plain_scene("#5a1e32", "#a8779c"),
+    # A blue beam on a purple table, its faces shaded apart: refused.
+    "blue-beam-on-purple": _plain_scene(
+        "#2b67ae",
+        "#4e376a",
+        shape={"type": "beam", "length": 0.26, "width": 0.05, "height": 0.04, "spacing": 0.015},
+        lift=0.02,
+    ),
+    # A green sheet on a teal-grey table with two small boxes: the sheet's colour floods the
+    # table (its test is background-like) while the boxes are object-like, so the fitted test
+    # was never tried and a box was chosen (with a warning that it never moved).
+    "green-on-teal-grey": _plain_scene(
+        "#198060",
+        "#72a5ae",
+        distractors=[
+            _box([0.2, 0.16, 0.02], [0.04, 0.04, 0.04], "#8a5a4b"),
+            _box([-0.2, 0.16, 0.02], [0.04, 0.04, 0.04], "#c201c9"),
+        ],
+    ),
+    # A dark blue hat on a grey-green table with a small green cylinder: the hat's test floods
+    # the table, and its own pixels' mode is under a tenth of the table's in the distances to
+    # its colour; the cylinder was chosen, silently (map error 0.19 √area).
+    "blue-hat-on-grey-green": _plain_scene(
+        "#253f59",
+        "#657769",
+        shape={"type": "hat", "radius": 0.1, "bump_height": 0.03, "bump_radius": 0.04},
+        lift=0.02,
+        grippers=_two_grippers(0.1),
+        distractors=[
+            {
+                "type": "cylinder",
+                "center": [0.2, 0.15, 0.018],
+                "radius": 0.018,
+                "height": 0.036,
+                "color": "#6ddd4a",
+            },
+        ],
+    ),
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -213,7 +265,8 @@ def simulated_scene(name: str, base: Path) -> Path:
     from tcmap_cli.sim import parse_scenario, write_simulation
 
     out = base / "scenes" / name
-    scene = {**SCENES, **PLAIN_SCENES, **SIZE_SCENES, **VIEW_SCENES, **MERGE_SCENES}[name]
+    scenes = (SCENES, PLAIN_SCENES, SIZE_SCENES, VIEW_SCENES, MERGE_SCENES, NEAR_SCENES)
+    scene = {k: v for group in scenes for k, v in group.items()}[name]
     write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out
 

@@ -11,9 +11,20 @@ from click.testing import CliRunner
 from tcmap_cli.cli.main import cli
 from tcmap_cli.errors import ObjectChoiceError
 from tcmap_cli.perception import Perceiver
-from tcmap_cli.perception.adapt import achromatic_colors, fitted_test, weighted_distance
+from tcmap_cli.perception.adapt import (
+    achromatic_colors,
+    fitted_test,
+    own_extent,
+    weighted_distance,
+)
 from tcmap_cli.perception.segmentation import SegmentOptions, parse_color
-from tests.perception.scenes import PLAIN_SCENES, SCENE_FRAMES, first_frame, simulated_scene
+from tests.perception.scenes import (
+    NEAR_SCENES,
+    PLAIN_SCENES,
+    SCENE_FRAMES,
+    first_frame,
+    simulated_scene,
+)
 
 
 def _lab8(lab: tuple[float, float, float], n: int, spread: float, seed: int) -> np.ndarray:
@@ -62,6 +73,36 @@ def test_a_colour_without_chroma_counts_lightness_in_full():
     assert fitted_test(pixels, (60.0, 40.0, 40.0), 0.2, 30.0, 20.0) is None
 
 
+GREEN = (52.0, -27.0, 29.0)  # green felt ...
+OLIVE = (48.0, -19.0, 41.0)  # ... and an olive sheet on it: 14 apart in a*b*
+
+
+def _olive_on_green() -> np.ndarray:
+    """A large table mode and a small object mode, a tenth as dense, 14 ΔE out."""
+    return np.vstack([_lab8(GREEN, 20000, 1.0, 7), _lab8(OLIVE, 600, 1.5, 8)])
+
+
+def test_the_table_s_own_extent_ends_before_a_nearby_object():
+    pixels = _olive_on_green()
+    extent = own_extent(pixels, GREEN, 0.2, 30.0)
+    d = weighted_distance(pixels, GREEN, 0.2)
+    assert extent is not None
+    assert np.percentile(d[:20000], 99) < extent + 1 and extent < np.percentile(d[20000:], 1)
+    assert own_extent(pixels[:0], GREEN, 0.2, 30.0) is None  # no pixels, no mode
+
+
+def test_a_small_object_s_mode_is_found_among_its_own_pixels():
+    pixels = _olive_on_green()
+    # Beside the table's mode the object's is under a tenth of the highest: taken as noise.
+    assert fitted_test(pixels, OLIVE, 0.2, 30.0, 20.0) is None
+    own = np.zeros(len(pixels), dtype=bool)
+    own[20000:] = True
+    tol, weight = fitted_test(pixels, OLIVE, 0.2, 30.0, 20.0, own)
+    d = weighted_distance(pixels, OLIVE, 0.2)
+    assert weight == 0.2
+    assert np.percentile(d[20000:], 99) < tol < d[:20000].min()
+
+
 def test_achromatic_colours_are_the_lightness_peaks():
     white, dark, red = (84.0, -1.0, 3.0), (22.0, 0.5, -1.0), (50.0, 60.0, 40.0)
     pixels = np.vstack([_lab8(dark, 9000, 1.5, 7), _lab8(white, 3000, 1.5, 8),
@@ -97,6 +138,37 @@ def test_plain_scenes_are_chosen_with_a_fitted_test(plain_scenes, name):
     # The perceiver segments every later frame with the fitted test.
     assert perceiver.seg_opts.tolerance == chosen.tolerance
     assert perceiver.seg_opts.lightness_weight == chosen.lightness_weight
+
+
+@pytest.fixture(scope="module")
+def near_scenes(tmp_path_factory):
+    base = tmp_path_factory.getbasetemp()
+    return {name: simulated_scene(name, base) for name in NEAR_SCENES}
+
+
+@pytest.mark.parametrize("name", sorted(NEAR_SCENES))
+def test_an_object_close_to_the_table_s_colour_is_chosen(near_scenes, name):
+    # Inside the table's plain test: before, two of these were refused and in two a small
+    # box was chosen instead.
+    frame, truth = first_frame(near_scenes[name])
+    perceiver = Perceiver()
+    mask = perceiver.segment(frame)
+    assert _iou(mask, truth) >= 0.95
+    choice = perceiver.choice
+    assert choice.source == "auto" and not choice.problem and not choice.doubt
+    assert choice.chosen.tolerance is not None and choice.chosen.tolerance < 30.0
+    assert any(c.background for c in choice.candidates)  # the table, still listed as such
+
+
+@pytest.mark.slow
+def test_map_of_an_olive_sheet_on_green_felt_without_color(near_scenes, tmp_path):
+    folder = near_scenes["olive-on-green"]
+    r = CliRunner().invoke(cli, ["map", str(folder / "recording.mcap"), "--groundtruth",
+                                 str(folder / "groundtruth.npz"), "-o", str(tmp_path), "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["frames"]["mapped"] == SCENE_FRAMES
+    assert summary["groundtruth"]["map_error_mean"] < 0.06  # the box gave 0.32
 
 
 def test_a_given_white_is_fitted_instead_of_refused(plain_scenes):

@@ -243,9 +243,9 @@ NEAR_SCENES: dict[str, dict[str, Any]] = {
         distractors=[
             {
                 "type": "cylinder",
-                "center": [0.2, 0.15, 0.018],
-                "radius": 0.018,
-                "height": 0.036,
+                "center": [0.17, 0.1, 0.025],
+                "radius": 0.025,
+                "height": 0.05,
                 "color": "#6ddd4a",
             },
         ],

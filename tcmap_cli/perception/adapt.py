@@ -15,8 +15,10 @@ and the table another mode further out. :func:`fitted_test` puts the tolerance i
 valley between the two (never above the one asked for); for colours without chroma the L*
 difference counts in full (lightness is then the only cue). :func:`achromatic_colors` finds the
 candidate colours among the pixels without chroma by the peaks of their L* histogram. The
-choice (:mod:`tcmap_cli.perception.choice`) uses them only when the plain test finds nothing
-object-like, so every scene the plain test handles keeps its answer.
+choice (:mod:`tcmap_cli.perception.choice`) fits the test of every candidate whose plain mask
+is background-like, and takes colours without chroma only when nothing is object-like.
+:func:`own_extent` tells where a table's own pixels end, so that an object close to its
+colour can be looked for beyond them.
 
 Hand-written: a 1-D valley search on a histogram of distances; no library does this choice.
 """

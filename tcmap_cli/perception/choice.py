@@ -31,8 +31,10 @@ the image. The choice is made once, on the first frame, in four steps:
    when the chosen colour matches two separate regions, the second at least that fraction of
    the first (a box of the object's colour; the mask is the larger region).
 
-Where no candidate is object-like (a dim scene, an object without chroma), the colour test is
-fitted to the scene (:mod:`tcmap_cli.perception.adapt`) and the candidates scored again. The same
+Where a candidate's plain mask is background-like (a dim scene, an object whose test floods a
+dull table), its colour test is fitted to the scene (:mod:`tcmap_cli.perception.adapt`), and
+colours close to a background's (inside its plain test, beyond its own pixels) are peeled
+again and fitted; where nothing is object-like even then, colours without chroma are tried. The same
 check runs on a colour given with ``--color`` (fitted too before it is refused, and refused when
 it matches no pixel), so a wrong choice never passes silently.
 """
@@ -354,7 +356,9 @@ def _peel_colors(
 class _Fitter:
     """Candidates with the colour test fitted to the scene (:mod:`~tcmap_cli.perception.adapt`).
 
-    Used only where the plain test finds nothing object-like (or refuses a ``--color``).
+    For the candidates whose plain mask is background-like, the colours nested inside them,
+    a ``--color`` the plain test refuses, and (where nothing is object-like) colours
+    without chroma.
     """
 
     def __init__(
@@ -420,7 +424,7 @@ class _Fitter:
         chroma = np.hypot(lab8[:, 1].astype(np.float32) - 128, lab8[:, 2].astype(np.float32) - 128)
         sat = np.zeros(self.valid.shape, dtype=bool)
         sat[self.valid] = rest & (chroma >= o.min_chroma)
-        out = []
+        out: list[Candidate] = []
         for lab in _peel_colors(self.lab8, sat, o)[:NESTED_COLORS]:
             if any(np.hypot(lab[1] - c.color_lab[1], lab[2] - c.color_lab[2]) <= 0.5 * o.tolerance
                    for c in known + out if c.object_like):  # fmt: skip

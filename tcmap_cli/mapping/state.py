@@ -128,6 +128,8 @@ class FrameResult:
         extent of its images, ``extrinsic_spread_tol``).
     fit_rejected : this frame's displacement fit was rejected as implausibly fast
         (``max_speedup``): the tracked points moved as in the frame before.
+    fitted_move : metres, this frame's entry of ``recent_moves`` (the median move its fit gave
+        the points it was fitted on, rejected or not); None at k = 1 or without fit rows.
     """
 
     k: int
@@ -155,6 +157,7 @@ class FrameResult:
     recent_moves: tuple[float, ...] = ()
     fit_rejected: bool = False
     first_pi: NDArray[np.int64] | None = field(default=None, repr=False)
+    fitted_move: float | None = None
 
     @property
     def visible_mask(self) -> NDArray[np.bool_]:

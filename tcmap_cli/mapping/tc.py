@@ -472,6 +472,7 @@ def map_next_frame(
         recent_moves=_recent(prev.recent_moves, carried.fitted_move),
         fit_rejected=carried.held,
         first_pi=prev.first_pi,
+        fitted_move=carried.fitted_move,
     )
 
 

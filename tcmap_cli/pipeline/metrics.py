@@ -14,11 +14,13 @@ from tcmap_cli.perception.coverage import LOW_COVERAGE, CoverageCheck
 __all__ = [
     "JUMP_THRESHOLD",
     "LOW_COVERAGE",
+    "SPEEDUP_AFTER",
     "STATIC_MOTION",
     "UNSTABLE_FRAME",
     "CoverageCheck",
     "MapStability",
     "MotionCheck",
+    "RejectedFits",
     "jump_mask",
     "method_metrics",
     "rate_stats",
@@ -173,6 +175,54 @@ class MapStability:
             f"{JUMP_THRESHOLD} √(target area) at once (frame {k}); the maps from frame {first} "
             "on are likely wrong"
         )
+
+
+#: A rejected displacement fit was a true speed-up when the fits of the next two frames moved
+#: the points (median of the two) at least this fraction as far as the rejected one did. Then
+#: the object sped up (a fast start from rest: in a 12-frame recording the minimum-jerk
+#: motion more than doubles from frame to frame) and the tracking only lagged a frame; it is
+#: not warned about. Measured, next / rejected: the stress and held-out scenarios' bad fits
+#: (an occlusion edge taken for the object's own, the corner lift's fold, the moving bar)
+#: 0.07–0.16; fast starts (random 12-frame scenes, the fast U) 0.67–1.67; the closing U's
+#: frame 26 0.55.
+SPEEDUP_AFTER = 0.35
+
+
+class RejectedFits:
+    """Frames whose displacement fit was rejected, told apart from the object speeding up."""
+
+    def __init__(self) -> None:
+        self.frames: list[int] = []  # mapped frames, in order
+        self.moves: list[float | None] = []  # m, each frame's fitted median move
+        self.rejected: list[int] = []  # indices into ``frames``
+
+    def add(self, k: int, fitted_move: float | None, rejected: bool) -> None:
+        """Mapped frame ``k``: its fit's median move (m; None: no fit) and whether it was rejected."""
+        if rejected:
+            self.rejected.append(len(self.frames))
+        self.frames.append(k)
+        self.moves.append(fitted_move)
+
+    def _sped_up(self, i: int) -> bool:
+        after = [m for m in self.moves[i + 1 : i + 3] if m is not None]
+        move = self.moves[i]
+        return bool(after) and move is not None and float(np.median(after)) >= SPEEDUP_AFTER * move
+
+    def speedups(self) -> list[int]:
+        """Rejected frames after which the object kept moving as fast: it sped up."""
+        return [self.frames[i] for i in self.rejected if self._sped_up(i)]
+
+    def unexplained(self) -> list[int]:
+        """Rejected frames the next frames do not explain (or the last ones): to check."""
+        return [self.frames[i] for i in self.rejected if not self._sped_up(i)]
+
+    def summary(self) -> dict[str, Any]:
+        """Counts and frames (at most 100 of each) for ``summary.json``'s ``tracking``."""
+        return {
+            "fits_rejected": len(self.rejected),
+            "fits_rejected_frames": [self.frames[i] for i in self.rejected][:100],
+            "speedup_frames": self.speedups()[:100],
+        }
 
 
 def rejected_warning(frames: list[int]) -> str:

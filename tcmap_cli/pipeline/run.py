@@ -48,6 +48,7 @@ from tcmap_cli.pipeline.metrics import (
     CoverageCheck,
     MapStability,
     MotionCheck,
+    RejectedFits,
     rate_stats,
     run_warnings,
 )
@@ -142,7 +143,7 @@ class _MethodSink:
         self.target = target
         self.colors = target_palette(target.vertices)
         self.mcap: ResultsMcap | None = None
-        self.fits_rejected: list[int] = []  # frames whose displacement fit was rejected
+        self.fits = RejectedFits()  # frames whose displacement fit was rejected
         self.coverage = CoverageCheck()  # frames whose mesh covers little of the mask
         self.motion = MotionCheck(float(np.sqrt(target.area)))  # did the object move at all
         self.stability = MapStability(target.vertices, float(np.sqrt(target.area)))
@@ -164,8 +165,7 @@ class _MethodSink:
         x = res.tracked_points
         frame = MappedFrame(src.k, src.stamp, x, pi, x - y[pi], res.n_retrieved, fmap,
                             res.visible_mask)  # fmt: skip
-        if res.fit_rejected:
-            self.fits_rejected.append(src.k)
+        self.fits.add(src.k, res.fitted_move, res.fit_rejected)
         self.coverage.add(src.k, src.coverage)
         self.motion.add(x)
         self.stability.add(src.k, pi)
@@ -265,10 +265,7 @@ def _summary(
             "tracked_points": exp.n_points,
         },
         "hidden_fraction": sink.checks.hidden.fraction(),
-        "tracking": {
-            "fits_rejected": len(sink.fits_rejected),
-            "fits_rejected_frames": sink.fits_rejected[:100],
-        },
+        "tracking": sink.fits.summary(),
         "map_stability": sink.stability.summary(),
         "mask_coverage": sink.coverage.summary(),
         "motion": sink.motion.summary(),
@@ -498,7 +495,7 @@ def run_map(
         # is shared by both methods: one sink says it.
         stability = sinks["tc"].stability if "tc" in sinks else None
         for s in list(sinks.values())[:1]:
-            for line in run_warnings(source_desc, stability, s.fits_rejected, s.coverage, s.motion,
+            for line in run_warnings(source_desc, stability, s.fits.unexplained(), s.coverage, s.motion,
                                      s.checks):  # fmt: skip
                 log.warning("%s", line)
     return RunResult(summaries, status)

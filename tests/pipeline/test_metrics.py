@@ -7,6 +7,7 @@ from tcmap_cli.pipeline.metrics import (
     CoverageCheck,
     MapStability,
     MotionCheck,
+    RejectedFits,
     jump_mask,
     method_metrics,
     rate_stats,
@@ -129,3 +130,31 @@ def test_a_static_object_beside_other_candidates_is_a_doubt():
     alone = {**choice, "candidates": choice["candidates"][:1]}
     given = {**choice, "source": "--color"}
     assert still.warning(alone) == still.warning(given) == ""
+
+
+def _fits(moves_mm, rejected):
+    fits = RejectedFits()
+    for k, m in enumerate(moves_mm, start=1):
+        fits.add(k, None if m is None else m / 1e3, k in rejected)
+    return fits
+
+
+def test_a_rejected_fit_the_next_frames_keep_up_with_is_a_speed_up():
+    # A 12-frame sheet starting from rest (measured moves, mm): frames 4 and 5 were rejected
+    # as more than twice the last three frames' median, but the object did speed up.
+    fits = _fits([0.4, 2.0, 4.9, 9.5, 14.9, 12.0, 8.1], {4, 5})
+    assert fits.speedups() == [4, 5] and fits.unexplained() == []
+    assert fits.summary() == {"fits_rejected": 2, "fits_rejected_frames": [4, 5],
+                              "speedup_frames": [4, 5]}  # fmt: skip
+
+
+def test_a_rejected_fit_the_next_frames_do_not_follow_is_warned_about():
+    # The corner lift's fold (measured): 25.7 mm in a frame, then back to 1.6 and 2.1.
+    fits = _fits([2.9, 4.1, 3.3, 25.7, 1.6, 2.1, 19.4], {4, 7})
+    assert fits.speedups() == []
+    assert fits.unexplained() == [4, 7]  # the last frame: nothing after it to tell
+    lines = run_warnings({}, None, fits.unexplained())
+    assert len(lines) == 1 and "in 2 frame(s) (4, 7)" in lines[0]
+    assert _fits([1.0, None, None], {1}).unexplained() == [1]  # no fit after it
+    assert RejectedFits().summary() == {"fits_rejected": 0, "fits_rejected_frames": [],
+                                        "speedup_frames": []}  # fmt: skip

@@ -275,6 +275,7 @@ def test_a_rejected_motion_estimate_is_counted_and_reported(seq, tmp_path):
         run_module.log.setLevel(level)
     tracking = res.summaries["tc"]["tracking"]
     assert tracking["fits_rejected"] >= 1 and 5 in tracking["fits_rejected_frames"]
+    assert 5 not in tracking["speedup_frames"]  # it stopped again: not a speed-up
     on_disk = json.loads((tmp_path / "tc" / "summary.json").read_text())
     assert on_disk["tracking"] == tracking
     messages = [r.getMessage() for r in records]
@@ -283,4 +284,8 @@ def test_a_rejected_motion_estimate_is_counted_and_reported(seq, tmp_path):
 
 def test_a_smooth_sequence_rejects_no_motion_estimate(both):
     _, res = both
-    assert res.summaries["tc"]["tracking"] == {"fits_rejected": 0, "fits_rejected_frames": []}
+    assert res.summaries["tc"]["tracking"] == {
+        "fits_rejected": 0,
+        "fits_rejected_frames": [],
+        "speedup_frames": [],
+    }

@@ -9,7 +9,10 @@ Laplacian needs (measured: best triangles, 0.4 ms; decimating a full-resolution 
 300–700 ms). Triangles spanning a depth discontinuity — steeper than ``max_slope_deg`` with
 respect to the image plane — are dropped, then vertices where two fans touch at a single point
 (bow-ties) and their faces, then everything but the largest connected component and degenerate
-faces.
+faces. Where that leaves out :data:`SPLIT_SHARE` or more of the area, the slope limit cut
+through the object itself, at a strip turning to a grazing angle, and the cells are meshed
+again at ``grazing_slope_deg`` (86°); a true discontinuity (a fold over itself, an object in
+front of another) is steeper than that and stays cut.
 
 Boundary vertices are then told apart (``Mesh.occlusion_boundary``): a boundary vertex with a
 clearly nearer non-object surface within about a grid step of it in the depth image lies on an
@@ -74,6 +77,11 @@ class MeshOptions:
         (capped at the stride; 1 = the sample pixel only).
     max_slope_deg : float, degrees; triangles whose depth rises faster than this against the
         image plane are treated as spanning a depth discontinuity and dropped.
+    grazing_slope_deg : float, degrees; when dropping those triangles splits the mesh and
+        the pieces left out hold :data:`SPLIT_SHARE` or more of its area, the frame is meshed
+        again with this limit instead, and that mesh is kept if its largest piece is larger:
+        the split was a strip of the object turning to a grazing angle, not a discontinuity
+        (0 = never; at most 89.9).
     min_vertices : int; a frame with fewer vertices after cleaning is skipped.
     max_iterations : int; stride corrections tried to reach ``nodes``.
     occluder_margin : float, metres; a non-object pixel beside a boundary vertex (within
@@ -94,6 +102,7 @@ class MeshOptions:
     stride: float | None = None
     depth_window: int = 5
     max_slope_deg: float = 80.0
+    grazing_slope_deg: float = 86.0
     min_vertices: int = 30
     max_iterations: int = 6
     occluder_margin: float = 0.015
@@ -117,6 +126,9 @@ class MeshOptions:
             raise InputError(msg)
         if not 0 < self.max_slope_deg < 90:
             msg = f"max slope {self.max_slope_deg}: must be in (0, 90) degrees"
+            raise InputError(msg)
+        if not (self.grazing_slope_deg == 0 or 0 < self.grazing_slope_deg < 90):
+            msg = f"grazing slope {self.grazing_slope_deg}: must be 0 (off) or in (0, 90) degrees"
             raise InputError(msg)
 
 
@@ -191,18 +203,17 @@ def grid_mesh(
     z = _sample_depth(frame.depth, valid, rr, cc, min(opts.depth_window, max(1, int(stride)) | 1))
     verts = np.column_stack([(cc - k.cx) * z / k.fx, (rr - k.cy) * z / k.fy, z])
 
-    # Cell triangles, then depth discontinuities dropped: |dz| over the in-plane spacing
-    # (≈ s·z/f per grid step) too steep.
-    faces = grid_faces_kernel()(
-        ids, verts, math.sqrt(2.0) * stride, min(k.fx, k.fy),
-        math.tan(math.radians(opts.max_slope_deg)),
-    )  # fmt: skip
-    if len(faces) == 0:
+    step = (ids, verts, math.sqrt(2.0) * stride, min(k.fx, k.fy))
+    found = _surface(*step, opts.max_slope_deg)
+    if found is None:
         return None
-    faces = _drop_bowties(faces, len(verts))
-    if len(faces) == 0:
-        return None
-    faces = _largest_component(verts, faces)
+    faces, every = found
+    if opts.grazing_slope_deg > opts.max_slope_deg and _area(verts, faces) < (
+        1.0 - SPLIT_SHARE
+    ) * _area(verts, every):
+        relaxed = _surface(*step, opts.grazing_slope_deg)
+        if relaxed is not None and _area(verts, relaxed[0]) > _area(verts, faces):
+            faces = relaxed[0]
     used = np.unique(faces)
     remap = np.full(len(verts), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
@@ -210,6 +221,43 @@ def grid_mesh(
         return Mesh(verts[used], remap[faces]).without_degenerate_faces()
     except MeshError:
         return None
+
+
+#: Share of a frame mesh's area in pieces left out by the slope test from which the frame is
+#: meshed again at ``MeshOptions.grazing_slope_deg``. A bending sheet seen from the side whose
+#: strip turned past 80° lost 18–22 % of its visible area that way (the piece beyond the strip,
+#: its points then hidden and the map 0.06 √area off); a fold over itself (corner lift) 30–35 %,
+#: where the gap is a true discontinuity and the relaxed limit leaves it split. Correct runs of
+#: the stress and held-out scenarios leave out at most 5 % (the U seed 1 4.9 %, others ≤ 3 %).
+SPLIT_SHARE = 0.05
+
+
+def _surface(
+    ids: NDArray[np.int64],
+    verts: NDArray[np.float64],
+    diag: float,
+    focal: float,
+    slope_deg: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+    """(Faces of the largest piece, every face) of the grid cells at a slope limit, or None.
+
+    Cell triangles, then depth discontinuities dropped (|dz| over the in-plane spacing, ≈ s·z/f
+    per grid step, steeper than ``slope_deg``), then bow-ties.
+    """
+    faces = grid_faces_kernel()(ids, verts, diag, focal, math.tan(math.radians(slope_deg)))
+    if len(faces) == 0:
+        return None
+    faces = _drop_bowties(faces, len(verts))
+    if len(faces) == 0:
+        return None
+    return _largest_component(verts, faces), faces
+
+
+def _area(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> float:
+    """Total area (m²) of ``faces`` over ``verts``."""
+    v = verts
+    cross = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+    return float(0.5 * np.linalg.norm(cross, axis=1).sum())
 
 
 def _largest_component(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -80,6 +80,46 @@ def test_depth_discontinuity_is_cut_and_largest_part_kept():
     assert mesh.n_components == 1
 
 
+def _grazing_frame(slope_deg=83.0):
+    """A flat object at 0.8 m whose middle columns (300–329) turn to ``slope_deg`` against the
+    image plane and go on flat, farther back: one surface, with a grazing strip."""
+    from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
+
+    h, w = 480, 640
+    k = CameraIntrinsics(600.0, 600.0, w / 2, h / 2, w, h)
+    mask = np.zeros((h, w), dtype=bool)
+    mask[150:330, 150:490] = True
+    # dz per pixel column = tan(slope) × the in-plane size of a pixel (z / f), integrated
+    rate = np.tan(np.radians(slope_deg)) / k.fx
+    z = np.full(w, 0.8)
+    for c in range(300, 330):
+        z[c + 1 :] = z[c] * (1 + rate)  # each column's step grows with its depth
+    depth = np.full((h, w), 2.0, dtype=np.float32)
+    depth[mask] = np.broadcast_to(z[None, :], (h, w))[mask]
+    color = np.zeros((h, w, 3), dtype=np.uint8)
+    color[mask] = (235, 80, 20)
+    return RgbdFrame(0, 0.0, color, depth, k, "cam"), mask
+
+
+def test_a_strip_turning_to_a_grazing_angle_keeps_the_surface_in_one_piece():
+    frame, mask = _grazing_frame(83.0)
+    strict = mesh_from_depth(frame, mask, MeshOptions(grazing_slope_deg=0.0))
+    kept = mesh_from_depth(frame, mask, MeshOptions())
+    z_strict, z_kept = strict.vertices[:, 2], kept.vertices[:, 2]
+    # At 80° the strip splits the surface and only one side is kept ...
+    assert z_strict.max() - z_strict.min() < 0.2
+    # ... while the default meshes it again at 86°: both sides, one piece.
+    assert z_kept.min() < 0.81 and z_kept.max() > 1.0 and kept.n_components == 1
+    assert kept.area > 1.5 * strict.area
+
+
+def test_a_step_steeper_than_the_grazing_limit_stays_cut():
+    frame, mask = _grazing_frame(88.0)
+    mesh = mesh_from_depth(frame, mask, MeshOptions())
+    z = mesh.vertices[:, 2]
+    assert z.max() - z.min() < 0.2 and mesh.n_components == 1
+
+
 def test_mask_coverage_drops_where_the_mask_has_no_depth():
     frame = make_frame(0, 320, 240)
     mask = _truth_mask(frame)
@@ -128,6 +168,8 @@ def test_bad_options():
         MeshOptions(nodes=40, min_vertices=50)
     with pytest.raises(InputError, match=r"stride 0\.5: must be >= 1 pixel"):
         MeshOptions(stride=0.5)
+    with pytest.raises(InputError, match=r"grazing slope 95\.0: must be 0 \(off\) or in"):
+        MeshOptions(grazing_slope_deg=95.0)
 
 
 def test_cotangent_spectrum_matches_a_fine_mesh():

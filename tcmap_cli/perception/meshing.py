@@ -9,7 +9,7 @@ Laplacian needs (measured: best triangles, 0.4 ms; decimating a full-resolution 
 300–700 ms). Triangles spanning a depth discontinuity — steeper than ``max_slope_deg`` with
 respect to the image plane — are dropped, then vertices where two fans touch at a single point
 (bow-ties) and their faces, then everything but the largest connected component and degenerate
-faces. Where that leaves out :data:`SPLIT_SHARE` or more of the area, the slope limit cut
+faces. Where that leaves out :data:`SPLIT_SHARE` or more of the vertices, the slope limit cut
 through the object itself, at a strip turning to a grazing angle, and the cells are meshed
 again at ``grazing_slope_deg`` (86°); a true discontinuity (a fold over itself, an object in
 front of another) is steeper than that and stays cut.
@@ -78,8 +78,9 @@ class MeshOptions:
     max_slope_deg : float, degrees; triangles whose depth rises faster than this against the
         image plane are treated as spanning a depth discontinuity and dropped.
     grazing_slope_deg : float, degrees; when dropping those triangles splits the mesh and
-        the pieces left out hold :data:`SPLIT_SHARE` or more of its area, the frame is meshed
-        again with this limit instead, and that mesh is kept if its largest piece is larger:
+        the pieces left out hold :data:`SPLIT_SHARE` or more of its vertices, the frame is
+        meshed again with this limit instead, and that mesh is kept if its largest piece holds
+        more vertices:
         the split was a strip of the object turning to a grazing angle, not a discontinuity
         (0 = never; at most 89.9).
     min_vertices : int; a frame with fewer vertices after cleaning is skipped.
@@ -208,11 +209,12 @@ def grid_mesh(
     if found is None:
         return None
     faces, every = found
-    if opts.grazing_slope_deg > opts.max_slope_deg and _area(verts, faces) < (
-        1.0 - SPLIT_SHARE
-    ) * _area(verts, every):
+    kept = _n_used(faces, len(verts))
+    if opts.grazing_slope_deg > opts.max_slope_deg and kept < (1.0 - SPLIT_SHARE) * _n_used(
+        every, len(verts)
+    ):
         relaxed = _surface(*step, opts.grazing_slope_deg)
-        if relaxed is not None and _area(verts, relaxed[0]) > _area(verts, faces):
+        if relaxed is not None and _n_used(relaxed[0], len(verts)) > kept:
             faces = relaxed[0]
     used = np.unique(faces)
     remap = np.full(len(verts), -1, dtype=np.int64)
@@ -223,12 +225,13 @@ def grid_mesh(
         return None
 
 
-#: Share of a frame mesh's area in pieces left out by the slope test from which the frame is
-#: meshed again at ``MeshOptions.grazing_slope_deg``. A bending sheet seen from the side whose
-#: strip turned past 80° lost 18–22 % of its visible area that way (the piece beyond the strip,
-#: its points then hidden and the map 0.06 √area off); a fold over itself (corner lift) 30–35 %,
-#: where the gap is a true discontinuity and the relaxed limit leaves it split. Correct runs of
-#: the stress and held-out scenarios leave out at most 5 % (the U seed 1 4.9 %, others ≤ 3 %).
+#: Share of a frame mesh's vertices (grid samples) in pieces left out by the slope test from
+#: which the frame is meshed again at ``MeshOptions.grazing_slope_deg``. A bending sheet seen
+#: from the side whose strip turned past 80° lost 18–22 % of its visible area that way (the
+#: piece beyond the strip; its points then went hidden and the map drifted 0.14 √area); a fold
+#: over itself (corner lift) 30–35 %, where the gap is a true discontinuity that the relaxed
+#: limit leaves cut. Correct runs of the stress and held-out scenarios leave out at most 5 %
+#: of their area (the U seed 1 4.9 %, others ≤ 3 %).
 SPLIT_SHARE = 0.05
 
 
@@ -253,11 +256,13 @@ def _surface(
     return _largest_component(verts, faces), faces
 
 
-def _area(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> float:
-    """Total area (m²) of ``faces`` over ``verts``."""
-    v = verts
-    cross = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
-    return float(0.5 * np.linalg.norm(cross, axis=1).sum())
+def _n_used(faces: NDArray[np.int64], n_vertices: int) -> int:
+    """Grid samples (vertices) ``faces`` use.
+
+    The visible surface a piece holds, counted in samples rather than m², which steep
+    triangles would inflate.
+    """
+    return int(np.count_nonzero(np.bincount(faces.ravel(), minlength=n_vertices)))
 
 
 def _largest_component(verts: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -32,6 +32,7 @@ __all__ = [
     "MAP_WORDING",
     "SLIDE_FRAMES",
     "SLIDE_SPEED",
+    "SMALL_SURFACE",
     "HiddenFacingCheck",
     "HiddenShareCheck",
     "RunChecks",
@@ -48,13 +49,14 @@ class Wording:
     """How a command's warnings name its frames and what a fired check means for its results.
 
     ``unit`` / ``one``: what is counted, as in "in 3 mapped frame(s)" / "in frame 12";
-    ``surface``, ``hidden``, ``facing``, ``slide``: each check's line after its finding (the
-    likely cause, the consequence for the command's output, what to do).
+    ``surface``, ``small``, ``hidden``, ``facing``, ``slide``: each check's line after its
+    finding (the likely cause, the consequence for the command's output, what to do).
     """
 
     unit: str
     one: str
     surface: str
+    small: str
     hidden: str
     facing: str
     slide: str
@@ -67,6 +69,9 @@ MAP_WORDING = Wording(
     surface="the mask likely holds something besides the object (a touching object of its "
     "colour) or the target lacks part of the object, and the maps are likely wrong (in those "
     "frames at least): check the mask with `tcmap info --preview`, and the target",
+    small="the mask likely holds a different, smaller object (a distractor taken for the "
+    "object) or little of the object is in view, and the maps are likely wrong: check the "
+    "choice with `tcmap info --preview` and pass --color, or check the target",
     hidden="their positions and maps there are estimates carried from the frames before, not "
     "measured (`visible` is False on those rows of maps.npz), and drift as the hidden part "
     "deforms: check those frames before relying on the hidden points",
@@ -86,6 +91,10 @@ CONTROL_WORDING = Wording(
     "colour) or the target lacks part of the object or is at another scale, so the shape error "
     "and the actions taken on it are likely wrong: check the mask with `tcmap info --preview`, "
     "and the target",
+    small="the mask likely holds a different, smaller object (a distractor taken for the "
+    "object) or little of the object is in view, so the shape error and the actions taken on it "
+    "are likely wrong: check the choice with `tcmap info --preview` and set the perception's "
+    "colour, or check the target",
     hidden="their positions and shape error there are estimates carried from the observations "
     "before, not measured, and drift as the hidden part deforms, so the actions taken on them "
     "are likely off: keep the object in the camera's view",
@@ -106,11 +115,13 @@ class _FrameValues:
         self.threshold = threshold
         self.words = words
         self.values: list[float | None] = []
+        self.frames: list[int] = []  # the frame k of each value
         self.flagged: list[tuple[int, float]] = []  # (frame k, value)
 
     def add(self, k: int, value: float | None) -> None:
         """The value of mapped frame ``k`` (recording frame number); None: not measured."""
         self.values.append(value)
+        self.frames.append(k)
         if value is not None and value > self.threshold:
             self.flagged.append((k, value))
 
@@ -138,6 +149,16 @@ class _FrameValues:
 #: ≈ 0.03) 1.04; another object mapped instead 1.08–3.6. Margin: 3 % below, 4 % above.
 LARGE_SURFACE = 1.0
 
+#: A retrieved surface that stays under this share of the target's area in every frame is
+#: reported as well. Measured (largest over the frames; random unseen scenes at 640×480,
+#: ``tests/bench/sweep_scenes.py``, 138 runs, with and without occluders): every run that
+#: mapped the object 0.27 or more (closed beams seen from one side 0.27–0.44; the stress
+#: scenarios' beams 0.26 and up); a small static distractor chosen instead of the object
+#: 0.066–0.158 (map error 0.19–0.32 √area, two of the four runs said nothing), one face of a
+#: beam 0.175 (0.33). Margin: 0.045 above the distractors, 0.04 below the beams. A beam seen
+#: end-on is reported too, rightly: little of its target is in view.
+SMALL_SURFACE = 0.22
+
 
 class SurfaceAreaCheck(_FrameValues):
     """Retrieved mesh area / target area per mapped frame (``summary.json`` ``surface_area``).
@@ -151,13 +172,27 @@ class SurfaceAreaCheck(_FrameValues):
         self.applies = applies
 
     def summary(self) -> dict[str, Any]:
-        """Threshold, largest ratio, the frames above it (first 100) and every frame's ratio."""
-        return {**self._summary(), "applies": self.applies}
+        """Thresholds, largest ratio, the frames above it (first 100) and every frame's ratio."""
+        return {**self._summary(), "small_threshold": SMALL_SURFACE, "applies": self.applies}
+
+    def _small(self) -> str:
+        known = [(k, v) for k, v in zip(self.frames, self.values, strict=True) if v is not None]
+        if not known or max(v for _, v in known) >= SMALL_SURFACE:
+            return ""
+        k, ratio = max(known, key=lambda u: u[1])
+        w = self.words
+        return (
+            f"the retrieved surface stays under {100 * SMALL_SURFACE:.0f} % of the target's area "
+            f"in every {w.unit} (at most {100 * ratio:.0f} %, {w.one} {k}), while the object's "
+            f"visible side is at least 26 % of it on the test recordings: {w.small}"
+        )
 
     def warning(self) -> str:
-        """One line for the user when some frames' surface is larger than the target, else ''."""
-        if not self.flagged or not self.applies:
+        """One line when the surface is larger than the target, or small in every frame, else ''."""
+        if not self.applies:
             return ""
+        if not self.flagged:
+            return self._small()
         k, ratio = self._most()
         w = self.words
         return (

@@ -144,3 +144,22 @@ def test_info_preview_that_cannot_be_written_exits_2(scene_dirs, tmp_path):
     assert r.exit_code == 2 and "file: exists and is not a folder" in r.stderr
     assert "Traceback" not in r.output and not r.stdout
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_small_distractor_mapped_instead_of_the_object_is_reported(tmp_path_factory, tmp_path):
+    # The olive sheet's 4 cm box given as the object: its surface is a few % of the target's.
+    from tests.perception.scenes import NEAR_SCENES
+
+    assert "olive-on-green" in NEAR_SCENES
+    folder = simulated_scene("olive-on-green", tmp_path_factory.getbasetemp())
+    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
+            "--color", "#904f47", "-o", tmp_path / "box")  # fmt: skip
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "box" / "summary.json").read_text())
+    assert summary["groundtruth"]["map_error_mean"] > 0.15  # the box, not the sheet
+    assert summary["surface_area"]["max"] < 0.22
+    lines = [ln for ln in r.stderr.splitlines() if "stays under 22 % of the target's area" in ln]
+    assert len(lines) == 1 and "a distractor taken for the object" in lines[0]
+    r = run("map", folder / "recording.mcap", "-o", tmp_path / "sheet")  # the sheet: no such line
+    assert r.exit_code == 0, r.output
+    assert "stays under 22 %" not in r.stderr

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tcmap_cli.mapping.checks import (
+    CONTROL_WORDING,
     FACING_FRAMES,
     FACING_HIDDEN,
     FACING_LOSS,
@@ -16,6 +17,7 @@ from tcmap_cli.mapping.checks import (
     LARGE_SURFACE,
     SLIDE_FRAMES,
     SLIDE_SPEED,
+    SMALL_SURFACE,
     HiddenShareCheck,
     RunChecks,
     SlideSpeedCheck,
@@ -37,6 +39,7 @@ def test_a_surface_larger_than_the_target_is_named_with_its_frames():
         "flagged_frames": [11, 12],
         "flagged_count": 2,
         "per_frame": [0.93, 1.042, 1.05, 0.97],
+        "small_threshold": SMALL_SURFACE,
         "applies": True,
     }
     line = check.warning()
@@ -54,6 +57,30 @@ def test_a_surface_larger_than_the_target_is_named_with_its_frames():
     summary = frame_target.summary()["surface_area"]
     assert summary["applies"] is False and summary["per_frame"] == []
     assert frame_target.warnings() == []
+
+
+def test_a_surface_small_in_every_frame_is_named():
+    # A 4 cm box taken for a 29 × 19 cm sheet (random scene): 0.16 of the target at most.
+    check = SurfaceAreaCheck()
+    for k, ratio in enumerate([0.156, 0.158, None, 0.155]):
+        check.add(k + 3, ratio)
+    line = check.warning()
+    assert line.startswith(
+        "the retrieved surface stays under 22 % of the target's area in every mapped frame "
+        "(at most 16 %, frame 4), while the object's visible side is at least 26 %"
+    )
+    assert "a distractor taken for the object" in line
+    beam = SurfaceAreaCheck()  # a closed beam seen from one side: small frames, not all
+    for k, ratio in enumerate([0.2, 0.21, 0.27]):
+        beam.add(k, ratio)
+    assert beam.warning() == ""
+    assert SurfaceAreaCheck().warning() == ""  # nothing measured, nothing said
+    control = SurfaceAreaCheck(words=CONTROL_WORDING)
+    control.add(0, 0.1)
+    assert "the actions taken on it" in control.warning()
+    off = SurfaceAreaCheck(applies=False)  # against a recording's frame: never
+    off.add(0, 0.1)
+    assert off.warning() == ""
 
 
 def test_most_points_hidden_for_several_frames_is_said():

@@ -154,8 +154,8 @@ LARGE_SURFACE = 1.0
 #: ``tests/bench/sweep_scenes.py``, 138 runs, with and without occluders): every run that
 #: mapped the object 0.27 or more (closed beams seen from one side 0.27–0.44; the stress
 #: scenarios' beams 0.26 and up); a small static distractor chosen instead of the object
-#: 0.066–0.158 (map error 0.19–0.32 √area, two of the four runs said nothing), one face of a
-#: beam 0.175 (0.33). Margin: 0.045 above the distractors, 0.04 below the beams. A beam seen
+#: 0.066–0.158 (map error 0.19–0.32 √area; three of the four runs said nothing), one face of
+#: a beam 0.175 (0.33). Margin: 0.045 above the distractors, 0.04 below the beams. A beam seen
 #: end-on is reported too, rightly: little of its target is in view.
 SMALL_SURFACE = 0.22
 

@@ -121,18 +121,16 @@ def _smoothed_histogram(d: NDArray[np.float32], top: float) -> NDArray[np.float3
     )
 
 
-def own_extent(
-    lab8: NDArray[np.uint8], lab: tuple[float, float, float], lightness_weight: float,
-    tolerance: float,
-) -> float | None:  # fmt: skip
-    """ΔE at which the mode of ``lab``'s own pixels has died down, or None without one.
+def own_extent(d: NDArray[np.float32], tolerance: float) -> float | None:
+    """ΔE at which the mode of a colour's own pixels has died down, or None without one.
 
-    ``lab8`` (N, 3) uint8 Lab pixels. The first mode of the distance histogram (within
-    ``tolerance``) ends where its smoothed density falls under :data:`SIGNIFICANT` of its
-    peak. Unlike :func:`fitted_test` nothing is asked of what lies beyond: seen from a table's
-    colour, an object close to it is a mode a twentieth of the table's.
+    ``d`` (N,) float32: the pixels' distances to the colour (:func:`weighted_distance`). The
+    first mode of their histogram (within ``tolerance``) ends where its smoothed density falls
+    under :data:`SIGNIFICANT` of its peak. Unlike :func:`fitted_test` nothing is asked of what
+    lies beyond: seen from a table's colour, an object close to it is a mode a twentieth of the
+    table's.
     """
-    smooth = _smoothed_histogram(weighted_distance(lab8, lab, lightness_weight), tolerance + 1)
+    smooth = _smoothed_histogram(d, tolerance + 1)
     near = _first_mode(smooth)
     if near is None:
         return None

@@ -366,12 +366,13 @@ class _Fitter:
         frame: RgbdFrame,
         lab8: NDArray[np.uint8],
         valid: NDArray[np.bool_],
+        sat: NDArray[np.bool_],
         planes: list[NDArray[np.bool_]],
         opts: SegmentOptions,
         scale: int,
     ) -> None:
-        self.frame, self.lab8, self.valid, self.planes = frame, lab8, valid, planes
-        self.opts, self.scale = opts, scale
+        self.frame, self.lab8, self.valid, self.sat = frame, lab8, valid, sat
+        self.planes, self.opts, self.scale = planes, opts, scale
         self.pixels = lab8[valid]  # (N, 3) uint8 Lab of the valid-depth pixels
 
     def _describe(self, lab: tuple[float, float, float], tol: float, weight: float) -> Candidate:
@@ -413,19 +414,17 @@ class _Fitter:
         (colours within half the tolerance of a known object-like candidate are skipped).
         """
         o = self.opts
-        extent = own_extent(self.pixels, background.color_lab, o.lightness_weight, o.tolerance)
+        d = weighted_distance(self.pixels, background.color_lab, o.lightness_weight)
+        extent = own_extent(d, o.tolerance)
         if extent is None:
             return []
-        lab8 = self.pixels
-        d = weighted_distance(lab8, background.color_lab, o.lightness_weight)
         rest = (d > extent) & (d <= o.tolerance)
-        if int(rest.sum()) < MIN_OBJECT_SHARE * len(lab8):
+        if int(rest.sum()) < MIN_OBJECT_SHARE * len(d):
             return []
-        chroma = np.hypot(lab8[:, 1].astype(np.float32) - 128, lab8[:, 2].astype(np.float32) - 128)
-        sat = np.zeros(self.valid.shape, dtype=bool)
-        sat[self.valid] = rest & (chroma >= o.min_chroma)
+        nested = np.zeros(self.valid.shape, dtype=bool)
+        nested[self.valid] = rest
         out: list[Candidate] = []
-        for lab in _peel_colors(self.lab8, sat, o)[:NESTED_COLORS]:
+        for lab in _peel_colors(self.lab8, nested & self.sat, o)[:NESTED_COLORS]:
             if any(np.hypot(lab[1] - c.color_lab[1], lab[2] - c.color_lab[2]) <= 0.5 * o.tolerance
                    for c in known + out if c.object_like):  # fmt: skip
                 continue
@@ -509,7 +508,7 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
     for lab in _peel_colors(lab8, sat, opts):
         mask = mask_from_match(frame, lab8, lab, opts)
         cands.append(describe_mask(mask, lab, valid, planes, scale=scale))
-    fit = _Fitter(frame, lab8, valid, planes, opts, scale)
+    fit = _Fitter(frame, lab8, valid, sat, planes, opts, scale)
     if opts.color_lab is None:
         cands += fit.alternatives(cands)
     cands.sort(key=lambda c: (c.score, c.pixels), reverse=True)

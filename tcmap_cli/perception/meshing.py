@@ -80,9 +80,8 @@ class MeshOptions:
     grazing_slope_deg : float, degrees; when dropping those triangles splits the mesh and
         the pieces left out hold :data:`SPLIT_SHARE` or more of its vertices, the frame is
         meshed again with this limit instead, and that mesh is kept if its largest piece holds
-        more vertices:
-        the split was a strip of the object turning to a grazing angle, not a discontinuity
-        (0 = never; at most 89.9).
+        more vertices: the split was a strip of the object turning to a grazing angle, not a
+        discontinuity (0 = never; else in (0, 90), above ``max_slope_deg`` to have an effect).
     min_vertices : int; a frame with fewer vertices after cleaning is skipped.
     max_iterations : int; stride corrections tried to reach ``nodes``.
     occluder_margin : float, metres; a non-object pixel beside a boundary vertex (within

@@ -21,6 +21,12 @@ def _box(center: list[float], size: list[float], color: str) -> dict[str, Any]:
     return {"type": "box", "center": center, "size": size, "color": color}
 
 
+def _cylinder(center: list[float], radius: float, height: float, color: str) -> dict[str, Any]:
+    """A static upright cylinder distractor (world frame, m; ``center`` is the solid's centre)."""
+    return {"type": "cylinder", "center": center, "radius": radius, "height": height,
+            "color": color}  # fmt: skip
+
+
 def _two_grippers(half: float, lift: float = 0.02) -> list[dict[str, Any]]:
     return [
         {
@@ -77,13 +83,7 @@ SCENES: dict[str, dict[str, Any]] = {
         "object": {"color": "#2864c8"},
         "table": {"color": WOOD},
         "distractors": [
-            {
-                "type": "cylinder",
-                "center": [0.3, 0.2, 0.04],
-                "radius": 0.025,
-                "height": 0.08,
-                "color": "#dcc81e",
-            },
+            _cylinder([0.3, 0.2, 0.04], 0.025, 0.08, "#dcc81e"),
         ],
         "grippers": _two_grippers(0.08),
     },
@@ -125,19 +125,22 @@ def _plain_scene(obj: str, table: str, **extra: Any) -> dict[str, Any]:
     }
 
 
+def _hat_scene(
+    obj: str, table: str, radius: float, bump_height: float, bump_radius: float, **extra: Any
+) -> dict[str, Any]:
+    """:func:`_plain_scene` with a hat held at its brim's two ends instead of the sheet."""
+    shape = {"type": "hat", "radius": radius, "bump_height": bump_height,
+             "bump_radius": bump_radius}  # fmt: skip
+    return _plain_scene(obj, table, shape=shape, grippers=_two_grippers(radius), **extra)
+
+
 #: Scenes the plain colour test cannot separate: objects without chroma, and a dim scene whose
 #: object and table are only ≈ 24 ΔE apart.
 PLAIN_SCENES: dict[str, dict[str, Any]] = {
     # A white sheet on a dark grey table.
     "white-on-dark": _plain_scene("#e6e6e0", "#3a3a3c"),
     # A black hat held above a wood table (the only saturated colour is the table's).
-    "black-on-wood": _plain_scene(
-        "#2a2a2e",
-        "#b08050",
-        shape={"type": "hat", "radius": 0.12, "bump_height": 0.04, "bump_radius": 0.05},
-        lift=0.03,
-        grippers=_two_grippers(0.12),
-    ),
+    "black-on-wood": _hat_scene("#2a2a2e", "#b08050", 0.12, 0.04, 0.05, lift=0.03),
     # A yellow cloth on a dark brown table under dim light.
     "dim-yellow": _plain_scene(
         "#d2be28",
@@ -234,21 +237,14 @@ NEAR_SCENES: dict[str, dict[str, Any]] = {
     # A dark blue hat on a grey-green table with a small green cylinder: the hat's test floods
     # the table, and its own pixels' mode is under a tenth of the table's in the distances to
     # its colour; the cylinder was chosen, silently (map error 0.19 √area).
-    "blue-hat-on-grey-green": _plain_scene(
+    "blue-hat-on-grey-green": _hat_scene(
         "#253f59",
         "#657769",
-        shape={"type": "hat", "radius": 0.1, "bump_height": 0.03, "bump_radius": 0.04},
+        0.1,
+        0.03,
+        0.04,
         lift=0.02,
-        grippers=_two_grippers(0.1),
-        distractors=[
-            {
-                "type": "cylinder",
-                "center": [0.17, 0.1, 0.025],
-                "radius": 0.025,
-                "height": 0.05,
-                "color": "#6ddd4a",
-            },
-        ],
+        distractors=[_cylinder([0.17, 0.1, 0.025], 0.025, 0.05, "#6ddd4a")],
     ),
 }
 

@@ -84,11 +84,11 @@ def _olive_on_green() -> np.ndarray:
 
 def test_the_table_s_own_extent_ends_before_a_nearby_object():
     pixels = _olive_on_green()
-    extent = own_extent(pixels, GREEN, 0.2, 30.0)
     d = weighted_distance(pixels, GREEN, 0.2)
+    extent = own_extent(d, 30.0)
     assert extent is not None
     assert np.percentile(d[:20000], 99) < extent + 1 and extent < np.percentile(d[20000:], 1)
-    assert own_extent(pixels[:0], GREEN, 0.2, 30.0) is None  # no pixels, no mode
+    assert own_extent(d[:0], 30.0) is None  # no pixels, no mode
 
 
 def test_a_small_object_s_mode_is_found_among_its_own_pixels():
@@ -124,14 +124,19 @@ def _iou(a, b):
     return (a & b).sum() / (a | b).sum()
 
 
+def _chosen_automatically(folder):
+    """The perceiver after segmenting the scene's first frame without --color (mask IoU ≥ 0.95)."""
+    frame, truth = first_frame(folder)
+    perceiver = Perceiver()
+    assert _iou(perceiver.segment(frame), truth) >= 0.95
+    return perceiver
+
+
 @pytest.mark.parametrize("name", sorted(PLAIN_SCENES))
 def test_plain_scenes_are_chosen_with_a_fitted_test(plain_scenes, name):
-    frame, truth = first_frame(plain_scenes[name])
     # The plain test cannot do it: without chroma there is no candidate, and the dim cloth's
     # mask floods the table.
-    perceiver = Perceiver()
-    mask = perceiver.segment(frame)
-    assert _iou(mask, truth) >= 0.95
+    perceiver = _chosen_automatically(plain_scenes[name])
     chosen = perceiver.choice.chosen
     assert chosen.object_like and not perceiver.choice.problem
     assert chosen.tolerance is not None and chosen.tolerance <= 30.0
@@ -148,13 +153,9 @@ def near_scenes(tmp_path_factory):
 
 @pytest.mark.parametrize("name", sorted(NEAR_SCENES))
 def test_an_object_close_to_the_table_s_colour_is_chosen(near_scenes, name):
-    # Inside the table's plain test: before, two of these were refused and in two a small
-    # box was chosen instead.
-    frame, truth = first_frame(near_scenes[name])
-    perceiver = Perceiver()
-    mask = perceiver.segment(frame)
-    assert _iou(mask, truth) >= 0.95
-    choice = perceiver.choice
+    # Inside the table's plain test: before, two of these were refused and in three a small
+    # box or cylinder was chosen instead.
+    choice = _chosen_automatically(near_scenes[name]).choice
     assert choice.source == "auto" and not choice.problem and not choice.doubt
     assert choice.chosen.tolerance is not None and choice.chosen.tolerance < 30.0
     assert any(c.background for c in choice.candidates)  # the table, still listed as such

@@ -16,7 +16,8 @@ valley between the two (never above the one asked for); for colours without chro
 difference counts in full (lightness is then the only cue). :func:`achromatic_colors` finds the
 candidate colours among the pixels without chroma by the peaks of their L* histogram. The
 choice (:mod:`tcmap_cli.perception.choice`) fits the test of every candidate whose plain mask
-is background-like, and takes colours without chroma only when nothing is object-like.
+is background-like or not compact, and takes colours without chroma only when nothing is
+object-like.
 :func:`own_extent` tells where a table's own pixels end, so that an object close to its
 colour can be looked for beyond them.
 
@@ -97,6 +98,13 @@ def fitted_test(
         return None
     end = near + int(below[0])  # where the object's mode has died down
     far = end + int(np.argmax(smooth[end:]))  # the background's mode
+    if weight < 1.0:
+        # With L* weighted down the object's shading stays inside its own mode, so a mode
+        # before the background's is another colour: a grey arm or bar across a blue beam
+        # (ΔE 26, the table 52) that the valley up to the table's mode would have taken in.
+        first = _first_mode(smooth[end : far + 1], SIGNIFICANT * peak)
+        if first is not None:
+            far = end + first
     if smooth[far] < SIGNIFICANT * peak:  # nothing else within twice the tolerance
         return None if weight == lightness_weight else (tolerance, weight)
     valley = smooth[near:far]
@@ -138,8 +146,10 @@ def own_extent(d: NDArray[np.float32], tolerance: float) -> float | None:
     return None if not len(below) else float(near + int(below[0]))
 
 
-def _first_mode(smooth: NDArray[np.float32]) -> int | None:
+def _first_mode(smooth: NDArray[np.float32], floor: float | None = None) -> int | None:
     """Index of the first local maximum of at least :data:`SIGNIFICANT` × the highest one.
+
+    ``floor``: the height a maximum needs instead (None: that fraction of the highest).
 
     The object's pixels lie nearest to its colour (a candidate's colour is their median; a
     colour given with ``--color`` is within the tolerance of them), so their mode comes first
@@ -147,7 +157,8 @@ def _first_mode(smooth: NDArray[np.float32]) -> int | None:
     """
     if not len(smooth) or float(smooth.max()) <= 0:
         return None
-    floor = SIGNIFICANT * float(smooth.max())
+    if floor is None:
+        floor = SIGNIFICANT * float(smooth.max())
     for i in range(len(smooth)):
         left = smooth[i - 1] if i else -1.0
         right = smooth[i + 1] if i + 1 < len(smooth) else -1.0

@@ -22,8 +22,9 @@ the image. The choice is made once, on the first frame, in four steps:
    dominant plane (≥ 80 % of its pixels on it while covering ≥ 50 % of the plane or running out
    of the image along a border for more than √area; an object lying flat on a grey table
    covers a small part of that plane and at most grazes the image edge). Among the others, a candidate is **object-like** when it is compact:
-   0.4–40 % of the valid-depth pixels, at most two borders touched, solidity ≥ 0.65. The largest
-   ``pixels × solidity × (1 − share)`` wins. Lying on the table does not count against a
+   0.4–50 % of the valid-depth pixels, at most two borders touched, solidity ≥ 0.65. The largest
+   ``pixels × solidity × (1 − share)`` wins, halved for a mask that runs across the image (two
+   opposite borders: a bar or an arm crossing the view). Lying on the table does not count against a
    candidate: a cloth lying flat is the usual object, and a smaller box standing beside it
    must not win (it did while the on-plane fraction halved the score). When another
    object-like candidate scores at least :data:`DOUBT_RATIO` of the winner's, the choice is
@@ -54,7 +55,7 @@ from tcmap_cli.perception.adapt import (
     own_extent,
     weighted_distance,
 )
-from tcmap_cli.perception.planes import border_runs, dominant_planes, is_support, valid_depth
+from tcmap_cli.perception.planes import SupportPlanes, border_runs, support_planes, valid_depth
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
     color_match,
@@ -69,7 +70,6 @@ __all__ = [
     "Candidate",
     "ObjectChoice",
     "choose_object",
-    "dominant_planes",
     "valid_depth",
 ]
 
@@ -79,8 +79,15 @@ MAX_CANDIDATES = 6
 MIN_OBJECT_SHARE = 0.004
 #: An object-like candidate's area / convex-hull area is at least this.
 MIN_SOLIDITY = 0.65
-#: An object-like candidate covers at most this fraction of the valid-depth pixels.
-MAX_OBJECT_SHARE = 0.4
+#: An object-like candidate covers at most this fraction of the valid-depth pixels: up to where a
+#: mask is background by its share alone. A sheet 32 cm from the camera covers 40–41 % of it
+#: (0.4 once refused it and chose a box beside it).
+MAX_OBJECT_SHARE = 0.5
+#: The score of a mask that runs across the image (touching two opposite borders) is scaled by
+#: this: a bar, an arm or a cable crossing the view, or an object seen only as a band. A bar
+#: held over a sheet, across a close camera's view, outscored the sheet it cut in two (13.7
+#: against 12.0 % of the pixels).
+CROSSING_WEIGHT = 0.5
 #: At most this many colours are peeled from inside one background-like candidate's test.
 NESTED_COLORS = 2
 #: A runner-up scoring at least this fraction of the chosen candidate's score is named as a
@@ -100,7 +107,8 @@ class Candidate:
     pixels : int, pixels of the mask :func:`segment` gives for this colour.
     share : float, ``pixels`` / valid-depth pixels.
     borders : int, image borders (0–4) the mask touches.
-    on_plane : float, fraction of the mask's pixels on a dominant plane.
+    on_plane : float, fraction of the mask's pixels on a dominant plane (where that would make
+        it background: on the plane refitted to the pixels around the mask).
     plane_cover : float, largest fraction of a dominant plane's pixels the mask covers.
     solidity : float, mask area / area of its convex hull (1 = convex).
     score : float, object-likeness (0 when background-like or too small).
@@ -270,7 +278,7 @@ def describe_mask(
     mask: NDArray[np.bool_],
     color_lab: tuple[float, float, float],
     valid: NDArray[np.bool_],
-    planes: list[NDArray[np.bool_]],
+    planes: SupportPlanes,
     min_object_share: float = MIN_OBJECT_SHARE,
     scale: int = 1,
 ) -> Candidate:
@@ -290,9 +298,16 @@ def describe_mask(
     runs_out = max(runs) > np.sqrt(max(n, 1))
     on_plane = cover = 0.0
     if n and planes:
-        on_any = np.logical_or.reduce(planes) if len(planes) > 1 else planes[0]
+        masks = planes.masks
+        on_any = np.logical_or.reduce(masks) if len(masks) > 1 else masks[0]
         on_plane = float((mask & on_any).sum() / n)
-        cover = max(float((mask & p).sum() / max(1, int(p.sum()))) for p in planes)
+        cover = max(float((mask & p).sum() / max(1, int(p.sum()))) for p in masks)
+        if on_plane >= 0.8 and (cover >= 0.5 or runs_out):
+            # Is it on the plane the pixels around it define, or does the plane run through
+            # it? A sheet held 3 cm over the table, close to the camera, made half of a RANSAC
+            # plane that took a band of far table with it (tolerances grow with depth).
+            on_around, cover = planes.around(mask)
+            on_plane = float(on_around.sum() / n)
     solidity = _solidity(mask) if n else 0.0
     why = []
     if share > 0.5:
@@ -307,6 +322,8 @@ def describe_mask(
     )
     if not why and compact:
         score = n * scale**2 * solidity * (1.0 - share)
+        if (runs[0] and runs[1]) or (runs[2] and runs[3]):  # top and bottom, left and right
+            score *= CROSSING_WEIGHT
     return Candidate(
         color_lab=tuple(round(float(x), 2) for x in color_lab),  # type: ignore[arg-type]
         color_hex=lab_to_hex(color_lab),
@@ -367,7 +384,7 @@ class _Fitter:
         lab8: NDArray[np.uint8],
         valid: NDArray[np.bool_],
         sat: NDArray[np.bool_],
-        planes: list[NDArray[np.bool_]],
+        planes: SupportPlanes,
         opts: SegmentOptions,
         scale: int,
     ) -> None:
@@ -436,12 +453,13 @@ class _Fitter:
     def alternatives(self, plain: list[Candidate]) -> list[Candidate]:
         """Object-like candidates the plain test missed, else colours without chroma.
 
-        Fitted versions of the background-like candidates and the colours nested inside them
+        Fitted versions of the candidates that are not object-like (background-like, or not
+        compact: a test that took in a bar across the object) and the colours nested inside them
         (:meth:`nested`); when neither gives one and no plain candidate is object-like either,
         the colours without chroma, each with a fitted test, else plain ΔE at the options'
         tolerance.
         """
-        out = [f for c in plain if c.background and (f := self._refit(c)) is not None]
+        out = [f for c in plain if not c.object_like and (f := self._refit(c)) is not None]
         out = [c for c in out if c.object_like]
         for c in plain:
             if c.background:
@@ -503,7 +521,7 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
     a = lab8[..., 1].astype(np.int16) - 128
     b = lab8[..., 2].astype(np.int16) - 128
     sat = valid & (a * a + b * b >= opts.min_chroma**2)
-    planes = [p for p in dominant_planes(frame, valid) if is_support(p, valid)]
+    planes = support_planes(frame, valid)
     cands = []
     for lab in _peel_colors(lab8, sat, opts):
         mask = mask_from_match(frame, lab8, lab, opts)

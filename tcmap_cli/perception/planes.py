@@ -5,13 +5,23 @@ Split from :mod:`tcmap_cli.perception.choice`, which scores the colour candidate
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
 from tcmap_cli.errors import PerceptionError
 from tcmap_cli.io.frames import RgbdFrame
 
-__all__ = ["border_runs", "borders", "dominant_planes", "is_support", "valid_depth"]
+__all__ = [
+    "SupportPlanes",
+    "border_runs",
+    "borders",
+    "dominant_planes",
+    "is_support",
+    "support_planes",
+    "valid_depth",
+]
 
 #: Points (a fixed-seed random sample of the back-projected depth) the plane RANSAC looks at.
 RANSAC_POINTS = 3000
@@ -54,7 +64,7 @@ def dominant_planes(
 ) -> list[NDArray[np.bool_]]:
     """Pixels (H, W) bool on each dominant plane of the depth image, largest first.
 
-    RANSAC (open3d ``segment_plane``, 100 iterations, fixed seed) on the valid pixels
+    RANSAC (open3d ``segment_plane``, 100 iterations run in full, fixed seed) on the valid pixels
     back-projected at every ``stride``-th row and column (at most :data:`RANSAC_POINTS` of them), with an inlier distance of
     ``1.5 cm · max(1, median z²)`` (a Kinect's depth steps reach several cm at 3 m); a plane is
     kept if it holds ≥ 15 % of those points, then the next is searched among the rest.
@@ -87,8 +97,11 @@ def dominant_planes(
         if len(rest) < 0.15 * n_total or len(rest) < 50:
             break
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(rest))
+        # probability=1: all 100 iterations run. With open3d's default its threads stop
+        # early at a point that depends on their timing, and the same frame gave one plane
+        # or two from call to call (and a different object with them).
         model, inliers = cloud.segment_plane(
-            distance_threshold=ransac_tol, ransac_n=3, num_iterations=100
+            distance_threshold=ransac_tol, ransac_n=3, num_iterations=100, probability=1.0
         )
         if len(inliers) < 0.15 * n_total:
             break
@@ -137,3 +150,74 @@ def is_support(plane: NDArray[np.bool_], valid: NDArray[np.bool_]) -> bool:
     It does when it holds over half of the valid-depth pixels or touches three image borders.
     """
     return bool(plane.sum() > 0.5 * valid.sum() or borders(plane, valid) >= 3)
+
+
+@dataclass(frozen=True)
+class SupportPlanes:
+    """The support planes of one frame, and its depth, to test a candidate mask against them.
+
+    Attributes
+    ----------
+    masks : tuple of (H, W) bool, the pixels on each support plane (largest first), as
+        :func:`dominant_planes` gives them.
+    xyz : (H, W, 3) float32, metres, camera frame: each pixel's back-projected point (NaN where
+        the depth is not valid).
+    tol : (H, W) float32, metres: each pixel's on-plane tolerance (NaN where not valid).
+    """
+
+    masks: tuple[NDArray[np.bool_], ...]
+    xyz: NDArray[np.float32]
+    tol: NDArray[np.float32]
+
+    def __len__(self) -> int:
+        return len(self.masks)
+
+    def around(self, mask: NDArray[np.bool_]) -> tuple[NDArray[np.bool_], float]:
+        """Where ``mask`` lies on the supports its surroundings define, and the most it covers.
+
+        Returns ((H, W) bool: the pixels of ``mask`` on a support plane refitted to that plane's
+        pixels outside ``mask``; the largest fraction of a refitted plane's pixels in
+        ``mask``). A RANSAC plane can run through a flat object lifted off the table and a band
+        of table beyond it (the tolerance grows with depth); the plane of the table around the
+        object then leaves the object a few centimetres above it. A plane with too few pixels
+        outside ``mask`` is the object's own and supports nothing.
+        """
+        on = np.zeros_like(mask)
+        cover = 0.0
+        for plane in self.masks:
+            rest = plane & ~mask
+            n_rest = int(rest.sum())
+            if n_rest < max(50, int(0.05 * plane.sum())):  # the mask is the support itself
+                on |= mask & plane
+                cover = max(cover, float((mask & plane).sum() / max(1, int(plane.sum()))))
+                continue
+            # Total least squares through the rest's points: they are RANSAC inliers already
+            # (within the on-plane tolerance), so a plain fit is robust enough here.
+            pts = self.xyz[rest].astype(np.float64)
+            centre = pts.mean(axis=0)
+            _, vecs = np.linalg.eigh(np.cov((pts - centre).T))
+            normal = vecs[:, 0]
+            with np.errstate(invalid="ignore"):
+                dist = np.abs((self.xyz[mask] - centre) @ normal)
+                here = dist <= self.tol[mask]
+            on_p = np.zeros_like(mask)
+            on_p[mask] = here
+            on |= on_p
+            k = int(here.sum())
+            cover = max(cover, k / max(1, n_rest + k))
+        return on, cover
+
+
+def support_planes(frame: RgbdFrame, valid: NDArray[np.bool_]) -> SupportPlanes:
+    """The frame's dominant planes that look like a support or a wall, with its 3-D points."""
+    masks = tuple(p for p in dominant_planes(frame, valid) if is_support(p, valid))
+    k = frame.intrinsics
+    h, w = valid.shape
+    depth = np.where(valid, frame.depth, np.float32(np.nan)).astype(np.float32)
+    u = (np.arange(w, dtype=np.float32) - np.float32(k.cx)) / np.float32(k.fx)
+    v = (np.arange(h, dtype=np.float32) - np.float32(k.cy)) / np.float32(k.fy)
+    xyz = np.empty((h, w, 3), dtype=np.float32)
+    xyz[..., 0] = u[None, :] * depth
+    xyz[..., 1] = v[:, None] * depth
+    xyz[..., 2] = depth
+    return SupportPlanes(masks, xyz, _on_plane_tolerance(depth))

@@ -248,6 +248,59 @@ NEAR_SCENES: dict[str, dict[str, Any]] = {
     ),
 }
 
+#: Close views (the camera 32–38 cm away): the object fills a third of the image, an occluder
+#: crosses it or the view, a distractor is cut by the image border.
+CLOSE_SCENES: dict[str, dict[str, Any]] = {
+    # A green sheet held 2.8 cm over a grey table, a dark olive box cut by the image's left
+    # border: the sheet covers 41 % of the pixels (then over the object-like limit), RANSAC's
+    # largest plane ran through it and a band of far table (the sheet made half of that plane
+    # and was called background), and the box was chosen.
+    "lifted-sheet-close": _plain_scene(
+        "#94df24",
+        "#a89d8e",
+        shape={"type": "sheet", "width": 0.186, "height": 0.199, "spacing": 0.011},
+        grippers=_two_grippers(0.093),
+        lift=0.028,
+        camera={"distance": 0.317, "elevation_deg": 55.0, "target": [-0.025, 0.006, 0.03]},
+        distractors=[_box([-0.195, -0.035, 0.025], [0.049, 0.049, 0.049], "#3f4e20")],
+    ),
+    # A light blue beam with a dark grey bar held 9 cm over it, across it: the beam's plain test
+    # (chroma 25) took the bar in, the mask was not compact, and the bar was chosen.
+    "grey-bar-over-beam": _plain_scene(
+        "#6e96c9",
+        "#a07749",
+        shape={"type": "beam", "length": 0.297, "width": 0.05, "height": 0.04, "spacing": 0.015},
+        grippers=_two_grippers(0.149),
+        lift=0.035,
+        camera={
+            "distance": 0.344,
+            "elevation_deg": 48.8,
+            "azimuth_deg": -23.4,
+            "target": [-0.008, -0.014, 0.03],
+        },
+        light={"intensity": 0.805, "ambient": 0.44},
+        occluders=[{"center": [-0.023, 0.0, 0.091], "size": [0.04, 0.3, 0.01]}],
+    ),
+    # A plum sheet on a blue table, a bar 10 cm over it running across the whole view: the bar
+    # scored more than the sheet it cut in two.
+    "bar-across-view": _plain_scene(
+        "#693f6d",
+        "#424e84",
+        shape={"type": "sheet", "width": 0.211, "height": 0.142, "spacing": 0.011},
+        grippers=_two_grippers(0.106),
+        lift=0.006,
+        camera={
+            "distance": 0.382,
+            "elevation_deg": 67.9,
+            "azimuth_deg": 23.4,
+            "target": [0.002, 0.006, 0.03],
+        },
+        light={"intensity": 0.806, "ambient": 0.312},
+        occluders=[{"center": [0.048, 0.0, 0.101], "size": [0.04, 0.3, 0.01], "attach": "right"}],
+        distractors=[_cylinder([-0.14, -0.106, 0.021], 0.021, 0.042, "#2b573c")],
+    ),
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -261,7 +314,8 @@ def simulated_scene(name: str, base: Path) -> Path:
     from tcmap_cli.sim import parse_scenario, write_simulation
 
     out = base / "scenes" / name
-    scenes = (SCENES, PLAIN_SCENES, SIZE_SCENES, VIEW_SCENES, MERGE_SCENES, NEAR_SCENES)
+    scenes = (SCENES, PLAIN_SCENES, SIZE_SCENES, VIEW_SCENES, MERGE_SCENES, NEAR_SCENES,
+              CLOSE_SCENES)  # fmt: skip
     scene = {k: v for group in scenes for k, v in group.items()}[name]
     write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out

@@ -11,7 +11,13 @@ import pytest
 from tcmap_cli.errors import FrameSkipped, ObjectChoiceError, PerceptionError
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.perception import Perceiver, SegmentOptions, choose_object, parse_color
-from tests.perception.scenes import SCENES, SIZE_SCENES, first_frame, simulated_scene
+from tests.perception.scenes import (
+    CLOSE_SCENES,
+    SCENES,
+    SIZE_SCENES,
+    first_frame,
+    simulated_scene,
+)
 
 TABLES = {"#456d50", "#a57346", "#3c7850"}
 
@@ -96,6 +102,25 @@ def test_two_regions_of_the_chosen_colour_are_a_doubt(tmp_path_factory):
         "separate regions of similar size"
     )
     assert choice.as_dict()["regions"] == [round(big, 4), round(second, 4)]
+
+
+@pytest.fixture(scope="module")
+def close_scenes(tmp_path_factory):
+    base = tmp_path_factory.getbasetemp()
+    return {name: first_frame(simulated_scene(name, base)) for name in CLOSE_SCENES}
+
+
+@pytest.mark.parametrize("name", sorted(CLOSE_SCENES))
+def test_close_views_choose_the_object_not_a_bar_or_a_box(close_scenes, name):
+    # Before: a box (the sheet a plane's half and over 40 % of the pixels), the grey bar (the
+    # beam's plain test took it in), and the bar or the sheet depending on RANSAC's run.
+    frame, truth = close_scenes[name]
+    choice = choose_object(frame, SegmentOptions())
+    mask, want = choice.chosen.mask, truth[::2, ::2]
+    assert (mask & want).sum() >= 0.97 * mask.sum()  # nothing but the object
+    assert (mask & want).sum() >= 0.5 * want.sum()  # the larger part when a bar cuts it
+    if name != "lifted-sheet-close":
+        assert choice.doubt  # the bar's cut (two regions) or the bar itself is named
 
 
 def test_off_centre_object_touches_an_image_border_and_is_still_chosen(scenes):

@@ -30,7 +30,9 @@ def loop_mapper_options() -> MapperOptions:
     moves limited by the visible ones') were measured on recordings; in the loop (as below,
     against −84.8 / −83.4 / −76.0 %) they gave −85.3 / −80.1 / −71.7 % (``i_update = None``)
     and −86.1 / −74.7 / −75.7 % (``hidden_max_speed = 1.5``), the beam or the hat worse.
-    ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
+    ``first_refits_open = 2`` for the same reason: the first frame's affine re-fits on an open
+    target, as when the loop was measured (the pipeline drops them there, measured on
+    recordings; not measured in the loop). ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
     frames' (measured on the recordings, where it fires only on the occluded stress sheet)
     was not measured in the loop, where a commanded start from rest is a true speed-up.
     ``extrinsic_spread_tol = 0``: keeping the extent of the extrinsic term's images (on
@@ -79,4 +81,4 @@ def loop_mapper_options() -> MapperOptions:
                          extrinsic_spread_tol=0.0, track_extrinsic_weight=3.0,
                          track_hidden_weight=1.0, track_noise_ref=0.0,
                          map_hold=0.0, extrinsic_weight_isometric=1.5,
-                         extrinsic_weight_symmetric=6.0)  # fmt: skip
+                         extrinsic_weight_symmetric=6.0, first_refits_open=2)  # fmt: skip

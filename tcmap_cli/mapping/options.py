@@ -195,7 +195,13 @@ class MapperOptions:
         bending sheet 5×, while 1 keeps it and stops a thin stretched beam's first map from
         flipping end to end (0.23 → 0.03 √area).
     first_refits : after the first frame's map, fit the extrinsic alignment to that map
-        (``extrinsic_fit``) and refine again, this many times.
+        (``extrinsic_fit``) and refine again, this many times, on a closed target (a partial
+        view of a beam: its twisted, stretched stress beam 0.051/0.039/0.044 without against
+        0.034/0.033/0.036, seeds 0–2).
+    first_refits_open : the same on an open target (sheet, hat, cloth). 0: on random held-out
+        hats the affine re-fit moved a good first map away (sequence map error 0.059 → 0.042,
+        0.063 → 0.045), as on stretched hats and sheets (0.085 → 0.062, 0.076 → 0.068); the
+        stress and held-out benches' open scenes move by ±0.003 at most.
     normal_weight : on a closed target, the extrinsic term of the map towards the target also
         compares unit normals (the view's, turned by the alignment's rotation, against the
         target's outward ones), at this many √(target area) of distance per unit of normal
@@ -295,6 +301,7 @@ class MapperOptions:
     extrinsic_spread_tol: float = 0.1
     first_extrinsic_weight: float = 1.0
     first_refits: int = 2
+    first_refits_open: int = 0
     normal_weight: float = 0.1
     track_extrinsic_weight: float = 6.0
     track_noise_ref: float = 0.0016
@@ -359,6 +366,9 @@ class MapperOptions:
             raise InputError(msg)
         if not 0 < self.eig_tol < 1:
             msg = f"eig_tol must be in (0, 1), got {self.eig_tol}"
+            raise InputError(msg)
+        if self.first_refits < 0 or self.first_refits_open < 0:
+            msg = f"first_refits {self.first_refits} / {self.first_refits_open}: must be >= 0"
             raise InputError(msg)
         if self.local_candidates < 0:
             msg = f"local_candidates must be ≥ 0, got {self.local_candidates}"

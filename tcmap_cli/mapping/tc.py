@@ -292,7 +292,7 @@ def map_first_frame(
         None,
         None if n_x is None else n_x @ r_icp.T,
     )
-    for _ in range(opts.first_refits):
+    for _ in range(opts.first_refits if target.closed else opts.first_refits_open):
         # Re-fit the extrinsic alignment to the map just found (affine: absorbs stretch that
         # the rigid ICP cannot) and refine again from it.
         # From 2/5 of I_max (the low modes are set by the map just found): started at full

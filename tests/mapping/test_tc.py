@@ -190,6 +190,7 @@ def test_target_too_small():
         ({"hidden_max_move": -0.1}, "hidden_max_move -0.1: must be >= 0"),
         ({"track_hidden_weight": 1.5}, "track_hidden_weight 1.5: must be in"),
         ({"map_hold": -0.2}, "map_hold -0.2"),
+        ({"first_refits_open": -1}, "first_refits 2 / -1: must be >= 0"),
     ],
 )
 def test_bad_options(kwargs, match):

@@ -3,11 +3,15 @@
 Each seed draws a scene nobody tuned on: a sheet, hat or beam of random size; object, table and
 distractor colours drawn at random (0–2 boxes or cylinders beside the object); light; camera
 distance, elevation and azimuth; gripper motions; optionally (``--occluders``) a bar above the
-object, static or carried by a gripper. 640×480, ``--frames`` frames (12 by default: fast
+object, static or carried by a gripper. ``--close``: the camera 30–40 cm away, aimed off
+centre (the object fills up to half the view, is cut by the border, a bar crosses the view).
+``--stretch``: the grippers pull the object's ends apart by 8–11 % of its half-length each and
+twist them by up to 20° about its axis. 640×480, ``--frames`` frames (12 by default: fast
 motion). One line per scene: the choice, the ground-truth scores and the run's warnings, then a
 summary of the runs that are refused, wrong (map error above ``--bad``) or wrong *and silent*.
 
     OMP_NUM_THREADS=1 python tests/bench/sweep_scenes.py --seeds 0 30 --keep /tmp/sweep
+    OMP_NUM_THREADS=1 python tests/bench/sweep_scenes.py --seeds 500 520 --frames 20 --stretch
 """
 
 from __future__ import annotations
@@ -85,14 +89,34 @@ def scene(seed: int, frames: int, occluders: bool) -> tuple[str, dict[str, Any]]
     return kind, json.loads(json.dumps(sc, default=float))
 
 
+def _variant(sc: dict[str, Any], seed: int, close: bool, stretch: bool) -> dict[str, Any]:
+    """``sc`` seen close and/or stretched; its own draws, so the plain scenes stay as they are."""
+    rng = np.random.default_rng(5000 + seed)
+    if close:
+        sc["camera"]["distance"] = float(rng.uniform(0.3, 0.4))
+        sc["camera"]["target"] = [float(rng.uniform(-0.08, 0.08)),
+                                  float(rng.uniform(-0.05, 0.05)), 0.03]  # fmt: skip
+    if stretch:
+        half = abs(sc["grippers"][0]["point"][0])
+        for g, sign in zip(sc["grippers"], (-1.0, 1.0), strict=True):
+            w = g["waypoints"][0]
+            w["translate"] = [sign * half * float(rng.uniform(0.08, 0.11)), 0.0,
+                              float(rng.uniform(0.0, 0.03))]  # fmt: skip
+            w["rotate_deg"] = [sign * float(rng.uniform(0, 20)), 0.0, 0.0]
+    return sc
+
+
 def _tcmap(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "tcmap_cli", *args], capture_output=True,
                           text=True, check=False)  # fmt: skip
 
 
-def run_one(seed: int, base: Path, frames: int, occluders: bool) -> dict[str, Any]:
+def run_one(
+    seed: int, base: Path, frames: int, occluders: bool, close: bool = False, stretch: bool = False
+) -> dict[str, Any]:
     """Simulate and map one scene; its scores and warnings."""
     kind, sc = scene(seed, frames, occluders)
+    sc = _variant(sc, seed, close, stretch)
     d = base / f"s{seed:03d}-{kind}"
     d.mkdir(parents=True, exist_ok=True)
     (d / "scene.yaml").write_text(yaml.safe_dump(sc))
@@ -119,6 +143,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs=2, default=(0, 30), metavar=("FIRST", "END"))
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--occluders", action="store_true")
+    ap.add_argument("--close", action="store_true", help="the camera 30–40 cm away")
+    ap.add_argument("--stretch", action="store_true", help="the ends pulled apart and twisted")
     ap.add_argument("--bad", type=float, default=0.07, help="map error counted as wrong")
     ap.add_argument("--keep", type=Path, help="keep the scenes and outputs here")
     args = ap.parse_args()
@@ -126,7 +152,7 @@ def main() -> None:
         base = args.keep or Path(tmp)
         runs = []
         for seed in range(*args.seeds):
-            r = run_one(seed, base, args.frames, args.occluders)
+            r = run_one(seed, base, args.frames, args.occluders, args.close, args.stretch)
             runs.append(r)
             score = (f"map {r['map']:.3f} p90 {r['p90']:.3f}" if "map" in r
                      else r.get("error") or f"exit {r['exit']}")  # fmt: skip

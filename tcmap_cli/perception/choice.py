@@ -94,6 +94,10 @@ NESTED_COLORS = 2
 #: doubt (:attr:`ObjectChoice.doubt`): the two differ by size only. The test scenes' distractors
 #: score 15–24 % of their objects; a box larger than a flat sheet beside it, 82 %.
 DOUBT_RATIO = 0.5
+#: A second region of the chosen colour behind an occluder, at least this fraction of the first,
+#: is said: a bar over a hat cut off 28–34 % of it, and the larger piece mapped 0.07–0.08 √area
+#: off with nothing said.
+CUT_RATIO = 0.2
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,8 @@ class ObjectChoice:
     frame_index : int, the frame the choice was made on.
     regions : shares of the valid-depth pixels of the two largest separate regions the chosen
         colour matches (the mask is the first), when there are two; () otherwise.
+    cut : bool, a nearer surface lies between those two regions (an occluder across the
+        object: the second is a part of it that is not mapped).
     """
 
     source: str
@@ -188,6 +194,7 @@ class ObjectChoice:
     n_planes: int
     frame_index: int
     regions: tuple[float, ...] = ()
+    cut: bool = False
 
     @property
     def problem(self) -> str:
@@ -206,13 +213,23 @@ class ObjectChoice:
     def doubt(self) -> str:
         """'' unless the choice is a close call, else one line saying why and what to check.
 
-        Two cases: the chosen colour matches two separate regions of similar size (the second
-        at least :data:`DOUBT_RATIO` of the first), or, for an automatic choice, another
+        Three cases: the chosen colour matches two regions with something in front between them
+        (the second at least :data:`CUT_RATIO` of the first), two separate regions of similar
+        size (the second at least :data:`DOUBT_RATIO` of the first), or, for an automatic choice, another
         object-like candidate scores at least that fraction of the chosen one's score.
         """
         c = self.chosen
         if c is None:
             return ""
+        if self.cut and len(self.regions) == 2 and self.regions[1] >= CUT_RATIO * self.regions[0]:
+            big, second = (100 * r for r in self.regions)
+            return (
+                f"the object looks cut in two by something in front of it: the colour "
+                f"{c.color_hex} matches two regions ({big:.1f} % and {second:.1f} % of the "
+                "pixels) with a nearer surface between them, and only the larger is mapped "
+                "(its map may be shifted towards the missing part); check with `tcmap info "
+                "--preview`"
+            )
         if len(self.regions) == 2 and self.regions[1] >= DOUBT_RATIO * self.regions[0]:
             big, second = (100 * r for r in self.regions)
             return (
@@ -261,6 +278,7 @@ class ObjectChoice:
             "problem": self.problem,
             "doubt": self.doubt,
             "regions": [round(r, 4) for r in self.regions],
+            "cut": self.cut,
             "dominant_planes": self.n_planes,
             "candidates": [c.as_dict() for c in self.candidates],
         }
@@ -542,8 +560,10 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
         chosen = cands[0] if cands and cands[0].object_like else None
         source = "auto"
     regions: tuple[float, ...] = ()
+    cut = False
     if chosen is not None:
-        sizes = region_sizes(frame, lab8, chosen.color_lab, chosen.segment_options(opts), valid)
+        seg = chosen.segment_options(opts)
+        sizes, cut = region_sizes(frame, lab8, chosen.color_lab, seg, valid)
         if len(sizes) >= 2:
             regions = tuple(x / max(1, int(valid.sum())) for x in sizes[:2])
-    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index, regions)
+    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index, regions, cut)

@@ -324,16 +324,53 @@ def region_sizes(
     color_lab: tuple[float, float, float],
     opts: SegmentOptions,
     valid: NDArray[np.bool_],
-) -> list[int]:
-    """Pixels with ``valid`` depth of each separate region the colour matches, largest first.
+) -> tuple[list[int], bool]:
+    """Separate regions the colour matches, largest first, and whether an occluder cuts them.
 
-    :func:`segment` keeps the first; a second of similar size (a box of the object's colour,
-    an object cut in two by an occluder) is a doubt about which one is the object.
+    The regions' pixels with ``valid`` depth, and whether something in front of the two largest
+    lies between them (:func:`_cut_apart`). :func:`segment` keeps the first; a second of similar size (a box of the object's colour,
+    an object cut in two by an occluder) is a doubt about which one is the object, and a
+    smaller second one behind an occluder is a part of the object that is not mapped.
     """
     m = _opened_match(lab8, frame.depth, color_lab, opts)
     n, labels = cv2.connectedComponents(m, connectivity=8)
-    sizes = np.bincount(labels[valid].ravel(), minlength=n)[1:]
-    return sorted((int(x) for x in sizes if x > 0), reverse=True)
+    sizes = np.bincount(labels[valid].ravel(), minlength=n)
+    order = [int(i) for i in np.argsort(-sizes[1:], kind="stable") + 1 if sizes[i] > 0]
+    cut = len(order) >= 2 and _cut_apart(frame.depth, labels, order[0], order[1])
+    return [int(sizes[i]) for i in order], cut
+
+
+#: A surface in front of two regions, between them, cuts them apart when it is nearer than
+#: both by this much (m).
+CUT_MARGIN = 0.015
+
+
+def _cut_apart(depth: NDArray[np.float32], labels: NDArray[np.int32], a: int, b: int) -> bool:
+    """Whether regions ``a`` and ``b`` of ``labels`` are separated by a nearer surface.
+
+    The pixels between them are those on the shortest crossings: outside both, with the sum
+    of their distances to the two regions within a quarter (plus 2 px) of the least such sum
+    (a bar across a disc: the bar's band between the two pieces). They cut the regions apart
+    when most of them (with depth) lie :data:`CUT_MARGIN` nearer than the regions' own pixels
+    facing them (the table between two separate pieces lies behind them).
+    """
+    in_a, in_b = labels == a, labels == b
+    d_a = cv2.distanceTransform((~in_a).astype(np.uint8), cv2.DIST_L2, 3)
+    d_b = cv2.distanceTransform((~in_b).astype(np.uint8), cv2.DIST_L2, 3)
+    outside = ~in_a & ~in_b
+    total = d_a + d_b
+    least = float(total[outside].min())
+    bridge = outside & (total <= 1.25 * least + 2.0)
+    z = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(np.nan))
+    reach = 1.25 * least + 3.0  # a region's pixels facing the other one
+    faces = [z[r & (d <= reach)] for r, d in ((in_a, d_b), (in_b, d_a))]
+    between = z[bridge]
+    between = between[np.isfinite(between)]
+    faces = [f[np.isfinite(f)] for f in faces]
+    if not len(between) or not all(len(f) for f in faces):
+        return False
+    nearest = min(float(np.median(f)) for f in faces)
+    return bool(np.mean(between < nearest - CUT_MARGIN) >= 0.5)
 
 
 def _largest_component(m: NDArray[np.uint8]) -> NDArray[np.bool_]:

@@ -102,6 +102,7 @@ def test_two_regions_of_the_chosen_colour_are_a_doubt(tmp_path_factory):
         "separate regions of similar size"
     )
     assert choice.as_dict()["regions"] == [round(big, 4), round(second, 4)]
+    assert not choice.cut  # the table between them lies behind both
 
 
 @pytest.fixture(scope="module")
@@ -119,8 +120,11 @@ def test_close_views_choose_the_object_not_a_bar_or_a_box(close_scenes, name):
     mask, want = choice.chosen.mask, truth[::2, ::2]
     assert (mask & want).sum() >= 0.97 * mask.sum()  # nothing but the object
     assert (mask & want).sum() >= 0.5 * want.sum()  # the larger part when a bar cuts it
-    if name != "lifted-sheet-close":
-        assert choice.doubt  # the bar's cut (two regions) or the bar itself is named
+    if name != "lifted-sheet-close":  # the bar's cut is said
+        assert choice.cut and choice.doubt.startswith("the object looks cut in two by something")
+        assert choice.as_dict()["cut"] is True
+    else:
+        assert not choice.cut
 
 
 def test_off_centre_object_touches_an_image_border_and_is_still_chosen(scenes):

@@ -33,6 +33,24 @@ def _pids(n: int) -> Iterator[tuple[int, int]]:
         yield i, os.getpid()
 
 
+def test_a_fork_after_multithreaded_opencv_work_does_not_hang() -> None:
+    # Idle OpenCV workers in the parent left the child's one-thread limit waiting for ever in
+    # pthread_cond_destroy: every run of this script hung on its first fork.
+    script = textwrap.dedent("""
+        import cv2, numpy as np
+        from tcmap_cli.pipeline.producer import process_prefetch
+        img = np.zeros((960, 1280, 3), np.float32)
+        for _ in range(5):
+            for _ in range(3):
+                cv2.GaussianBlur(img, (31, 31), 5)
+            assert list(process_prefetch(iter(range(3)))) == [0, 1, 2]
+        print("done")
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                       timeout=120, check=False)  # fmt: skip
+    assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr[-500:]
+
+
 @pytest.mark.parametrize("depth", [1, 3])
 def test_items_in_order_from_another_process(depth: int) -> None:
     got = list(process_prefetch(_pids(200), depth))

@@ -180,7 +180,8 @@ class SupportPlanes:
         ``mask``). A RANSAC plane can run through a flat object lifted off the table and a band
         of table beyond it (the tolerance grows with depth); the plane of the table around the
         object then leaves the object a few centimetres above it. A plane with too few pixels
-        outside ``mask`` is the object's own and supports nothing.
+        outside ``mask`` to refit is the mask's own (a table's colour given as the object's):
+        the mask lies on it as it is.
         """
         on = np.zeros_like(mask)
         cover = 0.0

@@ -32,8 +32,9 @@ def loop_mapper_options() -> MapperOptions:
     and −86.1 / −74.7 / −75.7 % (``hidden_max_speed = 1.5``), the beam or the hat worse.
     ``first_refits_open = 2`` for the same reason: the first frame's affine re-fits on an open
     target, as when the loop was measured (the pipeline drops them there, measured on
-    recordings; not measured in the loop). ``max_speedup = 0`` for the same reason: the rejection of a fit much faster than the last
-    frames' (measured on the recordings, where it fires only on the occluded stress sheet)
+    recordings; not measured in the loop). ``max_speedup = 0`` for the same reason: the
+    rejection of a fit much faster than the last frames' (measured on the recordings, where it
+    fires only on the occluded stress sheet)
     was not measured in the loop, where a commanded start from rest is a true speed-up.
     ``extrinsic_spread_tol = 0``: keeping the extent of the extrinsic term's images (on
     recordings a beam bending 0.8 m away 0.079 → 0.037 √area, the rest unchanged) measured in

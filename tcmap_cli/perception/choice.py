@@ -215,8 +215,9 @@ class ObjectChoice:
 
         Three cases: the chosen colour matches two regions with something in front between them
         (the second at least :data:`CUT_RATIO` of the first), two separate regions of similar
-        size (the second at least :data:`DOUBT_RATIO` of the first), or, for an automatic choice, another
-        object-like candidate scores at least that fraction of the chosen one's score.
+        size (the second at least :data:`DOUBT_RATIO` of the first), or, for an automatic
+        choice, another object-like candidate scores at least that fraction of the chosen one's
+        score.
         """
         c = self.chosen
         if c is None:

@@ -59,15 +59,27 @@ def _on_plane_tolerance(z: NDArray[np.float32]) -> NDArray[np.float32]:
     return np.float32(0.01) + np.float32(0.01) * z * z
 
 
+def _rays(frame: RgbdFrame) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(H, W) float32 each: x / z and y / z of every pixel's ray (camera optical frame)."""
+    k = frame.intrinsics
+    h, w = frame.depth.shape
+    uu, vv = np.meshgrid(
+        (np.arange(w, dtype=np.float32) - k.cx) / k.fx,
+        (np.arange(h, dtype=np.float32) - k.cy) / k.fy,
+    )
+    return uu, vv
+
+
 def dominant_planes(
     frame: RgbdFrame, valid: NDArray[np.bool_], max_planes: int = 2, stride: int = 2
 ) -> list[NDArray[np.bool_]]:
     """Pixels (H, W) bool on each dominant plane of the depth image, largest first.
 
-    RANSAC (open3d ``segment_plane``, 100 iterations run in full, fixed seed) on the valid pixels
-    back-projected at every ``stride``-th row and column (at most :data:`RANSAC_POINTS` of them), with an inlier distance of
-    ``1.5 cm · max(1, median z²)`` (a Kinect's depth steps reach several cm at 3 m); a plane is
-    kept if it holds ≥ 15 % of those points, then the next is searched among the rest.
+    RANSAC (open3d ``segment_plane``, 100 iterations run in full, fixed seed) on the valid
+    pixels back-projected at every ``stride``-th row and column (at most :data:`RANSAC_POINTS`
+    of them), with an inlier distance of ``1.5 cm · max(1, median z²)`` (a Kinect's depth steps
+    reach several cm at 3 m); a plane is kept if it holds ≥ 15 % of those points, then the next
+    is searched among the rest.
     """
     import open3d as o3d
 
@@ -82,11 +94,7 @@ def dominant_planes(
     if len(pts) > RANSAC_POINTS:  # a few thousand points locate a dominant plane just as well
         pts = pts[np.random.default_rng(0).choice(len(pts), RANSAC_POINTS, replace=False)]
     o3d.utility.random.seed(0)
-    # Every pixel's 3D point, for the per-pixel plane distances.
-    uu, vv = np.meshgrid(
-        (np.arange(w, dtype=np.float32) - k.cx) / k.fx,
-        (np.arange(h, dtype=np.float32) - k.cy) / k.fy,
-    )
+    uu, vv = _rays(frame)  # every pixel's ray, for the per-pixel plane distances
     depth = np.where(valid, frame.depth, np.float32(np.nan))
     tol = _on_plane_tolerance(depth)
     planes: list[NDArray[np.bool_]] = []
@@ -154,20 +162,18 @@ def is_support(plane: NDArray[np.bool_], valid: NDArray[np.bool_]) -> bool:
 
 @dataclass(frozen=True)
 class SupportPlanes:
-    """The support planes of one frame, and its depth, to test a candidate mask against them.
+    """The support planes of one frame, and its points, to test a candidate mask against them.
 
     Attributes
     ----------
     masks : tuple of (H, W) bool, the pixels on each support plane (largest first), as
         :func:`dominant_planes` gives them.
-    xyz : (H, W, 3) float32, metres, camera frame: each pixel's back-projected point (NaN where
-        the depth is not valid).
-    tol : (H, W) float32, metres: each pixel's on-plane tolerance (NaN where not valid).
+    xyz : (H, W, 3) float32, metres, camera optical frame: each pixel's back-projected point
+        (NaN where the depth is not valid).
     """
 
     masks: tuple[NDArray[np.bool_], ...]
     xyz: NDArray[np.float32]
-    tol: NDArray[np.float32]
 
     def __len__(self) -> int:
         return len(self.masks)
@@ -185,6 +191,8 @@ class SupportPlanes:
         """
         on = np.zeros_like(mask)
         cover = 0.0
+        inside = self.xyz[mask]
+        tol = _on_plane_tolerance(inside[:, 2])
         for plane in self.masks:
             rest = plane & ~mask
             n_rest = int(rest.sum())
@@ -197,13 +205,9 @@ class SupportPlanes:
             pts = self.xyz[rest].astype(np.float64)
             centre = pts.mean(axis=0)
             _, vecs = np.linalg.eigh(np.cov((pts - centre).T))
-            normal = vecs[:, 0]
             with np.errstate(invalid="ignore"):
-                dist = np.abs((self.xyz[mask] - centre) @ normal)
-                here = dist <= self.tol[mask]
-            on_p = np.zeros_like(mask)
-            on_p[mask] = here
-            on |= on_p
+                here = np.abs((inside - centre) @ vecs[:, 0]) <= tol
+            on[mask] |= here
             k = int(here.sum())
             cover = max(cover, k / max(1, n_rest + k))
         return on, cover
@@ -212,13 +216,6 @@ class SupportPlanes:
 def support_planes(frame: RgbdFrame, valid: NDArray[np.bool_]) -> SupportPlanes:
     """The frame's dominant planes that look like a support or a wall, with its 3-D points."""
     masks = tuple(p for p in dominant_planes(frame, valid) if is_support(p, valid))
-    k = frame.intrinsics
-    h, w = valid.shape
+    uu, vv = _rays(frame)
     depth = np.where(valid, frame.depth, np.float32(np.nan)).astype(np.float32)
-    u = (np.arange(w, dtype=np.float32) - np.float32(k.cx)) / np.float32(k.fx)
-    v = (np.arange(h, dtype=np.float32) - np.float32(k.cy)) / np.float32(k.fy)
-    xyz = np.empty((h, w, 3), dtype=np.float32)
-    xyz[..., 0] = u[None, :] * depth
-    xyz[..., 1] = v[:, None] * depth
-    xyz[..., 2] = depth
-    return SupportPlanes(masks, xyz, _on_plane_tolerance(depth))
+    return SupportPlanes(masks, np.stack([uu * depth, vv * depth, depth], axis=-1))

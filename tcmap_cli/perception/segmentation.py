@@ -328,9 +328,10 @@ def region_sizes(
     """Separate regions the colour matches, largest first, and whether an occluder cuts them.
 
     The regions' pixels with ``valid`` depth, and whether something in front of the two largest
-    lies between them (:func:`_cut_apart`). :func:`segment` keeps the first; a second of similar size (a box of the object's colour,
-    an object cut in two by an occluder) is a doubt about which one is the object, and a
-    smaller second one behind an occluder is a part of the object that is not mapped.
+    lies between them (:func:`_cut_apart`). :func:`segment` keeps the first; a second of similar
+    size (a box of the object's colour, an object cut in two by an occluder) is a doubt about
+    which one is the object, and a smaller second one behind an occluder is a part of the
+    object that is not mapped.
     """
     m = _opened_match(lab8, frame.depth, color_lab, opts)
     n, labels = cv2.connectedComponents(m, connectivity=8)

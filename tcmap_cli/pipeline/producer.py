@@ -64,25 +64,6 @@ def can_fork() -> bool:
     return "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
 
 
-def _fork_without_cv_pool(proc: Any) -> None:
-    """Start ``proc`` (forked) with OpenCV's worker threads stopped in this process.
-
-    Idle OpenCV workers wait on a condition variable; a forked child inherits it with waiters
-    that do not exist there, and its first ``cv2.setNumThreads`` (the child's one-thread limit)
-    blocks for ever in ``pthread_cond_destroy``. It did after any multi-threaded OpenCV call in
-    the parent (three blurs of a 1280×960 image: a hang on every fork). One thread while
-    forking stops the workers; the parent's setting is restored at once.
-    """
-    import cv2
-
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        proc.start()
-    finally:
-        cv2.setNumThreads(threads)
-
-
 def _picklable(err: BaseException) -> BaseException:
     try:
         pickle.loads(pickle.dumps(err))
@@ -198,7 +179,12 @@ def process_prefetch(
     proc = ctx.Process(
         target=_child, args=(items, finish, out, stop, os.getpid()), name=name, daemon=True
     )
-    _fork_without_cv_pool(proc)
+    # Fork with one thread: idle OpenCV workers wait on a condition variable, and a child
+    # forked beside them inherited it with waiters that do not exist there; its own one-thread
+    # limit then blocked for ever in pthread_cond_destroy (after three blurs of a 1280×960
+    # image in the parent: a hang on every fork). The limit stops the workers while forking.
+    with single_thread_blas():
+        proc.start()
     # The consumer never puts. Close its copy of the pipe's write end: a child that dies halfway
     # through a message (killed, or exiting without flushing) is then an end of file here
     # (EOFError / OSError below) instead of a read that waits forever for bytes that only this

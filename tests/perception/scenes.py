@@ -27,6 +27,14 @@ def _cylinder(center: list[float], radius: float, height: float, color: str) -> 
             "color": color}  # fmt: skip
 
 
+def _camera(
+    distance: float, elevation: float, azimuth: float, target: list[float]
+) -> dict[str, Any]:
+    """A camera looking at ``target`` (world frame, m) from ``distance`` m, angles in degrees."""
+    return {"distance": distance, "elevation_deg": elevation, "azimuth_deg": azimuth,
+            "target": target}  # fmt: skip
+
+
 def _two_grippers(half: float, lift: float = 0.02) -> list[dict[str, Any]]:
     return [
         {
@@ -261,7 +269,7 @@ CLOSE_SCENES: dict[str, dict[str, Any]] = {
         shape={"type": "sheet", "width": 0.186, "height": 0.199, "spacing": 0.011},
         grippers=_two_grippers(0.093),
         lift=0.028,
-        camera={"distance": 0.317, "elevation_deg": 55.0, "target": [-0.025, 0.006, 0.03]},
+        camera=_camera(0.317, 55.0, 0.0, [-0.025, 0.006, 0.03]),
         distractors=[_box([-0.195, -0.035, 0.025], [0.049, 0.049, 0.049], "#3f4e20")],
     ),
     # A light blue beam with a dark grey bar held 9 cm over it, across it: the beam's plain test
@@ -272,12 +280,7 @@ CLOSE_SCENES: dict[str, dict[str, Any]] = {
         shape={"type": "beam", "length": 0.297, "width": 0.05, "height": 0.04, "spacing": 0.015},
         grippers=_two_grippers(0.149),
         lift=0.035,
-        camera={
-            "distance": 0.344,
-            "elevation_deg": 48.8,
-            "azimuth_deg": -23.4,
-            "target": [-0.008, -0.014, 0.03],
-        },
+        camera=_camera(0.344, 48.8, -23.4, [-0.008, -0.014, 0.03]),
         light={"intensity": 0.805, "ambient": 0.44},
         occluders=[{"center": [-0.023, 0.0, 0.091], "size": [0.04, 0.3, 0.01]}],
     ),
@@ -289,12 +292,7 @@ CLOSE_SCENES: dict[str, dict[str, Any]] = {
         shape={"type": "sheet", "width": 0.211, "height": 0.142, "spacing": 0.011},
         grippers=_two_grippers(0.106),
         lift=0.006,
-        camera={
-            "distance": 0.382,
-            "elevation_deg": 67.9,
-            "azimuth_deg": 23.4,
-            "target": [0.002, 0.006, 0.03],
-        },
+        camera=_camera(0.382, 67.9, 23.4, [0.002, 0.006, 0.03]),
         light={"intensity": 0.806, "ambient": 0.312},
         occluders=[{"center": [0.048, 0.0, 0.101], "size": [0.04, 0.3, 0.01], "attach": "right"}],
         distractors=[_cylinder([-0.14, -0.106, 0.021], 0.021, 0.042, "#2b573c")],

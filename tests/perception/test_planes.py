@@ -40,7 +40,7 @@ def test_a_patch_over_the_table_is_off_the_plane_the_table_around_it_defines():
     # a close view) makes the patch half of it; refitted to the rest, the patch is 3 cm off.
     through = patch.copy()
     through[:40] = True
-    mixed = SupportPlanes((through,), planes.xyz, planes.tol)
+    mixed = SupportPlanes((through,), planes.xyz)
     assert (mixed.masks[0] & patch).sum() / mixed.masks[0].sum() >= 0.5
     on, cover = mixed.around(patch)
     assert on.sum() == 0 and cover == 0.0
@@ -53,8 +53,7 @@ def test_a_patch_on_the_table_stays_on_it_and_the_table_itself_is_its_own_plane(
     assert len(planes) == 1 and planes.masks[0].mean() > 0.95
     on, cover = planes.around(patch)
     assert on[patch].mean() > 0.99 and 0.2 < cover < 0.3
-    everything = SupportPlanes(planes.masks, planes.xyz, planes.tol)
-    on, cover = everything.around(valid)  # nothing left outside: the mask is the plane
+    on, cover = planes.around(valid)  # nothing left outside: the mask is the plane
     assert on[valid].mean() > 0.95 and cover > 0.95
 
 

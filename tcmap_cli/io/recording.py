@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -161,13 +161,35 @@ class Recording:
             raise RecordingError(msg)
         return info
 
-    def frames(self, stats: PairingStats | None = None) -> Iterator[RgbdFrame]:
+    def reopened(self) -> Recording:
+        """The same recording opened again, with the same streams and options (to be closed).
+
+        A second reader of its own: reading it ahead does not disturb this one's iteration.
+        """
+        return open_recording(
+            self.path,
+            color_topic=self.streams.color,
+            depth_topic=self.streams.depth,
+            info_topic=self.streams.info,
+            depth_scale=self.depth_scale,
+            intrinsics=self.user_intrinsics,
+            pair_tolerance=self.pair_tolerance,
+        )
+
+    def frames(
+        self,
+        stats: PairingStats | None = None,
+        *,
+        wanted: Callable[[float], bool] | None = None,
+    ) -> Iterator[RgbdFrame]:
         """Stream the synchronised frames.
 
         Parameters
         ----------
         stats : PairingStats, optional; filled with message, pair and drop counts as frames are
             read (the caller owns it).
+        wanted : predicate on a pair's colour stamp (s), optional; pairs it refuses are not
+            decoded nor yielded (their indices still count).
 
         Yields
         ------
@@ -210,10 +232,12 @@ class Recording:
                 continue
             add = pairer.add_color if topic == s.color else pairer.add_depth
             for pair in add(stamp_ns(msg), msg):
-                yield build(pair)
+                if wanted is None or wanted(pair[0] / 1e9):
+                    yield build(pair)
                 index += 1
         for pair in pairer.finish():
-            yield build(pair)
+            if wanted is None or wanted(pair[0] / 1e9):
+                yield build(pair)
             index += 1
         if stats.dropped_color or stats.dropped_depth:
             log.info(

@@ -188,6 +188,8 @@ def _format_segmentation(seg: dict[str, Any]) -> list[str]:
                 note += (
                     f" (fitted test: ΔE <= {c['tolerance']:g}, L* weight {c['lightness_weight']:g})"
                 )
+            if c.get("motion") is not None:
+                note += f"; {100 * c['motion']:.0f} % of it changed in later frames"
             lab = c["color_lab"]
             lines.append(
                 f"  {mark} {c['color_hex']}  {lab[0]:5.1f} {lab[1]:6.1f} {lab[2]:6.1f} "

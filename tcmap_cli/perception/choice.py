@@ -37,11 +37,14 @@ dull table), its colour test is fitted to the scene (:mod:`tcmap_cli.perception.
 colours close to a background's (inside its plain test, beyond its own pixels) are peeled
 again and fitted; where nothing is object-like even then, colours without chroma are tried. The same
 check runs on a colour given with ``--color`` (fitted too before it is refused, and refused when
-it matches no pixel), so a wrong choice never passes silently.
+it matches no pixel), so a wrong choice never passes silently. With later frames of a
+recording at hand, an automatic choice that never moves in them gives way to a candidate that
+does, colours without chroma included (:mod:`tcmap_cli.perception.motion`), and says so.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -55,6 +58,7 @@ from tcmap_cli.perception.adapt import (
     own_extent,
     weighted_distance,
 )
+from tcmap_cli.perception.motion import MOVING, STILL, LaterFrame, motion_share, moving_color
 from tcmap_cli.perception.planes import SupportPlanes, border_runs, support_planes, valid_depth
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
@@ -121,6 +125,8 @@ class Candidate:
         it was fitted to the scene (:mod:`tcmap_cli.perception.adapt`); None: the options'.
     mask : (h, w) bool or None, the mask on the frame the choice looked at (every
         ``stride``-th pixel, see :func:`choose_object`), for previews.
+    motion : float or None, the largest share of the mask that changed in the frames after
+        the choice's (:mod:`tcmap_cli.perception.motion`); None: not looked at.
     """
 
     color_lab: tuple[float, float, float]
@@ -136,6 +142,7 @@ class Candidate:
     tolerance: float | None = None
     lightness_weight: float | None = None
     mask: NDArray[np.bool_] | None = field(default=None, repr=False, compare=False)
+    motion: float | None = None
 
     @property
     def object_like(self) -> bool:
@@ -168,6 +175,7 @@ class Candidate:
             "background": list(self.background),
             "tolerance": None if self.tolerance is None else round(self.tolerance, 1),
             "lightness_weight": self.lightness_weight,
+            "motion": None if self.motion is None else round(self.motion, 3),
         }
 
 
@@ -186,6 +194,10 @@ class ObjectChoice:
         colour matches (the mask is the first), when there are two; () otherwise.
     cut : bool, a nearer surface lies between those two regions (an occluder across the
         object: the second is a part of it that is not mapped).
+    still : Candidate or None, the most object-like candidate when it stood still in the frames
+        after the choice's while ``chosen`` moved (the choice went by motion); None otherwise.
+    looked_s : float, seconds after the choice's frame that the motion was looked at over (0:
+        no later frame).
     """
 
     source: str
@@ -195,6 +207,8 @@ class ObjectChoice:
     frame_index: int
     regions: tuple[float, ...] = ()
     cut: bool = False
+    still: Candidate | None = None
+    looked_s: float = 0.0
 
     @property
     def problem(self) -> str:
@@ -222,6 +236,14 @@ class ObjectChoice:
         c = self.chosen
         if c is None:
             return ""
+        if self.still is not None:
+            return (
+                f"the object was chosen by its motion: the most object-like colour "
+                f"{self.still.color_hex} stood still over the {self.looked_s:.1f} s after frame "
+                f"{self.frame_index} while {c.color_hex} ({100 * c.share:.1f} % of the pixels) "
+                f"moved; if {self.still.color_hex} is the object, pass --color "
+                f"'{self.still.color_hex}' (check with `tcmap info --preview`)"
+            )
         if self.cut and len(self.regions) == 2 and self.regions[1] >= CUT_RATIO * self.regions[0]:
             big, second = (100 * r for r in self.regions)
             return (
@@ -280,6 +302,8 @@ class ObjectChoice:
             "doubt": self.doubt,
             "regions": [round(r, 4) for r in self.regions],
             "cut": self.cut,
+            "chosen_by_motion": self.still is not None,
+            "looked_s": round(self.looked_s, 2),
             "dominant_planes": self.n_planes,
             "candidates": [c.as_dict() for c in self.candidates],
         }
@@ -485,7 +509,12 @@ class _Fitter:
                 out += self.nested(c, plain + out)
         if out or any(c.object_like for c in plain):
             return out
+        return self.achromatic()
+
+    def achromatic(self) -> list[Candidate]:
+        """The colours without chroma, each with a fitted test, else plain ΔE at the tolerance."""
         n_min = max(20, int(0.001 * self.valid.size))
+        out = []
         for lab in achromatic_colors(self.pixels, self.opts.min_chroma, n_min):
             f = self.fitted(lab)
             out.append(f if f is not None else self._describe(lab, self.opts.tolerance, 1.0))
@@ -521,12 +550,16 @@ def _thumbnail(frame: RgbdFrame, opts: SegmentOptions) -> tuple[RgbdFrame, Segme
     return thumb, small, s
 
 
-def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
+def choose_object(
+    frame: RgbdFrame, opts: SegmentOptions, later: Sequence[RgbdFrame] = ()
+) -> ObjectChoice:
     """Find the colour candidates of a frame, score them and pick (or check) the object.
 
     With ``opts.color_lab`` set the given colour is described and checked (``source``
     "--color"); otherwise the best object-like candidate is chosen (``source`` "auto",
-    ``chosen`` None when there is none).
+    ``chosen`` None when there is none). ``later``: frames after ``frame`` (of its size;
+    :mod:`~tcmap_cli.perception.motion`); when the best candidate stood still in them and
+    another object-like one, or a colour without chroma, moved, the one that moved is chosen.
 
     Raises
     ------
@@ -534,6 +567,7 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
         If the frame has no valid depth, or none inside ``opts.depth_range``.
     """
     valid_depth(frame, opts.depth_range)  # depth problems first, named as such
+    full = opts
     frame, opts, scale = _thumbnail(frame, opts)
     valid = valid_depth(frame, opts.depth_range)
     lab8 = np.asarray(cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8)
@@ -560,6 +594,11 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
     else:
         chosen = cands[0] if cands and cands[0].object_like else None
         source = "auto"
+    still: Candidate | None = None
+    looked = max((f.stamp - frame.stamp for f in later), default=0.0)
+    if later and chosen is not None and source == "auto":
+        thumbs = [LaterFrame(_thumbnail(f, full)[0]) for f in later]
+        chosen, still, cands = _by_motion(frame, lab8, thumbs, cands, fit, opts)
     regions: tuple[float, ...] = ()
     cut = False
     if chosen is not None:
@@ -567,4 +606,49 @@ def choose_object(frame: RgbdFrame, opts: SegmentOptions) -> ObjectChoice:
         sizes, cut = region_sizes(frame, lab8, chosen.color_lab, seg, valid)
         if len(sizes) >= 2:
             regions = tuple(x / max(1, int(valid.sum())) for x in sizes[:2])
-    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index, regions, cut)
+    return ObjectChoice(source, chosen, tuple(cands), len(planes), frame.index, regions, cut,
+                        still, looked)  # fmt: skip
+
+
+def _by_motion(
+    frame: RgbdFrame,
+    lab8: NDArray[np.uint8],
+    later: list[LaterFrame],
+    cands: list[Candidate],
+    fit: _Fitter,
+    opts: SegmentOptions,
+) -> tuple[Candidate, Candidate | None, list[Candidate]]:
+    """The chosen candidate by motion, the one passed over (or None), and all candidates.
+
+    ``cands[0]`` is the best object-like candidate. When it stood still (motion under
+    :data:`~tcmap_cli.perception.motion.STILL`), the other object-like candidates and the
+    colours without chroma are looked at; the best-scoring one that moved (at least
+    :data:`~tcmap_cli.perception.motion.MOVING`) is chosen. The candidates come back with
+    their motion (those looked at), colours without chroma added when one of them moved. When
+    none of these moved, the colour of the surface that moved (:func:`~tcmap_cli.perception.
+    motion.moving_color`) with a fitted test is the last candidate.
+    """
+
+    def moved(c: Candidate) -> Candidate:
+        return replace(c, motion=motion_share(frame, lab8, later, c.color_lab,
+                                              c.segment_options(opts)))  # fmt: skip
+
+    best = moved(cands[0])
+    if best.motion is not None and best.motion >= STILL:
+        return best, None, [best, *cands[1:]]
+    others = [moved(c) if c.object_like else c for c in cands[1:]]
+    known = {c.color_hex for c in cands}  # with nothing coloured object-like, grey is in
+    grey = [moved(c) for c in fit.achromatic() if c.object_like and c.color_hex not in known]
+    pool = [c for c in others + grey if c.object_like and (c.motion or 0.0) >= MOVING]
+    if not pool:  # no candidate holds the colour of what moved: take that colour itself
+        lab = moving_color(frame, later, max(20, int(MIN_OBJECT_SHARE * fit.valid.sum())))
+        f = fit.fitted(lab) if lab is not None else None
+        if f is not None and f.object_like and f.color_hex not in known:
+            grey.append(moved(f))
+            pool = [g for g in grey[-1:] if (g.motion or 0.0) >= MOVING]
+    if not pool:
+        return best, None, [best, *others]
+    pick = max(pool, key=lambda c: c.score)
+    listed = [best, *others, *(c for c in grey if c in pool)]
+    listed.sort(key=lambda c: (c is pick, c.score, c.pixels), reverse=True)
+    return pick, best, listed

@@ -44,6 +44,7 @@ from tcmap_cli.mesh import Mesh
 from tcmap_cli.perception.choice import ObjectChoice, choose_object
 from tcmap_cli.perception.coverage import CoverageCheck, frame_coverage
 from tcmap_cli.perception.meshing import MeshOptions, mesh_from_depth
+from tcmap_cli.perception.motion import later_frames
 from tcmap_cli.perception.pipeline import Perceiver
 from tcmap_cli.perception.segmentation import SegmentOptions, lab_to_hex, mask_from_match
 
@@ -210,7 +211,8 @@ def ingest_recording(
         with (tmp / "frames.csv").open("w", newline="") as fcsv:
             writer = csv.writer(fcsv)
             writer.writerow(CSV_FIELDS)
-            perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(recording.path))
+            perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(recording.path),
+                                  later=lambda f: later_frames(recording, f))  # fmt: skip
             for frame in recording.frames(stats):
                 rec, ms = _ingest_frame(perceiver, frame, mesh_opts, tmp, save_masks)
                 if ms is None:
@@ -268,7 +270,8 @@ def first_frame_choice(
     if frame is None:
         return None, None, "no colour/depth pair"
     try:
-        return frame, choose_object(frame, seg_opts), ""
+        later = later_frames(recording, frame) if seg_opts.color_lab is None else []
+        return frame, choose_object(frame, seg_opts, later), ""
     except PerceptionError as err:
         return frame, None, str(err)
 
@@ -287,6 +290,8 @@ def describe_recording(recording: Recording, seg_opts: SegmentOptions) -> dict[s
         seg["error"] = error
     else:
         seg["choice"] = choice.as_dict()
+        if choice.still is not None:
+            seg["source"] = "auto (by motion in later frames)"
         seg["intrinsics"] = asdict(frame.intrinsics)
         seg["first_frame_stamp"] = frame.stamp
         seg["tolerance"] = seg_opts.tolerance

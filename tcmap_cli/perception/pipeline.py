@@ -8,6 +8,7 @@ background-like choice is refused in the same way everywhere.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -64,6 +65,10 @@ class Perceiver:
     force : bool, go on with a background-like or non-object-like choice (a warning is kept in
         :attr:`choice`).
     where : str, prefix of error messages (e.g. the recording's path).
+    later : callable, optional; given the choice's frame, the frames after it that the
+        automatic choice looks at for motion (a recording's
+        :func:`~tcmap_cli.perception.motion.later_frames`); None: the first frame only (a
+        live camera).
     """
 
     def __init__(
@@ -73,8 +78,10 @@ class Perceiver:
         *,
         force: bool = False,
         where: str = "",
+        later: Callable[[RgbdFrame], Sequence[RgbdFrame]] | None = None,
     ) -> None:
         self.seg_opts = seg_opts or SegmentOptions()
+        self.later = later
         self.mesh_opts = mesh_opts or MeshOptions()
         self.force = force
         self.where = where
@@ -101,7 +108,9 @@ class Perceiver:
         if self.choice is not None:
             return self.choice
         t0 = time.perf_counter()
-        choice = choose_object(frame, self.seg_opts)
+        auto = self.seg_opts.color_lab is None
+        later = self.later(frame) if auto and self.later is not None else ()
+        choice = choose_object(frame, self.seg_opts, later)
         self.choose_ms = 1e3 * (time.perf_counter() - t0)
         prefix = f"{self.where}: " if self.where else ""
         chosen = choice.chosen

@@ -138,6 +138,7 @@ class RecordingSource(FrameSource):
     ) -> None:
         from tcmap_cli.io import open_recording
         from tcmap_cli.perception import Perceiver
+        from tcmap_cli.perception.motion import later_frames
 
         self.path = Path(path)
         self.recording = open_recording(
@@ -149,7 +150,9 @@ class RecordingSource(FrameSource):
             depth_scale=rec_opts.depth_scale,
             pair_tolerance=rec_opts.pair_tolerance,
         )
-        self.perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(self.path))
+        recording = self.recording
+        self.perceiver = Perceiver(seg_opts, mesh_opts, force=force, where=str(self.path),
+                                   later=lambda frame: later_frames(recording, frame))  # fmt: skip
         self.mesh_opts = mesh_opts
 
     @property

@@ -10,7 +10,13 @@ import pytest
 from click.testing import CliRunner
 
 from tcmap_cli.cli.main import cli
-from tests.perception.scenes import SCENE_FRAMES, SCENES, SIZE_SCENES, simulated_scene
+from tests.perception.scenes import (
+    MOTION_SCENES,
+    SCENE_FRAMES,
+    SCENES,
+    SIZE_SCENES,
+    simulated_scene,
+)
 
 
 def run(*args):
@@ -70,6 +76,32 @@ def test_a_static_object_chosen_beside_another_candidate_is_reported(tmp_path_fa
         f"mapped frames" in caplog.text
     )
     assert f"in view ({sheet})" in caplog.text and "pass it as --color" in caplog.text
+
+
+def test_a_grey_cloth_that_moves_is_mapped_instead_of_the_red_box_beside_it(
+    tmp_path_factory, caplog
+):
+    """Colour and shape chose the box (the cloth has no chroma); the later frames show it stood
+    still while the cloth moved, and the run says it went by motion."""
+    folder = simulated_scene("grey-cloth-red-box", tmp_path_factory.getbasetemp())
+    out = tmp_path_factory.mktemp("moving") / "m"
+    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
+            "-o", out)  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    choice = s["inputs"]["source"]["segmentation"]["choice"]
+    assert choice["chosen_by_motion"] is True and choice["chosen"]["motion"] >= 0.1
+    box = MOTION_SCENES["grey-cloth-red-box"]["distractors"][0]["color"]
+    assert choice["chosen"]["color_hex"] != box
+    assert s["groundtruth"]["map_error_mean"] < 0.06  # 0.031; the box, given as --color: 0.19
+    assert "the object was chosen by its motion: the most object-like colour" in caplog.text
+    assert "neither moved nor deformed" not in caplog.text
+    info = run("info", folder / "recording.mcap")  # info shows the same choice, and why
+    assert info.exit_code == 0, info.output
+    assert f"object colour: {choice['chosen']['color_hex']}" in info.output
+    assert "auto (by motion in later frames)" in info.output
+    assert "WARNING: the object was chosen by its motion" in info.output
+    assert "0 % of it changed in later frames" in info.output  # the box
 
 
 def test_table_colour_is_refused_and_force_goes_on(scene_dirs, tmp_path):

@@ -52,6 +52,12 @@ def _two_grippers(half: float, lift: float = 0.02) -> list[dict[str, Any]]:
     ]
 
 
+def _held_still(name: str, x: float) -> dict[str, Any]:
+    """A gripper at ``x`` (m) that holds the object where it lies for the whole recording."""
+    return {"name": name, "point": [x, 0.0, 0.0], "radius": 0.03,
+            "waypoints": [{"t": 1.0, "translate": [0.0, 0.0, 0.0]}]}  # fmt: skip
+
+
 SCENES: dict[str, dict[str, Any]] = {
     # An orange sheet held 4 cm above green felt.
     "green-sheet": {
@@ -299,6 +305,48 @@ CLOSE_SCENES: dict[str, dict[str, Any]] = {
     ),
 }
 
+#: Grey or dark objects beside a small saturated distractor: colour and shape chose the
+#: distractor; the frames after the first show which one moves. Ten frames a second, so the
+#: few frames of a test recording span half a second of the grippers' motion.
+MOTION_SCENES: dict[str, dict[str, Any]] = {
+    # A grey cloth on wood, a red box beside it.
+    "grey-cloth-red-box": _plain_scene(
+        "#9a9a96",
+        WOOD,
+        fps=10.0,
+        lift=0.03,
+        distractors=[_box([0.07, 0.16, 0.025], [0.05, 0.05, 0.05], "#c8283c")],
+    ),
+    # A dark slate sheet on green felt, a yellow cylinder beside it.
+    "dark-sheet-yellow-cylinder": _plain_scene(
+        "#34383c",
+        GREEN,
+        fps=10.0,
+        lift=0.03,
+        distractors=[_cylinder([-0.18, 0.1, 0.03], 0.025, 0.06, "#dcc81e")],
+    ),
+    # A brown cloth on dark green felt, a green box beside it: too grey to be peeled by chroma,
+    # too close to the felt in lightness for a grey candidate of its own.
+    "brown-cloth-dark-felt": _plain_scene(
+        "#594231",
+        "#263228",
+        fps=10.0,
+        lift=0.03,
+        distractors=[_box([-0.2, 0.1, 0.025], [0.05, 0.05, 0.05], "#68d47d")],
+    ),
+    # A small orange sheet beside a large blue box that outscores it by size.
+    "small-sheet-big-box-moving": {**SIZE_SCENES["wood-small-sheet-big-box"], "fps": 10.0},
+    # The grey cloth again, but the grippers hold still: nothing moves, the box stays chosen.
+    "grey-cloth-red-box-still": _plain_scene(
+        "#9a9a96",
+        WOOD,
+        fps=10.0,
+        lift=0.03,
+        grippers=[_held_still("left", -0.13)],
+        distractors=[_box([0.07, 0.16, 0.025], [0.05, 0.05, 0.05], "#c8283c")],
+    ),
+}
+
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).
 SCENE_FRAMES = 6
 
@@ -313,7 +361,7 @@ def simulated_scene(name: str, base: Path) -> Path:
 
     out = base / "scenes" / name
     scenes = (SCENES, PLAIN_SCENES, SIZE_SCENES, VIEW_SCENES, MERGE_SCENES, NEAR_SCENES,
-              CLOSE_SCENES)  # fmt: skip
+              CLOSE_SCENES, MOTION_SCENES)  # fmt: skip
     scene = {k: v for group in scenes for k, v in group.items()}[name]
     write_simulation(out, parse_scenario({"name": name, **scene}), seed=1, frames=SCENE_FRAMES)
     return out

@@ -6,7 +6,8 @@ distance, elevation and azimuth; gripper motions; optionally (``--occluders``) a
 object, static or carried by a gripper. ``--close``: the camera 30–40 cm away, aimed off
 centre (the object fills up to half the view, is cut by the border, a bar crosses the view).
 ``--stretch``: the grippers pull the object's ends apart by 8–11 % of its half-length each and
-twist them by up to 20° about its axis. 640×480, ``--frames`` frames (12 by default: fast
+twist them by up to 20° about its axis. ``--grey``: the object grey, white, black or a dull tint
+(HSV saturation ≤ 0.25) with one or two saturated distractors beside it. 640×480, ``--frames`` frames (12 by default: fast
 motion). One line per scene: the choice, the ground-truth scores and the run's warnings, then a
 summary of the runs that are refused, wrong (map error above ``--bad``) or wrong *and silent*.
 
@@ -89,8 +90,20 @@ def scene(seed: int, frames: int, occluders: bool) -> tuple[str, dict[str, Any]]
     return kind, json.loads(json.dumps(sc, default=float))
 
 
-def _variant(sc: dict[str, Any], seed: int, close: bool, stretch: bool) -> dict[str, Any]:
-    """``sc`` seen close and/or stretched; its own draws, so the plain scenes stay as they are."""
+def _variant(
+    sc: dict[str, Any], seed: int, close: bool, stretch: bool, grey: bool = False
+) -> dict[str, Any]:
+    """``sc`` seen close, stretched and/or grey; own draws, so the plain scenes stay as they are.
+
+    ``grey``: the object's colour without much chroma (grey, white, black, dull tints) and one or
+    two saturated distractors beside it.
+    """
+    if grey:
+        g = np.random.default_rng(7000 + seed)
+        sc["object"]["color"] = _rgb(g.uniform(), g.uniform(0.0, 0.25), g.uniform(0.1, 0.95))
+        half = abs(sc["grippers"][0]["point"][0])
+        boxes = [_distractor(half, g) for _ in range(int(g.integers(1, 3)))]
+        sc["distractors"] = json.loads(json.dumps(boxes, default=float))
     rng = np.random.default_rng(5000 + seed)
     if close:
         sc["camera"]["distance"] = float(rng.uniform(0.3, 0.4))
@@ -112,11 +125,17 @@ def _tcmap(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def run_one(
-    seed: int, base: Path, frames: int, occluders: bool, close: bool = False, stretch: bool = False
+    seed: int,
+    base: Path,
+    frames: int,
+    occluders: bool,
+    close: bool = False,
+    stretch: bool = False,
+    grey: bool = False,
 ) -> dict[str, Any]:
     """Simulate and map one scene; its scores and warnings."""
     kind, sc = scene(seed, frames, occluders)
-    sc = _variant(sc, seed, close, stretch)
+    sc = _variant(sc, seed, close, stretch, grey)
     d = base / f"s{seed:03d}-{kind}"
     d.mkdir(parents=True, exist_ok=True)
     (d / "scene.yaml").write_text(yaml.safe_dump(sc))
@@ -145,6 +164,7 @@ def main() -> None:
     ap.add_argument("--occluders", action="store_true")
     ap.add_argument("--close", action="store_true", help="the camera 30–40 cm away")
     ap.add_argument("--stretch", action="store_true", help="the ends pulled apart and twisted")
+    ap.add_argument("--grey", action="store_true", help="a grey object, saturated distractors")
     ap.add_argument("--bad", type=float, default=0.07, help="map error counted as wrong")
     ap.add_argument("--keep", type=Path, help="keep the scenes and outputs here")
     args = ap.parse_args()
@@ -152,7 +172,8 @@ def main() -> None:
         base = args.keep or Path(tmp)
         runs = []
         for seed in range(*args.seeds):
-            r = run_one(seed, base, args.frames, args.occluders, args.close, args.stretch)
+            r = run_one(seed, base, args.frames, args.occluders, args.close, args.stretch,
+                        args.grey)  # fmt: skip
             runs.append(r)
             score = (f"map {r['map']:.3f} p90 {r['p90']:.3f}" if "map" in r
                      else r.get("error") or f"exit {r['exit']}")  # fmt: skip

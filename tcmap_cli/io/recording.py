@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Generator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -107,6 +107,11 @@ class Recording:
         self._source.close()
 
     @property
+    def log_span(self) -> tuple[int, int]:
+        """Log times of the first and the last message, ns."""
+        return self._source.start_ns, self._source.end_ns
+
+    @property
     def n_color(self) -> int:
         """Number of colour messages (an upper bound on the number of frames)."""
         return next(t.count for t in self.topics if t.topic == self.streams.color)
@@ -180,16 +185,17 @@ class Recording:
         self,
         stats: PairingStats | None = None,
         *,
-        wanted: Callable[[float], bool] | None = None,
-    ) -> Iterator[RgbdFrame]:
+        between: tuple[int, int] | None = None,
+    ) -> Generator[RgbdFrame, None, None]:
         """Stream the synchronised frames.
 
         Parameters
         ----------
         stats : PairingStats, optional; filled with message, pair and drop counts as frames are
             read (the caller owns it).
-        wanted : predicate on a pair's colour stamp (s), optional; pairs it refuses are not
-            decoded nor yielded (their indices still count).
+        between : (start, end) log time, ns (end exclusive), optional: only the messages
+            logged then (an indexed MCAP seeks there; frame indices then count from 0 at
+            ``start``).
 
         Yields
         ------
@@ -225,19 +231,17 @@ class Recording:
             return RgbdFrame(index, c_stamp / 1e9, color, depth, self._intrinsics_for(info, w, h),
                              frame_id_of(c_msg))  # fmt: skip
 
-        for topic, msg in self._source.messages(topics):
+        for topic, msg in self._source.messages(topics, between):
             if topic == s.info:
                 stats.info += 1
                 info = intrinsics_from_msg(msg, f"{self.path}: {s.info}")
                 continue
             add = pairer.add_color if topic == s.color else pairer.add_depth
             for pair in add(stamp_ns(msg), msg):
-                if wanted is None or wanted(pair[0] / 1e9):
-                    yield build(pair)
+                yield build(pair)
                 index += 1
         for pair in pairer.finish():
-            if wanted is None or wanted(pair[0] / 1e9):
-                yield build(pair)
+            yield build(pair)
             index += 1
         if stats.dropped_color or stats.dropped_depth:
             log.info(

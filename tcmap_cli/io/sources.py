@@ -57,8 +57,13 @@ class MessageSource(Protocol):
     start_ns: int
     end_ns: int
 
-    def messages(self, topics: Collection[str]) -> Iterator[tuple[str, Any]]:
-        """Yield ``(topic, decoded message)`` for the given topics, in log-time order."""
+    def messages(
+        self, topics: Collection[str], between: tuple[int, int] | None = None
+    ) -> Iterator[tuple[str, Any]]:
+        """Yield ``(topic, decoded message)`` for the given topics, in log-time order.
+
+        ``between``: (start, end) log time, ns, end exclusive; None: the whole recording.
+        """
         ...
 
     def close(self) -> None:
@@ -212,11 +217,17 @@ class McapSource:
             for c in sorted(chans)
         ]
 
-    def messages(self, topics: Collection[str]) -> Iterator[tuple[str, Any]]:
-        """Yield ``(topic, decoded message)``; a truncated file stops at the cut with a warning."""
+    def messages(
+        self, topics: Collection[str], between: tuple[int, int] | None = None
+    ) -> Iterator[tuple[str, Any]]:
+        """Yield ``(topic, decoded message)``; a truncated file stops at the cut with a warning.
+
+        ``between``: (start, end) log time, ns, end exclusive; an indexed file seeks there.
+        """
         from mcap.exceptions import DecoderNotFoundError, EndOfFile
 
         wanted = set(topics)
+        window = {} if between is None else {"starting_at": between[0], "ending_before": between[1]}
         n = 0
         try:
             if self._indexed:
@@ -224,10 +235,14 @@ class McapSource:
 
                 self._file.seek(0)
                 reader: Any = SeekingReader(self._file, decoder_factories=self._factories)
-                it = reader.iter_decoded_messages(topics=list(wanted), log_time_order=True)
+                it = reader.iter_decoded_messages(
+                    topics=list(wanted), log_time_order=True, **window
+                )
             else:
                 reader = self._sequential()
-                it = reader.iter_decoded_messages(topics=list(wanted), log_time_order=False)
+                it = reader.iter_decoded_messages(
+                    topics=list(wanted), log_time_order=False, **window
+                )
             for _schema, channel, _message, decoded in it:
                 n += 1
                 yield channel.topic, decoded
@@ -276,15 +291,18 @@ class RosbagsSource:
             by_topic[c.topic] = TopicInfo(c.topic, c.msgtype, count, enc)
         self.topics = list(by_topic.values())
 
-    def messages(self, topics: Collection[str]) -> Iterator[tuple[str, Any]]:
-        """Yield ``(topic, decoded message)`` in time order."""
+    def messages(
+        self, topics: Collection[str], between: tuple[int, int] | None = None
+    ) -> Iterator[tuple[str, Any]]:
+        """Yield ``(topic, decoded message)`` in time order (``between``: as the protocol's)."""
         wanted = set(topics)
+        start, stop = between if between is not None else (None, None)
         conns = [c for c in self._reader.connections if c.topic in wanted]
         if not conns:
             return
         n = 0
         try:
-            for conn, _t, raw in self._reader.messages(connections=conns):
+            for conn, _t, raw in self._reader.messages(connections=conns, start=start, stop=stop):
                 msg_obj = self._reader.deserialize(raw, conn.msgtype)
                 n += 1
                 yield conn.topic, msg_obj

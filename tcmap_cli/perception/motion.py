@@ -6,21 +6,24 @@ dark object used to win the choice (and the run ended with a "neither moved nor 
 warning). When the frames after the first are at hand (a recording, read a second time), the
 choice looks at :data:`SAMPLES` of them spread over the whole recording (at least
 :data:`SAMPLE_S` seconds apart) and measures, for a candidate colour, the share of its mask that
-changed: pixels of its first-frame mask where the colour went (not hidden behind something
-nearer) or the depth moved by more than the sensor's noise. The largest share over the sampled frames is the candidate's *motion*. Over the
-whole recording, not its first seconds: robots often reach for the object before it moves, and
-an arm that moves while the object waits must not win. The choice goes by motion only when its
-best candidate never moves at all.
+changed: pixels its mask lost (not hidden behind something nearer) or gained near where it
+was, and pixels inside it whose depth moved by more than the sensor's noise. The largest share
+over the sampled frames is the candidate's *motion*. Over the whole recording, not its first
+seconds: robots often reach for the object before it moves, and an arm that moves while the
+object waits must not win. The choice goes by motion only when its best candidate never moves
+at all.
 
-Measured on 30 random scenes (the sweep bench, 640×480, 20 frames of manipulation): every
-manipulated object 0.12–0.99 at the last frame, the static distractors 0–0.015 (one box the
-object's shadow and edge slid over, 0.13–0.15). After a sixth of a second the objects had moved
-only 0.012–0.04: the samples must span real motion, hence seconds, not frames.
+Measured on the first frames of 165 random scenes (the sweep bench: plain, occluders, close,
+stretch and grey objects; 640×480, 20 frames of fast manipulation, so two samples, 0.25 and
+0.5 s in): the 177 candidates that were the manipulated object 0.057–1.5 (7 under 0.1), the
+105 coloured static distractors 0–0.029 but two at 0.071 and 0.08 (a box beside a sheet of a
+close colour), the carried bars 0.13–1.5. After a sixth of a second the objects had moved much
+less: the samples must span real motion, hence seconds, not frames.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -29,7 +32,12 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import RecordingError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.io.recording import Recording
-from tcmap_cli.perception.segmentation import SegmentOptions, color_match, mask_from_match
+from tcmap_cli.perception.segmentation import (
+    SegmentOptions,
+    largest_component,
+    mask_from_match,
+    opened_match,
+)
 
 __all__ = [
     "MOVING",
@@ -38,9 +46,9 @@ __all__ = [
     "STILL",
     "LaterFrame",
     "later_frames",
-    "later_stamps",
     "motion_share",
     "moving_color",
+    "sample_times",
 ]
 
 #: The frames after the choice's that the choice looks at: this many, evenly spread up to the
@@ -48,10 +56,13 @@ __all__ = [
 SAMPLES = 12
 #: ... but at least this many seconds apart (a short recording has fewer).
 SAMPLE_S = 0.25
-#: A chosen candidate whose motion stays under this stood still (distractors: ≤ 0.015 but one).
-STILL = 0.05
-#: Another candidate moved when its motion reaches this (manipulated objects: ≥ 0.12).
+#: A chosen candidate whose motion stays under this stood still (static distractors: ≤ 0.029
+#: but two; manipulated objects ≥ 0.057).
+STILL = 0.03
+#: Another candidate moved when its motion reaches this (manipulated objects: 170 of 177).
 MOVING = 0.1
+#: A later mask is looked for within this fraction of √(first mask's pixels) around the first.
+NEAR = 0.5
 
 
 class LaterFrame:
@@ -70,41 +81,34 @@ class LaterFrame:
         )
 
 
-def later_stamps(after: float, span: float) -> Callable[[float], bool]:
-    """A predicate on colour stamps (s): True for the first stamp at or past each sample time.
+def sample_times(start: int, end: int) -> list[int]:
+    """Log times (ns) of the later frames: ``start + step · j`` up to ``end``, j ≥ 1.
 
-    The sample times are ``after + step · j`` for j = 1, 2, … up to ``after + span``, with
-    ``step = max(SAMPLE_S, span / SAMPLES)``; a recording reader decodes only the frames it
-    accepts.
+    ``step = max(SAMPLE_S, (end − start) / SAMPLES)`` seconds.
     """
-    step = max(SAMPLE_S, span / SAMPLES)
-    times = after + step * np.arange(1, int(span / step + 1e-9) + 1)
-    state = {"next": 0}
-
-    def wanted(stamp: float) -> bool:
-        i = state["next"]
-        if i >= len(times) or stamp < times[i]:
-            return False
-        state["next"] = int(np.searchsorted(times, stamp, side="right"))
-        return True
-
-    return wanted
+    step = max(int(SAMPLE_S * 1e9), (end - start) // SAMPLES)
+    return list(range(start + step, end + 1, step))[:SAMPLES]
 
 
 def later_frames(recording: Recording, after: RgbdFrame) -> list[RgbdFrame]:
-    """The frames of ``recording`` the choice on ``after`` looks at (:func:`later_stamps`).
+    """The frames of ``recording`` the choice on ``after`` looks at (:func:`sample_times`).
 
-    Read by a second reader of the file, so a reader already iterating is not disturbed; only
-    the sampled frames are decoded. A read error ends the list (the run's own pass over the
-    frames reports it).
+    Read by a second reader of the file, so a reader already iterating is not disturbed: at
+    each sample time the first frame logged within :data:`SAMPLE_S` after it (an indexed MCAP
+    seeks there and decodes nothing else). A read error ends the list (the run's own pass over
+    the frames reports it).
     """
     out: list[RgbdFrame] = []
+    size = (after.height, after.width)
+    window = int(SAMPLE_S * 1e9)
     try:
         with recording.reopened() as again:
-            span = float(again.describe()["duration_s"])  # log time; stamps run alike
-            frames = again.frames(wanted=later_stamps(after.stamp, span))
-            size = (after.height, after.width)
-            out.extend(f for f in frames if (f.height, f.width) == size)
+            for t in sample_times(*again.log_span):
+                frames = again.frames(between=(t, t + window))
+                frame = next(frames, None)
+                frames.close()
+                if frame is not None and frame.stamp > after.stamp:
+                    out += [frame] if (frame.height, frame.width) == size else []
     except RecordingError:  # the run's own pass over the frames meets it and says so
         return out
     return out
@@ -120,27 +124,43 @@ def motion_share(
     """The largest share of the colour's mask on ``first`` that changed in a later frame.
 
     ``first`` and every later frame are thumbnails of one size; ``opts`` is the candidate's
-    colour test. A pixel of the first frame's mask changed when the later frame's colour no
-    longer matches there, unless something nearer hides it (the moving object passing in front
-    of a box beside it), or when its depth moved by more than 1 cm + 1 cm · z² (the noise
-    bound the support planes use). Only the first mask's pixels count: the largest region of
-    the colour can be another one in a later frame (a box's blue test also matching a black
-    hat being lifted beside it), and what comes into view is not the candidate moving. 0 when
-    the colour matches nothing. Stops at the first frame that reaches :data:`MOVING`.
+    colour test. Changed, as a share of the first mask's pixels:
+
+    - pixels the mask lost, unless something nearer hides them (the moving object passing in
+      front of a box beside it), or gained, unless they were hidden behind something nearer
+      before; neither within a pixel of its edge, where a colour test close to the table's
+      flickers with the sensor's noise;
+    - pixels inside it (one pixel in from its edge, where depth is noisy) whose depth moved by
+      more than 1 cm + 1 cm · z² (the noise bound the support planes use).
+
+    The later mask is the largest region of the colour's match near the first mask (within
+    :data:`NEAR` of its size), not the colour's largest region anywhere: that can be another one in a later frame (a box's blue
+    test also matching a black hat being lifted beside it). 0 when the colour matches nothing.
+    Stops at the first frame that reaches :data:`MOVING`.
     """
     m0 = mask_from_match(first, first_lab8, color_lab, opts)
     n0 = int(m0.sum())
     if n0 == 0:
         return 0.0
+    m0u = m0.view(np.uint8)
+    grow = max(3, int(NEAR * np.sqrt(n0)))
+    near = cv2.dilate(m0u, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (grow, grow))) > 0
+    square = np.ones((3, 3), np.uint8)
+    inner = cv2.erode(m0u, square) > 0
+    edge = (cv2.dilate(m0u, square) > 0) & ~inner  # where the colour test flickers with noise
     d0 = first.depth
     tol = 0.01 + 0.01 * np.nan_to_num(d0) ** 2
     most = 0.0
     for lf in later:
-        still = color_match(lf.lab8, color_lab, opts.lightness_weight, opts.tolerance)
+        m1 = largest_component(
+            opened_match(lf.lab8, lf.frame.depth, color_lab, opts) & near.view(np.uint8)
+        )
         with np.errstate(invalid="ignore"):
             nearer, farther = lf.frame.depth < d0 - tol, lf.frame.depth > d0 + tol
-        changed = m0 & np.where(still, nearer | farther, ~nearer)  # NaN depth: neither
-        most = max(most, int(changed.sum()) / n0)
+        lost = m0 & ~m1 & ~nearer & ~edge
+        gained = m1 & ~m0 & ~farther & ~edge
+        moved = inner & m1 & (nearer | farther)  # NaN depth on either side: neither
+        most = max(most, int(lost.sum() + gained.sum() + moved.sum()) / n0)
         if most >= MOVING:
             break
     return most

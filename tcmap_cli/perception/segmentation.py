@@ -38,7 +38,9 @@ __all__ = [
     "SegmentOptions",
     "color_match",
     "lab_to_hex",
+    "largest_component",
     "mask_from_match",
+    "opened_match",
     "parse_color",
     "rgb_to_lab",
     "segment",
@@ -281,10 +283,10 @@ def mask_from_match(
     ``lab8`` (H, W, 3) uint8 is OpenCV's Lab conversion of ``frame.color`` (computed once by
     callers that try several colours).
     """
-    return _largest_component(_opened_match(lab8, frame.depth, color_lab, opts))
+    return largest_component(opened_match(lab8, frame.depth, color_lab, opts))
 
 
-def _opened_match(
+def opened_match(
     lab8: NDArray[np.uint8],
     depth: NDArray[np.float32],
     color_lab: tuple[float, float, float],
@@ -299,7 +301,7 @@ def _clean(
     raw: NDArray[np.bool_], depth: NDArray[np.float32], opts: SegmentOptions
 ) -> NDArray[np.bool_]:
     """Depth range, opening, closing and the largest component of a raw colour match."""
-    return _largest_component(_opened_closed(raw, depth, opts))
+    return largest_component(_opened_closed(raw, depth, opts))
 
 
 def _opened_closed(
@@ -333,7 +335,7 @@ def region_sizes(
     which one is the object, and a smaller second one behind an occluder is a part of the
     object that is not mapped.
     """
-    m = _opened_match(lab8, frame.depth, color_lab, opts)
+    m = opened_match(lab8, frame.depth, color_lab, opts)
     n, labels = cv2.connectedComponents(m, connectivity=8)
     sizes = np.bincount(labels[valid].ravel(), minlength=n)
     order = [int(i) for i in np.argsort(-sizes[1:], kind="stable") + 1 if sizes[i] > 0]
@@ -374,7 +376,7 @@ def _cut_apart(depth: NDArray[np.float32], labels: NDArray[np.int32], a: int, b:
     return bool(np.mean(between < nearest - CUT_MARGIN) >= 0.5)
 
 
-def _largest_component(m: NDArray[np.uint8]) -> NDArray[np.bool_]:
+def largest_component(m: NDArray[np.uint8]) -> NDArray[np.bool_]:
     """Return the largest 8-connected component of a 0/1 mask (the first one on a tie).
 
     Grana's block-based labelling is ≈ 30 % faster than OpenCV's default on these masks.

@@ -191,6 +191,19 @@ def test_real_tum_mcap_and_bag_agree_with_right_units_and_intrinsics(realdata_di
     assert float(f.depth[valid].min()) > 0.4 and float(f.depth[valid].max()) < 10.0  # Kinect v1
 
 
+@pytest.mark.parametrize("name", ["tum_fr1_slambook2_ch7.mcap", "tum_fr1_slambook2_ch7.bag"])
+def test_a_log_time_window_reads_only_the_frames_logged_in_it(realdata_dir, name):
+    with open_recording(realdata_dir / name) as rec:
+        every = list(rec.frames())
+        start, end = rec.log_span
+        first = list(rec.frames(between=(start, start + (end - start) // 2)))
+        second = list(rec.frames(between=(start + (end - start) // 2, end + 1)))
+        none = list(rec.frames(between=(end + 1, end + 10**9)))
+    assert [f.stamp for f in first + second] == [f.stamp for f in every]
+    assert len(first) == len(second) == 1 and none == []
+    np.testing.assert_array_equal(second[0].depth, every[1].depth)
+
+
 def test_real_compressed_and_foxglove_frames(realdata_dir):
     d = realdata_dir
     rec_c, fc = _read(d / "slambook2_ch5_compressed.mcap")

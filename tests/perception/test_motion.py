@@ -15,8 +15,8 @@ from tcmap_cli.perception.motion import (
     STILL,
     LaterFrame,
     later_frames,
-    later_stamps,
     motion_share,
+    sample_times,
 )
 from tests.perception.scenes import MOTION_SCENES, first_frame, simulated_scene
 
@@ -66,31 +66,34 @@ def test_a_box_hidden_by_something_passing_in_front_stood_still():
     assert _share(_frame([BOX, cloth]), _frame([BOX], 1, 0.3)) < STILL
 
 
+def test_a_box_whose_edge_flickers_stood_still():
+    ring = _frame([BOX, (GREY, slice(40, 70), slice(50, 51), 0.55)], 1, 0.3)  # its left column
+    ring.color[69, 50:80] = GREY  # and its bottom row went to the table's colour
+    grown = _frame([(RED, slice(39, 71), slice(49, 81), 0.55)], 1, 0.3)  # a pixel more all round
+    assert _share(_frame([BOX]), ring) == 0.0
+    assert _share(_frame([BOX]), grown) == 0.0
+
+
+def test_a_larger_region_of_the_colour_elsewhere_does_not_move_the_box():
+    other = (RED, slice(80, 118), slice(100, 158), 0.5)  # bigger than the box, far from it
+    assert _share(_frame([BOX]), _frame([BOX, other], 1, 0.3)) == 0.0
+
+
 def test_a_colour_that_matches_nothing_has_no_motion():
     assert _share(_frame([]), _frame([], 1, 0.3)) == 0.0
 
 
-def test_later_stamps_spread_their_samples_over_the_whole_recording():
-    wanted = later_stamps(10.0, 60.0)  # a minute at 30 frames a second
-    stamps = 10.0 + np.arange(1, 1801) / 30.0
-    taken = [t for t in stamps if wanted(t)]
-    steps = 10.0 + 5.0 * np.arange(1, SAMPLES + 1)
-    assert len(taken) == SAMPLES
-    assert all(t >= s and t - s < 1 / 30.0 for t, s in zip(taken, steps, strict=True))
+def test_samples_spread_over_the_whole_recording():
+    start = 10 * 10**9
+    times = sample_times(start, start + 60 * 10**9)  # a minute
+    assert len(times) == SAMPLES
+    assert np.allclose(np.diff([start, *times]), 5e9)  # 60 s / 12
 
 
 def test_a_short_recording_is_sampled_every_quarter_second():
-    wanted = later_stamps(0.0, 0.9)
-    taken = [t for t in np.arange(1, 28) / 30.0 if wanted(t)]
-    assert np.allclose(taken, [8 / 30, 15 / 30, 23 / 30])  # the first at or past 0.25, 0.5, 0.75
+    assert sample_times(0, 900_000_000) == [250_000_000, 500_000_000, 750_000_000]
+    assert sample_times(0, 100_000_000) == []  # nothing to look at after the first frame
     assert SAMPLE_S == 0.25
-
-
-def test_later_stamps_skip_sample_times_a_gap_in_the_recording_jumped_over():
-    wanted = later_stamps(0.0, 3.0)
-    # 0.9 stands for 0.25, 0.5 and 0.75; 1.2 is before the next time, 1.25; 5.0 is past 3.0
-    # but the first frame at or past 1.25
-    assert [t for t in (0.1, 0.9, 1.0, 1.2, 5.0) if wanted(t)] == [0.9, 1.0, 5.0]
 
 
 @pytest.fixture(scope="module")
@@ -99,15 +102,17 @@ def motion_dirs(tmp_path_factory):
     return {name: simulated_scene(name, base) for name in MOTION_SCENES}
 
 
-def test_a_recording_decodes_only_the_frames_asked_for(motion_dirs):
+def test_a_recording_reads_the_frames_logged_in_a_window(motion_dirs):
     with open_recording(motion_dirs["grey-cloth-red-box"] / "recording.mcap") as rec:
         every = list(rec.frames())
-        some = list(rec.frames(wanted=lambda t: every[2].stamp <= t <= every[4].stamp))
-        first = next(iter(rec.frames()))
-        later = later_frames(rec, first)
-    assert [f.index for f in some] == [2, 3, 4]  # indices as in a full pass
+        start, _ = rec.log_span
+        ms = 1_000_000  # 10 frames a second: 0.15–0.45 s holds frames 2, 3 and 4
+        some = list(rec.frames(between=(start + 150 * ms, start + 450 * ms)))
+        later = later_frames(rec, every[0])
+    assert [f.stamp for f in some] == [f.stamp for f in every[2:5]]
     np.testing.assert_array_equal(some[0].depth, every[2].depth)
-    assert [f.index for f in later] == [3, 5]  # 10 frames a second: 0.3 s and 0.5 s
+    # 0.25 s and 0.5 s in: the first frames logged after them, 0.3 s and 0.5 s
+    assert [f.stamp - every[0].stamp for f in later] == pytest.approx([0.3, 0.5])
 
 
 def test_a_recording_that_cannot_be_read_again_gives_no_later_frames(motion_dirs, tmp_path):

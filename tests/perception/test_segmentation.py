@@ -146,16 +146,16 @@ def _lab_to_rgb(lab):
 def test_largest_component_is_the_one_opencvs_statistics_pick(shape):
     import cv2
 
-    from tcmap_cli.perception.segmentation import _largest_component
+    from tcmap_cli.perception.segmentation import largest_component
 
     rng = np.random.default_rng(3)
     for density in (0.3, 0.55, 0.7):  # many small components, a few large ones
         m = (rng.random(shape) < density).astype(np.uint8)
         _, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
         want = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        np.testing.assert_array_equal(_largest_component(m), want)
+        np.testing.assert_array_equal(largest_component(m), want)
     tie = np.zeros(shape, np.uint8)
     tie[10:20, 10:20] = 1
     tie[40:50, 40:50] = 1  # the same area: the first one wins
-    assert _largest_component(tie)[15, 15] and not _largest_component(tie)[45, 45]
-    assert not _largest_component(np.zeros(shape, np.uint8)).any()
+    assert largest_component(tie)[15, 15] and not largest_component(tie)[45, 45]
+    assert not largest_component(np.zeros(shape, np.uint8)).any()

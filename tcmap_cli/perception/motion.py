@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import RecordingError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.io.recording import Recording
+from tcmap_cli.perception.planes import depth_noise
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
     largest_component,
@@ -149,7 +150,7 @@ def motion_share(
     inner = cv2.erode(m0u, square) > 0
     edge = (cv2.dilate(m0u, square) > 0) & ~inner  # where the colour test flickers with noise
     d0 = first.depth
-    tol = 0.01 + 0.01 * np.nan_to_num(d0) ** 2
+    tol = depth_noise(np.nan_to_num(d0))
     most = 0.0
     for lf in later:
         m1 = largest_component(
@@ -178,7 +179,7 @@ def moving_color(
     too close in lightness to the felt to be a colour without chroma of its own.
     """
     d0 = first.depth
-    tol = 0.01 + 0.01 * np.nan_to_num(d0) ** 2
+    tol = depth_noise(np.nan_to_num(d0))
     n, pixels = 0, None
     for lf in later:
         with np.errstate(invalid="ignore"):

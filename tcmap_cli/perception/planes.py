@@ -17,6 +17,7 @@ __all__ = [
     "SupportPlanes",
     "border_runs",
     "borders",
+    "depth_noise",
     "dominant_planes",
     "is_support",
     "support_planes",
@@ -55,7 +56,8 @@ def valid_depth(frame: RgbdFrame, depth_range: tuple[float, float] | None) -> ND
     return inside
 
 
-def _on_plane_tolerance(z: NDArray[np.float32]) -> NDArray[np.float32]:
+def depth_noise(z: NDArray[np.float32]) -> NDArray[np.float32]:
+    """(…) float32 m: the sensor's depth noise bound at depth ``z`` (m), 1 cm + 1 cm · z²."""
     return np.float32(0.01) + np.float32(0.01) * z * z
 
 
@@ -96,7 +98,7 @@ def dominant_planes(
     o3d.utility.random.seed(0)
     uu, vv = _rays(frame)  # every pixel's ray, for the per-pixel plane distances
     depth = np.where(valid, frame.depth, np.float32(np.nan))
-    tol = _on_plane_tolerance(depth)
+    tol = depth_noise(depth)
     planes: list[NDArray[np.bool_]] = []
     rest = pts
     n_total = len(pts)
@@ -192,7 +194,7 @@ class SupportPlanes:
         on = np.zeros_like(mask)
         cover = 0.0
         inside = self.xyz[mask]
-        tol = _on_plane_tolerance(inside[:, 2])
+        tol = depth_noise(inside[:, 2])
         for plane in self.masks:
             rest = plane & ~mask
             n_rest = int(rest.sum())

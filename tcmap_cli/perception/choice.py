@@ -227,23 +227,32 @@ class ObjectChoice:
     def doubt(self) -> str:
         """'' unless the choice is a close call, else one line saying why and what to check.
 
-        Three cases: the chosen colour matches two regions with something in front between them
-        (the second at least :data:`CUT_RATIO` of the first), two separate regions of similar
-        size (the second at least :data:`DOUBT_RATIO` of the first), or, for an automatic
-        choice, another object-like candidate scores at least that fraction of the chosen one's
-        score.
+        Four cases: the choice went by motion (:attr:`still`; then a cut or two regions are
+        said after it), the chosen colour matches two regions with something in front between
+        them (the second at least :data:`CUT_RATIO` of the first), two separate regions of
+        similar size (the second at least :data:`DOUBT_RATIO` of the first), or, for an
+        automatic choice, another object-like candidate scores at least that fraction of the
+        chosen one's score.
         """
         c = self.chosen
         if c is None:
             return ""
         if self.still is not None:
+            regions = self._regions_doubt(c)
             return (
                 f"the object was chosen by its motion: the most object-like colour "
                 f"{self.still.color_hex} stood still over the {self.looked_s:.1f} s after frame "
                 f"{self.frame_index} while {c.color_hex} ({100 * c.share:.1f} % of the pixels) "
                 f"moved; if {self.still.color_hex} is the object, pass --color "
                 f"'{self.still.color_hex}' (check with `tcmap info --preview`)"
-            )
+            ) + (f"; and {regions}" if regions else "")
+        regions = self._regions_doubt(c)
+        if regions:
+            return regions
+        return self._runner_up_doubt(c)
+
+    def _regions_doubt(self, c: Candidate) -> str:
+        """The cut or the two similar regions of the chosen colour ('' when neither)."""
         if self.cut and len(self.regions) == 2 and self.regions[1] >= CUT_RATIO * self.regions[0]:
             big, second = (100 * r for r in self.regions)
             return (
@@ -261,6 +270,10 @@ class ObjectChoice:
                 "the larger is taken as the object; if the object is the other one, or both "
                 "are parts of it, check with `tcmap info --preview`"
             )
+        return ""
+
+    def _runner_up_doubt(self, c: Candidate) -> str:
+        """Another object-like candidate nearly as object-like as the automatic choice."""
         if self.source != "auto" or not c.object_like:
             return ""
         others = [o for o in self.candidates if o.object_like and o.color_hex != c.color_hex]

@@ -178,3 +178,24 @@ def test_a_coloured_object_that_moves_is_kept_without_looking_further(motion_dir
     given = SegmentOptions(color_lab=parse_color("#e6641e"))
     choice = choose_object(frame, given, later)  # a given colour is checked, never replaced
     assert choice.source == "--color" and choice.still is None and choice.chosen.motion is None
+
+
+def _cand(hex_, share, score):
+    from tcmap_cli.perception import Candidate
+
+    lab = (50.0, 0.0, 0.0)
+    return Candidate(lab, hex_, 1000, share, 0, 0.0, 0.0, 0.9, score, ())
+
+
+def test_a_choice_by_motion_still_says_the_object_is_cut_in_two():
+    from tcmap_cli.perception import ObjectChoice
+
+    grey, box = _cand("#8c8d89", 0.16, 400.0), _cand("#b62537", 0.01, 900.0)
+    choice = ObjectChoice("auto", grey, (grey, box), 1, 0, (0.10, 0.04), True, box, 2.0)
+    line = choice.doubt
+    assert line.startswith("the object was chosen by its motion: the most object-like colour "
+                           "#b62537 stood still over the 2.0 s after frame 0")  # fmt: skip
+    assert "; and the object looks cut in two by something in front of it" in line
+    assert "nearly as object-like" not in line  # the box outscores it: that is why it was first
+    alone = ObjectChoice("auto", grey, (grey, box), 1, 0, (), False, box, 2.0)
+    assert "; and" not in alone.doubt

@@ -610,7 +610,7 @@ def choose_object(
     still: Candidate | None = None
     looked = max((f.stamp - frame.stamp for f in later), default=0.0)
     if later and chosen is not None and source == "auto":
-        thumbs = [LaterFrame(_thumbnail(f, full)[0]) for f in later]
+        thumbs = [LaterFrame.of(_thumbnail(f, full)[0]) for f in later]
         chosen, still, cands = _by_motion(frame, lab8, thumbs, cands, fit, opts)
     regions: tuple[float, ...] = ()
     cut = False

@@ -24,6 +24,7 @@ less: the samples must span real motion, hence seconds, not frames.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -66,20 +67,24 @@ MOVING = 0.1
 NEAR = 0.5
 
 
+@dataclass(frozen=True)
 class LaterFrame:
     """A later frame as the choice compares it: its thumbnail and that thumbnail's Lab image.
 
+    Attributes
+    ----------
     frame : RgbdFrame, the thumbnail (every s-th pixel, as the choice's frame).
     lab8 : (h, w, 3) uint8, OpenCV's Lab conversion of ``frame.color``.
     """
 
-    __slots__ = ("frame", "lab8")
+    frame: RgbdFrame
+    lab8: NDArray[np.uint8] = field(repr=False)
 
-    def __init__(self, frame: RgbdFrame) -> None:
-        self.frame = frame
-        self.lab8: NDArray[np.uint8] = np.asarray(
-            cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8
-        )
+    @classmethod
+    def of(cls, frame: RgbdFrame) -> LaterFrame:
+        """``frame`` with its Lab image."""
+        lab8 = np.asarray(cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8)
+        return cls(frame, lab8)
 
 
 def sample_times(start: int, end: int) -> list[int]:
@@ -135,9 +140,9 @@ def motion_share(
       more than 1 cm + 1 cm · z² (the noise bound the support planes use).
 
     The later mask is the largest region of the colour's match near the first mask (within
-    :data:`NEAR` of its size), not the colour's largest region anywhere: that can be another one in a later frame (a box's blue
-    test also matching a black hat being lifted beside it). 0 when the colour matches nothing.
-    Stops at the first frame that reaches :data:`MOVING`.
+    :data:`NEAR` of its size), not the colour's largest region anywhere: that can be another
+    one in a later frame (a box's blue test also matching a black hat being lifted beside it).
+    0 when the colour matches nothing. Stops at the first frame that reaches :data:`MOVING`.
     """
     m0 = mask_from_match(first, first_lab8, color_lab, opts)
     n0 = int(m0.sum())

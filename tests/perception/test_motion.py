@@ -37,8 +37,8 @@ def _frame(boxes, index=0, stamp=0.0):
 
 def _share(first, *later):
     opts = SegmentOptions(color_lab=parse_color("#c8283c"))
-    first_lab = LaterFrame(first)
-    return motion_share(first, first_lab.lab8, [LaterFrame(f) for f in later],
+    first_lab = LaterFrame.of(first)
+    return motion_share(first, first_lab.lab8, [LaterFrame.of(f) for f in later],
                         opts.color_lab, opts)  # fmt: skip
 
 

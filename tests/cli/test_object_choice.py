@@ -58,16 +58,23 @@ def test_map_without_color_is_as_accurate_as_with_it(scene_dirs, tmp_path, name)
     assert auto["motion"]["max_median_displacement"] > 0.1  # it moved: no static-object doubt
 
 
-def test_a_static_object_chosen_beside_another_candidate_is_reported(tmp_path_factory, caplog):
-    """A box 2.7× the sheet's score is chosen without a doubt; it never moves, and that is said."""
-    assert "wood-small-sheet-big-box" in SIZE_SCENES
-    folder = simulated_scene("wood-small-sheet-big-box", tmp_path_factory.getbasetemp())
-    out = tmp_path_factory.mktemp("static") / "m"
+def _map_scene(name, tmp_path_factory):
+    """``map`` of a simulated scene without --color: its summary and the chosen object."""
+    folder = simulated_scene(name, tmp_path_factory.getbasetemp())
+    out = tmp_path_factory.mktemp(name) / "m"
     r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
             "-o", out)  # fmt: skip
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
-    choice = s["inputs"]["source"]["segmentation"]["choice"]
+    return folder, s, s["inputs"]["source"]["segmentation"]["choice"]
+
+
+def test_a_static_object_chosen_beside_another_candidate_is_reported(tmp_path_factory, caplog):
+    """A box 2.7× the sheet's score is chosen without a doubt; it never moves, and that is said.
+
+    (Six frames at 30 a second: no later frame for the choice to look at.)"""
+    assert "wood-small-sheet-big-box" in SIZE_SCENES
+    _, s, choice = _map_scene("wood-small-sheet-big-box", tmp_path_factory)
     assert choice["doubt"] == ""  # size alone did not hint at it
     assert s["motion"]["max_median_displacement"] < 0.04
     sheet = [c["color_hex"] for c in choice["candidates"] if c["score"] > 0][1]
@@ -83,13 +90,7 @@ def test_a_grey_cloth_that_moves_is_mapped_instead_of_the_red_box_beside_it(
 ):
     """Colour and shape chose the box (the cloth has no chroma); the later frames show it stood
     still while the cloth moved, and the run says it went by motion."""
-    folder = simulated_scene("grey-cloth-red-box", tmp_path_factory.getbasetemp())
-    out = tmp_path_factory.mktemp("moving") / "m"
-    r = run("map", folder / "recording.mcap", "--groundtruth", folder / "groundtruth.npz",
-            "-o", out)  # fmt: skip
-    assert r.exit_code == 0, r.output
-    s = json.loads((out / "summary.json").read_text())
-    choice = s["inputs"]["source"]["segmentation"]["choice"]
+    folder, s, choice = _map_scene("grey-cloth-red-box", tmp_path_factory)
     assert choice["chosen_by_motion"] is True and choice["chosen"]["motion"] >= 0.1
     box = MOTION_SCENES["grey-cloth-red-box"]["distractors"][0]["color"]
     assert choice["chosen"]["color_hex"] != box

@@ -580,7 +580,6 @@ def choose_object(
         If the frame has no valid depth, or none inside ``opts.depth_range``.
     """
     valid_depth(frame, opts.depth_range)  # depth problems first, named as such
-    full = opts
     frame, opts, scale = _thumbnail(frame, opts)
     valid = valid_depth(frame, opts.depth_range)
     lab8 = np.asarray(cv2.cvtColor(frame.color, cv2.COLOR_RGB2Lab), dtype=np.uint8)
@@ -610,7 +609,7 @@ def choose_object(
     still: Candidate | None = None
     looked = max((f.stamp - frame.stamp for f in later), default=0.0)
     if later and chosen is not None and source == "auto":
-        thumbs = [LaterFrame.of(_thumbnail(f, full)[0]) for f in later]
+        thumbs = [LaterFrame.of(_thumbnail(f, opts)[0]) for f in later]  # the frame's sampling
         chosen, still, cands = _by_motion(frame, lab8, thumbs, cands, fit, opts)
     regions: tuple[float, ...] = ()
     cut = False
@@ -647,21 +646,21 @@ def _by_motion(
                                               c.segment_options(opts)))  # fmt: skip
 
     best = moved(cands[0])
-    if best.motion is not None and best.motion >= STILL:
+    if (best.motion or 0.0) >= STILL:
         return best, None, [best, *cands[1:]]
     others = [moved(c) if c.object_like else c for c in cands[1:]]
-    known = {c.color_hex for c in cands}  # with nothing coloured object-like, grey is in
-    grey = [moved(c) for c in fit.achromatic() if c.object_like and c.color_hex not in known]
-    pool = [c for c in others + grey if c.object_like and (c.motion or 0.0) >= MOVING]
+    known = {c.color_hex for c in cands}  # the grey ones already, when nothing coloured was
+    extra = [moved(c) for c in fit.achromatic() if c.object_like and c.color_hex not in known]
+    pool = [c for c in others + extra if c.object_like and (c.motion or 0.0) >= MOVING]
     if not pool:  # no candidate holds the colour of what moved: take that colour itself
         lab = moving_color(frame, later, max(20, int(MIN_OBJECT_SHARE * fit.valid.sum())))
         f = fit.fitted(lab) if lab is not None else None
         if f is not None and f.object_like and f.color_hex not in known:
-            grey.append(moved(f))
-            pool = [g for g in grey[-1:] if (g.motion or 0.0) >= MOVING]
+            pool = [m] if ((m := moved(f)).motion or 0.0) >= MOVING else []
     if not pool:
         return best, None, [best, *others]
     pick = max(pool, key=lambda c: c.score)
-    listed = [best, *others, *(c for c in grey if c in pool)]
-    listed.sort(key=lambda c: (c is pick, c.score, c.pixels), reverse=True)
-    return pick, best, listed
+    new = [c for c in pool if all(c is not o for o in others)]  # grey or moving-colour ones
+    rest = sorted((c for c in [best, *others, *new] if c is not pick),
+                  key=lambda c: (c.score, c.pixels), reverse=True)  # fmt: skip
+    return pick, best, [pick, *rest]

@@ -83,6 +83,25 @@ def dominant_planes(
     reach several cm at 3 m); a plane is kept if it holds ≥ 15 % of those points, then the next
     is searched among the rest.
     """
+    uu, vv = _rays(frame)
+    return _dominant(frame, valid, uu, vv, _valid_depth(frame, valid), max_planes, stride)
+
+
+def _valid_depth(frame: RgbdFrame, valid: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """(H, W) float32 m: the depth where ``valid``, NaN elsewhere."""
+    return np.where(valid, frame.depth, np.float32(np.nan)).astype(np.float32)
+
+
+def _dominant(
+    frame: RgbdFrame,
+    valid: NDArray[np.bool_],
+    uu: NDArray[np.float32],
+    vv: NDArray[np.float32],
+    depth: NDArray[np.float32],
+    max_planes: int,
+    stride: int,
+) -> list[NDArray[np.bool_]]:
+    """:func:`dominant_planes` with the pixels' rays (:func:`_rays`) and valid depth given."""
     import open3d as o3d
 
     k = frame.intrinsics
@@ -96,9 +115,7 @@ def dominant_planes(
     if len(pts) > RANSAC_POINTS:  # a few thousand points locate a dominant plane just as well
         pts = pts[np.random.default_rng(0).choice(len(pts), RANSAC_POINTS, replace=False)]
     o3d.utility.random.seed(0)
-    uu, vv = _rays(frame)  # every pixel's ray, for the per-pixel plane distances
-    depth = np.where(valid, frame.depth, np.float32(np.nan))
-    tol = depth_noise(depth)
+    tol = depth_noise(depth)  # the per-pixel plane distances use every pixel's ray
     planes: list[NDArray[np.bool_]] = []
     rest = pts
     n_total = len(pts)
@@ -217,7 +234,8 @@ class SupportPlanes:
 
 def support_planes(frame: RgbdFrame, valid: NDArray[np.bool_]) -> SupportPlanes:
     """The frame's dominant planes that look like a support or a wall, with its 3-D points."""
-    masks = tuple(p for p in dominant_planes(frame, valid) if is_support(p, valid))
     uu, vv = _rays(frame)
-    depth = np.where(valid, frame.depth, np.float32(np.nan)).astype(np.float32)
+    depth = _valid_depth(frame, valid)
+    planes = _dominant(frame, valid, uu, vv, depth, max_planes=2, stride=2)
+    masks = tuple(p for p in planes if is_support(p, valid))
     return SupportPlanes(masks, np.stack([uu * depth, vv * depth, depth], axis=-1))

@@ -305,46 +305,38 @@ CLOSE_SCENES: dict[str, dict[str, Any]] = {
     ),
 }
 
+
 #: Grey or dark objects beside a small saturated distractor: colour and shape chose the
 #: distractor; the frames after the first show which one moves. Ten frames a second, so the
 #: few frames of a test recording span half a second of the grippers' motion.
+def _moving_scene(obj: str, table: str, distractor: dict[str, Any]) -> dict[str, Any]:
+    """:func:`_plain_scene` lifted 3 cm, ten frames a second, with one distractor beside it."""
+    return _plain_scene(obj, table, fps=10.0, lift=0.03, distractors=[distractor])
+
+
 MOTION_SCENES: dict[str, dict[str, Any]] = {
     # A grey cloth on wood, a red box beside it.
-    "grey-cloth-red-box": _plain_scene(
-        "#9a9a96",
-        WOOD,
-        fps=10.0,
-        lift=0.03,
-        distractors=[_box([0.07, 0.16, 0.025], [0.05, 0.05, 0.05], "#c8283c")],
+    "grey-cloth-red-box": _moving_scene(
+        "#9a9a96", WOOD, _box([0.07, 0.16, 0.025], [0.05, 0.05, 0.05], "#c8283c")
     ),
     # A dark slate sheet on green felt, a yellow cylinder beside it.
-    "dark-sheet-yellow-cylinder": _plain_scene(
-        "#34383c",
-        GREEN,
-        fps=10.0,
-        lift=0.03,
-        distractors=[_cylinder([-0.18, 0.1, 0.03], 0.025, 0.06, "#dcc81e")],
+    "dark-sheet-yellow-cylinder": _moving_scene(
+        "#34383c", GREEN, _cylinder([-0.18, 0.1, 0.03], 0.025, 0.06, "#dcc81e")
     ),
     # A brown cloth on dark green felt, a green box beside it: too grey to be peeled by chroma,
     # too close to the felt in lightness for a grey candidate of its own.
-    "brown-cloth-dark-felt": _plain_scene(
-        "#594231",
-        "#263228",
-        fps=10.0,
-        lift=0.03,
-        distractors=[_box([-0.2, 0.1, 0.025], [0.05, 0.05, 0.05], "#68d47d")],
+    "brown-cloth-dark-felt": _moving_scene(
+        "#594231", "#263228", _box([-0.2, 0.1, 0.025], [0.05, 0.05, 0.05], "#68d47d")
     ),
     # A small orange sheet beside a large blue box that outscores it by size.
     "small-sheet-big-box-moving": {**SIZE_SCENES["wood-small-sheet-big-box"], "fps": 10.0},
-    # The grey cloth again, but the grippers hold still: nothing moves, the box stays chosen.
-    "grey-cloth-red-box-still": _plain_scene(
-        "#9a9a96",
-        WOOD,
-        fps=10.0,
-        lift=0.03,
-        grippers=[_held_still("left", -0.13)],
-        distractors=[_box([0.07, 0.16, 0.025], [0.05, 0.05, 0.05], "#c8283c")],
-    ),
+    # A red beam beside a static blue box: the first choice, the beam, moves and stays chosen.
+    "beam-beside-box-moving": {**SCENES["green-beam-distractor"], "fps": 10.0},
+}
+# The grey cloth again, but the grippers hold still: nothing moves, the box stays chosen.
+MOTION_SCENES["grey-cloth-red-box-still"] = {
+    **MOTION_SCENES["grey-cloth-red-box"],
+    "grippers": [_held_still("left", -0.13)],
 }
 
 #: Frames per simulated scene recording (few: the tests look at the choice and a short map).

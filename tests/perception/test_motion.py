@@ -7,7 +7,7 @@ import pytest
 
 from tcmap_cli.io import open_recording
 from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
-from tcmap_cli.perception import SegmentOptions, choose_object, parse_color
+from tcmap_cli.perception import Perceiver, SegmentOptions, choose_object, parse_color
 from tcmap_cli.perception.motion import (
     MOVING,
     SAMPLE_S,
@@ -122,8 +122,26 @@ def test_a_recording_that_cannot_be_read_again_gives_no_later_frames(motion_dirs
         first = next(iter(rec.frames()))
         copy.unlink()  # the open reader keeps its file; a second one cannot open it
         assert later_frames(rec, first) == []
-        choice = choose_object(first, SegmentOptions(), [])
-    assert choice.still is None and choice.looked_s == 0.0  # the first frame's choice, as before
+        perceiver = Perceiver(later=lambda f: later_frames(rec, f))
+        mask = perceiver.segment(first)  # the first frame's choice, as without later frames
+    _, truth = first_frame(motion_dirs["grey-cloth-red-box"])
+    assert perceiver.choice.still is None and perceiver.choice.looked_s == 0.0
+    assert (mask & truth).sum() < 0.1 * mask.sum()  # the box, as colour and shape alone choose
+
+
+def test_the_perceiver_asks_for_later_frames_only_when_it_chooses(motion_dirs):
+    asked = []
+    folder = motion_dirs["grey-cloth-red-box"]
+    frame, truth = first_frame(folder)
+    with open_recording(folder / "recording.mcap") as rec:
+        auto = Perceiver(later=lambda f: asked.append(f.index) or later_frames(rec, f))
+        mask = auto.segment(frame)
+        auto.segment(frame)  # chosen once: not asked again
+        given = Perceiver(SegmentOptions(color_lab=parse_color("#9a9a96")),
+                          later=lambda f: asked.append(-1) or [])  # fmt: skip
+        given.segment(frame)
+    assert asked == [0]
+    assert (mask & truth).sum() >= 0.95 * mask.sum() and auto.choice.still is not None
 
 
 def _choices(folder):
@@ -169,14 +187,21 @@ def test_when_nothing_moves_the_first_frame_choice_stands(motion_dirs):
     assert choice.as_dict()["chosen_by_motion"] is False
 
 
-def test_a_coloured_object_that_moves_is_kept_without_looking_further(motion_dirs):
-    # The grey cloth scene with its colours swapped round would need a new scene; the sliding
-    # sheet beside its big box is the same question once the sheet is chosen with --color.
+def test_a_first_choice_that_moves_stays_chosen(motion_dirs):
+    first_only, choice, truth = _choices(motion_dirs["beam-beside-box-moving"])
+    assert choice.chosen.color_hex == first_only.chosen.color_hex  # the red beam, not the box
+    assert (choice.chosen.mask & truth[::2, ::2]).sum() >= 0.95 * choice.chosen.mask.sum()
+    assert choice.chosen.motion >= STILL and choice.still is None
+    assert choice.candidates[1].motion is None  # nothing else needed looking at
+    assert not choice.doubt.startswith("the object was chosen by its motion")
+
+
+def test_a_given_colour_is_checked_never_replaced_by_motion(motion_dirs):
     frame, _ = first_frame(motion_dirs["small-sheet-big-box-moving"])
     with open_recording(motion_dirs["small-sheet-big-box-moving"] / "recording.mcap") as rec:
         later = later_frames(rec, frame)
-    given = SegmentOptions(color_lab=parse_color("#e6641e"))
-    choice = choose_object(frame, given, later)  # a given colour is checked, never replaced
+    box = SegmentOptions(color_lab=parse_color("#2050c0"))  # the static box, given
+    choice = choose_object(frame, box, later)
     assert choice.source == "--color" and choice.still is None and choice.chosen.motion is None
 
 

@@ -26,6 +26,8 @@ from numpy.typing import NDArray
 from tcmap_cli._jit import lazy_kernel
 from tcmap_cli.errors import SpectralError
 from tcmap_cli.mesh import Mesh
+from tcmap_cli.spectral.factor import factor_shifted
+from tcmap_cli.spectral.factor import load_compiled as load_factor_kernels
 from tcmap_cli.spectral.laplacian import LaplaceOperator, cotangent_laplacian
 
 __all__ = ["SpectralBasis", "laplacian_basis", "load_compiled"]
@@ -110,55 +112,6 @@ def _eigsh(op: LaplaceOperator, nev: int, tol: float) -> tuple[NDArray, NDArray]
     return evals[order], evecs[:, order]
 
 
-def _lu_solve(
-    l_ptr: NDArray[np.int32],
-    l_idx: NDArray[np.int32],
-    l_val: NDArray[np.float64],
-    u_ptr: NDArray[np.int32],
-    u_idx: NDArray[np.int32],
-    u_val: NDArray[np.float64],
-    perm_r: NDArray[np.int32],
-    perm_c: NDArray[np.int32],
-    b: NDArray[np.float64],
-) -> NDArray[np.float64]:  # pragma: no cover - compiled
-    """Solve ``A x = b`` (x, b: (n, r)) from ``Pr A Pc = L U``: L unit lower, U upper, both CSC.
-
-    Column-oriented substitutions on the rows of the right-hand-side block: each stored entry
-    updates one contiguous row of r values (a vectorised axpy).
-    """
-    n, r = b.shape
-    y = np.empty_like(b)
-    for i in range(n):
-        y[perm_r[i], :] = b[i, :]
-    for j in range(n):
-        for p in range(l_ptr[j], l_ptr[j + 1]):
-            i = l_idx[p]
-            if i > j:
-                v = l_val[p]
-                for c in range(r):
-                    y[i, c] -= v * y[j, c]
-    for j in range(n - 1, -1, -1):
-        d = 1.0
-        for p in range(u_ptr[j], u_ptr[j + 1]):
-            if u_idx[p] == j:
-                d = u_val[p]
-        for c in range(r):
-            y[j, c] /= d
-        for p in range(u_ptr[j], u_ptr[j + 1]):
-            i = u_idx[p]
-            if i < j:
-                v = u_val[p]
-                for c in range(r):
-                    y[i, c] -= v * y[j, c]
-    x = np.empty_like(b)
-    for i in range(n):
-        x[i, :] = y[perm_c[i], :]
-    return x
-
-
-_solve_kernel = lazy_kernel(_lu_solve)
-
-
 def _csr_times(
     indptr: NDArray[np.int32],
     indices: NDArray[np.int32],
@@ -185,54 +138,12 @@ def _sparse_times(w: sp.csr_matrix, x: NDArray[np.float64]) -> NDArray[np.float6
     return _times_kernel()(w.indptr, w.indices, w.data, xc)
 
 
-class _Factors:
-    """SuperLU's factors of a matrix, solved for a block of right-hand sides at once.
-
-    SuperLU's own solve takes the block column by column: 8–10 ms for 41 columns at 5000
-    vertices against ≈ 3 ms here (plus ≈ 0.6 ms to copy L and U out), 0.85 against 0.3 + 0.25
-    ms at 500; the same solution to rounding (≈ 1e-15 relative).
-    """
-
-    def __init__(self, lu: sla.SuperLU) -> None:
-        low, up = lu.L, lu.U
-        self._arrays = (low.indptr, low.indices, low.data, up.indptr, up.indices, up.data,
-                        lu.perm_r, lu.perm_c)  # fmt: skip
-
-    def solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The solution x (n, r) float64 of ``A x = b`` for ``b`` (n, r) float64."""
-        return _solve_kernel()(*self._arrays, np.ascontiguousarray(b, dtype=np.float64))
-
-
 def load_compiled() -> None:
-    """Load (or compile) the solve kernel and run it once on a tiny input."""
+    """Load (or compile) the factorisation, solve and product kernels; run them once."""
+    load_factor_kernels()
     zero = np.zeros(1, dtype=np.int32)
     ptr = np.array([0, 1], dtype=np.int32)
-    _solve_kernel()(ptr, zero, np.ones(1), ptr, zero, np.ones(1), zero, zero, np.ones((1, 1)))
     _times_kernel()(ptr, zero, np.ones(1), np.ones((1, 1)))
-
-
-def _factor(op: LaplaceOperator, sigma: float) -> _Factors:
-    """Sparse factorisation of the symmetric matrix ``W − σA``.
-
-    SuperLU runs in its symmetric mode (minimum degree on Aᵀ + A, diagonal pivots preferred):
-    25 % faster to factor and solve than the default. With σ inside the spectrum the matrix is
-    indefinite, so a small threshold still allows off-diagonal pivots where a diagonal one is
-    tiny. The solves run in a compiled loop over the factors (:class:`_Factors`).
-    """
-    w = op.stiffness
-    # W is symmetric, so its CSR arrays are also the CSC arrays of W (no conversion), and the
-    # assembly stores every diagonal entry: shift those in place instead of adding a sparse A.
-    rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
-    data = w.data.copy()
-    on_diag = w.indices == rows
-    data[on_diag] -= sigma * op.mass[w.indices[on_diag]]
-    a = sp.csc_matrix((data, w.indices, w.indptr), shape=w.shape)
-    if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal
-        a = (w + sp.diags(-sigma * op.mass)).tocsc()
-    lu = sla.splu(
-        a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options={"SymmetricMode": True}
-    )
-    return _Factors(lu)
 
 
 def _rayleigh_ritz(
@@ -279,7 +190,7 @@ def _warm(
     xk = start[:, k]
     sigma = 0.5 * float(xk @ (w @ xk)) / max(float(xk @ (m * xk)), 1e-300)
     try:
-        lu = _factor(op, sigma)
+        lu = factor_shifted(w, m, sigma)
     except RuntimeError:  # σ on an eigenvalue (singular): the caller falls back to ARPACK
         return None
     x = start

@@ -66,23 +66,3 @@ def test_reproducible_signs(grid_mesh):
     np.testing.assert_array_equal(a.evecs, b.evecs)
     big = a.evecs[np.abs(a.evecs).argmax(axis=0), np.arange(12)]
     assert (big > 0).all()
-
-
-def test_block_solve_matches_a_sparse_direct_solve():
-    # The warm solver's compiled substitution over SuperLU's factors, with the shift inside the
-    # spectrum (an indefinite matrix, as in the mapper).
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as sla
-
-    from tcmap_cli.spectral.basis import _factor
-    from tcmap_cli.spectral.laplacian import cotangent_laplacian
-
-    v, f = make_grid(23, 17)
-    v[:, 2] = 0.05 * np.sin(3 * v[:, 0])
-    op = cotangent_laplacian(Mesh(v, f))
-    sigma = 30.0
-    a = (op.stiffness - sigma * sp.diags(op.mass)).tocsc()
-    b = np.random.default_rng(3).standard_normal((a.shape[0], 12))
-    x = _factor(op, sigma).solve(b)
-    np.testing.assert_allclose(x, sla.spsolve(a, b), rtol=1e-9, atol=1e-12 * np.abs(x).max())
-    assert np.abs(a @ x - b).max() < 1e-10 * np.abs(b).max()

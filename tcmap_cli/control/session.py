@@ -121,39 +121,66 @@ def open_sim_source(
     return SimShapeSource.from_scenario(scenario, robots=robots, poses=poses, **kwargs)
 
 
+def _need_target(target: Path | None, what: str) -> Path:
+    if target is None:
+        msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
+        raise ConfigError(msg)
+    return target
+
+
 def _pipeline_source(
     frames: Callable[[], Iterator[object]],
     target: Path | None,
     what: str,
     segment_options: Any = None,
     correction: float = 0.0,
+    *,
+    later: Callable[[Any], Sequence[Any]] | None = None,
+    on_close: Callable[[], None] | None = None,
 ) -> ShapeSource:
     """Perception + time-consistent mapper over frames.
 
     One :class:`~tcmap_cli.perception.Perceiver` perceives every frame, so the object colour
-    chosen (or checked) on the first frame is kept for the whole run. ``frames`` is only
-    called once the target is known to be there. ``correction``: ``control.match_correction``
-    (:class:`~tcmap_cli.control.refine.MatchRefiner`; 0 = off).
+    chosen (or checked) on the first frame is kept for the whole run; its doubt, if any, is
+    said with the run's checks. ``frames`` is only called once the target is known to be
+    there. ``correction``: ``control.match_correction``
+    (:class:`~tcmap_cli.control.refine.MatchRefiner`; 0 = off). ``later``: the Perceiver's
+    look at later frames for the automatic choice (a recording; None: a live camera).
+    ``on_close``: called when the source is closed.
     """
     from tcmap_cli.io import load_mesh
     from tcmap_cli.mapping import TargetModel, TimeConsistentMapper
     from tcmap_cli.perception import MeshOptions, Perceiver
 
-    if target is None:
-        msg = f"{what} needs a target shape: give --target TARGET (or target: in the yaml)"
-        raise ConfigError(msg)
+    target = _need_target(target, what)
     opts = loop_mapper_options()
     mesh = load_mesh(target)
     mapper = TimeConsistentMapper(TargetModel.from_mesh(mesh, opts), opts)
-    perceiver = Perceiver(segment_options, MeshOptions(), where=what)
+    perceiver = Perceiver(segment_options, MeshOptions(), where=what, later=later)
     refine = MatchRefiner(mesh, correction) if correction > 0 else None
-    return PipelineShapeSource(frames(), perceiver.perceive, mapper, refine=refine)
+    return PipelineShapeSource(frames(), perceiver.perceive, mapper, refine=refine,
+                               on_close=on_close, segmentation=perceiver.describe)  # fmt: skip
 
 
-def _recording_frames(path: Path) -> Iterator[object]:
+def _replay_source(path: Path, target: Path | None, seg: Any, correction: float) -> ShapeSource:
+    """A recording replayed through perception and the mapper, as ``tcmap map`` reads it.
+
+    The automatic object choice looks at later frames of the recording for motion, as
+    ``tcmap map`` does (:func:`~tcmap_cli.perception.motion.later_frames`).
+    """
     from tcmap_cli.io import open_recording
+    from tcmap_cli.perception.motion import later_frames
 
-    return iter(open_recording(path).frames())
+    _need_target(target, "--replay")  # before the recording is opened
+    recording = open_recording(path)
+    try:
+        return _pipeline_source(
+            lambda: iter(recording.frames()), target, "--replay", seg, correction,
+            later=lambda frame: later_frames(recording, frame), on_close=recording.close,
+        )  # fmt: skip
+    except BaseException:
+        recording.close()
+        raise
 
 
 def _camera_source(
@@ -164,11 +191,8 @@ def _camera_source(
         frames = realsense_frames()  # fails first, and clearly, without pyrealsense2
         return _pipeline_source(lambda: frames, target, "--camera realsense", seg, correction)
     if source.kind == "replay":
-        recording = source.recording
-        assert recording is not None
-        return _pipeline_source(
-            lambda: _recording_frames(recording), target, "--replay", seg, correction
-        )
+        assert source.recording is not None
+        return _replay_source(source.recording, target, seg, correction)
     msg = f"unknown shape source {source.kind!r}"
     raise ConfigError(msg)
 

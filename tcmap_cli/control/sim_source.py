@@ -319,7 +319,8 @@ class SimShapeSource:
         from tcmap_cli.mapping.checks import CONTROL_WORDING, RunChecks
 
         whole = self.target_view != "camera"
-        return RunChecks(self.mapper.target.mesh.area, whole, CONTROL_WORDING)
+        return RunChecks(self.mapper.target.mesh.area, whole, CONTROL_WORDING,
+                         self.perceiver.describe)  # fmt: skip
 
     def grasps(self, frame: IncrementFrame) -> tuple[Grasp, ...]:
         """Each robot's grasp now, camera frame (:class:`~tcmap_cli.control.prior.GraspSource`).

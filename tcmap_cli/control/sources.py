@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import importlib
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -157,6 +157,8 @@ class PipelineShapeSource:
         (M, 3), ``timings_ms``), e.g. ``tcmap_cli.mapping.TimeConsistentMapper``.
     refine : (points (M, 3), error (3M,)) → error (3M,), applied to every observation, e.g.
         :class:`~tcmap_cli.control.refine.MatchRefiner`; None = the mapper's error.
+    segmentation : () → the perception's ``summary.json`` block (``Perceiver.describe``), for
+        the run's checks (the object choice's doubt is said with them); None = not reported.
     """
 
     def __init__(
@@ -168,8 +170,10 @@ class PipelineShapeSource:
         max_skipped: int = 10,
         on_close: Callable[[], None] | None = None,
         refine: Callable[[Any, Any], Any] | None = None,
+        segmentation: Callable[[], Mapping[str, Any]] | None = None,
     ) -> None:
         self._frames = frames
+        self._segmentation = segmentation
         self._perceive = perceive
         self._mapper = mapper
         self.max_skipped = max_skipped
@@ -208,7 +212,7 @@ class PipelineShapeSource:
         """
         from tcmap_cli.mapping.checks import CONTROL_WORDING, RunChecks
 
-        return RunChecks(self._mapper.target.mesh.area, True, CONTROL_WORDING)
+        return RunChecks(self._mapper.target.mesh.area, True, CONTROL_WORDING, self._segmentation)
 
     def close(self) -> None:
         """Release the frame source."""

@@ -9,6 +9,7 @@ observation (:mod:`tcmap_cli.control.loop`); both say in which of their frames a
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -453,12 +454,23 @@ class RunChecks:
 
     ``summary()`` gives their ``summary.json`` blocks, ``warnings()`` their lines and
     ``newly_fired()`` the lines of the checks that fired with the last frame added.
+    ``segmentation``: () → the perception's block (``Perceiver.describe()``), whose object
+    choice's doubt then comes first among the lines (for ``tcmap control``; ``tcmap map``
+    says it with its source).
     """
 
     def __init__(
-        self, target_area: float, whole_target: bool = True, words: Wording = MAP_WORDING
+        self,
+        target_area: float,
+        whole_target: bool = True,
+        words: Wording = MAP_WORDING,
+        segmentation: Callable[[], Mapping[str, Any]] | None = None,
     ) -> None:
         self.target_area = target_area  # m², of the target mesh the frames are mapped to
+        # The perception's block (``Perceiver.describe``: the colour in use and the object
+        # choice), for a run whose own output has no other place for it (``tcmap control``):
+        # the choice's doubt is then the first line, and the block goes into the summary.
+        self._segmentation = segmentation
         # frames whose surface is larger than the target: only against a whole object's mesh
         self.surface = SurfaceAreaCheck(whole_target, words)
         self.hidden = HiddenShareCheck(words)  # frames where most points are carried
@@ -477,21 +489,29 @@ class RunChecks:
         self.slide.add(k, slide_speed(res))
 
     def summary(self) -> dict[str, Any]:
-        """The ``surface_area``, ``hidden_share``, ``hidden_facing`` and ``slide_speed`` blocks."""
-        return {
+        """The ``surface_area``, ``hidden_share``, ``hidden_facing`` and ``slide_speed`` blocks.
+
+        With ``segmentation`` given, also ``segmentation`` (the perception's block).
+        """
+        out: dict[str, Any] = {
             "surface_area": self.surface.summary(),
             "hidden_share": self.hidden.summary(),
             "hidden_facing": self.facing.summary(),
             "slide_speed": self.slide.summary(),
         }
+        if self._segmentation is not None:
+            out["segmentation"] = dict(self._segmentation())
+        return out
 
     def warnings(self) -> list[str]:
         """The checks' lines, in that order ([] when none fired)."""
         return [line for line in self._lines() if line]
 
     def _lines(self) -> list[str]:
-        return [self.surface.warning(), self.facing.warning(), self.hidden.warning(),
-                self.slide.warning()]  # fmt: skip
+        seg = self._segmentation() if self._segmentation is not None else {}
+        doubt = str((seg.get("choice") or {}).get("doubt") or "")
+        return [doubt, self.surface.warning(), self.facing.warning(),
+                self.hidden.warning(), self.slide.warning()]  # fmt: skip
 
     def newly_fired(self) -> list[str]:
         """The lines of the checks that fire now and did not before (each check once a run).

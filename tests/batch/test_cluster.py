@@ -79,8 +79,11 @@ def test_batch_maps_as_tcmap_map_resumes_and_fails_alone(recordings, corrupt, tm
 
 
 def test_ctrl_c_keeps_the_finished_and_marks_the_rest(recordings, tmp_path):
-    """A terminal's Ctrl-C: SIGINT to the whole process group (client and local workers)."""
-    recs = copy_recordings(recordings, tmp_path / "recs", 6)
+    """A terminal's Ctrl-C: SIGINT to the whole process group (client and local workers).
+
+    Each tiny recording maps in a fraction of a second: with 6 of them all had finished before
+    the interrupt landed on a fast moment of the machine, so there are 24."""
+    recs = copy_recordings(recordings, tmp_path / "recs", 24)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "tcmap_cli", "batch", *map(str, recs), "-o", str(out),
            "--workers", "2", *MAP_ARGS]  # fmt: skip
@@ -91,7 +94,7 @@ def test_ctrl_c_keeps_the_finished_and_marks_the_rest(recordings, tmp_path):
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
+            time.sleep(0.05)
             with contextlib.suppress(OSError, ValueError):
                 if '"ok"' in (out / "batch.json").read_text():
                     break

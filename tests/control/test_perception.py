@@ -133,3 +133,50 @@ def test_replay_reports_the_observations_whose_mesh_covers_little_of_the_mask(
     warned = [ln for ln in r.stderr.splitlines() if "of the object's mask" in ln]
     assert len(warned) == 1
     assert warned[0].startswith("tcmap: warning: in 2 observation(s) (3, 4) the mesh covers")
+
+
+def test_replay_chooses_by_motion_as_map_does_and_says_so(tmp_path_factory, tmp_path):
+    """The grey cloth beside a red box, replayed: the box wins on colour and shape, the later
+    frames of the recording show it standing still while the cloth moves. The replay takes the
+    cloth, as ``tcmap map`` does, says so when it chooses and at the end, and records it."""
+    import json
+
+    from tests.perception.scenes import MOTION_SCENES
+
+    folder = simulated_scene("grey-cloth-red-box", tmp_path_factory.getbasetemp())
+    out = tmp_path / "o"
+    r = CliRunner().invoke(cli, ["control", "--robots", str(_yaml(tmp_path)), "--replay",
+                                 str(folder / "recording.mcap"), "--target",
+                                 str(folder / "target.ply"), "--stub", "-o", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "source_ended"
+    choice = summary["segmentation"]["choice"]
+    assert choice["chosen_by_motion"] is True
+    box = MOTION_SCENES["grey-cloth-red-box"]["distractors"][0]["color"]
+    assert choice["chosen"]["color_hex"] != box
+    assert summary["segmentation"]["color_hex"] == choice["chosen"]["color_hex"]
+    said = [ln for ln in r.stderr.splitlines() if "the object was chosen by its motion" in ln]
+    assert len(said) == 2  # when it was chosen (the first observation), and with the run
+    assert said[0].startswith("tcmap: warning: the object was chosen by its motion")
+
+
+def test_a_choice_without_doubt_adds_no_line(tmp_path_factory, tmp_path):
+    from tcmap_cli.control.session import _pipeline_source
+
+    folder = simulated_scene("green-sheet", tmp_path_factory.getbasetemp())
+    f0, _ = first_frame(folder)
+    shape = _pipeline_source(lambda: iter([f0]), folder / "target.ply", "--replay test")
+    checks = shape.run_checks()
+    assert checks.summary()["segmentation"].get("choice") is None  # not chosen yet
+    obs = shape.observe()
+    checks.add(0, obs.mapped)
+    assert checks.summary()["segmentation"]["choice"]["doubt"] == ""
+    assert checks.newly_fired() == [] and checks.warnings() == []
+
+
+def test_replay_of_a_missing_target_fails_before_opening_the_recording(tmp_path):
+    from tcmap_cli.control.session import _replay_source
+
+    with pytest.raises(ConfigError, match="--replay needs a target shape: give --target"):
+        _replay_source(tmp_path / "none.mcap", None, None, 0.0)

@@ -40,9 +40,15 @@ __all__ = [
 
 #: At most this many candidates are taken from the pixels without chroma.
 ACHROMATIC_CANDIDATES = 3
+#: L* units: the most a colour without chroma takes of the pixels around its peak.
+ACHROMATIC_REMOVE = 12.0
 #: A valley is empty enough when its density is at most this fraction of the lower of the two
 #: modes beside it (the object's and the background's).
 VALLEY_DEPTH = 0.15
+#: The same for a colour without chroma: its distances are lightness differences, which the
+#: sensor's noise and the shading blur into each other (a grey sheet 9–10 L* darker than its
+#: grey table: a valley at 0.30 of the sheet's mode).
+ACHROMATIC_VALLEY = 0.35
 #: Where in the empty valley the tolerance goes, from the object's side (0) to the
 #: background's (1).
 FIT_AT = 0.75
@@ -84,7 +90,8 @@ def fitted_test(
     pixels known to hold the colour's own, among which its mode is looked for (a small object
     whose shading spreads its mode would otherwise count as noise beside a table's); None: all.
     """
-    weight = lightness_weight if np.hypot(lab[1], lab[2]) >= chroma_min else 1.0
+    achromatic = bool(np.hypot(lab[1], lab[2]) < chroma_min)
+    weight = 1.0 if achromatic else lightness_weight
     d = weighted_distance(lab8, lab, weight)
     top = 2.0 * tolerance  # look beyond the tolerance too, where the background's mode may be
     smooth = _smoothed_histogram(d, top)
@@ -94,6 +101,10 @@ def fitted_test(
         return None
     peak = float(smooth[near])
     below = np.flatnonzero(smooth[near:] < SIGNIFICANT * peak)
+    if achromatic:  # or where it bottoms out, low enough, before the next colour's mode
+        dip = _first_dip(smooth, near)
+        if dip is not None and smooth[dip] <= ACHROMATIC_VALLEY * peak:
+            below = np.array([dip - near, *below[below < dip - near]])[:1]
     if not len(below):  # the object's mode runs into the next colour's: no gap
         return None
     end = near + int(below[0])  # where the object's mode has died down
@@ -109,7 +120,7 @@ def fitted_test(
         return None if weight == lightness_weight else (tolerance, weight)
     valley = smooth[near:far]
     floor = float(valley.min())
-    if floor > VALLEY_DEPTH * min(peak, float(smooth[far])):
+    if floor > (ACHROMATIC_VALLEY if achromatic else VALLEY_DEPTH) * min(peak, float(smooth[far])):
         return None
     flat = np.flatnonzero(valley <= floor + 0.05 * (float(smooth[far]) - floor))
     lo = near
@@ -118,6 +129,14 @@ def fitted_test(
     if fitted >= tolerance and weight == lightness_weight:
         return None
     return fitted, weight
+
+
+def _first_dip(smooth: NDArray[np.float32], start: int) -> int | None:
+    """Index of the first local minimum after ``start`` that the histogram rises from again."""
+    for i in range(start + 1, len(smooth) - 1):
+        if smooth[i] <= smooth[i - 1] and smooth[i] < smooth[i + 1]:
+            return i
+    return None
 
 
 def _smoothed_histogram(d: NDArray[np.float32], top: float) -> NDArray[np.float32]:
@@ -174,22 +193,38 @@ def achromatic_colors(
 
     ``lab8`` (N, 3) uint8 OpenCV Lab pixels with valid depth. Repeatedly the highest peak of
     the L* histogram (2-unit bins) of the pixels left gives a colour (their median Lab within
-    ±6 L* of it) and the pixels within ±12 L* are removed, up to
-    :data:`ACHROMATIC_CANDIDATES`; a peak needs ``n_min`` pixels.
+    ±6 L* of it), up to :data:`ACHROMATIC_CANDIDATES`; a peak needs ``n_min`` pixels and, after
+    the first, must be a mode of the histogram of all of them (not the edge of a mode already
+    taken). The pixels of a colour's own mode are then removed: within its :func:`own_extent`
+    in L* (at least 6, at most :data:`ACHROMATIC_REMOVE`). A fixed ±12 removed, with a grey
+    table's pixels, a darker grey sheet 9–10 L* from it: the sheet never became a candidate.
     """
     a = lab8[:, 1].astype(np.float32) - 128.0
     b = lab8[:, 2].astype(np.float32) - 128.0
     pix = lab8[np.hypot(a, b) < chroma_min]
     light = pix[:, 0].astype(np.float32) * np.float32(100.0 / 255.0)
+    bins = (light / 2).astype(np.int64)
+    whole = _lightness_histogram(bins)
     left = np.ones(len(pix), dtype=bool)
     colors: list[tuple[float, float, float]] = []
     while len(colors) < ACHROMATIC_CANDIDATES and int(left.sum()) >= n_min:
-        hist = np.bincount((light[left] / 2).astype(np.int64), minlength=51).astype(np.float32)
-        peak = 2.0 * float(np.argmax(cv2.GaussianBlur(hist.reshape(1, -1), (5, 1), 1.0))) + 1.0
-        near = left & (np.abs(light - peak) <= 6.0)
+        top = int(np.argmax(_lightness_histogram(bins[left])))
+        peak = 2.0 * top + 1.0
+        off = np.abs(light - peak)
+        near = left & (off <= 6.0)
         if int(near.sum()) < n_min:
             break
+        if colors and whole[top] < whole[max(top - 1, 0) : top + 2].max():
+            left &= ~near  # the tail of a mode already taken, not a colour of its own
+            continue
         med = np.median(pix[near][:: max(1, int(near.sum()) // 4000)], axis=0)
         colors.append((float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)))
-        left &= np.abs(light - peak) > 12.0
+        extent = own_extent(off[left], ACHROMATIC_REMOVE) or ACHROMATIC_REMOVE
+        left &= off > min(max(extent, 6.0), ACHROMATIC_REMOVE)
     return colors
+
+
+def _lightness_histogram(bins: NDArray[np.int64]) -> NDArray[np.float32]:
+    """The smoothed counts of 2-unit L* bins (51 of them)."""
+    hist = np.bincount(bins, minlength=51).astype(np.float32)
+    return np.asarray(cv2.GaussianBlur(hist.reshape(1, -1), (5, 1), 1.0).ravel(), np.float32)

@@ -94,6 +94,9 @@ MAX_OBJECT_SHARE = 0.5
 CROSSING_WEIGHT = 0.5
 #: At most this many colours are peeled from inside one background-like candidate's test.
 NESTED_COLORS = 2
+#: L* units: a colour without chroma's own pixels, where its fitted test looks for its mode
+#: (the ±6 around its peak that its colour is the median of).
+ACHROMATIC_OWN = 6.0
 #: A runner-up scoring at least this fraction of the chosen candidate's score is named as a
 #: doubt (:attr:`ObjectChoice.doubt`): the two differ by size only. The test scenes' distractors
 #: score 15–24 % of their objects; a box larger than a flat sheet beside it, 82 %.
@@ -527,9 +530,12 @@ class _Fitter:
     def achromatic(self) -> list[Candidate]:
         """The colours without chroma, each with a fitted test, else plain ΔE at the tolerance."""
         n_min = max(20, int(0.001 * self.valid.size))
+        light = self.pixels[:, 0].astype(np.float32) * np.float32(100.0 / 255.0)
         out = []
         for lab in achromatic_colors(self.pixels, self.opts.min_chroma, n_min):
-            f = self.fitted(lab)
+            # Its mode is looked for among the pixels of its own lightness: a grey sheet's
+            # mode is under a tenth of the grey table's beside it (9–10 L* away).
+            f = self.fitted(lab, np.abs(light - np.float32(lab[0])) <= ACHROMATIC_OWN)
             out.append(f if f is not None else self._describe(lab, self.opts.tolerance, 1.0))
         return out
 

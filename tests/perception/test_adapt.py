@@ -114,6 +114,31 @@ def test_achromatic_colours_are_the_lightness_peaks():
     assert achromatic_colors(pixels[:100], 20.0, 200) == []  # too few pixels for a peak
 
 
+def test_two_greys_ten_lightness_units_apart_are_two_candidates_with_a_test_between():
+    # A grey table and a darker grey sheet on it, 9.4 L* apart, the sheet 12 % of the pixels
+    # (as rendered in a grey sweep scene; the dip between their modes is at 0.25 of the
+    # sheet's, 0.30 there): a fixed ±12 L* around the table's peak took the
+    # sheet's pixels with it.
+    table, sheet = (37.6, 1.0, -2.0), (28.2, 2.0, -2.0)
+    pixels = np.vstack([_lab8(table, 60000, 1.0, 11), _lab8(sheet, 8000, 1.0, 12)])
+    colors = achromatic_colors(pixels, 20.0, 100)
+    assert len(colors) == 2
+    assert abs(colors[0][0] - 37.6) < 1.5 and abs(colors[1][0] - 28.2) < 1.5
+    light = pixels[:, 0] * (100.0 / 255.0)
+    own = np.abs(light - colors[1][0]) <= 6.0
+    tol, weight = fitted_test(pixels, colors[1], 0.2, 30.0, 20.0, own)
+    d = weighted_distance(pixels, colors[1], 1.0)
+    assert weight == 1.0 and 5.0 <= tol <= 8.0
+    assert (d[60000:] <= tol).mean() > 0.95 and (d[:60000] <= tol).mean() < 0.02
+
+
+def test_a_wide_grey_gives_one_colour_not_its_tails():
+    # One grey spread by shading (σ 4 L*): what lies beyond its own extent is the same mode's
+    # tail, not a second colour.
+    pixels = _lab8((45.0, 0.0, 0.0), 100000, 4.0, 13)
+    assert len(achromatic_colors(pixels, 20.0, 100)) == 1
+
+
 @pytest.fixture(scope="module")
 def plain_scenes(tmp_path_factory):
     base = tmp_path_factory.getbasetemp()

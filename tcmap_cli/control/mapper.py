@@ -24,7 +24,9 @@ def loop_mapper_options() -> MapperOptions:
     3 (but on seed 3, whose first view reads as isometric). On seeds 8–15 the sheet at 1.5
     gave −95.4 % (−94.5 % at 3), the hat at 6 −94.2 % (−92.1 %).
 
-    ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
+    ``track_start = 10`` (I_max // 3): the tracking as the loop's figures were measured (the
+    pipeline starts it at 16; the loop's runs are chaotic in any mapper change, so that was not
+    measured here). ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
     hidden points move, as they did when the loop's figures were measured; the pipeline's
     later defaults (a start at I_max − 7, ≈ 0.7 ms of a 40–60 ms iteration; hidden points'
     moves limited by the visible ones') were measured on recordings; in the loop (as below,
@@ -77,7 +79,7 @@ def loop_mapper_options() -> MapperOptions:
     """
     from tcmap_cli.mapping import MapperOptions  # imported when a loop starts, not with the CLI
 
-    return MapperOptions(i_update=20, hidden_max_move=0.0, hidden_max_speed=0.0,
+    return MapperOptions(i_update=20, track_start=10, hidden_max_move=0.0, hidden_max_speed=0.0,
                          max_speedup=0.0, local_candidates=0,
                          extrinsic_spread_tol=0.0, track_extrinsic_weight=3.0,
                          track_hidden_weight=1.0, track_noise_ref=0.0,

@@ -224,9 +224,14 @@ class MapperOptions:
         away, whose map lost 0.037 → 0.048 at weight 6 (its tracking median doubled: the term
         pulled the matches onto noisy positions) and is 0.036 with it. 0 = off.
     track_start : basis size at which the tracking refinement (11)–(12) starts (the paper:
-        i_update); None = i_max // 3 (at least i_initial; see :attr:`track_from`). It sets
-        how far a frame may move from the last: measured at I_max = 30, the drift of sequences
-        at 3–5× the usual speed is the paper's at 10, +2 % at 15, +11 % at 20 and +43 % at 25.
+        i_update); None = i_max // 2 + 1, 16 at I_max = 30 (at least i_initial; see
+        :attr:`track_from`). It sets how far a frame may move from the last. Measured at
+        I_max = 30 on an earlier mapper (before the tracking's 3-D term and strain fit): the
+        drift of sequences at 3–5× the usual speed +2 % at 15 against 10, +11 % at 20. On the
+        current one 16 against 10 leaves the bench's map error, drift and jumps as they were
+        (500–5000 nodes, seeds 0–2, also at 3–4× the speed), the stress scenarios within
+        their spread and the held-out ones better (docs/mapper.md), three pointwise levels
+        fewer (−4 to −8 % per step at 500 nodes).
     track_step : increment of I in the tracking refinement. Measured: 2 keeps the map error
         and drift of 1, also at 3–5× the usual speed, with half the pointwise steps.
     eig_warm_start : warm-start the eigen-solver from the previous frame's subspace.
@@ -416,7 +421,7 @@ class MapperOptions:
         """Basis size at which the tracking refinement starts (``track_start`` resolved)."""
         if self.track_start is not None:
             return self.track_start
-        return max(self.i_initial, self.i_max // 3)
+        return max(self.i_initial, min(self.i_max // 2 + 1, self.i_max))
 
     @property
     def target_k(self) -> int:

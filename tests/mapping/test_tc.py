@@ -225,3 +225,17 @@ def test_a_first_frame_of_another_size_than_the_target_is_refused(bend_seq):
     with pytest.raises(MappingError, match=r"size is \d+× the object's .*in millimetres"):
         mapper.step(mesh)
     assert mapper.last is None
+
+
+def test_where_the_refinements_start():
+    # Tracking from I_max // 2 + 1 (three levels fewer than from I_max // 3, accuracy as it
+    # was on the bench and stress scenarios), the map from I_max − 7; the control loop keeps
+    # the starts its runs were measured with.
+    from tcmap_cli.control.mapper import loop_mapper_options
+
+    opts = MapperOptions()
+    assert (opts.track_from, opts.map_start) == (16, 23)
+    assert MapperOptions(i_max=12).track_from == 7
+    assert MapperOptions(i_max=6, i_initial=4).track_from == 4  # never below I_initial
+    loop = loop_mapper_options()
+    assert (loop.track_from, loop.map_start) == (10, 20)

@@ -26,8 +26,8 @@ def loop_mapper_options() -> MapperOptions:
 
     ``track_start = 10`` (I_max // 3): the tracking as the loop's figures were measured (the
     pipeline starts it at 16; the loop's runs are chaotic in any mapper change, so that was not
-    measured here). ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map refinement starts, and
-    hidden points move, as they did when the loop's figures were measured; the pipeline's
+    measured here). ``i_update = 20`` (I_max − 10) and ``hidden_max_speed = 0``: the map
+    refinement starts, and hidden points move, as they did when the loop's figures were measured; the pipeline's
     later defaults (a start at I_max − 7, ≈ 0.7 ms of a 40–60 ms iteration; hidden points'
     moves limited by the visible ones') were measured on recordings; in the loop (as below,
     against −84.8 / −83.4 / −76.0 %) they gave −85.3 / −80.1 / −71.7 % (``i_update = None``)

@@ -11,10 +11,10 @@ matrix is symmetric and indefinite. Two factorisations:
   whose set-up dominates at that size; a 41-column solve costs 0.26 against 0.15 ms (more
   entries than SuperLU's sparser factors). Its cost grows with the envelope's width squared:
   factor + one solve 1.7 against 2.9 ms at 1040 vertices, 5.7 against 6.2 at 2035 (4 M
-  multiply-adds), 10.2 against 9.0 at 3015. Above :data:`ENVELOPE_MAX_WORK` SuperLU is used. Without pivoting a pivot can come
-  out tiny on an indefinite matrix: then this factorisation is given up for SuperLU (the
-  eigensolver's residual check would catch a poor solve in any case; it only costs
-  iterations).
+  multiply-adds), 10.2 against 9.0 at 3015. Above :data:`ENVELOPE_MAX_WORK` SuperLU is
+  used. Without pivoting a pivot can come out tiny on an indefinite matrix: then this
+  factorisation is given up for SuperLU (the eigensolver's residual check would catch a poor
+  solve in any case; it only costs iterations).
 * **SuperLU** (``scipy.sparse.linalg.splu``) in its symmetric mode, solved by a compiled
   substitution over its L and U (SuperLU's own solve goes column by column).
 
@@ -227,7 +227,7 @@ class Factors:
 
 
 def _shifted(w: sp.csr_matrix, mass: NDArray[np.float64], sigma: float) -> sp.csr_matrix:
-    """``W − σ diag(mass)`` with W's sparsity (W stores every diagonal entry when assembled here)."""
+    """``W − σ diag(mass)`` with W's sparsity (the assembly here stores every diagonal entry)."""
     rows = np.repeat(np.arange(w.shape[0]), np.diff(w.indptr))
     on_diag = w.indices == rows
     if on_diag.sum() != w.shape[0]:  # an operator built elsewhere, without explicit diagonal

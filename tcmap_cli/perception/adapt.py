@@ -104,7 +104,8 @@ def fitted_test(
     if achromatic:  # or where it bottoms out, low enough, before the next colour's mode
         dip = _first_dip(smooth, near)
         if dip is not None and smooth[dip] <= ACHROMATIC_VALLEY * peak:
-            below = np.array([dip - near, *below[below < dip - near]])[:1]
+            first = dip - near if not len(below) else min(dip - near, int(below[0]))
+            below = np.array([first])
     if not len(below):  # the object's mode runs into the next colour's: no gap
         return None
     end = near + int(below[0])  # where the object's mode has died down

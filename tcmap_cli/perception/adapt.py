@@ -104,8 +104,8 @@ def fitted_test(
     if achromatic:  # or where it bottoms out, low enough, before the next colour's mode
         dip = _first_dip(smooth, near)
         if dip is not None and smooth[dip] <= ACHROMATIC_VALLEY * peak:
-            first = dip - near if not len(below) else min(dip - near, int(below[0]))
-            below = np.array([first])
+            ends = dip - near if not len(below) else min(dip - near, int(below[0]))
+            below = np.array([ends])
     if not len(below):  # the object's mode runs into the next colour's: no gap
         return None
     end = near + int(below[0])  # where the object's mode has died down

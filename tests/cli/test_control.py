@@ -154,6 +154,21 @@ def test_replay_needs_a_target(runner, robots_yaml, tmp_path):
     assert res.exit_code == 2 and "--replay needs a target shape: give --target" in res.output
 
 
+def test_replay_of_a_broken_recording_fails_in_one_line(runner, robots_yaml, tmp_path):
+    # The recording is opened before the robots are connected (its later frames serve the
+    # object choice): a broken file stops the run there, named, with nothing written.
+    rec = tmp_path / "broken.mcap"
+    rec.write_bytes(b"\x89MCAP0\r\nbroken")
+    target = Path(__file__).resolve().parents[2] / "sample_data" / "sheet-bend" / "target.ply"
+    out = tmp_path / "o"
+    res = runner.invoke(cli, ["control", "--robots", str(robots_yaml), "--replay", str(rec),
+                              "--target", str(target), "--stub", "-o", str(out)])  # fmt: skip
+    assert res.exit_code == 2
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith("tcmap: error:")]
+    assert len(errors) == 1 and "broken.mcap: corrupt MCAP" in errors[0]
+    assert "Traceback" not in res.output and not out.exists()
+
+
 def test_progress_on_stderr_and_quiet(runner, robots_yaml, tmp_path):
     args = ["control", "--robots", str(robots_yaml), "--sim", "linear"]
     res = runner.invoke(cli, [*args, "-o", str(tmp_path / "a")])

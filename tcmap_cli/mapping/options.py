@@ -229,7 +229,7 @@ class MapperOptions:
         I_max = 30 on an earlier mapper (before the tracking's 3-D term and strain fit): the
         drift of sequences at 3–5× the usual speed +2 % at 15 against 10, +11 % at 20. On the
         current one 16 against 10 leaves the bench's map error, drift and jumps as they were
-        (500–5000 nodes, seeds 0–2, also at 3–4× the speed; the drift at 1000 nodes
+        (500–5000 nodes, seeds 0–2; 500 and 2000 also at 3–4× the speed; the drift at 1000 nodes
         +0.0002), the stress scenarios within their spread and the held-out ones better
         (docs/mapper.md), three pointwise levels fewer (−4 to −8 % per step at 500 nodes).
     track_step : increment of I in the tracking refinement. Measured: 2 keeps the map error

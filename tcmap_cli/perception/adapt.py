@@ -34,6 +34,8 @@ __all__ = [
     "ACHROMATIC_CANDIDATES",
     "achromatic_colors",
     "fitted_test",
+    "lightness",
+    "median_lab",
     "own_extent",
     "weighted_distance",
 ]
@@ -56,6 +58,20 @@ FIT_AT = 0.75
 SIGNIFICANT = 0.1
 #: The tolerance is never fitted below this (ΔE): sensor noise alone spreads a colour by a few.
 MIN_TOLERANCE = 6.0
+
+
+def lightness(lab8: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """(N,) float32 L* (0..100) of ``lab8`` (N, 3) uint8 OpenCV Lab pixels."""
+    return lab8[:, 0].astype(np.float32) * np.float32(100.0 / 255.0)
+
+
+def median_lab(lab8: NDArray[np.uint8]) -> tuple[float, float, float]:
+    """The median (L*, a*, b*) of ``lab8`` (N ≥ 1, 3) uint8 OpenCV Lab pixels.
+
+    Taken over every k-th pixel so that about 4000 are used: they locate a median as well.
+    """
+    med = np.median(lab8[:: max(1, len(lab8) // 4000)], axis=0)
+    return float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)
 
 
 def weighted_distance(
@@ -203,7 +219,7 @@ def achromatic_colors(
     a = lab8[:, 1].astype(np.float32) - 128.0
     b = lab8[:, 2].astype(np.float32) - 128.0
     pix = lab8[np.hypot(a, b) < chroma_min]
-    light = pix[:, 0].astype(np.float32) * np.float32(100.0 / 255.0)
+    light = lightness(pix)
     bins = (light / 2).astype(np.int64)
     whole = _lightness_histogram(bins)
     left = np.ones(len(pix), dtype=bool)
@@ -218,8 +234,7 @@ def achromatic_colors(
         if colors and whole[top] < whole[max(top - 1, 0) : top + 2].max():
             left &= ~near  # the tail of a mode already taken, not a colour of its own
             continue
-        med = np.median(pix[near][:: max(1, int(near.sum()) // 4000)], axis=0)
-        colors.append((float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)))
+        colors.append(median_lab(pix[near]))
         extent = own_extent(off[left], ACHROMATIC_REMOVE) or ACHROMATIC_REMOVE
         left &= off > min(max(extent, 6.0), ACHROMATIC_REMOVE)
     return colors

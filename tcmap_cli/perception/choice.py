@@ -55,6 +55,8 @@ from tcmap_cli.io.frames import CameraIntrinsics, RgbdFrame
 from tcmap_cli.perception.adapt import (
     achromatic_colors,
     fitted_test,
+    lightness,
+    median_lab,
     own_extent,
     weighted_distance,
 )
@@ -420,9 +422,7 @@ def _peel_colors(
         near = left & ((a - ca) ** 2 + (b - cb) ** 2 <= radius2)
         if not near.any():
             break
-        pick = pix[near]
-        med = np.median(pick[:: max(1, len(pick) // 4000)], axis=0)  # ≤ ~4000 pixels suffice
-        lab = (float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0))
+        lab = median_lab(pix[near])
         colors.append(lab)
         matched = color_match(pix[:, None, :], lab, opts.lightness_weight, opts.tolerance)[:, 0]
         left &= ~(matched | near)
@@ -530,7 +530,7 @@ class _Fitter:
     def achromatic(self) -> list[Candidate]:
         """The colours without chroma, each with a fitted test, else plain ΔE at the tolerance."""
         n_min = max(20, int(0.001 * self.valid.size))
-        light = self.pixels[:, 0].astype(np.float32) * np.float32(100.0 / 255.0)
+        light = lightness(self.pixels)
         out = []
         for lab in achromatic_colors(self.pixels, self.opts.min_chroma, n_min):
             # Its mode is looked for among the pixels of its own lightness: a grey sheet's

@@ -23,6 +23,7 @@ less: the samples must span real motion, hence seconds, not frames.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 from tcmap_cli.errors import RecordingError
 from tcmap_cli.io.frames import RgbdFrame
 from tcmap_cli.io.recording import Recording
+from tcmap_cli.perception.adapt import median_lab
 from tcmap_cli.perception.planes import depth_noise
 from tcmap_cli.perception.segmentation import (
     SegmentOptions,
@@ -105,18 +107,15 @@ def later_frames(recording: Recording, after: RgbdFrame) -> list[RgbdFrame]:
     the frames reports it).
     """
     out: list[RgbdFrame] = []
-    size = (after.height, after.width)
+    size = after.color.shape[:2]
     window = int(SAMPLE_S * 1e9)
-    try:
-        with recording.reopened() as again:
-            for t in sample_times(*again.log_span):
-                frames = again.frames(between=(t, t + window))
-                frame = next(frames, None)
-                frames.close()
-                if frame is not None and frame.stamp > after.stamp:
-                    out += [frame] if (frame.height, frame.width) == size else []
-    except RecordingError:  # the run's own pass over the frames meets it and says so
-        return out
+    with contextlib.suppress(RecordingError), recording.reopened() as again:
+        for t in sample_times(*again.log_span):
+            frames = again.frames(between=(t, t + window))
+            frame = next(frames, None)
+            frames.close()
+            if frame is not None and frame.stamp > after.stamp and frame.color.shape[:2] == size:
+                out.append(frame)
     return out
 
 
@@ -193,5 +192,4 @@ def moving_color(
             n, pixels = int(nearer.sum()), lf.lab8[nearer]
     if n < n_min or pixels is None:
         return None
-    med = np.median(pixels[:: max(1, n // 4000)], axis=0)  # ≤ ~4000 pixels suffice
-    return float(med[0] * 100.0 / 255.0), float(med[1] - 128.0), float(med[2] - 128.0)
+    return median_lab(pixels)
